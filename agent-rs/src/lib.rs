@@ -1,0 +1,12 @@
+//! The Rust robot agent: policies that turn an observation into a velocity command
+//! ([`policy`]) and the Zenoh client loop that connects one of them to robot k of an arena
+//! ([`link`], feature `link`).
+//!
+//! An agent only ever sees what its own robot senses (its `Observation`): the pose list in it is
+//! anonymous, and agents never talk to each other.
+
+#![warn(missing_docs)]
+
+#[cfg(feature = "link")]
+pub mod link;
+pub mod policy;

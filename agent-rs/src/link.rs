@@ -1,0 +1,151 @@
+//! The agent's Zenoh client loop: subscribe to robot k's observations, answer each with a
+//! `cmd_vel` stamped like the observation it answers, and leave when the server goes away.
+
+use std::sync::mpsc;
+use std::time::Duration;
+
+use anyhow::{anyhow, Result};
+use arena_protocol::cdr::CdrMessage;
+use arena_protocol::keys;
+use arena_protocol::msg::{Header, Observation, Twist, TwistStamped, Vector3};
+use arena_transport::{declare_publisher, wait_for_token, ConnectArgs, Role};
+use zenoh::sample::SampleKind;
+use zenoh::Wait;
+
+use crate::policy::Policy;
+
+/// How to attach an agent.
+#[derive(Clone, Debug)]
+pub struct LinkOptions {
+    /// The robot this agent drives.
+    pub robot: usize,
+    /// Zenoh connection flags.
+    pub connect: ConnectArgs,
+    /// How long to wait for the server to appear before giving up.
+    pub wait_server: Duration,
+}
+
+/// What an agent did, reported when it leaves.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LinkStats {
+    /// Observations answered with a fresh decision.
+    pub decisions: u64,
+    /// Re-sent observations of a tick already decided (answered with the same command).
+    pub repeats: u64,
+    /// Observations that failed to decode (dropped).
+    pub undecodable: u64,
+}
+
+enum Event {
+    Obs(Vec<u8>),
+    ServerGone,
+}
+
+/// Runs `policy` for robot `opts.robot` until the server's liveliness token disappears (the
+/// server finished or stopped). Waits at most `opts.wait_server` for the server to appear.
+pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
+    let prefix = opts.connect.prefix.as_str();
+    let robot = opts.robot;
+    let session = opts.connect.open(Role::Agent)?;
+    tracing::info!(
+        "robot {robot}: waiting for the server ({})",
+        keys::server_token(prefix)
+    );
+    wait_for_token(&session, &keys::server_token(prefix), opts.wait_server)?;
+
+    let (tx, rx) = mpsc::channel();
+    let obs_tx = tx.clone();
+    // Subscriber first, token last: the server re-sends the current tick when it sees the
+    // token, and declarations arrive in order, so that observation cannot be missed.
+    let _obs_sub = session
+        .declare_subscriber(keys::obs(prefix, robot))
+        .callback(move |sample| {
+            let _ = obs_tx.send(Event::Obs(sample.payload().to_bytes().into_owned()));
+        })
+        .wait()
+        .map_err(|e| anyhow!("cannot subscribe to observations: {e}"))?;
+    let _server_sub = session
+        .liveliness()
+        .declare_subscriber(keys::server_token(prefix))
+        .callback(move |sample| {
+            if sample.kind() == SampleKind::Delete {
+                let _ = tx.send(Event::ServerGone);
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow!("cannot watch the server's token: {e}"))?;
+    let cmd_pub = declare_publisher(&session, keys::cmd_vel(prefix, robot))?;
+    let _token = session
+        .liveliness()
+        .declare_token(keys::agent_token(prefix, robot))
+        .wait()
+        .map_err(|e| anyhow!("cannot declare the agent's token: {e}"))?;
+    tracing::info!("robot {robot}: attached");
+
+    let frame_id = format!("robot_{robot}");
+    let mut stats = LinkStats::default();
+    let mut last: Option<(u64, Vec<u8>)> = None;
+    let mut buf = Vec::with_capacity(128);
+    loop {
+        let bytes = match rx.recv_timeout(Duration::from_secs(1)) {
+            Ok(Event::Obs(bytes)) => bytes,
+            Ok(Event::ServerGone) => break,
+            Err(mpsc::RecvTimeoutError::Timeout) => continue,
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        };
+        let obs = match Observation::decode(&bytes) {
+            Ok(obs) => obs,
+            Err(e) => {
+                stats.undecodable += 1;
+                tracing::warn!("robot {robot}: undecodable observation dropped: {e}");
+                continue;
+            }
+        };
+        if let Some((tick, reply)) = &last {
+            if *tick == obs.tick {
+                stats.repeats += 1;
+                put(&cmd_pub, reply.clone());
+                continue;
+            }
+        }
+        let action = policy.act(&obs);
+        let cmd = TwistStamped {
+            header: Header {
+                stamp: obs.header.stamp,
+                frame_id: frame_id.clone(),
+            },
+            twist: Twist {
+                linear: Vector3 {
+                    x: action.linear_mps,
+                    y: 0.0,
+                    z: 0.0,
+                },
+                angular: Vector3 {
+                    x: 0.0,
+                    y: 0.0,
+                    z: action.angular_radps,
+                },
+            },
+        };
+        buf.clear();
+        cmd.encode_into(&mut buf);
+        put(&cmd_pub, buf.clone());
+        stats.decisions += 1;
+        last = Some((obs.tick, buf.clone()));
+    }
+    tracing::info!(
+        "robot {robot}: server gone; {} decisions, {} repeats, {} undecodable",
+        stats.decisions,
+        stats.repeats,
+        stats.undecodable
+    );
+    drop(_token);
+    let _ = session.close().wait();
+    Ok(stats)
+}
+
+fn put(publisher: &zenoh::pubsub::Publisher<'_>, payload: Vec<u8>) {
+    if let Err(e) = publisher.put(payload).wait() {
+        tracing::warn!("cmd_vel publication failed: {e}");
+    }
+}

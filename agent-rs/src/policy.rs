@@ -1,0 +1,105 @@
+//! Policies: a decision per observation. The DQN of the paper plugs in as one more
+//! implementation of [`Policy`].
+
+use arena_protocol::msg::Observation;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// The paper's linear speed while no obstacle is near, in m/s (above a real Burger's 0.22).
+pub const PAPER_LINEAR_MPS: f64 = 0.25;
+/// The paper's action set: angular speeds in rad/s.
+pub const PAPER_ANGULAR_ACTIONS_RADPS: [f64; 3] = [-0.15, 0.0, 0.15];
+
+/// A velocity command in the robot's frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Action {
+    /// Forward speed in m/s.
+    pub linear_mps: f64,
+    /// Turn rate in rad/s, counter-clockwise positive.
+    pub angular_radps: f64,
+}
+
+/// Chooses one action per observation. Called once per tick, in tick order.
+pub trait Policy {
+    /// The action for this observation.
+    fn act(&mut self, obs: &Observation) -> Action;
+}
+
+/// Always straight ahead at a fixed speed.
+#[derive(Clone, Debug)]
+pub struct Straight {
+    /// Forward speed in m/s.
+    pub linear_mps: f64,
+}
+
+impl Policy for Straight {
+    fn act(&mut self, _obs: &Observation) -> Action {
+        Action {
+            linear_mps: self.linear_mps,
+            angular_radps: 0.0,
+        }
+    }
+}
+
+/// A uniformly random angular action of the paper's set each tick, from a seeded RNG.
+#[derive(Clone, Debug)]
+pub struct RandomTurns {
+    linear_mps: f64,
+    rng: ChaCha8Rng,
+}
+
+impl RandomTurns {
+    /// A random policy driving at `linear_mps`, reproducible from `seed`.
+    pub fn new(linear_mps: f64, seed: u64) -> Self {
+        RandomTurns {
+            linear_mps,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+}
+
+impl Policy for RandomTurns {
+    fn act(&mut self, _obs: &Observation) -> Action {
+        let index = self.rng.random_range(0..PAPER_ANGULAR_ACTIONS_RADPS.len());
+        Action {
+            linear_mps: self.linear_mps,
+            angular_radps: PAPER_ANGULAR_ACTIONS_RADPS[index],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn random_turns_are_seeded_and_cover_the_action_set() {
+        let obs = Observation::default();
+        let mut a = RandomTurns::new(PAPER_LINEAR_MPS, 3);
+        let mut b = RandomTurns::new(PAPER_LINEAR_MPS, 3);
+        let mut c = RandomTurns::new(PAPER_LINEAR_MPS, 4);
+        let run = |p: &mut RandomTurns| {
+            (0..300)
+                .map(|_| p.act(&obs).angular_radps)
+                .collect::<Vec<_>>()
+        };
+        let (ra, rb, rc) = (run(&mut a), run(&mut b), run(&mut c));
+        assert_eq!(ra, rb);
+        assert_ne!(ra, rc);
+        for action in PAPER_ANGULAR_ACTIONS_RADPS {
+            assert!(ra.contains(&action));
+        }
+    }
+
+    #[test]
+    fn straight_goes_straight() {
+        let mut p = Straight { linear_mps: 0.2 };
+        assert_eq!(
+            p.act(&Observation::default()),
+            Action {
+                linear_mps: 0.2,
+                angular_radps: 0.0
+            }
+        );
+    }
+}

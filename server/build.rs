@@ -1,0 +1,23 @@
+//! Records the exact versions of the main dependencies (from `Cargo.lock`) for run records.
+
+fn main() {
+    let lock_path = concat!(env!("CARGO_MANIFEST_DIR"), "/../Cargo.lock");
+    println!("cargo:rerun-if-changed={lock_path}");
+    let lock = std::fs::read_to_string(lock_path).unwrap_or_default();
+    for (name, var) in [
+        ("zenoh", "ARENA_ZENOH_VERSION"),
+        ("rapier2d", "ARENA_RAPIER_VERSION"),
+    ] {
+        println!("cargo:rustc-env={var}={}", locked_version(&lock, name));
+    }
+}
+
+fn locked_version(lock: &str, name: &str) -> String {
+    let needle = format!("name = \"{name}\"\nversion = \"");
+    lock.find(&needle)
+        .and_then(|at| {
+            let rest = &lock[at + needle.len()..];
+            rest.find('"').map(|end| rest[..end].to_string())
+        })
+        .unwrap_or_else(|| "unknown".to_string())
+}

@@ -1,0 +1,431 @@
+//! A hand-written analytic 2-D lidar: rays against the four wall lines and the other robots'
+//! circles.
+//!
+//! # Performance
+//! DESIGN §5 measured rapier's ray casts at ~8× the cost of this for our scene. A ray costs two
+//! divisions (walls, exploiting that the origin is inside an axis-aligned square) plus one
+//! quadratic per other robot; ray directions come from a precomputed table rotated by the
+//! robot's heading, so no trigonometry runs per scan.
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::config::SimConfig;
+use crate::events::Body;
+
+/// Rays closer than this to a tie are considered equal.
+const ANGLE_TOLERANCE_DEG: f64 = 1e-9;
+
+/// A robot as the lidar sees it: a circle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Circle {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub radius_m: f64,
+}
+
+/// A sensor pose: position and unit heading vector (cos, sin).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct SensorPose {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub cos: f64,
+    pub sin: f64,
+}
+
+/// Nearest hit of one ray, before noise and clamping.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct RayHit {
+    pub distance_m: f64,
+    pub body: Body,
+}
+
+/// The shortest frontal reading of a scan and what that ray hit (`None`: no return in range).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Frontal {
+    pub min_m: f64,
+    pub cause: Option<Body>,
+}
+
+/// Casts one ray from `origin` along the unit vector `dir` in the arena `[0, side]²`,
+/// skipping the circle of index `own` (the sensor's own body).
+pub(crate) fn cast_ray(
+    origin: [f64; 2],
+    dir: [f64; 2],
+    side_m: f64,
+    circles: &[Circle],
+    own: usize,
+) -> RayHit {
+    let axis = |p: f64, d: f64| {
+        if d > 0.0 {
+            (side_m - p) / d
+        } else if d < 0.0 {
+            -p / d
+        } else {
+            f64::INFINITY
+        }
+    };
+    // From outside the square (only reachable by teleporting) a wall is "already hit".
+    let mut best = RayHit {
+        distance_m: axis(origin[0], dir[0])
+            .min(axis(origin[1], dir[1]))
+            .max(0.0),
+        body: Body::Wall,
+    };
+    for (index, circle) in circles.iter().enumerate() {
+        if index == own {
+            continue;
+        }
+        let ox = circle.x_m - origin[0];
+        let oy = circle.y_m - origin[1];
+        let c = ox * ox + oy * oy - circle.radius_m * circle.radius_m;
+        let t = if c <= 0.0 {
+            0.0 // origin inside the other robot (overlap)
+        } else {
+            let b = ox * dir[0] + oy * dir[1];
+            if b <= 0.0 {
+                continue;
+            }
+            let disc = b * b - c;
+            if disc < 0.0 {
+                continue;
+            }
+            b - disc.sqrt()
+        };
+        if t < best.distance_m {
+            best = RayHit {
+                distance_m: t,
+                body: Body::Robot(index),
+            };
+        }
+    }
+    best
+}
+
+/// The lidar model shared by every robot of a world.
+#[derive(Clone, Debug)]
+pub(crate) struct Lidar {
+    /// (cos, sin) of each ray's angle in the robot frame, ray 0 ahead, CCW.
+    directions: Vec<[f64; 2]>,
+    /// Indices of the rays within the frontal zone, ascending.
+    frontal: Vec<usize>,
+    range_min_m: f64,
+    range_max_m: f64,
+    noise_std_m: f64,
+    side_m: f64,
+}
+
+impl Lidar {
+    pub fn new(config: &SimConfig) -> Self {
+        let n = config.lidar_rays;
+        let directions = (0..n)
+            .map(|i| {
+                let (sin, cos) = (std::f64::consts::TAU * i as f64 / n as f64).sin_cos();
+                [cos, sin]
+            })
+            .collect();
+        let frontal = (0..n)
+            .filter(|&i| {
+                let mut angle_deg = 360.0 * i as f64 / n as f64;
+                if angle_deg > 180.0 {
+                    angle_deg -= 360.0;
+                }
+                angle_deg.abs() <= config.reflex_half_angle_deg + ANGLE_TOLERANCE_DEG
+            })
+            .collect();
+        Self {
+            directions,
+            frontal,
+            range_min_m: config.lidar_range_min_m,
+            range_max_m: config.lidar_range_max_m,
+            noise_std_m: config.lidar_noise_std_m,
+            side_m: config.arena_side_m,
+        }
+    }
+
+    /// Number of rays in the frontal zone.
+    #[cfg(test)]
+    pub fn frontal_ray_count(&self) -> usize {
+        self.frontal.len()
+    }
+
+    fn hit(&self, ray: usize, pose: &SensorPose, circles: &[Circle], own: usize) -> RayHit {
+        let [dx, dy] = self.directions[ray];
+        let dir = [pose.cos * dx - pose.sin * dy, pose.sin * dx + pose.cos * dy];
+        cast_ray([pose.x_m, pose.y_m], dir, self.side_m, circles, own)
+    }
+
+    /// Noisy, clamped reading of a hit; `None` body when nothing returns within range.
+    /// Draws from `rng` only for a return within range and a non-zero noise.
+    fn reading(&self, hit: RayHit, rng: &mut ChaCha8Rng) -> (f32, Option<Body>) {
+        if hit.distance_m > self.range_max_m {
+            return (self.range_max_m as f32, None);
+        }
+        let mut range_m = hit.distance_m;
+        if self.noise_std_m > 0.0 {
+            let z: f64 = rng.sample(StandardNormal);
+            range_m += self.noise_std_m * z;
+        }
+        (
+            range_m.clamp(self.range_min_m, self.range_max_m) as f32,
+            Some(hit.body),
+        )
+    }
+
+    /// A full scan into `ranges` and `bodies` (length `lidar_rays`), with its frontal minimum.
+    pub fn full_scan(
+        &self,
+        pose: &SensorPose,
+        circles: &[Circle],
+        own: usize,
+        rng: &mut ChaCha8Rng,
+        ranges: &mut [f32],
+        bodies: &mut [Option<Body>],
+    ) -> Frontal {
+        for ray in 0..self.directions.len() {
+            let (range, body) = self.reading(self.hit(ray, pose, circles, own), rng);
+            ranges[ray] = range;
+            bodies[ray] = body;
+        }
+        let mut frontal = Frontal {
+            min_m: f64::INFINITY,
+            cause: None,
+        };
+        for &ray in &self.frontal {
+            let range = f64::from(ranges[ray]);
+            if range < frontal.min_m {
+                frontal = Frontal {
+                    min_m: range,
+                    cause: bodies[ray],
+                };
+            }
+        }
+        frontal
+    }
+
+    /// Only the frontal rays, for the firmware between two ticks (nobody reads the others).
+    pub fn frontal_scan(
+        &self,
+        pose: &SensorPose,
+        circles: &[Circle],
+        own: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Frontal {
+        let mut frontal = Frontal {
+            min_m: f64::INFINITY,
+            cause: None,
+        };
+        for &ray in &self.frontal {
+            let (range, body) = self.reading(self.hit(ray, pose, circles, own), rng);
+            let range = f64::from(range);
+            if range < frontal.min_m {
+                frontal = Frontal {
+                    min_m: range,
+                    cause: body,
+                };
+            }
+        }
+        frontal
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    const SIDE: f64 = 2.5;
+
+    fn pose(x_m: f64, y_m: f64, heading_rad: f64) -> SensorPose {
+        SensorPose {
+            x_m,
+            y_m,
+            cos: heading_rad.cos(),
+            sin: heading_rad.sin(),
+        }
+    }
+
+    fn exact_config() -> SimConfig {
+        SimConfig {
+            lidar_noise_std_m: 0.0,
+            ..SimConfig::default()
+        }
+    }
+
+    /// Independent reference: intersect the ray with each of the 4 wall segments explicitly.
+    fn wall_distance_reference(o: [f64; 2], angle: f64) -> f64 {
+        let (s, c) = angle.sin_cos();
+        let mut best = f64::INFINITY;
+        // Lines x = 0, x = SIDE, y = 0, y = SIDE.
+        for (normal_x, value) in [(true, 0.0), (true, SIDE), (false, 0.0), (false, SIDE)] {
+            let (p, d, q, e) = if normal_x {
+                (o[0], c, o[1], s)
+            } else {
+                (o[1], s, o[0], c)
+            };
+            if d.abs() < 1e-15 {
+                continue;
+            }
+            let t = (value - p) / d;
+            let other = q + t * e;
+            if t > 0.0 && (-1e-9..=SIDE + 1e-9).contains(&other) {
+                best = best.min(t);
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn known_pose_against_walls() {
+        let config = exact_config();
+        let lidar = Lidar::new(&config);
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let circles = [Circle {
+            x_m: 1.0,
+            y_m: 1.25,
+            radius_m: 0.105,
+        }];
+        let mut ranges = vec![0.0f32; 360];
+        let mut bodies = vec![None; 360];
+        let frontal = lidar.full_scan(
+            &pose(1.0, 1.25, 0.0),
+            &circles,
+            0,
+            &mut rng,
+            &mut ranges,
+            &mut bodies,
+        );
+        assert!((ranges[0] - 1.5).abs() < 1e-6, "ahead {}", ranges[0]);
+        assert!((ranges[180] - 1.0).abs() < 1e-6, "behind {}", ranges[180]);
+        assert!((ranges[90] - 1.25).abs() < 1e-6, "left {}", ranges[90]);
+        assert!((ranges[270] - 1.25).abs() < 1e-6, "right {}", ranges[270]);
+        assert!(bodies.iter().all(|b| *b == Some(Body::Wall) || b.is_none()));
+        // Own collider ignored: nothing reads the 0.105 m radius or range_min.
+        assert!(ranges.iter().all(|&r| r > 0.9));
+        for (i, &r) in ranges.iter().enumerate() {
+            let expected = wall_distance_reference([1.0, 1.25], (i as f64).to_radians())
+                .clamp(config.lidar_range_min_m, config.lidar_range_max_m);
+            assert!(
+                (f64::from(r) - expected).abs() < 1e-5,
+                "ray {i}: {r} vs {expected}"
+            );
+            assert_eq!(bodies[i].is_none(), expected >= config.lidar_range_max_m);
+        }
+        // Frontal zone: −70°..70°; its minimum is the ±70° rays reaching the side walls.
+        assert_eq!(lidar.frontal_ray_count(), 141);
+        let edge_m = 1.25 / 70f64.to_radians().sin();
+        assert!((frontal.min_m - edge_m).abs() < 1e-6, "{}", frontal.min_m);
+        assert_eq!(frontal.cause, Some(Body::Wall));
+        // Heading rotates the scan: facing +y, ray 0 reads the top wall.
+        lidar.full_scan(
+            &pose(1.0, 1.25, std::f64::consts::FRAC_PI_2),
+            &circles,
+            0,
+            &mut rng,
+            &mut ranges,
+            &mut bodies,
+        );
+        assert!((ranges[0] - 1.25).abs() < 1e-6);
+        assert!((ranges[270] - 1.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn hits_another_robot_circle() {
+        let config = exact_config();
+        let lidar = Lidar::new(&config);
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let (c45, s45) = (45f64.to_radians().cos(), 45f64.to_radians().sin());
+        let circles = [
+            Circle {
+                x_m: 1.0,
+                y_m: 1.25,
+                radius_m: 0.105,
+            },
+            Circle {
+                x_m: 1.0 + 0.5 * c45,
+                y_m: 1.25 + 0.5 * s45,
+                radius_m: 0.105,
+            },
+        ];
+        let mut ranges = vec![0.0f32; 360];
+        let mut bodies = vec![None; 360];
+        let frontal = lidar.full_scan(
+            &pose(1.0, 1.25, 0.0),
+            &circles,
+            0,
+            &mut rng,
+            &mut ranges,
+            &mut bodies,
+        );
+        assert!(
+            (f64::from(ranges[45]) - 0.395).abs() < 1e-6,
+            "{}",
+            ranges[45]
+        );
+        assert_eq!(bodies[45], Some(Body::Robot(1)));
+        // A ray grazing off-centre: chord geometry, at 5° off the centre line.
+        let off = 5f64.to_radians();
+        let expected = 0.5 * off.cos() - (0.105f64.powi(2) - (0.5 * off.sin()).powi(2)).sqrt();
+        assert!((f64::from(ranges[50]) - expected).abs() < 1e-6);
+        assert_eq!(bodies[50], Some(Body::Robot(1)));
+        // Angular half-width of the circle seen from 0.5 m: asin(0.105/0.5) ≈ 12.1°.
+        assert_eq!(bodies[57], Some(Body::Robot(1)));
+        assert_eq!(bodies[58], Some(Body::Wall));
+        assert!((frontal.min_m - 0.395).abs() < 1e-6);
+        assert_eq!(frontal.cause, Some(Body::Robot(1)));
+        // Seen from robot 1, robot 0 is at 225°, and robot 1's own circle is ignored.
+        let from_1 = pose(circles[1].x_m, circles[1].y_m, 0.0);
+        lidar.full_scan(&from_1, &circles, 1, &mut rng, &mut ranges, &mut bodies);
+        assert!((f64::from(ranges[225]) - 0.395).abs() < 1e-6);
+        assert_eq!(bodies[225], Some(Body::Robot(0)));
+        // The frontal-only scan agrees with the full one.
+        let quick = lidar.frontal_scan(&pose(1.0, 1.25, 0.0), &circles, 0, &mut rng);
+        assert!((quick.min_m - 0.395).abs() < 1e-6);
+        assert_eq!(quick.cause, Some(Body::Robot(1)));
+    }
+
+    #[test]
+    fn clamps_and_noise() {
+        let config = SimConfig {
+            lidar_noise_std_m: 0.01,
+            ..SimConfig::default()
+        };
+        let lidar = Lidar::new(&config);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut ranges = vec![0.0f32; 360];
+        let mut bodies = vec![None; 360];
+        // Against a wall closer than range_min: clamped to range_min, never below.
+        lidar.full_scan(
+            &pose(0.05, 1.25, std::f64::consts::PI),
+            &[],
+            0,
+            &mut rng,
+            &mut ranges,
+            &mut bodies,
+        );
+        assert_eq!(ranges[0], 0.12);
+        assert!(ranges
+            .iter()
+            .all(|r| r.is_finite() && (0.12..=3.5).contains(r)));
+        // Noise is centred: mean error over the scan is small, spread about σ.
+        lidar.full_scan(
+            &pose(1.25, 1.25, 0.3),
+            &[],
+            0,
+            &mut rng,
+            &mut ranges,
+            &mut bodies,
+        );
+        let errors: Vec<f64> = (0..360)
+            .map(|i| {
+                f64::from(ranges[i])
+                    - wall_distance_reference([1.25, 1.25], 0.3 + (i as f64).to_radians())
+            })
+            .collect();
+        let mean = errors.iter().sum::<f64>() / 360.0;
+        let std = (errors.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / 360.0).sqrt();
+        assert!(mean.abs() < 0.003, "mean {mean}");
+        assert!((0.007..0.013).contains(&std), "std {std}");
+    }
+}

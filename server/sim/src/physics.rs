@@ -1,0 +1,192 @@
+//! The rapier2d side of the world: static walls, one dynamic ball per robot, contact queries.
+//!
+//! Rapier works in `f32` with glam types; everything leaving this file is `f64`. Robots are
+//! dynamic bodies whose velocity is overwritten before every substep (kinematic bodies would
+//! tunnel through the walls), with zero friction and restitution so that only the wheels, never
+//! a rubbing wall, turn a robot.
+
+use rapier2d::math::{Pose, Rotation};
+use rapier2d::prelude::{ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle, Vector};
+
+use crate::config::SimConfig;
+use crate::events::Body;
+use crate::pose::Pose2;
+
+/// Thickness of the wall cuboids, laid outside the square so their inner faces are at 0 and side.
+const WALL_THICKNESS_M: f64 = 1.0;
+
+/// `Collider::user_data` of a wall; a robot's is its index.
+const WALL_USER_DATA: u128 = u128::MAX;
+
+/// Two colliders touch when a contact point is at most this far apart (negative = penetrating).
+/// Rapier also keeps speculative points up to its prediction distance (2 cm), which are not
+/// contacts.
+pub(crate) const CONTACT_TOLERANCE_M: f32 = 1e-3;
+
+/// Mass of a Burger (about 1 kg), spread over its disc.
+const ROBOT_MASS_KG: f64 = 1.0;
+
+/// Pose and velocity of a robot's body, in the arena frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct BodyState {
+    pub x_m: f64,
+    pub y_m: f64,
+    /// Unit heading vector.
+    pub cos: f64,
+    pub sin: f64,
+    pub linvel_mps: [f64; 2],
+    pub angvel_radps: f64,
+}
+
+impl BodyState {
+    pub fn pose(&self) -> Pose2 {
+        Pose2::new(self.x_m, self.y_m, self.sin.atan2(self.cos))
+    }
+}
+
+/// The rapier world and the handle of each robot's body.
+pub(crate) struct Physics {
+    world: PhysicsWorld,
+    robots: Vec<RigidBodyHandle>,
+}
+
+fn rapier_pose(pose: &Pose2) -> Pose {
+    Pose::from_parts(
+        Vector::new(pose.x_m as f32, pose.y_m as f32),
+        Rotation::new(pose.heading_rad as f32),
+    )
+}
+
+impl Physics {
+    pub fn new(config: &SimConfig, spawn: &[Pose2]) -> Self {
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::ZERO;
+        world.integration_parameters.dt = (1.0 / f64::from(config.physics_hz)) as f32;
+        // Recycling keeps a pair's manifold (and its distances) from an earlier substep while the
+        // pair moved less than a few cm, which would make contact onsets late or missed.
+        world.integration_parameters.contact_recycling = false;
+
+        let side = config.arena_side_m;
+        let half_t = 0.5 * WALL_THICKNESS_M;
+        let long = 0.5 * side + WALL_THICKNESS_M;
+        for (cx, cy, hx, hy) in [
+            (-half_t, 0.5 * side, half_t, long),
+            (side + half_t, 0.5 * side, half_t, long),
+            (0.5 * side, -half_t, long, half_t),
+            (0.5 * side, side + half_t, long, half_t),
+        ] {
+            world.insert_collider(
+                ColliderBuilder::cuboid(hx as f32, hy as f32)
+                    .translation(Vector::new(cx as f32, cy as f32))
+                    .friction(0.0)
+                    .restitution(0.0)
+                    .user_data(WALL_USER_DATA),
+                None,
+            );
+        }
+
+        let radius = config.robot_radius_m;
+        let density = ROBOT_MASS_KG / (std::f64::consts::PI * radius * radius);
+        let robots = spawn
+            .iter()
+            .enumerate()
+            .map(|(index, pose)| {
+                let (body, _) = world.insert(
+                    RigidBodyBuilder::dynamic()
+                        .pose(rapier_pose(pose))
+                        .can_sleep(false),
+                    ColliderBuilder::ball(radius as f32)
+                        .density(density as f32)
+                        .friction(0.0)
+                        .restitution(0.0)
+                        .user_data(index as u128),
+                );
+                body
+            })
+            .collect();
+        Self { world, robots }
+    }
+
+    pub fn body_state(&self, robot: usize) -> BodyState {
+        let body = &self.world.bodies[self.robots[robot]];
+        let translation = body.translation();
+        let rotation = body.rotation();
+        let (cos, sin) = (f64::from(rotation.cos()), f64::from(rotation.sin()));
+        // Rapier renormalises its rotations in f32; renormalise in f64 for clean trigonometry.
+        let norm = cos.hypot(sin);
+        let linvel = body.linvel();
+        BodyState {
+            x_m: f64::from(translation.x),
+            y_m: f64::from(translation.y),
+            cos: cos / norm,
+            sin: sin / norm,
+            linvel_mps: [f64::from(linvel.x), f64::from(linvel.y)],
+            angvel_radps: f64::from(body.angvel()),
+        }
+    }
+
+    /// Sets the velocity a robot moves with during the next substep.
+    pub fn set_velocity(&mut self, robot: usize, linvel_mps: [f64; 2], angvel_radps: f64) {
+        let body = &mut self.world.bodies[self.robots[robot]];
+        body.set_linvel(
+            Vector::new(linvel_mps[0] as f32, linvel_mps[1] as f32),
+            true,
+        );
+        body.set_angvel(angvel_radps as f32, true);
+    }
+
+    /// Moves a robot instantly and stops it.
+    pub fn teleport(&mut self, robot: usize, pose: &Pose2) {
+        let body = &mut self.world.bodies[self.robots[robot]];
+        body.set_position(rapier_pose(pose), true);
+        body.set_linvel(Vector::ZERO, true);
+        body.set_angvel(0.0, true);
+    }
+
+    /// One physics substep.
+    ///
+    /// # Performance
+    /// This is most of the cost of a tick (see the `sim_step` bench).
+    pub fn step(&mut self) {
+        self.world.step();
+    }
+
+    /// Calls `touching(robot, other)` for every pair of colliders in contact, as the narrow
+    /// phase saw them at the start of the last substep (rapier detects contacts before it
+    /// integrates), so a contact is reported at most one substep late.
+    pub fn for_each_contact(&self, mut touching: impl FnMut(usize, Body)) {
+        let colliders = &self.world.colliders;
+        for pair in self.world.narrow_phase.contact_pairs() {
+            let in_contact = pair
+                .manifolds()
+                .iter()
+                .any(|m| m.points.iter().any(|p| p.dist <= CONTACT_TOLERANCE_M));
+            if !in_contact {
+                continue;
+            }
+            let (Some(c1), Some(c2)) =
+                (colliders.get(pair.collider1), colliders.get(pair.collider2))
+            else {
+                continue;
+            };
+            match (c1.user_data, c2.user_data) {
+                (WALL_USER_DATA, WALL_USER_DATA) => {}
+                (WALL_USER_DATA, r) | (r, WALL_USER_DATA) => touching(r as usize, Body::Wall),
+                (a, b) => touching(a.min(b) as usize, Body::Robot(a.max(b) as usize)),
+            }
+        }
+    }
+
+    /// Appends the bits of every body's pose and velocity (as rapier stores them).
+    pub fn fingerprint(&self, out: &mut Vec<u64>) {
+        for &handle in &self.robots {
+            let body = &self.world.bodies[handle];
+            let t = body.translation();
+            let r = body.rotation();
+            let v = body.linvel();
+            for value in [t.x, t.y, r.cos(), r.sin(), v.x, v.y, body.angvel()] {
+                out.push(u64::from(value.to_bits()));
+            }
+        }
+    }
+}

@@ -1,0 +1,150 @@
+//! The server's configuration: every parameter of the world (`[sim]`) and of the run (`[run]`),
+//! read from TOML and overridden by flags. `arena serve --print-config` prints the resolved one.
+
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use arena_sim::SimConfig;
+use serde::{Deserialize, Serialize};
+
+/// How the server paces ticks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum ClockMode {
+    /// Tick n+1 starts when every robot has answered tick n: results do not depend on speed.
+    Lockstep,
+    /// Ticks follow the wall clock at `rate_hz`; late commands miss their tick.
+    Realtime,
+}
+
+impl ClockMode {
+    /// Lower-case name, as in the config file.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ClockMode::Lockstep => "lockstep",
+            ClockMode::Realtime => "realtime",
+        }
+    }
+}
+
+/// Parameters of one run (everything that is not the simulated world).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// Number of ticks (decisions per robot) before the run ends.
+    pub ticks: u64,
+    /// Lockstep or real-time pacing.
+    pub clock: ClockMode,
+    /// Ticks per wall-clock second in real-time mode.
+    pub rate_hz: f64,
+    /// How long lockstep waits for a missing robot's command before the run fails.
+    pub agent_timeout_secs: f64,
+    /// Wall-clock period of `<arena>/status` messages.
+    pub status_period_secs: f64,
+    /// Records are written to disk (and flushed) every this many ticks.
+    pub flush_every_ticks: u64,
+    /// Ticks per metrics segment (the paper's 10 000).
+    pub segment_ticks: u64,
+    /// Publish the per-tick ground truth on `<arena>/truth` (never read by agents).
+    pub publish_truth: bool,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            ticks: 100_000,
+            clock: ClockMode::Lockstep,
+            rate_hz: 10.0,
+            agent_timeout_secs: 60.0,
+            status_period_secs: 0.5,
+            flush_every_ticks: 1_000,
+            segment_ticks: 10_000,
+            publish_truth: true,
+        }
+    }
+}
+
+/// The whole server configuration, as in a TOML file with `[run]` and `[sim]` tables.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ServerConfig {
+    /// Run parameters.
+    pub run: RunConfig,
+    /// World parameters (seed included).
+    pub sim: SimConfig,
+}
+
+impl ServerConfig {
+    /// Reads a TOML file; missing keys take their defaults, unknown keys are an error.
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config {}", path.display()))?;
+        let config: ServerConfig =
+            toml::from_str(&text).with_context(|| format!("invalid config {}", path.display()))?;
+        Ok(config)
+    }
+
+    /// Checks every value; the message names the offending key.
+    pub fn validate(&self) -> Result<()> {
+        let run = &self.run;
+        if run.ticks == 0 {
+            bail!("run.ticks must be at least 1");
+        }
+        if !(run.rate_hz.is_finite() && run.rate_hz > 0.0) {
+            bail!("run.rate_hz must be a positive number, got {}", run.rate_hz);
+        }
+        if !(run.agent_timeout_secs.is_finite() && run.agent_timeout_secs > 0.0) {
+            bail!(
+                "run.agent_timeout_secs must be positive, got {}",
+                run.agent_timeout_secs
+            );
+        }
+        if !(run.status_period_secs.is_finite() && run.status_period_secs > 0.0) {
+            bail!(
+                "run.status_period_secs must be positive, got {}",
+                run.status_period_secs
+            );
+        }
+        if run.flush_every_ticks == 0 || run.segment_ticks == 0 {
+            bail!("run.flush_every_ticks and run.segment_ticks must be at least 1");
+        }
+        self.sim.validate().context("invalid [sim] config")?;
+        Ok(())
+    }
+
+    /// The configuration as TOML text.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("the config is always representable as TOML")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_round_trip_through_toml() {
+        let config = ServerConfig::default();
+        let text = config.to_toml();
+        let back: ServerConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, config);
+        config.validate().unwrap();
+    }
+
+    #[test]
+    fn partial_file_keeps_defaults_and_unknown_keys_fail() {
+        let config: ServerConfig = toml::from_str("[run]\nticks = 5\n[sim]\nseed = 9\n").unwrap();
+        assert_eq!(config.run.ticks, 5);
+        assert_eq!(config.sim.seed, 9);
+        assert_eq!(config.sim.robot_count, SimConfig::default().robot_count);
+        assert!(toml::from_str::<ServerConfig>("[run]\ntick = 5\n").is_err());
+    }
+
+    #[test]
+    fn validation_names_the_key() {
+        let mut config = ServerConfig::default();
+        config.run.rate_hz = f64::NAN;
+        let err = config.validate().unwrap_err().to_string();
+        assert!(err.contains("rate_hz"), "{err}");
+    }
+}

@@ -1,0 +1,13 @@
+//! The Arena server: the simulated world ([`sim`], re-exported from `arena-sim`) served over Zenoh
+//! ([`net`]), its records on disk ([`records`]) and the one-command experiment runner ([`run`]).
+
+#![warn(missing_docs)]
+
+pub use arena_sim as sim;
+
+pub mod config;
+pub mod net;
+pub mod observe;
+pub mod overrides;
+pub mod records;
+pub mod run;

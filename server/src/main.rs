@@ -1,0 +1,225 @@
+//! `arena`: serve a simulated arena over Zenoh, or run a whole experiment in one command.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use arena_server::config::{ClockMode, ServerConfig};
+use arena_server::net::{self, ServeOptions};
+use arena_server::{overrides, run};
+use arena_transport::ConnectArgs;
+use clap::{Args, Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "arena",
+    version,
+    about = "Multi-robot RL arena server (rapier2d + Zenoh)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Serve the arena: publish observations, wait for commands, write records.
+    Serve(ServeArgs),
+    /// Run one experiment: the server plus one `arena-agent` process per robot.
+    Run(RunArgs),
+}
+
+/// Configuration flags shared by `serve` and `run`; each overrides the config file.
+#[derive(Args)]
+struct ConfigArgs {
+    /// TOML configuration file (`[run]` and `[sim]` tables; see `--print-config`).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Ticks (decisions per robot) in the run.
+    #[arg(long)]
+    ticks: Option<u64>,
+    /// Seed of every random draw of the world (and of the agents, in `arena run`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Number of robots.
+    #[arg(long)]
+    robots: Option<usize>,
+    /// Tick on the wall clock instead of lockstep.
+    #[arg(long)]
+    realtime: bool,
+    /// Ticks per wall-clock second with --realtime.
+    #[arg(long, value_name = "HZ")]
+    rate: Option<f64>,
+    /// Seconds lockstep waits for a missing agent before the run fails.
+    #[arg(long, value_name = "SECS")]
+    agent_timeout_secs: Option<f64>,
+    /// Standard deviation of the lidar noise in metres (0 = noiseless).
+    #[arg(long, value_name = "M")]
+    lidar_noise_std_m: Option<f64>,
+    /// Any other parameter, as SECTION.KEY=VALUE (repeatable), e.g. `sim.physics_hz=60`.
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    set: Vec<String>,
+    /// Run directory (default: runs/<id>).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Print the resolved configuration as TOML and exit.
+    #[arg(long)]
+    print_config: bool,
+}
+
+impl ConfigArgs {
+    fn resolve(&self) -> Result<ServerConfig> {
+        let base = match &self.config {
+            Some(path) => ServerConfig::from_file(path)?,
+            None => ServerConfig::default(),
+        };
+        let mut config = overrides::apply(&base, &self.set)?;
+        if let Some(ticks) = self.ticks {
+            config.run.ticks = ticks;
+        }
+        if let Some(seed) = self.seed {
+            config.sim.seed = seed;
+        }
+        if let Some(robots) = self.robots {
+            config.sim.robot_count = robots;
+        }
+        if self.realtime {
+            config.run.clock = ClockMode::Realtime;
+        }
+        if let Some(rate) = self.rate {
+            config.run.rate_hz = rate;
+        }
+        if let Some(secs) = self.agent_timeout_secs {
+            config.run.agent_timeout_secs = secs;
+        }
+        if let Some(sigma) = self.lidar_noise_std_m {
+            config.sim.lidar_noise_std_m = sigma;
+        }
+        config.validate()?;
+        Ok(config)
+    }
+}
+
+#[derive(Args)]
+struct ServeArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
+    #[command(flatten)]
+    connect: ConnectArgs,
+}
+
+#[derive(Args)]
+struct RunArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// Listen endpoint of the server (default: a free port on 127.0.0.1); agents connect to it.
+    #[command(flatten)]
+    connect: ConnectArgs,
+    /// Policy of every agent.
+    #[arg(long, default_value = "random")]
+    policy: String,
+    /// The `arena-agent` executable (default: next to `arena`).
+    #[arg(long, value_name = "FILE")]
+    agent_bin: Option<PathBuf>,
+    /// Extra argument passed to every agent (repeatable), e.g. `--agent-arg=--speed-mps=0.2`.
+    #[arg(long = "agent-arg", value_name = "ARG", allow_hyphen_values = true)]
+    agent_args: Vec<String>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn main() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_writer(std::io::stderr)
+        .init();
+    if let Err(e) = real_main() {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn cancel_on_ctrl_c() -> Arc<AtomicBool> {
+    let cancel = Arc::new(AtomicBool::new(false));
+    let flag = cancel.clone();
+    if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)) {
+        tracing::warn!("cannot install the Ctrl-C handler: {e}");
+    }
+    cancel
+}
+
+fn real_main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Cmd::Serve(args) => {
+            let config = args.config.resolve()?;
+            if args.config.print_config {
+                print!("{}", config.to_toml());
+                return Ok(());
+            }
+            let out_dir = args
+                .config
+                .out
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("runs").join(run::run_id(config.sim.seed)));
+            let outcome = net::serve(ServeOptions {
+                config,
+                connect: args.connect,
+                out_dir,
+                progress: Arc::new(AtomicU64::new(0)),
+                cancel: cancel_on_ctrl_c(),
+            })?;
+            report(&outcome);
+        }
+        Cmd::Run(args) => {
+            let config = args.config.resolve()?;
+            if args.config.print_config {
+                print!("{}", config.to_toml());
+                return Ok(());
+            }
+            let agent_bin = match args.agent_bin {
+                Some(path) => path,
+                None => run::sibling_binary("arena-agent")?,
+            };
+            let mut agent_args = vec!["--policy".to_string(), args.policy.clone()];
+            agent_args.extend(args.agent_args.iter().cloned());
+            let outcome = run::run(
+                run::RunOptions {
+                    config,
+                    connect: args.connect,
+                    out_dir: args.config.out.clone(),
+                    agent_bin,
+                    agent_args,
+                    progress_bar: !args.quiet,
+                },
+                cancel_on_ctrl_c(),
+            )
+            .context("the run failed")?;
+            report(&outcome);
+        }
+    }
+    Ok(())
+}
+
+fn report(outcome: &net::Outcome) {
+    let s = &outcome.summary;
+    println!(
+        "{}: {} ticks in {:.1} s ({:.0} ticks/s); collisions (robot-caused reflex triggers): {}, \
+         wall triggers: {}, contacts robot-robot/robot-wall: {}/{}, rejected commands: {}",
+        s.status,
+        s.ticks_completed,
+        s.wall_secs,
+        s.ticks_per_sec,
+        s.events.reflex_triggers_robot,
+        s.events.reflex_triggers_wall,
+        s.events.contacts_robot_robot,
+        s.events.contacts_robot_wall,
+        s.rejected_total
+    );
+    println!("records: {}", outcome.dir.display());
+}

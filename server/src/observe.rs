@@ -1,0 +1,81 @@
+//! Turns the world's state into the wire messages of DESIGN §4. The only place that maps `sim`
+//! types to `protocol` types.
+
+use arena_protocol::msg::{
+    Header, LaserScan, Observation, Odometry, Point, Pose, PoseArray, PoseWithCovariance,
+    Quaternion, Time, Twist, TwistWithCovariance, Vector3,
+};
+use arena_sim::{Pose2, World};
+
+/// The stamp of tick `tick`: simulated time `tick · period`.
+pub fn tick_stamp(tick: u64, period_secs: f64) -> Time {
+    Time::from_secs_f64(tick as f64 * period_secs)
+}
+
+fn pose(p: &Pose2) -> Pose {
+    Pose {
+        position: Point {
+            x: p.x_m,
+            y: p.y_m,
+            z: 0.0,
+        },
+        orientation: Quaternion::from_yaw(p.heading_rad),
+    }
+}
+
+/// Robot `robot`'s observation of the world's current tick.
+pub fn observation(world: &World, robot: usize) -> Observation {
+    let config = world.config();
+    let tick = world.tick();
+    let stamp = tick_stamp(tick, config.period_secs);
+    let frame_id = format!("robot_{robot}");
+    let header = |frame_id: &str| Header {
+        stamp,
+        frame_id: frame_id.to_string(),
+    };
+    let increment = std::f64::consts::TAU / config.lidar_rays as f64;
+    let odom = world.odometry(robot);
+    Observation {
+        header: header(&frame_id),
+        tick,
+        scan: LaserScan {
+            header: header(&format!("{frame_id}/base_scan")),
+            angle_min: 0.0,
+            angle_max: (increment * (config.lidar_rays as f64 - 1.0)) as f32,
+            angle_increment: increment as f32,
+            time_increment: 0.0,
+            scan_time: (1.0 / config.lidar_hz as f64) as f32,
+            range_min: config.lidar_range_min_m as f32,
+            range_max: config.lidar_range_max_m as f32,
+            ranges: world.scan(robot).to_vec(),
+            intensities: Vec::new(),
+        },
+        odom: Odometry {
+            header: header(&format!("{frame_id}/odom")),
+            child_frame_id: format!("{frame_id}/base_footprint"),
+            pose: PoseWithCovariance {
+                pose: pose(&odom.pose),
+                covariance: [0.0; 36],
+            },
+            twist: TwistWithCovariance {
+                twist: Twist {
+                    linear: Vector3 {
+                        x: odom.twist.linear_mps,
+                        y: 0.0,
+                        z: 0.0,
+                    },
+                    angular: Vector3 {
+                        x: 0.0,
+                        y: 0.0,
+                        z: odom.twist.angular_radps,
+                    },
+                },
+                covariance: [0.0; 36],
+            },
+        },
+        poses: PoseArray {
+            header: header("arena"),
+            poses: world.shuffled_poses().iter().map(pose).collect(),
+        },
+    }
+}

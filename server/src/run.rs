@@ -1,0 +1,220 @@
+//! `arena run`: the one-command experiment. Serves the world in this process and starts one
+//! `arena-agent` process per robot, connected over Zenoh loopback; shows progress; reports where
+//! the records are.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{anyhow, bail, Context, Result};
+use arena_transport::ConnectArgs;
+
+use crate::config::ServerConfig;
+use crate::net::{self, Outcome, ServeOptions};
+
+/// What `arena run` needs besides the server configuration.
+pub struct RunOptions {
+    /// Server configuration (resolved).
+    pub config: ServerConfig,
+    /// The server's connection flags; agents connect to its first listen endpoint.
+    pub connect: ConnectArgs,
+    /// Run directory; `runs/<id>` when not given.
+    pub out_dir: Option<PathBuf>,
+    /// The `arena-agent` executable.
+    pub agent_bin: PathBuf,
+    /// Extra arguments for every agent (policy and its options). `--robot`, `--seed` and the
+    /// connection flags are added per robot.
+    pub agent_args: Vec<String>,
+    /// Draw a progress bar on the terminal.
+    pub progress_bar: bool,
+}
+
+/// A fresh run id: UTC time and seed, e.g. `20261213-120501-seed0`.
+pub fn run_id(seed: u64) -> String {
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    let (y, m, d) = civil_from_days(days as i64);
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}-seed{seed}",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}
+
+/// Days since 1970-01-01 to (year, month, day), proleptic Gregorian (H. Hinnant's algorithm).
+fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    (yoe + era * 400 + i64::from(m <= 2), m, d)
+}
+
+/// A free TCP port on 127.0.0.1, for a run that was given no `--listen`.
+pub fn free_loopback_port() -> Result<u16> {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").context("cannot bind 127.0.0.1:0")?;
+    Ok(listener.local_addr()?.port())
+}
+
+/// Finds `name` beside the running executable (`target/<profile>/`), as cargo lays binaries out.
+pub fn sibling_binary(name: &str) -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("cannot locate the running executable")?;
+    let dir = exe
+        .parent()
+        .ok_or_else(|| anyhow!("executable has no directory"))?;
+    for candidate in [dir.join(name), dir.join("..").join(name)] {
+        if candidate.is_file() {
+            return Ok(candidate);
+        }
+    }
+    bail!(
+        "cannot find {name} next to {}: build it with `cargo build --release --workspace` \
+         or pass --agent-bin",
+        exe.display()
+    )
+}
+
+struct Agents {
+    children: Vec<(usize, Child)>,
+}
+
+impl Agents {
+    fn spawn(opts: &RunOptions, dir: &Path, endpoint: &str) -> Result<Agents> {
+        let mut children = Vec::new();
+        for robot in 0..opts.config.sim.robot_count {
+            let log_path = dir.join(format!("agent_{robot}.log"));
+            let log = File::create(&log_path)
+                .with_context(|| format!("cannot create {}", log_path.display()))?;
+            let mut connect = opts.connect.clone();
+            connect.listen.clear();
+            connect.connect = vec![endpoint.to_string()];
+            connect.mode = None;
+            let child = Command::new(&opts.agent_bin)
+                .arg("--robot")
+                .arg(robot.to_string())
+                .arg("--seed")
+                .arg(agent_seed(opts.config.sim.seed, robot).to_string())
+                .args(connect.to_cli_args())
+                .args(&opts.agent_args)
+                .stdin(Stdio::null())
+                .stdout(log.try_clone()?)
+                .stderr(log)
+                .spawn()
+                .with_context(|| format!("cannot start {}", opts.agent_bin.display()))?;
+            children.push((robot, child));
+        }
+        Ok(Agents { children })
+    }
+
+    /// The first agent that exited with a failure, if any.
+    fn failed(&mut self) -> Option<String> {
+        for (robot, child) in &mut self.children {
+            if let Ok(Some(status)) = child.try_wait() {
+                if !status.success() {
+                    return Some(format!("the agent of robot {robot} exited with {status}"));
+                }
+            }
+        }
+        None
+    }
+
+    /// Waits for every agent to exit by itself (they leave when the server's token goes), then
+    /// kills, by PID, any that did not within `grace`.
+    fn reap(mut self, grace: Duration) {
+        let deadline = Instant::now() + grace;
+        for (robot, child) in &mut self.children {
+            loop {
+                match child.try_wait() {
+                    Ok(Some(_)) => break,
+                    Ok(None) if Instant::now() < deadline => {
+                        std::thread::sleep(Duration::from_millis(20))
+                    }
+                    _ => {
+                        tracing::warn!("agent of robot {robot} did not exit; killing it");
+                        let _ = child.kill();
+                        let _ = child.wait();
+                        break;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The seed of robot `robot`'s agent, derived from the run's seed.
+pub fn agent_seed(seed: u64, robot: usize) -> u64 {
+    seed.wrapping_mul(1_000).wrapping_add(robot as u64 + 1)
+}
+
+/// Runs the experiment; returns when the server is done and the agents have exited.
+pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
+    if opts.connect.listen.is_empty() {
+        let port = free_loopback_port()?;
+        opts.connect.listen = vec![format!("tcp/127.0.0.1:{port}")];
+    }
+    let endpoint = opts.connect.listen[0].clone();
+    let dir = opts
+        .out_dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(run_id(opts.config.sim.seed)));
+    let progress = Arc::new(AtomicU64::new(0));
+    let serve_opts = ServeOptions {
+        config: opts.config.clone(),
+        connect: opts.connect.clone(),
+        out_dir: dir.clone(),
+        progress: progress.clone(),
+        cancel: cancel.clone(),
+    };
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let server = std::thread::Builder::new()
+        .name("arena-server".into())
+        .spawn(move || net::serve(serve_opts))?;
+    let mut agents = Agents::spawn(&opts, &dir, &endpoint)?;
+
+    let total = opts.config.run.ticks;
+    let bar = if opts.progress_bar {
+        indicatif::ProgressBar::new(total)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} ticks  {per_sec}  eta {eta}",
+        )
+        .expect("valid template"),
+    );
+    let mut agent_failure = None;
+    while !server.is_finished() {
+        bar.set_position(progress.load(Ordering::Relaxed));
+        if agent_failure.is_none() {
+            if let Some(failure) = agents.failed() {
+                tracing::error!("{failure}; stopping the run");
+                agent_failure = Some(failure);
+                cancel.store(true, Ordering::Relaxed);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    bar.set_position(progress.load(Ordering::Relaxed));
+    bar.finish_and_clear();
+    let outcome = server
+        .join()
+        .map_err(|_| anyhow!("the server thread panicked"))?;
+    agents.reap(Duration::from_secs(10));
+    let outcome = outcome?;
+    if let Some(failure) = agent_failure {
+        bail!("{failure} (agent logs in {})", dir.display());
+    }
+    Ok(outcome)
+}

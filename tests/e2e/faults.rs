@@ -1,0 +1,251 @@
+//! Fault injection: garbage on command keys, an agent killed and restarted, missing agents.
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use arena_protocol::cdr::CdrMessage;
+use arena_protocol::keys::{self, ControlOp, DEFAULT_PREFIX};
+use arena_protocol::msg::{Header, Time, Twist, TwistStamped, Vector3};
+use arena_tests::{bin, free_port, summary, test_session, tick_rows, wait_until, Proc};
+use zenoh::Wait;
+
+use crate::support::{control, plain_run, start_agent, start_server};
+
+const INJECTED_PER_KIND: u64 = 50;
+
+fn twist(stamp: Time, linear_mps: f64, angular_radps: f64) -> Vec<u8> {
+    TwistStamped {
+        header: Header {
+            stamp,
+            frame_id: "intruder".into(),
+        },
+        twist: Twist {
+            linear: Vector3 {
+                x: linear_mps,
+                y: 0.0,
+                z: 0.0,
+            },
+            angular: Vector3 {
+                x: 0.0,
+                y: 0.0,
+                z: angular_radps,
+            },
+        },
+    }
+    .encode()
+}
+
+#[test]
+fn garbage_nan_and_wrong_stamps_are_counted_and_change_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (ticks, seed) = (3000, 21);
+    plain_run(&tmp.path().join("reference"), ticks, seed).unwrap();
+
+    let dir = tmp.path().join("injected");
+    std::fs::create_dir_all(&dir).unwrap();
+    let port = free_port();
+    let out = dir.join("run");
+    let mut server =
+        start_server(port, &out, ticks, seed, &["--lidar-noise-std-m", "0.01"]).unwrap();
+    let session = test_session(port).unwrap();
+    arena_transport::wait_for_token(
+        &session,
+        &keys::server_token(DEFAULT_PREFIX),
+        Duration::from_secs(30),
+    )
+    .unwrap();
+    // Pause before any agent is attached (tick 0), so every injected message is seen while the
+    // server is alive and the counts are exact.
+    assert_eq!(control(&session, ControlOp::Pause).unwrap()["paused"], true);
+    let info = control(&session, ControlOp::Info).unwrap();
+    assert_eq!(info["protocol_version"], arena_protocol::PROTOCOL_VERSION);
+    assert_eq!(info["tick"], 0);
+    let mut agents = [
+        start_agent(port, 0, seed + 1, &dir, "a").unwrap(),
+        start_agent(port, 1, seed + 2, &dir, "a").unwrap(),
+    ];
+    let publishers: Vec<_> = (0..2)
+        .map(|k| {
+            arena_transport::declare_publisher(&session, keys::cmd_vel(DEFAULT_PREFIX, k)).unwrap()
+        })
+        .collect();
+    let stray =
+        arena_transport::declare_publisher(&session, keys::cmd_vel(DEFAULT_PREFIX, 9)).unwrap();
+    let tick0 = Time { sec: 0, nanosec: 0 };
+    for i in 0..INJECTED_PER_KIND {
+        for p in &publishers {
+            p.put(vec![0xde, 0xad, 0xbe, 0xef, i as u8]).wait().unwrap();
+            p.put(twist(tick0, f64::NAN, 0.0)).wait().unwrap();
+            p.put(twist(
+                Time {
+                    sec: 1_000_000 + i as i32,
+                    nanosec: 0,
+                },
+                0.1,
+                0.0,
+            ))
+            .wait()
+            .unwrap();
+            p.put(twist(tick0, 25.0, 0.0)).wait().unwrap();
+        }
+        stray.put(twist(tick0, 0.1, 0.0)).wait().unwrap();
+    }
+    // Queries travel after the puts on the same link, so the server has handled them all.
+    control(&session, ControlOp::Info).unwrap();
+    assert_eq!(
+        control(&session, ControlOp::Resume).unwrap()["paused"],
+        false
+    );
+    let status = server.wait(Duration::from_secs(120)).unwrap();
+    assert!(status.success(), "server failed:\n{}", server.log_text());
+    for agent in &mut agents {
+        assert!(agent.wait(Duration::from_secs(20)).unwrap().success());
+    }
+    let s = summary(&out).unwrap();
+    assert_eq!(s["status"], "completed");
+    for k in 0..2 {
+        let r = &s["robots"][k];
+        assert_eq!(r["rejected_undecodable"], INJECTED_PER_KIND, "{s}");
+        assert_eq!(r["rejected_non_finite"], INJECTED_PER_KIND, "{s}");
+        assert_eq!(r["rejected_wrong_stamp"], INJECTED_PER_KIND, "{s}");
+        assert_eq!(r["rejected_out_of_range"], INJECTED_PER_KIND, "{s}");
+    }
+    assert_eq!(s["rejected_unknown_robot"], INJECTED_PER_KIND);
+    assert_eq!(s["rejected_total"], 8 * INJECTED_PER_KIND);
+    let reference = std::fs::read(tmp.path().join("reference/run/ticks.csv")).unwrap();
+    let injected = std::fs::read(out.join("ticks.csv")).unwrap();
+    assert!(reference == injected, "injected garbage changed the run");
+}
+
+#[test]
+fn killed_agent_is_waited_for_and_no_tick_is_missing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let port = free_port();
+    let out = dir.join("run");
+    let ticks = 3000;
+    let mut server = start_server(
+        port,
+        &out,
+        ticks,
+        5,
+        &["--set", "run.status_period_secs=0.05"],
+    )
+    .unwrap();
+    let session = test_session(port).unwrap();
+    let last_status: Arc<Mutex<serde_json::Value>> = Arc::default();
+    let sink = last_status.clone();
+    let _sub = session
+        .declare_subscriber(keys::status(DEFAULT_PREFIX))
+        .callback(move |sample| {
+            if let Ok(v) = serde_json::from_slice(&sample.payload().to_bytes()) {
+                *sink.lock().unwrap() = v;
+            }
+        })
+        .wait()
+        .unwrap();
+    let tick_of = |v: &serde_json::Value| v["tick"].as_u64().unwrap_or(0);
+    let mut agent0 = start_agent(port, 0, 1, dir, "a").unwrap();
+    let mut agent1 = start_agent(port, 1, 2, dir, "first").unwrap();
+    // Let the run get going, then freeze it to kill robot 1's agent at a known point.
+    wait_until(Duration::from_secs(30), "tick 300", || {
+        let tick = control(&session, ControlOp::Info)
+            .map(|i| tick_of(&i))
+            .unwrap_or(0);
+        tick >= 300
+    })
+    .unwrap();
+    control(&session, ControlOp::Pause).unwrap();
+    agent1.kill();
+    control(&session, ControlOp::Resume).unwrap();
+    // The server must now wait for robot 1, and say so.
+    wait_until(
+        Duration::from_secs(10),
+        "a status waiting for robot 1",
+        || {
+            let v = last_status.lock().unwrap().clone();
+            v["waiting_for"]
+                .as_array()
+                .is_some_and(|w| w.iter().any(|r| r == 1))
+                && !v["attached"]
+                    .as_array()
+                    .is_some_and(|a| a.iter().any(|r| r == 1))
+        },
+    )
+    .unwrap();
+    let frozen = tick_of(&control(&session, ControlOp::Info).unwrap());
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(
+        tick_of(&control(&session, ControlOp::Info).unwrap()),
+        frozen,
+        "ran on without robot 1"
+    );
+    assert!(frozen < ticks);
+    let mut agent1b = start_agent(port, 1, 2, dir, "second").unwrap();
+    let status = server.wait(Duration::from_secs(120)).unwrap();
+    assert!(status.success(), "server failed:\n{}", server.log_text());
+    assert!(agent0.wait(Duration::from_secs(20)).unwrap().success());
+    assert!(agent1b.wait(Duration::from_secs(20)).unwrap().success());
+    let s = summary(&out).unwrap();
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["robots"][1]["joins"], 2, "{s}");
+    assert_eq!(s["robots"][1]["leaves"], 1, "{s}");
+    let rows = tick_rows(&out).unwrap();
+    let expected: Vec<(u64, usize)> = (0..ticks).flat_map(|t| [(t, 0), (t, 1)]).collect();
+    assert_eq!(rows, expected, "a tick is missing or repeated");
+}
+
+#[test]
+fn missing_agent_fails_the_run_with_a_clear_error_and_keeps_records() {
+    let tmp = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let out = tmp.path().join("run");
+    let mut server = start_server(port, &out, 1000, 3, &["--agent-timeout-secs", "1.5"]).unwrap();
+    let mut agent0 = start_agent(port, 0, 1, tmp.path(), "a").unwrap();
+    let status = server.wait(Duration::from_secs(60)).unwrap();
+    assert!(!status.success(), "the run cannot complete without robot 1");
+    let log = server.log_text();
+    assert!(
+        log.contains("robot(s) [1]"),
+        "the error must name the robot:\n{log}"
+    );
+    let s = summary(&out).unwrap();
+    assert_eq!(s["status"], "failed");
+    assert!(s["error"].as_str().unwrap().contains("[1]"));
+    assert!(
+        agent0.wait(Duration::from_secs(20)).unwrap().success(),
+        "{}",
+        agent0.log_text()
+    );
+}
+
+#[test]
+fn agent_without_server_gives_up_after_its_bounded_wait() {
+    let tmp = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let args: Vec<String> = [
+        "--robot",
+        "0",
+        "--connect",
+        &arena_tests::endpoint(port),
+        "--wait-server-secs",
+        "1",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut agent = Proc::start(
+        "agent",
+        &bin("arena-agent"),
+        &args,
+        &tmp.path().join("a.log"),
+    )
+    .unwrap();
+    let status = agent.wait(Duration::from_secs(30)).unwrap();
+    assert!(!status.success());
+    assert!(
+        agent.log_text().contains("waiting for"),
+        "{}",
+        agent.log_text()
+    );
+}

@@ -1,0 +1,97 @@
+//! Lockstep runs: completion, records, reproducibility.
+
+use std::time::Duration;
+
+use arena_tests::{bin, summary, tick_rows, Proc};
+
+fn arena_run(out: &std::path::Path, ticks: u64, seed: u64) -> Proc {
+    let args: Vec<String> = [
+        "run",
+        "--ticks",
+        &ticks.to_string(),
+        "--seed",
+        &seed.to_string(),
+        "--policy",
+        "random",
+        "--quiet",
+        "--out",
+        &out.display().to_string(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    Proc::start(
+        "arena run",
+        &bin("arena"),
+        &args,
+        &out.with_extension("log"),
+    )
+    .unwrap()
+}
+
+#[test]
+fn arena_run_3000_ticks_is_complete_and_reproducible() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dirs = [
+        tmp.path().join("a"),
+        tmp.path().join("b"),
+        tmp.path().join("c"),
+    ];
+    // Two runs side by side with the same seed, one with another seed.
+    let mut runs: Vec<Proc> = vec![arena_run(&dirs[0], 3000, 11), arena_run(&dirs[1], 3000, 11)];
+    runs.push(arena_run(&dirs[2], 3000, 12));
+    for run in &mut runs {
+        let status = run.wait(Duration::from_secs(180)).unwrap();
+        assert!(status.success(), "{} failed:\n{}", run.name, run.log_text());
+    }
+    let s = summary(&dirs[0]).unwrap();
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["ticks_completed"], 3000);
+    assert_eq!(s["rejected_total"], 0);
+    assert!(s["ticks_per_sec"].as_f64().unwrap() > 0.0);
+    let rows = tick_rows(&dirs[0]).unwrap();
+    let expected: Vec<(u64, usize)> = (0..3000).flat_map(|t| [(t, 0), (t, 1)]).collect();
+    assert_eq!(rows, expected, "every tick of every robot, in order");
+    for file in ["config.toml", "agent_0.log", "agent_1.log"] {
+        assert!(dirs[0].join(file).is_file(), "{file} missing");
+    }
+    let a = std::fs::read(dirs[0].join("ticks.csv")).unwrap();
+    let b = std::fs::read(dirs[1].join("ticks.csv")).unwrap();
+    let c = std::fs::read(dirs[2].join("ticks.csv")).unwrap();
+    assert!(a == b, "same seed must give byte-identical ticks.csv");
+    assert!(a != c, "another seed must give another run");
+    // The robots moved, and the reflex fired at some point in 3000 s of driving.
+    let triggers = s["events"]["reflex_triggers_robot"].as_u64().unwrap()
+        + s["events"]["reflex_triggers_wall"].as_u64().unwrap();
+    assert!(triggers > 0, "no reflex trigger in 3000 ticks: {s}");
+}
+
+#[test]
+fn print_config_shows_every_section_and_overrides() {
+    let out = std::process::Command::new(bin("arena"))
+        .args([
+            "serve",
+            "--print-config",
+            "--seed",
+            "5",
+            "--set",
+            "sim.physics_hz=60",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("[run]") && text.contains("[sim]"), "{text}");
+    assert!(text.contains("seed = 5"), "{text}");
+    assert!(text.contains("physics_hz = 60"), "{text}");
+    let bad = std::process::Command::new(bin("arena"))
+        .args(["serve", "--print-config", "--set", "sim.no_such_key=1"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("no_such_key"));
+}

@@ -1,0 +1,104 @@
+//! Starting servers and agents the way a user does, from the command line.
+
+use std::path::Path;
+use std::time::Duration;
+
+use anyhow::{anyhow, Result};
+use arena_protocol::keys::{self, ControlOp};
+use arena_tests::{bin, endpoint, Proc};
+use zenoh::Wait;
+
+/// Arguments of an `arena serve` on `port` writing to `out`.
+pub fn serve_args(port: u16, out: &Path, ticks: u64, seed: u64, extra: &[&str]) -> Vec<String> {
+    let mut args: Vec<String> = vec![
+        "serve".into(),
+        "--listen".into(),
+        endpoint(port),
+        "--ticks".into(),
+        ticks.to_string(),
+        "--seed".into(),
+        seed.to_string(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
+/// Starts `arena serve`.
+pub fn start_server(port: u16, out: &Path, ticks: u64, seed: u64, extra: &[&str]) -> Result<Proc> {
+    std::fs::create_dir_all(out)?;
+    let log = out.with_extension("server.log");
+    Proc::start(
+        "server",
+        &bin("arena"),
+        &serve_args(port, out, ticks, seed, extra),
+        &log,
+    )
+}
+
+/// Starts `arena-agent --robot robot`.
+pub fn start_agent(port: u16, robot: usize, seed: u64, log_dir: &Path, tag: &str) -> Result<Proc> {
+    let args: Vec<String> = vec![
+        "--robot".into(),
+        robot.to_string(),
+        "--policy".into(),
+        "random".into(),
+        "--seed".into(),
+        seed.to_string(),
+        "--connect".into(),
+        endpoint(port),
+        "--wait-server-secs".into(),
+        "30".into(),
+    ];
+    let log = log_dir.join(format!("agent_{robot}_{tag}.log"));
+    Proc::start(
+        &format!("agent {robot} ({tag})"),
+        &bin("arena-agent"),
+        &args,
+        &log,
+    )
+}
+
+/// Sends a control query and returns the JSON reply.
+pub fn control(session: &zenoh::Session, op: ControlOp) -> Result<serde_json::Value> {
+    let replies = session
+        .get(keys::control(keys::DEFAULT_PREFIX, op))
+        .timeout(Duration::from_secs(5))
+        .wait()
+        .map_err(|e| anyhow!("control query: {e}"))?;
+    let reply = replies
+        .recv()
+        .map_err(|e| anyhow!("no reply to control/{}: {e}", op.as_str()))?;
+    let sample = reply.result().map_err(|e| {
+        anyhow!(
+            "control/{} failed: {:?}",
+            op.as_str(),
+            e.payload().to_bytes()
+        )
+    })?;
+    Ok(serde_json::from_slice(&sample.payload().to_bytes())?)
+}
+
+/// Runs a whole `arena serve` + 2 agents experiment and returns when the server exits.
+pub fn plain_run(dir: &Path, ticks: u64, seed: u64) -> Result<()> {
+    let port = arena_tests::free_port();
+    let out = dir.join("run");
+    let mut server = start_server(port, &out, ticks, seed, &["--lidar-noise-std-m", "0.01"])?;
+    let mut agents = [
+        start_agent(port, 0, seed + 1, dir, "a")?,
+        start_agent(port, 1, seed + 2, dir, "a")?,
+    ];
+    let status = server.wait(Duration::from_secs(120))?;
+    anyhow::ensure!(status.success(), "server failed: {}", server.log_text());
+    for agent in &mut agents {
+        let status = agent.wait(Duration::from_secs(20))?;
+        anyhow::ensure!(
+            status.success(),
+            "{} failed: {}",
+            agent.name,
+            agent.log_text()
+        );
+    }
+    Ok(())
+}

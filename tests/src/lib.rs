@@ -1,0 +1,163 @@
+//! Helpers for the end-to-end tests: locate the workspace's binaries, pick free loopback ports,
+//! start processes that are killed (by PID) when dropped, and wait with deadlines.
+
+#![warn(missing_docs)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+
+/// Path of a binary of the workspace, in the target directory that holds the running test.
+/// (`CARGO_BIN_EXE_*` only exists for binaries of the test's own package.)
+pub fn bin(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/e2e-<hash> → target/<profile>/<name>
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target directory");
+    let path = dir.join(name);
+    assert!(
+        path.is_file(),
+        "{} is missing: run the tests with `cargo test --release --workspace` so that it is built",
+        path.display()
+    );
+    path
+}
+
+/// A free TCP port on 127.0.0.1 (bound then released; tests use a fresh one each).
+pub fn free_port() -> u16 {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind 127.0.0.1:0");
+    listener.local_addr().expect("local addr").port()
+}
+
+/// The loopback endpoint of `port`.
+pub fn endpoint(port: u16) -> String {
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// A child process that is killed by its PID when dropped, so a failing test leaves nothing.
+pub struct Proc {
+    /// What it is, for messages.
+    pub name: String,
+    child: Option<Child>,
+    log: PathBuf,
+}
+
+impl Proc {
+    /// Starts `program args`, with stdout and stderr going to `log`.
+    pub fn start(name: &str, program: &Path, args: &[String], log: &Path) -> Result<Proc> {
+        let file =
+            std::fs::File::create(log).with_context(|| format!("create {}", log.display()))?;
+        let child = Command::new(program)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(file.try_clone()?)
+            .stderr(file)
+            .env("RUST_LOG", "info,zenoh=warn")
+            .spawn()
+            .with_context(|| format!("start {}", program.display()))?;
+        Ok(Proc {
+            name: name.to_string(),
+            child: Some(child),
+            log: log.to_path_buf(),
+        })
+    }
+
+    /// The process id.
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().map(Child::id).unwrap_or(0)
+    }
+
+    /// Sends SIGKILL and reaps the process.
+    pub fn kill(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+
+    /// Waits for the process to exit by itself, at most `timeout`.
+    pub fn wait(&mut self, timeout: Duration) -> Result<ExitStatus> {
+        let child = self
+            .child
+            .as_mut()
+            .ok_or_else(|| anyhow!("{} already reaped", self.name))?;
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = child.try_wait()? {
+                self.child = None;
+                return Ok(status);
+            }
+            if Instant::now() >= deadline {
+                bail!(
+                    "{} did not exit within {timeout:?}; log:\n{}",
+                    self.name,
+                    self.log_text()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Whether it is still running.
+    pub fn running(&mut self) -> bool {
+        matches!(self.child.as_mut().map(|c| c.try_wait()), Some(Ok(None)))
+    }
+
+    /// Its log so far.
+    pub fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// Polls `condition` every 20 ms until it holds or `timeout` passes.
+pub fn wait_until(
+    timeout: Duration,
+    what: &str,
+    mut condition: impl FnMut() -> bool,
+) -> Result<()> {
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        if condition() {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    bail!("timed out after {timeout:?} waiting for {what}")
+}
+
+/// Reads a run's `summary.json`.
+pub fn summary(dir: &Path) -> Result<serde_json::Value> {
+    let text = std::fs::read_to_string(dir.join("summary.json"))
+        .with_context(|| format!("read {}/summary.json", dir.display()))?;
+    Ok(serde_json::from_str(&text)?)
+}
+
+/// The (tick, robot) pairs of a run's `ticks.csv`, in file order.
+pub fn tick_rows(dir: &Path) -> Result<Vec<(u64, usize)>> {
+    let text = std::fs::read_to_string(dir.join("ticks.csv"))?;
+    let mut rows = Vec::new();
+    for line in text.lines().skip(1) {
+        let mut fields = line.split(',');
+        let tick = fields.next().ok_or_else(|| anyhow!("empty row"))?.parse()?;
+        let robot = fields.next().ok_or_else(|| anyhow!("short row"))?.parse()?;
+        rows.push((tick, robot));
+    }
+    Ok(rows)
+}
+
+/// A Zenoh session for a test process, connected to the server at `port` (loopback only,
+/// multicast scouting off, as every Arena session).
+pub fn test_session(port: u16) -> Result<zenoh::Session> {
+    arena_transport::ConnectArgs::loopback(arena_transport::Role::Agent, &endpoint(port))
+        .open(arena_transport::Role::Agent)
+}

@@ -1,0 +1,343 @@
+//! Zenoh session set-up shared by every Arena process (server, Rust agent, tests).
+//!
+//! One set of connection flags ([`ConnectArgs`]) becomes a [`zenoh::Config`] in layers, as the
+//! zenoh examples do: an optional JSON5 file, then the flags, then `--cfg KEY:VALUE` overrides.
+//! Whatever the layers say, two safety rules hold for every session this crate opens:
+//!
+//! * multicast scouting is **off** (`scouting/multicast/enabled = false`);
+//! * the session never listens on all interfaces (`0.0.0.0`, `[::]`): such an endpoint is an error.
+//!
+//! Transport settings measured to matter for lockstep latency are applied by default:
+//! `transport/unicast/lowlatency = true` with `transport/unicast/qos/enabled = false`.
+
+#![warn(missing_docs)]
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use zenoh::qos::CongestionControl;
+use zenoh::{Config, Session, Wait};
+
+/// Default endpoint the server listens on and agents connect to.
+pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+/// Zenoh session mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Peer-to-peer (default): lowest latency.
+    Peer,
+    /// Client of a router (`zenohd`, or an Arena server in router mode).
+    Client,
+    /// Router: other processes may connect in client mode.
+    Router,
+}
+
+impl Mode {
+    /// Zenoh's name of the mode.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::Peer => "peer",
+            Mode::Client => "client",
+            Mode::Router => "router",
+        }
+    }
+}
+
+/// What a process does on the network, which decides its default endpoints.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Role {
+    /// Listens on [`DEFAULT_ENDPOINT`] unless told otherwise.
+    Server,
+    /// Connects to [`DEFAULT_ENDPOINT`] unless told otherwise and listens nowhere.
+    Agent,
+}
+
+/// Connection flags shared by `arena` and `arena-agent` (and mirrored by the Python agent).
+#[derive(Clone, Debug, Default, clap::Args)]
+pub struct ConnectArgs {
+    /// Zenoh mode.
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
+    /// Endpoint to listen on (repeatable), e.g. `tcp/127.0.0.1:7447`.
+    /// Default: the server listens on tcp/127.0.0.1:7447, an agent listens nowhere.
+    #[arg(long = "listen", value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Endpoint to connect to (repeatable). Default: an agent connects to tcp/127.0.0.1:7447.
+    #[arg(long = "connect", value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// A Zenoh JSON5 configuration file, applied before the flags.
+    #[arg(long = "zenoh-config", value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Extra Zenoh configuration as `KEY:JSON5_VALUE` (repeatable), applied last.
+    #[arg(long = "cfg", value_name = "KEY:VALUE")]
+    pub cfg: Vec<String>,
+    /// Key prefix of the arena (several arenas can share one Zenoh network).
+    #[arg(long, default_value = arena_protocol::keys::DEFAULT_PREFIX)]
+    pub prefix: String,
+}
+
+impl ConnectArgs {
+    /// Arguments for a process of `role` that talks to `endpoint` (listens on it for a server,
+    /// connects to it for an agent).
+    pub fn loopback(role: Role, endpoint: &str) -> Self {
+        let mut args = ConnectArgs {
+            prefix: arena_protocol::keys::DEFAULT_PREFIX.to_string(),
+            ..ConnectArgs::default()
+        };
+        match role {
+            Role::Server => args.listen.push(endpoint.to_string()),
+            Role::Agent => args.connect.push(endpoint.to_string()),
+        }
+        args
+    }
+
+    /// The flags as command-line arguments, to hand them to a child process.
+    pub fn to_cli_args(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if let Some(mode) = self.mode {
+            out.extend(["--mode".to_string(), mode.as_str().to_string()]);
+        }
+        for e in &self.listen {
+            out.extend(["--listen".to_string(), e.clone()]);
+        }
+        for e in &self.connect {
+            out.extend(["--connect".to_string(), e.clone()]);
+        }
+        if let Some(file) = &self.zenoh_config {
+            out.extend(["--zenoh-config".to_string(), file.display().to_string()]);
+        }
+        for c in &self.cfg {
+            out.extend(["--cfg".to_string(), c.clone()]);
+        }
+        out.extend(["--prefix".to_string(), self.prefix.clone()]);
+        out
+    }
+
+    /// Builds the Zenoh configuration for a process of `role`.
+    pub fn to_config(&self, role: Role) -> Result<Config> {
+        arena_protocol::keys::validate_prefix(&self.prefix)
+            .map_err(|e| anyhow!("invalid --prefix {:?}: {e}", self.prefix))?;
+        let pristine = Config::default();
+        let mut config = match &self.zenoh_config {
+            Some(path) => Config::from_file(path)
+                .map_err(|e| anyhow!("cannot load Zenoh config {}: {e}", path.display()))?,
+            None => Config::default(),
+        };
+        let unchanged =
+            |config: &Config, key: &str| config.get_json(key).ok() == pristine.get_json(key).ok();
+        if let Some(mode) = self.mode {
+            insert(&mut config, "mode", &json_string(mode.as_str()))?;
+        }
+        let (default_listen, default_connect): (&[&str], &[&str]) = match role {
+            Role::Server => (&[DEFAULT_ENDPOINT], &[]),
+            Role::Agent => (&[], &[DEFAULT_ENDPOINT]),
+        };
+        let listen = endpoints(&self.listen, default_listen);
+        let connect = endpoints(&self.connect, default_connect);
+        if !self.listen.is_empty() || unchanged(&config, "listen/endpoints") {
+            insert(&mut config, "listen/endpoints", &json_list(&listen))?;
+        }
+        if !self.connect.is_empty() || unchanged(&config, "connect/endpoints") {
+            insert(&mut config, "connect/endpoints", &json_list(&connect))?;
+        }
+        if role == Role::Agent && unchanged(&config, "connect/retry") {
+            // An agent started before its server should notice the server within a second.
+            insert(&mut config, "connect/retry/period_init_ms", "100")?;
+            insert(&mut config, "connect/retry/period_max_ms", "1000")?;
+        }
+        if unchanged(&config, "transport/unicast/lowlatency") {
+            insert(&mut config, "transport/unicast/lowlatency", "true")?;
+            insert(&mut config, "transport/unicast/qos/enabled", "false")?;
+        }
+        for item in &self.cfg {
+            let (key, value) = item
+                .split_once(':')
+                .ok_or_else(|| anyhow!("--cfg expects KEY:VALUE, got {item:?}"))?;
+            insert(&mut config, key, value)?;
+        }
+        // The safety rules come last so that no layer can undo them.
+        insert(&mut config, "scouting/multicast/enabled", "false")?;
+        check_no_wildcard_listen(&config)?;
+        Ok(config)
+    }
+
+    /// Opens a session of `role` with [`ConnectArgs::to_config`].
+    pub fn open(&self, role: Role) -> Result<Session> {
+        let config = self.to_config(role)?;
+        zenoh::open(config)
+            .wait()
+            .map_err(|e| anyhow!("cannot open Zenoh session: {e}"))
+    }
+}
+
+fn endpoints(given: &[String], default: &[&str]) -> Vec<String> {
+    if given.is_empty() {
+        default.iter().map(|s| s.to_string()).collect()
+    } else {
+        given.to_vec()
+    }
+}
+
+fn insert(config: &mut Config, key: &str, value: &str) -> Result<()> {
+    config
+        .insert_json5(key, value)
+        .map_err(|e| anyhow!("invalid Zenoh config {key} = {value}: {e}"))
+}
+
+fn json_string(s: &str) -> String {
+    serde_json::Value::String(s.to_string()).to_string()
+}
+
+fn json_list(items: &[String]) -> String {
+    serde_json::Value::from(items.to_vec()).to_string()
+}
+
+/// Refuses to listen on all interfaces: `0.0.0.0`, `[::]`, or zenoh's own default.
+fn check_no_wildcard_listen(config: &Config) -> Result<()> {
+    let json = config
+        .get_json("listen/endpoints")
+        .map_err(|e| anyhow!("cannot read listen/endpoints: {e}"))?;
+    for bad in ["0.0.0.0", "[::]", "//:"] {
+        if json.contains(bad) {
+            bail!(
+                "refusing to listen on all interfaces ({json}): give explicit addresses, \
+                 e.g. --listen {DEFAULT_ENDPOINT}"
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Declares a publisher with the settings lockstep needs: `CongestionControl::Block` (a dropped
+/// message would stall the lockstep loop) and `express` (no batching delay).
+pub fn declare_publisher(
+    session: &Session,
+    key: String,
+) -> Result<zenoh::pubsub::Publisher<'static>> {
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(CongestionControl::Block)
+        .express(true)
+        .wait()
+        .map_err(|e| anyhow!("cannot declare publisher on {key}: {e}"))
+}
+
+/// Waits until a liveliness token matching `key` is alive, for at most `timeout`, logging every
+/// few seconds what it waits for. Returns an error naming the key when the time is up.
+pub fn wait_for_token(session: &Session, key: &str, timeout: Duration) -> Result<()> {
+    let start = Instant::now();
+    let mut next_report = Duration::from_secs(2);
+    loop {
+        let replies = session
+            .liveliness()
+            .get(key)
+            .timeout(Duration::from_millis(500))
+            .wait()
+            .map_err(|e| anyhow!("liveliness query on {key} failed: {e}"))?;
+        let mut alive = false;
+        while let Ok(reply) = replies.recv() {
+            if reply.result().is_ok() {
+                alive = true;
+            }
+        }
+        if alive {
+            return Ok(());
+        }
+        let waited = start.elapsed();
+        if waited >= timeout {
+            bail!(
+                "gave up after {:.1} s waiting for {key}",
+                waited.as_secs_f64()
+            );
+        }
+        if waited >= next_report {
+            tracing::info!("still waiting for {key} ({:.0} s)", waited.as_secs_f64());
+            next_report += Duration::from_secs(5);
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Reads a `.with_context` friendly error from a Zenoh result.
+pub fn zerr<T>(result: zenoh::Result<T>, what: &str) -> Result<T> {
+    result
+        .map_err(|e| anyhow!("{e}"))
+        .with_context(|| what.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn server_defaults_are_loopback_without_multicast() {
+        let config = ConnectArgs::loopback(Role::Server, DEFAULT_ENDPOINT)
+            .to_config(Role::Server)
+            .unwrap();
+        assert_eq!(
+            config.get_json("scouting/multicast/enabled").unwrap(),
+            "false"
+        );
+        assert!(config
+            .get_json("listen/endpoints")
+            .unwrap()
+            .contains("127.0.0.1:7447"));
+        assert_eq!(
+            config.get_json("transport/unicast/lowlatency").unwrap(),
+            "true"
+        );
+    }
+
+    #[test]
+    fn agent_defaults_listen_nowhere() {
+        let config = ConnectArgs::default().to_config(Role::Agent);
+        // The empty prefix is invalid: defaults come from clap, so build them explicitly.
+        assert!(config.is_err());
+        let args = ConnectArgs::loopback(Role::Agent, DEFAULT_ENDPOINT);
+        let config = args.to_config(Role::Agent).unwrap();
+        assert!(config
+            .get_json("connect/endpoints")
+            .unwrap()
+            .contains("127.0.0.1:7447"));
+        assert!(!config.get_json("listen/endpoints").unwrap().contains("tcp"));
+    }
+
+    #[test]
+    fn wildcard_listen_is_refused() {
+        let mut args = ConnectArgs::loopback(Role::Server, DEFAULT_ENDPOINT);
+        args.listen = vec!["tcp/0.0.0.0:7447".into()];
+        assert!(args.to_config(Role::Server).is_err());
+        args.listen = vec!["tcp/[::]:7447".into()];
+        assert!(args.to_config(Role::Server).is_err());
+    }
+
+    #[test]
+    fn cfg_cannot_enable_multicast() {
+        let mut args = ConnectArgs::loopback(Role::Server, DEFAULT_ENDPOINT);
+        args.cfg = vec!["scouting/multicast/enabled:true".into()];
+        let config = args.to_config(Role::Server).unwrap();
+        assert_eq!(
+            config.get_json("scouting/multicast/enabled").unwrap(),
+            "false"
+        );
+    }
+
+    #[test]
+    fn cli_args_round_trip() {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            connect: ConnectArgs,
+        }
+        let mut args = ConnectArgs::loopback(Role::Agent, "tcp/127.0.0.1:9000");
+        args.mode = Some(Mode::Client);
+        let mut argv = vec!["x".to_string()];
+        argv.extend(args.to_cli_args());
+        let parsed = Cli::parse_from(argv).connect;
+        assert_eq!(parsed.connect, args.connect);
+        assert_eq!(parsed.mode, Some(Mode::Client));
+        assert_eq!(parsed.prefix, "arena");
+    }
+}
