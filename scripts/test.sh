@@ -5,4 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo fmt --all -- --check
-cargo test --release --workspace "$@"
+# The end-to-end tests start the real binaries: build them first (same profile, so nothing is
+# compiled twice), then run every test binary even if one fails.
+cargo build --release --workspace
+cargo test --release --workspace --no-fail-fast "$@"

@@ -103,19 +103,19 @@ pub fn control(prefix: &str, op: ControlOp) -> String {
     format!("{prefix}/control/{}", op.as_str())
 }
 
-/// `<prefix>/robot_*/cmd_vel`: every robot's commands (the server subscribes to this).
+/// `<prefix>/robot_$*/cmd_vel`: every robot's commands (the server subscribes to this).
 pub fn cmd_vel_all(prefix: &str) -> String {
-    format!("{prefix}/robot_*/cmd_vel")
+    format!("{prefix}/robot_$*/cmd_vel")
 }
 
-/// `<prefix>/robot_*/agent`: every agent's liveliness token.
+/// `<prefix>/robot_$*/agent`: every agent's liveliness token.
 pub fn agent_token_all(prefix: &str) -> String {
-    format!("{prefix}/robot_*/agent")
+    format!("{prefix}/robot_$*/agent")
 }
 
-/// `<prefix>/robot_*/telemetry`: every agent's telemetry.
+/// `<prefix>/robot_$*/telemetry`: every agent's telemetry.
 pub fn telemetry_all(prefix: &str) -> String {
-    format!("{prefix}/robot_*/telemetry")
+    format!("{prefix}/robot_$*/telemetry")
 }
 
 /// `<prefix>/control/*`: every control operation.
@@ -218,9 +218,9 @@ mod tests {
         assert_eq!(server_token(P), "arena/server");
         assert_eq!(control(P, ControlOp::Info), "arena/control/info");
         assert_eq!(control(P, ControlOp::Resume), "arena/control/resume");
-        assert_eq!(cmd_vel_all(P), "arena/robot_*/cmd_vel");
-        assert_eq!(agent_token_all(P), "arena/robot_*/agent");
-        assert_eq!(telemetry_all(P), "arena/robot_*/telemetry");
+        assert_eq!(cmd_vel_all(P), "arena/robot_$*/cmd_vel");
+        assert_eq!(agent_token_all(P), "arena/robot_$*/agent");
+        assert_eq!(telemetry_all(P), "arena/robot_$*/telemetry");
         assert_eq!(control_all(P), "arena/control/*");
     }
 
@@ -243,7 +243,7 @@ mod tests {
             "arena/robot_ 1/obs",
             "arena/robot_1",
             "arena/robot_1/",
-            "arena/robot_*/cmd_vel",
+            "arena/robot_$*/cmd_vel",
             "arena/robot_99999999999999999999999/obs",
             "arenas/robot_1/obs",
             "other/robot_1/obs",

@@ -143,8 +143,11 @@ impl ConnectArgs {
         }
         if role == Role::Agent && unchanged(&config, "connect/retry") {
             // An agent started before its server should notice the server within a second.
-            insert(&mut config, "connect/retry/period_init_ms", "100")?;
-            insert(&mut config, "connect/retry/period_max_ms", "1000")?;
+            insert(
+                &mut config,
+                "connect/retry",
+                "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}",
+            )?;
         }
         if unchanged(&config, "transport/unicast/lowlatency") {
             insert(&mut config, "transport/unicast/lowlatency", "true")?;
@@ -321,6 +324,33 @@ mod tests {
             config.get_json("scouting/multicast/enabled").unwrap(),
             "false"
         );
+    }
+
+    #[test]
+    fn every_key_builder_makes_a_valid_zenoh_key_expression() {
+        use arena_protocol::keys::{self, ControlOp};
+        let p = keys::DEFAULT_PREFIX;
+        let mut all = vec![
+            keys::obs(p, 3),
+            keys::cmd_vel(p, 3),
+            keys::telemetry(p, 3),
+            keys::agent_token(p, 3),
+            keys::truth(p),
+            keys::status(p),
+            keys::server_token(p),
+            keys::cmd_vel_all(p),
+            keys::agent_token_all(p),
+            keys::telemetry_all(p),
+            keys::control_all(p),
+        ];
+        all.extend(ControlOp::ALL.iter().map(|&op| keys::control(p, op)));
+        for key in all {
+            zenoh::key_expr::KeyExpr::try_from(key.clone())
+                .unwrap_or_else(|e| panic!("{key} is not a valid key expression: {e}"));
+        }
+        let all = zenoh::key_expr::KeyExpr::try_from(keys::cmd_vel_all(p)).unwrap();
+        let one = zenoh::key_expr::KeyExpr::try_from(keys::cmd_vel(p, 12)).unwrap();
+        assert!(all.intersects(&one));
     }
 
     #[test]

@@ -17,13 +17,13 @@ fn no_fixed_order_and_same_multiset_as_truth() {
         let list = world.shuffled_poses();
         assert_eq!(list.len(), robots);
         let mut used = vec![false; robots];
-        for robot in 0..robots {
+        for (robot, seen) in seen_at.iter_mut().enumerate() {
             let truth = world.truth(robot).pose;
             let index = (0..robots)
                 .find(|&k| !used[k] && list[k] == truth)
                 .expect("every truth pose is in the list, bit for bit");
             used[index] = true;
-            seen_at[robot][index] += 1;
+            seen[index] += 1;
         }
         world.step(&cmds).unwrap();
     }
