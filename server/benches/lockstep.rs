@@ -115,7 +115,7 @@ fn bare_run(ticks: u64, obs_len: usize, cmd_len: usize) -> f64 {
         ready_rx.recv().unwrap();
     }
     std::thread::sleep(Duration::from_millis(300));
-    let mut tick = |timeout: Duration| -> bool {
+    let tick = |timeout: Duration| -> bool {
         for p in &pubs {
             p.put(vec![0u8; obs_len]).wait().unwrap();
         }

@@ -249,9 +249,8 @@ impl Server {
     }
 
     fn run_lockstep(&mut self) -> Result<()> {
+        self.publish_observations();
         while !self.done() {
-            self.publish_observations();
-            self.commands.iter_mut().for_each(|c| *c = None);
             let mut wait_started = Instant::now();
             while self.commands.iter().any(Option::is_none) || self.paused {
                 if self.stop_requested || self.cancel.load(Ordering::Relaxed) {
@@ -291,9 +290,8 @@ impl Server {
         let period = Duration::from_secs_f64(1.0 / self.config.run.rate_hz);
         let mut held = vec![Command::default(); self.robot_count()];
         let mut deadline = Instant::now() + period;
+        self.publish_observations();
         while !self.done() {
-            self.publish_observations();
-            self.commands.iter_mut().for_each(|c| *c = None);
             loop {
                 let now = Instant::now();
                 if now >= deadline && !self.paused {
@@ -346,16 +344,22 @@ impl Server {
             .collect()
     }
 
-    /// Steps the world with `commands` and records the tick.
+    /// Steps the world with `commands`, publishes the next tick's observations, then records
+    /// the tick: recording and ground truth happen while the agents compute their next answer,
+    /// off the lockstep critical path.
     fn advance(&mut self, commands: &[Command]) -> Result<()> {
         let tick = self.world.tick();
         let before: Vec<RobotTruth> = (0..self.robot_count())
-            .map(|r| self.world.truth(r).clone())
+            .map(|r| *self.world.truth(r))
             .collect();
         let events = self
             .world
             .step(commands)
             .context("simulation step failed")?;
+        self.commands.iter_mut().for_each(|c| *c = None);
+        if !self.done() {
+            self.publish_observations();
+        }
         if self.config.run.publish_truth {
             put(
                 &self.link.truth,

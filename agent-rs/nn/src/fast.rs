@@ -1,0 +1,191 @@
+//! Hand-written f32 kernels for single-sample inference.
+//!
+//! candle spends a few microseconds per op, which dominates a forward pass of one 11-vector or one
+//! 20-step window; these loops run the same arithmetic on weights copied out of candle after every
+//! update. Every reduction has a fixed order, so results are deterministic.
+
+use candle_core::Tensor;
+
+use crate::error::Result;
+
+/// The dot product of two equally long slices, with eight independent accumulators (so that the
+/// compiler can vectorise it) added up in a fixed order.
+#[inline]
+pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
+    debug_assert_eq!(a.len(), b.len());
+    let mut acc = [0f32; 8];
+    let ca = a.chunks_exact(8);
+    let cb = b.chunks_exact(8);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for i in 0..8 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    let mut tail = 0f32;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+/// The logistic function.
+#[inline]
+pub(crate) fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// A dense layer `y = W x + b` with `W` row-major `[n_out, n_in]` (PyTorch's layout).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Dense {
+    pub(crate) w: Vec<f32>,
+    pub(crate) b: Vec<f32>,
+    pub(crate) n_in: usize,
+    pub(crate) n_out: usize,
+}
+
+impl Dense {
+    /// Copies a weight `[n_out, n_in]` and a bias `[n_out]` out of candle.
+    pub(crate) fn from_tensors(w: &Tensor, b: &Tensor) -> Result<Self> {
+        let (n_out, n_in) = w.dims2()?;
+        Ok(Self {
+            w: w.flatten_all()?.to_vec1::<f32>()?,
+            b: b.to_vec1::<f32>()?,
+            n_in,
+            n_out,
+        })
+    }
+
+    /// `out = W x + b`.
+    #[inline]
+    pub(crate) fn forward(&self, x: &[f32], out: &mut [f32]) {
+        for ((o, row), b) in out
+            .iter_mut()
+            .zip(self.w.chunks_exact(self.n_in))
+            .zip(&self.b)
+        {
+            *o = dot(row, x) + b;
+        }
+    }
+}
+
+/// A ReLU multilayer perceptron (ReLU after every layer but the last).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Mlp {
+    pub(crate) layers: Vec<Dense>,
+}
+
+impl Mlp {
+    /// The forward pass of one input; `out.len()` must be the last layer's width.
+    pub(crate) fn forward(&self, x: &[f32], out: &mut [f32]) {
+        let width = self
+            .layers
+            .iter()
+            .map(|l| l.n_out)
+            .max()
+            .unwrap_or(0)
+            .max(x.len());
+        let mut a = vec![0f32; width];
+        let mut b = vec![0f32; width];
+        a[..x.len()].copy_from_slice(x);
+        let mut n = x.len();
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            if i == last {
+                layer.forward(&a[..n], out);
+            } else {
+                layer.forward(&a[..n], &mut b[..layer.n_out]);
+                b[..layer.n_out].iter_mut().for_each(|v| *v = v.max(0.0));
+                n = layer.n_out;
+                std::mem::swap(&mut a, &mut b);
+            }
+        }
+    }
+}
+
+/// One LSTM layer with `[W_ih | W_hh]` fused row by row, so each gate is one dot product with
+/// `[x_t ; h_{t−1}]`, and `b_ih + b_hh` pre-added. Gate order i, f, g, o (PyTorch's).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct LstmLayer {
+    w: Vec<f32>,
+    b: Vec<f32>,
+    n_in: usize,
+    hidden: usize,
+}
+
+impl LstmLayer {
+    /// Copies PyTorch-layout tensors (`w_ih` `[4H, n_in]`, `w_hh` `[4H, H]`, biases `[4H]`).
+    pub(crate) fn from_tensors(
+        w_ih: &Tensor,
+        w_hh: &Tensor,
+        b_ih: &Tensor,
+        b_hh: &Tensor,
+    ) -> Result<Self> {
+        let (g4, n_in) = w_ih.dims2()?;
+        let hidden = g4 / 4;
+        let wi = w_ih.flatten_all()?.to_vec1::<f32>()?;
+        let wh = w_hh.flatten_all()?.to_vec1::<f32>()?;
+        let mut w = Vec::with_capacity(g4 * (n_in + hidden));
+        for (ri, rh) in wi.chunks_exact(n_in).zip(wh.chunks_exact(hidden)) {
+            w.extend_from_slice(ri);
+            w.extend_from_slice(rh);
+        }
+        let b = b_ih
+            .to_vec1::<f32>()?
+            .iter()
+            .zip(b_hh.to_vec1::<f32>()?)
+            .map(|(a, b)| a + b)
+            .collect();
+        Ok(Self { w, b, n_in, hidden })
+    }
+
+    /// Runs the layer over `steps` inputs (`xs` is `steps × n_in`, row-major) from a zero state and
+    /// writes the hidden states (`steps × H`) into `out`.
+    fn run(&self, xs: &[f32], steps: usize, out: &mut [f32]) {
+        let (n_in, h_dim) = (self.n_in, self.hidden);
+        let mut z = vec![0f32; n_in + h_dim];
+        let mut c = vec![0f32; h_dim];
+        let mut gates = vec![0f32; 4 * h_dim];
+        for t in 0..steps {
+            z[..n_in].copy_from_slice(&xs[t * n_in..(t + 1) * n_in]);
+            for ((g, row), b) in gates
+                .iter_mut()
+                .zip(self.w.chunks_exact(n_in + h_dim))
+                .zip(&self.b)
+            {
+                *g = dot(row, &z) + b;
+            }
+            let h_out = &mut out[t * h_dim..(t + 1) * h_dim];
+            for j in 0..h_dim {
+                let i = sigmoid(gates[j]);
+                let f = sigmoid(gates[h_dim + j]);
+                let g = gates[2 * h_dim + j].tanh();
+                let o = sigmoid(gates[3 * h_dim + j]);
+                c[j] = f * c[j] + i * g;
+                h_out[j] = o * c[j].tanh();
+            }
+            z[n_in..].copy_from_slice(h_out);
+        }
+    }
+}
+
+/// A stacked LSTM followed by a linear head on the last step's hidden state.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct LstmNet {
+    pub(crate) layers: Vec<LstmLayer>,
+    pub(crate) head: Dense,
+}
+
+impl LstmNet {
+    /// The forward pass of one sequence (`xs` is `steps × n_in`), in eval mode (no dropout).
+    pub(crate) fn forward(&self, xs: &[f32], steps: usize, out: &mut [f32]) {
+        let mut input = xs.to_vec();
+        for layer in &self.layers {
+            let mut hs = vec![0f32; steps * layer.hidden];
+            layer.run(&input, steps, &mut hs);
+            input = hs;
+        }
+        let h = self.head.n_in;
+        self.head.forward(&input[(steps - 1) * h..steps * h], out);
+    }
+}

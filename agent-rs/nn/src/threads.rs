@@ -1,0 +1,33 @@
+//! Keeping candle single-threaded.
+//!
+//! candle's CPU matmul asks `gemm` for `RAYON_NUM_THREADS` threads (default: one per physical core)
+//! and, when that variable is unset, re-detects the core count on every matmul. At this crate's
+//! sizes (batch 32, width 50–200) the threads only cost: a train step is many times slower with
+//! two threads than with one, and every agent process already has its own core. So every model
+//! constructor in this crate calls [`ensure_single_threaded`], which sets `RAYON_NUM_THREADS=1`
+//! when the variable is unset (an explicit value set by the user is kept).
+//!
+//! Setting an environment variable is only sound while no other thread reads the environment
+//! through C's `getenv`; programs that start threads early (e.g. an async runtime) should call
+//! [`ensure_single_threaded`] first thing in `main`, or run with `RAYON_NUM_THREADS=1` exported.
+//! Single-threaded gemm also makes results independent of the machine's core count, which the
+//! bit-for-bit reproducibility of training relies on.
+
+use std::sync::Once;
+
+static INIT: Once = Once::new();
+
+/// Sets `RAYON_NUM_THREADS=1` if it is unset, once per process. Called by every model constructor.
+pub fn ensure_single_threaded() {
+    INIT.call_once(|| {
+        if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+            std::env::set_var("RAYON_NUM_THREADS", "1");
+        }
+    });
+}
+
+/// The number of threads candle's CPU matmul will use (1 after [`ensure_single_threaded`] unless
+/// the user asked for more).
+pub fn candle_threads() -> usize {
+    candle_core::utils::get_num_threads()
+}
