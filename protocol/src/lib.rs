@@ -8,7 +8,8 @@
 //!   whose `.msg` definition is [`OBSERVATION_MSG`]);
 //! * [`cdr`]: their CDR encoding (little-endian, XCDR1 alignment) and a decoder that never
 //!   panics and validates what it reads ([`cdr::DecodeError`]);
-//! * [`keys`]: every Zenoh key expression of the protocol.
+//! * [`keys`]: every Zenoh key expression of the protocol;
+//! * [`telemetry`]: the agents' JSON telemetry.
 //!
 //! It does no I/O and knows nothing of Zenoh itself.
 //!
@@ -31,6 +32,7 @@
 pub mod cdr;
 pub mod keys;
 pub mod msg;
+pub mod telemetry;
 
 pub use cdr::{CdrMessage, DecodeError};
 pub use keys::{ControlOp, KeyError, DEFAULT_PREFIX};

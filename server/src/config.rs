@@ -45,6 +45,13 @@ pub struct RunConfig {
     pub flush_every_ticks: u64,
     /// Ticks per metrics segment (the paper's 10 000).
     pub segment_ticks: u64,
+    /// First tick of the late-run collision window (the paper's 40 000; it ends with the run).
+    pub window_start_tick: u64,
+    /// Ground-truth reward thresholds (frontal minimum after the action), as in the paper:
+    /// −1 below `reward_collision_m`, −0.2 below `reward_near_m`, +1 otherwise.
+    pub reward_collision_m: f64,
+    /// See `reward_collision_m`.
+    pub reward_near_m: f64,
     /// Publish the per-tick ground truth on `<arena>/truth` (never read by agents).
     pub publish_truth: bool,
 }
@@ -59,6 +66,9 @@ impl Default for RunConfig {
             status_period_secs: 0.5,
             flush_every_ticks: 1_000,
             segment_ticks: 10_000,
+            window_start_tick: 40_000,
+            reward_collision_m: 0.225,
+            reward_near_m: 0.45,
             publish_truth: true,
         }
     }

@@ -6,6 +6,7 @@
 pub use arena_sim as sim;
 
 pub mod config;
+pub mod metrics;
 pub mod net;
 pub mod observe;
 pub mod overrides;

@@ -14,7 +14,15 @@ use anyhow::{Context, Result};
 use arena_sim::{Body, Command, RobotTruth, StepEvents};
 use serde::Serialize;
 
+use arena_protocol::telemetry::Telemetry;
+
 use crate::config::ServerConfig;
+use crate::metrics::{Metrics, MetricsSummary};
+
+/// The `telemetry.csv` header: what each agent reported for each tick, and whether its
+/// self-identification was right (scored against the server's ground truth of the shuffle).
+pub const TELEMETRY_HEADER: &str = "tick,robot,reward,cr,action,q_values,k_t,loss,self_index,\
+self_correct,prediction\n";
 
 /// The `ticks.csv` header. One row per tick and robot: the state observed at tick `n`, the command
 /// applied at `n`, and the events of the period `[n, n+1)`.
@@ -112,6 +120,21 @@ pub struct Summary {
     pub rejected_total: u64,
     /// Messages on command keys of robots that do not exist.
     pub rejected_unknown_robot: u64,
+    /// Telemetry messages refused (undecodable, non-finite, or for another tick than current).
+    pub telemetry_rejected: u64,
+    /// Per robot: ticks whose self-identification was scored, and how many were right.
+    pub self_identification: Vec<SelfIdScore>,
+    /// Segments, optimum segment and late-run window (DESIGN §7).
+    pub metrics: Option<MetricsSummary>,
+}
+
+/// Self-identification accuracy of one agent, scored by the recorder.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct SelfIdScore {
+    /// Ticks for which the agent reported which pose it took for its own.
+    pub scored: u64,
+    /// Of those, how many were right.
+    pub correct: u64,
 }
 
 /// Writer of one run directory.
@@ -119,6 +142,9 @@ pub struct Records {
     dir: PathBuf,
     ticks: File,
     pending: Vec<u8>,
+    telemetry: File,
+    telemetry_pending: Vec<u8>,
+    metrics: Metrics,
     /// Totals so far; the server updates the counters directly.
     pub summary: Summary,
 }
@@ -139,10 +165,22 @@ impl Records {
         let mut ticks = File::create(&ticks_path)
             .with_context(|| format!("cannot create {}", ticks_path.display()))?;
         ticks.write_all(TICKS_HEADER.as_bytes())?;
+        let mut telemetry = File::create(dir.join("telemetry.csv"))
+            .with_context(|| format!("cannot create {}/telemetry.csv", dir.display()))?;
+        telemetry.write_all(TELEMETRY_HEADER.as_bytes())?;
         let robot_count = config.sim.robot_count;
+        let metrics = Metrics::create(
+            dir,
+            robot_count,
+            config.run.segment_ticks,
+            config.run.window_start_tick,
+        )?;
         let records = Records {
             dir: dir.to_path_buf(),
             ticks,
+            telemetry,
+            telemetry_pending: Vec::new(),
+            metrics,
             pending: Vec::with_capacity(256 * robot_count * config.run.flush_every_ticks as usize),
             summary: Summary {
                 status: "running".into(),
@@ -160,6 +198,9 @@ impl Records {
                 robots: vec![RobotCounters::default(); robot_count],
                 rejected_total: 0,
                 rejected_unknown_robot: 0,
+                telemetry_rejected: 0,
+                self_identification: vec![SelfIdScore::default(); robot_count],
+                metrics: None,
             },
         };
         records.write_summary()?;
@@ -179,7 +220,9 @@ impl Records {
         before: &[RobotTruth],
         commands: &[Command],
         events: &StepEvents,
-    ) {
+        truth_rewards: &[f64],
+        telemetry: &[Option<(Telemetry, Option<bool>)>],
+    ) -> Result<()> {
         let totals = &mut self.summary.events;
         for trigger in &events.reflex_triggers {
             match trigger.cause {
@@ -231,7 +274,22 @@ impl Records {
             }
             let _ = writeln!(out, ",{}", events.min_robot_distance_m);
         }
+        let mut agent_rewards = Vec::with_capacity(telemetry.len());
+        for (robot, entry) in telemetry.iter().enumerate() {
+            agent_rewards.push(entry.as_ref().and_then(|(t, _)| t.reward));
+            if let Some((t, correct)) = entry {
+                write_telemetry_row(&mut self.telemetry_pending, robot, t, *correct);
+                if let Some(correct) = correct {
+                    let score = &mut self.summary.self_identification[robot];
+                    score.scored += 1;
+                    score.correct += u64::from(*correct);
+                }
+            }
+        }
+        self.metrics
+            .record_tick(tick, events, truth_rewards, &agent_rewards)?;
         self.summary.ticks_completed = tick + 1;
+        Ok(())
     }
 
     /// Writes pending rows and the summary to disk.
@@ -241,6 +299,11 @@ impl Records {
             .context("cannot append to ticks.csv")?;
         self.ticks.flush()?;
         self.pending.clear();
+        self.telemetry
+            .write_all(&self.telemetry_pending)
+            .context("cannot append to telemetry.csv")?;
+        self.telemetry_pending.clear();
+        self.summary.metrics = Some(self.metrics.summary());
         self.set_wall_secs(wall_secs);
         self.write_summary()
     }
@@ -250,6 +313,8 @@ impl Records {
         self.summary.status = status.to_string();
         self.summary.error = error;
         self.flush(wall_secs)?;
+        self.summary.metrics = Some(self.metrics.finish()?);
+        self.write_summary()?;
         self.ticks.sync_all().context("cannot sync ticks.csv")?;
         Ok(())
     }
@@ -283,6 +348,33 @@ impl Records {
         fs::rename(&tmp, self.dir.join("summary.json")).context("cannot write summary.json")?;
         Ok(())
     }
+}
+
+fn write_telemetry_row(out: &mut Vec<u8>, robot: usize, t: &Telemetry, correct: Option<bool>) {
+    fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
+        v.map(|x| x.to_string()).unwrap_or_default()
+    }
+    let join = |values: &[f64]| {
+        values
+            .iter()
+            .map(f64::to_string)
+            .collect::<Vec<_>>()
+            .join(";")
+    };
+    let _ = writeln!(
+        out,
+        "{},{robot},{},{},{},{},{},{},{},{},{}",
+        t.tick,
+        opt(t.reward),
+        opt(t.cr),
+        opt(t.action),
+        join(&t.q_values),
+        opt(t.k_t),
+        opt(t.loss),
+        opt(t.self_index),
+        opt(correct),
+        t.prediction.map(|p| join(&p)).unwrap_or_default(),
+    );
 }
 
 fn write_body(out: &mut Vec<u8>, body: Body) {

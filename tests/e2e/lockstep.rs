@@ -52,7 +52,29 @@ fn arena_run_3000_ticks_is_complete_and_reproducible() {
     let rows = tick_rows(&dirs[0]).unwrap();
     let expected: Vec<(u64, usize)> = (0..3000).flat_map(|t| [(t, 0), (t, 1)]).collect();
     assert_eq!(rows, expected, "every tick of every robot, in order");
-    for file in ["config.toml", "agent_0.log", "agent_1.log"] {
+    let metrics = &s["metrics"];
+    assert_eq!(
+        metrics["segments"].as_array().unwrap().len(),
+        1,
+        "3000 ticks: one partial segment"
+    );
+    assert_eq!(metrics["segments"][0]["end_tick"], 3000);
+    assert_eq!(
+        metrics["window"]["collisions"],
+        serde_json::Value::Null,
+        "the run ends before tick 40 000"
+    );
+    assert_eq!(
+        metrics["segments"][0]["collisions"], s["events"]["reflex_triggers_robot"],
+        "segment collisions are the robot-caused reflex triggers"
+    );
+    for file in [
+        "config.toml",
+        "segments.csv",
+        "telemetry.csv",
+        "agent_0.log",
+        "agent_1.log",
+    ] {
         assert!(dirs[0].join(file).is_file(), "{file} missing");
     }
     let a = std::fs::read(dirs[0].join("ticks.csv")).unwrap();

@@ -26,7 +26,11 @@ pub enum Metric {
 
 impl Metric {
     /// Every metric.
-    pub const ALL: [Metric; 3] = [Metric::Euclidean, Metric::Manhattan, Metric::SquaredEuclidean];
+    pub const ALL: [Metric; 3] = [
+        Metric::Euclidean,
+        Metric::Manhattan,
+        Metric::SquaredEuclidean,
+    ];
 
     /// The configuration spelling: `"euclidean"`, `"manhattan"` or `"squared_euclidean"`.
     pub const fn as_str(self) -> &'static str {
@@ -208,7 +212,10 @@ mod tests {
         for m in Metric::ALL {
             assert_eq!(m.as_str().parse::<Metric>(), Ok(m));
             assert_eq!(serde_json::to_string(&m).unwrap(), format!("\"{m}\""));
-            assert_eq!(serde_json::from_str::<Metric>(&format!("\"{m}\"")).unwrap(), m);
+            assert_eq!(
+                serde_json::from_str::<Metric>(&format!("\"{m}\"")).unwrap(),
+                m
+            );
         }
         assert_eq!(
             "Euclidean".parse::<Metric>(),

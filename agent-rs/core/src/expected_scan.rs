@@ -46,7 +46,9 @@ impl ScanModel {
                 f64::INFINITY
             }
         };
-        let mut best = axis(origin[0], dir[0]).min(axis(origin[1], dir[1])).max(0.0);
+        let mut best = axis(origin[0], dir[0])
+            .min(axis(origin[1], dir[1]))
+            .max(0.0);
         let r2 = self.robot_radius_m * self.robot_radius_m;
         for obstacle in obstacles {
             let ox = obstacle.x_m - origin[0];

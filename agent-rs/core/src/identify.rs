@@ -13,14 +13,16 @@
 //! bootstrap was ambiguous): the paper does not say how a robot first finds itself, so we choose
 //! the lidar. For each candidate `i`, the scan expected from pose `i` against the four known
 //! walls **and the circles of the other listed robots** is computed ([`ScanModel`]); the score is
-//! the median over rays of `|measured − expected|` (both clamped to the lidar's limits; NaN rays
-//! skipped). The lowest score wins. Modelling the other robots removes the occlusion problem (a
-//! robot in front of me shortens my rays, and every other hypothesis predicts it elsewhere); the
-//! median tolerates noise, a pose list slightly older or newer than the scan, and any unmodelled
-//! obstacle covering less than half of the rays. A configuration symmetric under the square's
-//! rotations is truly ambiguous from one scan: its margin is then ≈ 0, and while a bootstrap's
-//! margin is below `bootstrap_min_margin_m` the next call bootstraps again instead of tracking,
-//! until motion breaks the symmetry.
+//! the mean over rays of `min(|measured − expected|, bootstrap_error_cap_m)` (both ranges clamped
+//! to the lidar's limits; NaN rays skipped). The lowest score wins. Modelling the other robots
+//! removes the occlusion problem (a robot in front of me shortens my rays, and every other
+//! hypothesis predicts it elsewhere); the cap bounds what a few odd rays (noise, a pose list
+//! slightly older than the scan) can cost. A median would be more robust still but too lenient:
+//! two robots facing opposite ways on a line parallel to a wall see that pair of walls at the
+//! same distances on about half of their rays, which a median ignores. A configuration
+//! symmetric under the square's rotations is truly ambiguous from one scan: its margin is then
+//! ≈ 0, and while a bootstrap's margin is below `bootstrap_min_margin_m` the next call
+//! bootstraps again instead of tracking, until motion breaks the symmetry.
 //!
 //! # Accuracy
 //! The agent cannot know whether it was right; whoever learns the truth later (the recorder, a
@@ -52,8 +54,10 @@ pub struct IdentifyConfig {
     /// Two candidates whose distances to the prediction differ by less than this are a tie,
     /// broken by heading.
     pub tie_epsilon_m: f64,
-    /// A bootstrap whose score gap (second best − best, metres of median error) is below this is
-    /// ambiguous: the next call bootstraps again.
+    /// Per-ray error cap of the bootstrap score (m).
+    pub bootstrap_error_cap_m: f64,
+    /// A bootstrap whose score gap (second best − best, metres of mean capped error) is below
+    /// this is ambiguous: the next call bootstraps again.
     pub bootstrap_min_margin_m: f64,
 }
 
@@ -66,6 +70,7 @@ impl Default for IdentifyConfig {
             range_max_m: 3.5,
             lost_threshold_m: 0.25,
             tie_epsilon_m: 0.02,
+            bootstrap_error_cap_m: 0.5,
             bootstrap_min_margin_m: 0.02,
         }
     }
@@ -91,7 +96,7 @@ pub struct Identification {
     /// The other poses, in received order.
     pub others: Vec<Pose2>,
     /// Confidence: Tracking — second-nearest minus nearest distance to the prediction (m);
-    /// Bootstrap — second-best minus best scan score (m of median error). `f64::INFINITY` with a
+    /// Bootstrap — second-best minus best scan score (m of mean capped error). `f64::INFINITY` with a
     /// single candidate.
     pub margin_m: f64,
     /// How it was made.
@@ -160,7 +165,6 @@ pub struct SelfIdentifier {
     stats: IdentifyStats,
     // Scratch memory of the bootstrap.
     expected: Vec<f64>,
-    errors: Vec<f64>,
     obstacles: Vec<Pose2>,
 }
 
@@ -179,7 +183,6 @@ impl SelfIdentifier {
             ambiguous: false,
             stats: IdentifyStats::default(),
             expected: Vec::new(),
-            errors: Vec::new(),
             obstacles: Vec::new(),
         }
     }
@@ -280,7 +283,9 @@ impl SelfIdentifier {
         let mut order: Vec<usize> = (0..poses.len()).collect();
         order.sort_by(|&a, &b| distance(a).total_cmp(&distance(b)));
         let nearest = distance(order[0]);
-        let margin = order.get(1).map_or(f64::INFINITY, |&i| distance(i) - nearest);
+        let margin = order
+            .get(1)
+            .map_or(f64::INFINITY, |&i| distance(i) - nearest);
         // Among the near-tied candidates, the heading decides; position only if headings tie too.
         let chosen = order
             .iter()
@@ -289,8 +294,7 @@ impl SelfIdentifier {
             .min_by(|&a, &b| {
                 let ha = poses[a].heading_gap_rad(&predicted);
                 let hb = poses[b].heading_gap_rad(&predicted);
-                ha.total_cmp(&hb)
-                    .then(distance(a).total_cmp(&distance(b)))
+                ha.total_cmp(&hb).then(distance(a).total_cmp(&distance(b)))
             })
             .unwrap_or(order[0]);
         (chosen, distance(chosen), margin)
@@ -318,14 +322,18 @@ impl SelfIdentifier {
             );
             self.model
                 .expected_scan_into(*pose, &self.obstacles, scan.len(), &mut self.expected);
-            self.errors.clear();
-            self.errors.extend(
-                scan.iter()
-                    .zip(&self.expected)
-                    .filter(|(m, _)| m.is_finite())
-                    .map(|(&m, &e)| (f64::from(m).clamp(lo, hi) - e).abs()),
-            );
-            let score = median(&mut self.errors);
+            let cap = self.config.bootstrap_error_cap_m;
+            let (sum, count) = scan
+                .iter()
+                .zip(&self.expected)
+                .filter(|(m, _)| m.is_finite())
+                .fold((0.0, 0usize), |(sum, count), (&m, &e)| {
+                    (
+                        sum + (f64::from(m).clamp(lo, hi) - e).abs().min(cap),
+                        count + 1,
+                    )
+                });
+            let score = sum / count as f64;
             if score < best.1 {
                 second = best.1;
                 best = (candidate, score);
@@ -335,13 +343,6 @@ impl SelfIdentifier {
         }
         Ok((best.0, second - best.1))
     }
-}
-
-/// Median of a non-empty slice (reorders it); the upper median for even lengths.
-fn median(values: &mut [f64]) -> f64 {
-    let mid = values.len() / 2;
-    let (_, m, _) = values.select_nth_unstable_by(mid, f64::total_cmp);
-    *m
 }
 
 #[cfg(test)]

@@ -210,7 +210,10 @@ mod tests {
         let s = build_state(&StateConfig::default(), 0.125, &crafted_scan(), &poses, 1).unwrap();
         let expected = [0.5, 0.5, 0.2, 0.1, 0.2, 0.2, 0.25, 0.8, 0.2, 0.5, 1.5 / 3.5];
         for (i, (got, want)) in s.iter().zip(expected).enumerate() {
-            assert!((got - want as f32).abs() < 1e-6, "index {i}: {got} vs {want}");
+            assert!(
+                (got - want as f32).abs() < 1e-6,
+                "index {i}: {got} vs {want}"
+            );
         }
     }
 

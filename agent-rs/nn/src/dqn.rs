@@ -235,7 +235,9 @@ impl Dqn {
     fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let mut h = x.clone();
         for (i, pair) in self.vars.chunks_exact(2).enumerate() {
-            h = h.matmul(&pair[0].as_tensor().t()?)?.broadcast_add(pair[1].as_tensor())?;
+            h = h
+                .matmul(&pair[0].as_tensor().t()?)?
+                .broadcast_add(pair[1].as_tensor())?;
             if i < 3 {
                 h = h.relu()?;
             }
@@ -285,7 +287,9 @@ impl Dqn {
 
 fn validate(config: &DqnConfig) -> Result<()> {
     if config.hidden == 0 {
-        return Err(NnError::InvalidArgument("DQN hidden width must be > 0".into()));
+        return Err(NnError::InvalidArgument(
+            "DQN hidden width must be > 0".into(),
+        ));
     }
     Ok(())
 }

@@ -35,6 +35,13 @@ pub(crate) fn sigmoid(x: f32) -> f32 {
     1.0 / (1.0 + (-x).exp())
 }
 
+/// The hyperbolic tangent as `1 − 2 / (e^{2x} + 1)`: one `exp` (several times cheaper than
+/// libm's `tanhf`), exact limits ±1, absolute error ≲ 1e-7.
+#[inline]
+pub(crate) fn tanh(x: f32) -> f32 {
+    1.0 - 2.0 / ((2.0 * x).exp() + 1.0)
+}
+
 /// A dense layer `y = W x + b` with `W` row-major `[n_out, n_in]` (PyTorch's layout).
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Dense {
@@ -159,10 +166,10 @@ impl LstmLayer {
             for j in 0..h_dim {
                 let i = sigmoid(gates[j]);
                 let f = sigmoid(gates[h_dim + j]);
-                let g = gates[2 * h_dim + j].tanh();
+                let g = tanh(gates[2 * h_dim + j]);
                 let o = sigmoid(gates[3 * h_dim + j]);
                 c[j] = f * c[j] + i * g;
-                h_out[j] = o * c[j].tanh();
+                h_out[j] = o * tanh(c[j]);
             }
             z[n_in..].copy_from_slice(h_out);
         }

@@ -72,12 +72,11 @@ impl TensorFile {
 /// Writes `tensors` to `path` with `{"format": kind}` as metadata.
 pub(crate) fn write(path: &Path, tensors: Vec<(String, Tensor)>, kind: &str) -> Result<()> {
     let metadata = HashMap::from([("format".to_string(), kind.to_string())]);
-    let bytes = safetensors::serialize(tensors, Some(metadata)).map_err(|e| {
-        NnError::BadModelFile {
+    let bytes =
+        safetensors::serialize(tensors, Some(metadata)).map_err(|e| NnError::BadModelFile {
             path: path.to_path_buf(),
             message: format!("cannot serialise: {e}"),
-        }
-    })?;
+        })?;
     std::fs::write(path, bytes).map_err(|source| NnError::Io {
         path: path.to_path_buf(),
         source,

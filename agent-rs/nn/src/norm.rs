@@ -45,9 +45,14 @@ impl Normalization {
     /// window (overlapping windows count a point once per window that holds it), the target
     /// statistics over the targets; population standard deviation (ddof 0), accumulated in f64;
     /// a standard deviation below [`MIN_STD`] becomes 1.
-    pub fn fit<const T: usize>(windows: &[[[f32; N_FEATURES]; T]], targets: &[[f32; N_OUTPUTS]]) -> Result<Self> {
+    pub fn fit<const T: usize>(
+        windows: &[[[f32; N_FEATURES]; T]],
+        targets: &[[f32; N_OUTPUTS]],
+    ) -> Result<Self> {
         if windows.is_empty() || targets.is_empty() {
-            return Err(NnError::InvalidArgument("cannot fit statistics to no data".into()));
+            return Err(NnError::InvalidArgument(
+                "cannot fit statistics to no data".into(),
+            ));
         }
         let rows = windows.iter().flat_map(|w| w.iter());
         let (input_mean, input_std) = mean_std(rows);
@@ -92,7 +97,9 @@ impl Normalization {
     }
 }
 
-fn mean_std<'a, const D: usize>(rows: impl Iterator<Item = &'a [f32; D]> + Clone) -> ([f32; D], [f32; D]) {
+fn mean_std<'a, const D: usize>(
+    rows: impl Iterator<Item = &'a [f32; D]> + Clone,
+) -> ([f32; D], [f32; D]) {
     let mut n = 0f64;
     let mut sum = [0f64; D];
     for r in rows.clone() {

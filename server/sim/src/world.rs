@@ -76,6 +76,8 @@ pub struct World {
     tick: u64,
     robots: Vec<Robot>,
     shuffled: Vec<Pose2>,
+    /// `shuffled_ids[i]` is the robot whose pose is `shuffled[i]` (ground truth, never sent).
+    shuffled_ids: Vec<usize>,
     /// Body states after the last substep (scratch, refreshed every substep).
     states: Vec<BodyState>,
     /// Robot discs as the lidar sees them (scratch).
@@ -129,6 +131,7 @@ impl World {
             tick: 0,
             robots,
             shuffled: Vec::with_capacity(n),
+            shuffled_ids: Vec::with_capacity(n),
             states: Vec::with_capacity(n),
             circles: Vec::with_capacity(n),
             touching: vec![false; n * (n + 1)],
@@ -229,6 +232,12 @@ impl World {
     /// the optional position noise. The same list for every robot.
     pub fn shuffled_poses(&self) -> &[Pose2] {
         &self.shuffled
+    }
+
+    /// Ground truth of the anonymous list: entry `i` is the robot whose pose is
+    /// `shuffled_poses()[i]`. For recorders that score self-identification; never for agents.
+    pub fn shuffled_ids(&self) -> &[usize] {
+        &self.shuffled_ids
     }
 
     /// The bits of every number of the state, for bitwise comparisons between runs: tick, RNG
@@ -403,14 +412,17 @@ impl World {
     /// Truth poses from the last body states, then the shuffled, noisy pose list.
     fn finish_tick(&mut self) {
         self.shuffled.clear();
-        for (robot, state) in self.robots.iter_mut().zip(&self.states) {
+        self.shuffled_ids.clear();
+        for (id, (robot, state)) in self.robots.iter_mut().zip(&self.states).enumerate() {
             robot.truth.pose = state.pose();
             self.shuffled.push(robot.truth.pose);
+            self.shuffled_ids.push(id);
         }
         // Fisher–Yates, written out so the draw sequence is ours, not a library detail.
         for i in (1..self.shuffled.len()).rev() {
             let j = self.rng.random_range(0..=i);
             self.shuffled.swap(i, j);
+            self.shuffled_ids.swap(i, j);
         }
         let sigma_m = self.config.pose_noise_std_m;
         if sigma_m > 0.0 {

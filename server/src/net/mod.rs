@@ -16,6 +16,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Context, Result};
 use arena_protocol::cdr::CdrMessage;
 use arena_protocol::keys::{self, ControlOp};
+use arena_protocol::telemetry::Telemetry;
 use arena_sim::{Command, RobotTruth, StepEvents, World};
 use arena_transport::{declare_publisher, ConnectArgs, Role};
 use zenoh::pubsub::Publisher;
@@ -54,6 +55,7 @@ pub struct Outcome {
 
 enum Event {
     Cmd { robot: usize, payload: Vec<u8> },
+    Telemetry { robot: usize, payload: Vec<u8> },
     UnknownRobot,
     Token { robot: usize, alive: bool },
     Control(ControlOp, Query),
@@ -100,6 +102,22 @@ impl Link {
             })
             .wait()
             .map_err(|e| anyhow!("cannot subscribe to commands: {e}"))?;
+        declared.push(Box::new(sub));
+
+        let telemetry_tx = tx.clone();
+        let owned_prefix = prefix.to_string();
+        let sub = session
+            .declare_subscriber(keys::telemetry_all(prefix))
+            .callback(move |sample| {
+                if let Some(robot) = keys::robot_of(&owned_prefix, sample.key_expr().as_str()) {
+                    if robot < robot_count {
+                        let payload = sample.payload().to_bytes().into_owned();
+                        let _ = telemetry_tx.send(Event::Telemetry { robot, payload });
+                    }
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow!("cannot subscribe to telemetry: {e}"))?;
         declared.push(Box::new(sub));
 
         let token_tx = tx.clone();
@@ -163,6 +181,8 @@ struct Server {
     /// Encoded observations of the current tick, kept for re-sending to a (re)joining agent.
     obs_bytes: Vec<Vec<u8>>,
     commands: Vec<Option<Command>>,
+    /// Telemetry of the current tick per robot, with its self-identification score.
+    telemetry: Vec<Option<(Telemetry, Option<bool>)>>,
     paused: bool,
     stop_requested: bool,
     started: Instant,
@@ -192,6 +212,7 @@ pub fn serve(opts: ServeOptions) -> Result<Outcome> {
         attached: vec![false; robot_count],
         obs_bytes: vec![Vec::new(); robot_count],
         commands: vec![None; robot_count],
+        telemetry: vec![None; robot_count],
         paused: false,
         stop_requested: false,
         started: now,
@@ -366,7 +387,19 @@ impl Server {
                 truth_json(tick, &before, &events).into_bytes(),
             );
         }
-        self.records.record_tick(tick, &before, commands, &events);
+        let run = &self.config.run;
+        let truth_rewards: Vec<f64> = (0..self.robot_count())
+            .map(|r| {
+                truth_reward(
+                    self.world.truth(r).frontal_min_m,
+                    run.reward_collision_m,
+                    run.reward_near_m,
+                )
+            })
+            .collect();
+        let telemetry: Vec<_> = self.telemetry.iter_mut().map(Option::take).collect();
+        self.records
+            .record_tick(tick, &before, commands, &events, &truth_rewards, &telemetry)?;
         let completed = tick + 1;
         if completed == 1 {
             self.records
@@ -391,6 +424,7 @@ impl Server {
         };
         match event {
             Event::Cmd { robot, payload } => self.on_command(robot, &payload),
+            Event::Telemetry { robot, payload } => self.on_telemetry(robot, &payload),
             Event::UnknownRobot => self.records.summary.rejected_unknown_robot += 1,
             Event::Token { robot, alive } => self.on_token(robot, alive),
             Event::Control(op, query) => self.on_control(op, query),
@@ -421,6 +455,17 @@ impl Server {
                     tracing::warn!("robot {robot}: command rejected ({reject}); {rejected} so far");
                 }
             }
+        }
+    }
+
+    fn on_telemetry(&mut self, robot: usize, payload: &[u8]) {
+        match Telemetry::decode(payload) {
+            Ok(t) if t.tick == self.world.tick() => {
+                let ids = self.world.shuffled_ids();
+                let correct = t.self_index.map(|i| ids.get(i) == Some(&robot));
+                self.telemetry[robot] = Some((t, correct));
+            }
+            Ok(_) | Err(_) => self.records.summary.telemetry_rejected += 1,
         }
     }
 
@@ -511,6 +556,17 @@ impl Server {
             "attached": self.attached_list(),
         });
         put(&self.link.status, status.to_string().into_bytes());
+    }
+}
+
+/// The paper's reward from a frontal minimum measured after the action.
+fn truth_reward(frontal_min_m: f64, collision_m: f64, near_m: f64) -> f64 {
+    if frontal_min_m < collision_m {
+        -1.0
+    } else if frontal_min_m < near_m {
+        -0.2
+    } else {
+        1.0
     }
 }
 

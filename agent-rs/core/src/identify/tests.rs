@@ -24,9 +24,15 @@ fn noisy_scan(pose: Pose2, others: &[Pose2], rng: &mut ChaCha8Rng, sigma_m: f64)
             let mut best = f64::INFINITY;
             for (t, hit) in [
                 ((0.0 - pose.x_m) / dx, pose.y_m + (0.0 - pose.x_m) / dx * dy),
-                ((SIDE_M - pose.x_m) / dx, pose.y_m + (SIDE_M - pose.x_m) / dx * dy),
+                (
+                    (SIDE_M - pose.x_m) / dx,
+                    pose.y_m + (SIDE_M - pose.x_m) / dx * dy,
+                ),
                 ((0.0 - pose.y_m) / dy, pose.x_m + (0.0 - pose.y_m) / dy * dx),
-                ((SIDE_M - pose.y_m) / dy, pose.x_m + (SIDE_M - pose.y_m) / dy * dx),
+                (
+                    (SIDE_M - pose.y_m) / dy,
+                    pose.x_m + (SIDE_M - pose.y_m) / dy * dx,
+                ),
             ] {
                 if t.is_finite() && t >= 0.0 && (-1e-9..=SIDE_M + 1e-9).contains(&hit) {
                     best = best.min(t);
@@ -101,7 +107,12 @@ fn permutations(n: usize) -> Vec<Vec<usize>> {
 
 /// Runs every robot's identifier for `ticks`, the list permuted differently every tick; returns
 /// the per-robot stats. `odom_noise_m` perturbs each tick's odometry increment.
-fn run(motions: &[Motion], ticks: usize, odom_noise_m: f64, lidar_noise_m: f64) -> Vec<IdentifyStats> {
+fn run(
+    motions: &[Motion],
+    ticks: usize,
+    odom_noise_m: f64,
+    lidar_noise_m: f64,
+) -> Vec<IdentifyStats> {
     let n = motions.len();
     let perms = permutations(n);
     let mut rng = ChaCha8Rng::seed_from_u64(7);
@@ -115,7 +126,10 @@ fn run(motions: &[Motion], ticks: usize, odom_noise_m: f64, lidar_noise_m: f64) 
         let truth: Vec<Pose2> = motions.iter().map(|m| m.pose(t)).collect();
         for w in 0..n {
             for j in 0..w {
-                assert!(truth[w].distance_m(&truth[j]) > 2.0 * RADIUS_M, "overlap at {tick}");
+                assert!(
+                    truth[w].distance_m(&truth[j]) > 2.0 * RADIUS_M,
+                    "overlap at {tick}"
+                );
             }
         }
         // Consecutive ticks always use different permutations.
@@ -193,7 +207,7 @@ fn three_robots_with_odometry_and_lidar_noise() {
 fn near_tie_broken_by_heading() {
     let mut id = SelfIdentifier::new(IdentifyConfig::default());
     let a0 = Pose2::new(1.0, 1.0, 0.0);
-    let b0 = Pose2::new(1.5, 1.5, PI);
+    let b0 = Pose2::new(1.6, 1.8, PI);
     let scan = truth_scan(a0, &[b0]);
     let first = id.identify(Pose2::default(), &scan, &[b0, a0]).unwrap();
     assert_eq!((first.self_index, first.method), (1, Method::Bootstrap));
@@ -248,9 +262,14 @@ fn bootstrap_picks_the_right_robot_from_the_scan() {
                 list.reverse();
                 let mut id = SelfIdentifier::new(IdentifyConfig::default());
                 // Odometry is irrelevant to a bootstrap.
-                let got = id.identify(Pose2::new(5.0, -3.0, 1.0), &scan, &list).unwrap();
+                let got = id
+                    .identify(Pose2::new(5.0, -3.0, 1.0), &scan, &list)
+                    .unwrap();
                 assert_eq!(got.method, Method::Bootstrap);
-                assert_eq!(got.self_pose, poses[me], "n = {n}, me = {me}, noisy = {noisy}");
+                assert_eq!(
+                    got.self_pose, poses[me],
+                    "n = {n}, me = {me}, noisy = {noisy}"
+                );
                 assert!(got.margin_m > 0.05, "margin {}", got.margin_m);
             }
         }
@@ -303,9 +322,7 @@ fn symmetric_start_is_flagged_and_retried() {
     // A moves, B does not: the symmetry breaks and the retried bootstrap finds A.
     let a1 = Pose2::new(1.0, 1.0, 0.4);
     let o1 = odom(a, a1);
-    let second = id
-        .identify(o1, &truth_scan(a1, &[b]), &[b, a1])
-        .unwrap();
+    let second = id.identify(o1, &truth_scan(a1, &[b]), &[b, a1]).unwrap();
     assert_eq!((second.self_index, second.method), (1, Method::Bootstrap));
     assert!(second.margin_m > 0.02);
     let a2 = Pose2::new(1.2, 1.0, 0.4);
@@ -332,12 +349,18 @@ fn errors_leave_the_state_unchanged() {
         Err(IdentifyError::NonFiniteOdometry(_))
     ));
     assert_eq!(
-        id.identify(Pose2::default(), &[], &[Pose2::default(), Pose2::new(1.0, 1.0, 0.0)]),
+        id.identify(
+            Pose2::default(),
+            &[],
+            &[Pose2::default(), Pose2::new(1.0, 1.0, 0.0)]
+        ),
         Err(IdentifyError::UnusableScan { rays: 0 })
     );
     assert_eq!(id.stats(), IdentifyStats::default());
     assert_eq!(id.stats().accuracy(), None);
     // A single robot needs no scan at all... except to bootstrap, which is then trivial.
-    let solo = id.identify(Pose2::default(), &[2.0], &[Pose2::new(1.0, 1.0, 0.0)]).unwrap();
+    let solo = id
+        .identify(Pose2::default(), &[2.0], &[Pose2::new(1.0, 1.0, 0.0)])
+        .unwrap();
     assert_eq!((solo.self_index, solo.margin_m), (0, f64::INFINITY));
 }

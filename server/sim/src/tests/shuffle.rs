@@ -23,6 +23,11 @@ fn no_fixed_order_and_same_multiset_as_truth() {
                 .find(|&k| !used[k] && list[k] == truth)
                 .expect("every truth pose is in the list, bit for bit");
             used[index] = true;
+            assert_eq!(
+                world.shuffled_ids()[index],
+                robot,
+                "the id permutation follows the list"
+            );
             seen[index] += 1;
         }
         world.step(&cmds).unwrap();
