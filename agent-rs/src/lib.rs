@@ -7,6 +7,14 @@
 
 #![warn(missing_docs)]
 
+pub use arena_core as core;
+#[cfg(feature = "nn")]
+pub use arena_nn as nn;
+
+#[cfg(feature = "nn")]
+pub mod learner;
 #[cfg(feature = "link")]
 pub mod link;
 pub mod policy;
+#[cfg(feature = "nn")]
+pub mod train;

@@ -75,6 +75,7 @@ pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
         .wait()
         .map_err(|e| anyhow!("cannot watch the server's token: {e}"))?;
     let cmd_pub = declare_publisher(&session, keys::cmd_vel(prefix, robot))?;
+    let telemetry_pub = declare_publisher(&session, keys::telemetry(prefix, robot))?;
     let _token = session
         .liveliness()
         .declare_token(keys::agent_token(prefix, robot))
@@ -108,7 +109,19 @@ pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
                 continue;
             }
         }
-        let action = policy.act(&obs);
+        let decision = match policy.decide(&obs) {
+            Ok(decision) => decision,
+            Err(e) => {
+                let _ = policy.finish();
+                return Err(e.context(format!("robot {robot}: decision at tick {} failed", obs.tick)));
+            }
+        };
+        let action = decision.action;
+        // Telemetry first: the server records tick n when it has every tick-n command, and
+        // messages of one session arrive in order.
+        if let Some(telemetry) = decision.telemetry {
+            put(&telemetry_pub, telemetry.encode());
+        }
         let cmd = TwistStamped {
             header: Header {
                 stamp: obs.header.stamp,
@@ -141,6 +154,7 @@ pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
     );
     drop(_token);
     let _ = session.close().wait();
+    policy.finish()?;
     Ok(stats)
 }
 

@@ -1,28 +1,86 @@
-//! `arena-agent`: drive robot K of an arena with a policy.
+//! `arena-agent`: drive robot K of an arena with a policy, or train an LSTM predictor.
 
+use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{bail, Result};
+use arena_agent::learner::{Learner, LearnerConfig};
 use arena_agent::link::{self, LinkOptions};
 use arena_agent::policy::{Policy, RandomTurns, Straight, PAPER_LINEAR_MPS};
+use arena_agent::train::{train_lstm, TrainLstmOptions};
+use arena_core::{Metric, PoseOrder};
+use arena_nn::TrainConfig;
 use arena_transport::ConnectArgs;
-use clap::Parser;
+use clap::{Args, Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "arena-agent", version, about = "Arena robot agent (Rust)")]
+#[command(
+    name = "arena-agent",
+    version,
+    about = "Arena robot agent (Rust): scripted policies or the paper's DQN + LSTM anticipation",
+    args_conflicts_with_subcommands = true
+)]
 struct Cli {
+    #[command(subcommand)]
+    command: Option<Cmd>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Train the LSTM predictor on recorded histories (`--record` files).
+    TrainLstm(TrainArgs),
+}
+
+#[derive(Args)]
+struct RunArgs {
     /// Robot index to drive.
     #[arg(long)]
-    robot: usize,
-    /// Policy: `straight` or `random` (uniform over the paper's three turn rates).
+    robot: Option<usize>,
+    /// Policy: `dqn` (the paper's agent), `straight`, or `random` (uniform over the paper's
+    /// three turn rates).
     #[arg(long, default_value = "random")]
     policy: String,
-    /// Seed of the policy's random draws.
+    /// Seed of every random draw of the agent (weights, policy, replay sampling).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Forward speed of the scripted policies in m/s.
+    /// Forward speed in m/s.
     #[arg(long, default_value_t = PAPER_LINEAR_MPS)]
     speed_mps: f64,
+    /// Anticipation: `none` or `lstm` (needs --model).
+    #[arg(long, default_value = "none")]
+    anticipation: String,
+    /// LSTM predictor (safetensors, from `train-lstm` or the Python agent).
+    #[arg(long, value_name = "FILE")]
+    model: Option<PathBuf>,
+    /// Distance of the anticipation term: euclidean, manhattan, squared_euclidean.
+    #[arg(long, default_value = "euclidean")]
+    metric: Metric,
+    /// Weight k of the anticipation term Cr in the Bellman target.
+    #[arg(long, default_value_t = 1.0)]
+    k: f64,
+    /// Order of the two poses in the state: self_first (default) or received.
+    #[arg(long, default_value = "self_first")]
+    pose_order: PoseOrder,
+    /// Record the 8 LSTM features per tick to this CSV.
+    #[arg(long, value_name = "FILE")]
+    record: Option<PathBuf>,
+    /// Save the DQN here when the run ends (safetensors).
+    #[arg(long, value_name = "FILE")]
+    save_model: Option<PathBuf>,
+    /// Start from this DQN instead of fresh weights.
+    #[arg(long, value_name = "FILE")]
+    load_model: Option<PathBuf>,
+    /// Transitions stored before training starts.
+    #[arg(long, default_value_t = 1000)]
+    warmup_steps: usize,
+    /// Sync the target network every N train steps (0: no target network).
+    #[arg(long, default_value_t = 1000)]
+    target_sync_steps: u64,
+    /// Replay buffer capacity.
+    #[arg(long, default_value_t = 10_000)]
+    buffer_capacity: usize,
     /// Seconds to wait for the server before giving up.
     #[arg(long, default_value_t = 30.0)]
     wait_server_secs: f64,
@@ -30,7 +88,46 @@ struct Cli {
     connect: ConnectArgs,
 }
 
+#[derive(Args)]
+struct TrainArgs {
+    /// History CSV files (tick order), e.g. runs/<id>/robot_0/history.csv.
+    #[arg(long, required = true, num_args = 1..)]
+    data: Vec<PathBuf>,
+    /// Model file to write.
+    #[arg(long, value_name = "MODEL.safetensors")]
+    out: PathBuf,
+    /// Per-epoch losses CSV (default: <out>.losses.csv).
+    #[arg(long, value_name = "FILE")]
+    losses_csv: Option<PathBuf>,
+    /// Epochs (the paper's 50).
+    #[arg(long, default_value_t = 50)]
+    epochs: usize,
+    /// Minibatch size.
+    #[arg(long, default_value_t = 32)]
+    batch_size: usize,
+    /// Adam learning rate.
+    #[arg(long, default_value_t = 5e-4)]
+    lr: f64,
+    /// L2 weight decay (PyTorch Adam semantics).
+    #[arg(long, default_value_t = 1e-5)]
+    weight_decay: f64,
+    /// Fraction of the data, from its end, used for validation (chronological split).
+    #[arg(long, default_value_t = 0.2)]
+    val_fraction: f64,
+    /// Stop after N epochs without validation improvement (off by default, as in the paper).
+    #[arg(long, value_name = "N")]
+    early_stopping: Option<usize>,
+    /// Seed of the initialisation, shuffling and dropout.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
 fn main() {
+    // Before any thread starts: candle's matmul must stay single-threaded (see arena_nn::threads).
+    arena_nn::ensure_single_threaded();
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
     tracing_subscriber::fmt()
@@ -46,21 +143,115 @@ fn main() {
 
 fn real_main() -> Result<()> {
     let cli = Cli::parse();
-    let mut policy: Box<dyn Policy> = match cli.policy.as_str() {
-        "straight" => Box::new(Straight {
-            linear_mps: cli.speed_mps,
-        }),
-        "random" => Box::new(RandomTurns::new(cli.speed_mps, cli.seed)),
-        other => bail!("unknown --policy {other:?}: expected straight or random"),
+    match cli.command {
+        Some(Cmd::TrainLstm(args)) => train(args),
+        None => run(cli.run),
+    }
+}
+
+fn run(cli: RunArgs) -> Result<()> {
+    let Some(robot) = cli.robot else {
+        bail!("--robot K is required (or use the train-lstm subcommand)");
     };
     if !(cli.wait_server_secs.is_finite() && cli.wait_server_secs > 0.0) {
         bail!("--wait-server-secs must be positive");
     }
+    let model = match cli.anticipation.as_str() {
+        "none" => None,
+        "lstm" => match &cli.model {
+            Some(path) => Some(path.clone()),
+            None => bail!("--anticipation lstm needs --model FILE (train one with train-lstm)"),
+        },
+        other => bail!("unknown --anticipation {other:?}: expected none or lstm"),
+    };
+    let mut policy: Box<dyn Policy> = match cli.policy.as_str() {
+        "straight" => Box::new(Straight { linear_mps: cli.speed_mps }),
+        "random" => Box::new(RandomTurns::new(cli.speed_mps, cli.seed)),
+        "dqn" => {
+            let mut config = LearnerConfig {
+                seed: cli.seed,
+                warmup_steps: cli.warmup_steps,
+                buffer_capacity: cli.buffer_capacity,
+                linear_mps: cli.speed_mps,
+                model,
+                load_model: cli.load_model.clone(),
+                save_model: cli.save_model.clone(),
+                record: cli.record.clone(),
+                ..LearnerConfig::default()
+            };
+            config.dqn.target_sync_steps = cli.target_sync_steps;
+            config.state.order = cli.pose_order;
+            config.anticipation.metric = cli.metric;
+            config.anticipation.k = cli.k;
+            Box::new(Learner::new(config)?)
+        }
+        other => bail!("unknown --policy {other:?}: expected dqn, straight or random"),
+    };
+    if cli.policy != "dqn" && (cli.record.is_some() || cli.model.is_some()) {
+        bail!("--record and --model need --policy dqn");
+    }
     let opts = LinkOptions {
-        robot: cli.robot,
+        robot,
         connect: cli.connect,
         wait_server: Duration::from_secs_f64(cli.wait_server_secs),
     };
     link::run(&opts, policy.as_mut())?;
+    Ok(())
+}
+
+fn train(args: TrainArgs) -> Result<()> {
+    let opts = TrainLstmOptions {
+        data: args.data,
+        out: args.out,
+        losses_csv: args.losses_csv,
+        train: TrainConfig {
+            epochs: args.epochs,
+            batch_size: args.batch_size,
+            lr: args.lr,
+            weight_decay: args.weight_decay,
+            val_fraction: args.val_fraction,
+            early_stopping_patience: args.early_stopping,
+            seed: args.seed,
+        },
+        seed: args.seed,
+    };
+    let bar = if args.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(opts.train.epochs as u64)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} epoch {pos}/{len}  {msg}",
+        )
+        .expect("valid template"),
+    );
+    let outcome = train_lstm(&opts, |epoch| {
+        bar.set_position(epoch.epoch as u64);
+        bar.set_message(format!(
+            "train {:.4}  val {}",
+            epoch.train_loss,
+            epoch.val_loss.map(|v| format!("{v:.4}")).unwrap_or_else(|| "-".into())
+        ));
+    })?;
+    bar.finish_and_clear();
+    let r = &outcome.report;
+    println!(
+        "trained on {} windows ({} train / {} validation), {} epochs{}",
+        outcome.samples,
+        r.n_train,
+        r.n_val,
+        r.epochs.len(),
+        if r.stopped_early { " (stopped early)" } else { "" }
+    );
+    match (r.final_val_rmse, outcome.baseline_rmse_m) {
+        (Some(rmse), Some(base)) => println!(
+            "test RMSE {rmse:.4} m (constant-velocity baseline {base:.4} m)"
+        ),
+        (Some(rmse), None) => println!("test RMSE {rmse:.4} m"),
+        _ => println!("no validation split: no test RMSE"),
+    }
+    println!("model: {}", opts.out.display());
+    println!("losses: {}", outcome.losses_csv.display());
     Ok(())
 }

@@ -2,6 +2,7 @@
 //! implementation of [`Policy`].
 
 use arena_protocol::msg::Observation;
+use arena_protocol::telemetry::Telemetry;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -19,10 +20,24 @@ pub struct Action {
     pub angular_radps: f64,
 }
 
+/// What a policy decided for one observation.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Decision {
+    /// The command to send.
+    pub action: Action,
+    /// What to report on the telemetry key before the command (None: report nothing).
+    pub telemetry: Option<Telemetry>,
+}
+
 /// Chooses one action per observation. Called once per tick, in tick order.
 pub trait Policy {
-    /// The action for this observation.
-    fn act(&mut self, obs: &Observation) -> Action;
+    /// The decision for this observation. An error ends the agent (with its records kept).
+    fn decide(&mut self, obs: &Observation) -> anyhow::Result<Decision>;
+
+    /// Called once when the run ends: flush records, save models.
+    fn finish(&mut self) -> anyhow::Result<()> {
+        Ok(())
+    }
 }
 
 /// Always straight ahead at a fixed speed.
@@ -33,11 +48,11 @@ pub struct Straight {
 }
 
 impl Policy for Straight {
-    fn act(&mut self, _obs: &Observation) -> Action {
-        Action {
-            linear_mps: self.linear_mps,
-            angular_radps: 0.0,
-        }
+    fn decide(&mut self, _obs: &Observation) -> anyhow::Result<Decision> {
+        Ok(Decision {
+            action: Action { linear_mps: self.linear_mps, angular_radps: 0.0 },
+            telemetry: None,
+        })
     }
 }
 
@@ -59,12 +74,15 @@ impl RandomTurns {
 }
 
 impl Policy for RandomTurns {
-    fn act(&mut self, _obs: &Observation) -> Action {
+    fn decide(&mut self, _obs: &Observation) -> anyhow::Result<Decision> {
         let index = self.rng.random_range(0..PAPER_ANGULAR_ACTIONS_RADPS.len());
-        Action {
-            linear_mps: self.linear_mps,
-            angular_radps: PAPER_ANGULAR_ACTIONS_RADPS[index],
-        }
+        Ok(Decision {
+            action: Action {
+                linear_mps: self.linear_mps,
+                angular_radps: PAPER_ANGULAR_ACTIONS_RADPS[index],
+            },
+            telemetry: None,
+        })
     }
 }
 
@@ -80,7 +98,7 @@ mod tests {
         let mut c = RandomTurns::new(PAPER_LINEAR_MPS, 4);
         let run = |p: &mut RandomTurns| {
             (0..300)
-                .map(|_| p.act(&obs).angular_radps)
+                .map(|_| p.decide(&obs).unwrap().action.angular_radps)
                 .collect::<Vec<_>>()
         };
         let (ra, rb, rc) = (run(&mut a), run(&mut b), run(&mut c));
@@ -95,7 +113,7 @@ mod tests {
     fn straight_goes_straight() {
         let mut p = Straight { linear_mps: 0.2 };
         assert_eq!(
-            p.act(&Observation::default()),
+            p.decide(&Observation::default()).unwrap().action,
             Action {
                 linear_mps: 0.2,
                 angular_radps: 0.0

@@ -5,8 +5,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use arena_nn::{
-    Dqn, DqnConfig, DqnSample, LstmConfig, LstmPredictor, TrainConfig, Window, N_FEATURES,
-    STATE_DIM, WINDOW,
+    Dqn, DqnConfig, DqnSample, LstmConfig, LstmPredictor, TrainConfig, Window, STATE_DIM, WINDOW,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -98,7 +97,6 @@ fn main() {
             ]
         })
         .collect();
-    let _ = N_FEATURES;
     let mut lstm = LstmPredictor::new(LstmConfig::default()).expect("lstm");
     let w0 = windows[0];
     if selected("lstm_predict") {
@@ -110,18 +108,18 @@ fn main() {
             }),
         );
     }
-    // One epoch over exactly one batch of 32 = one train step (+ the cheap weight copy).
-    let cfg = TrainConfig {
-        epochs: 1,
-        val_fraction: 0.0,
-        ..TrainConfig::default()
-    };
+    // One `train_batch` = forward with dropout, backward, Adam step, weight copy for inference.
+    let mut opt = lstm.optimizer(&TrainConfig::default()).expect("optimizer");
+    let mut dropout_rng = ChaCha8Rng::seed_from_u64(3);
     if selected("lstm_train") {
         report(
             "LSTM train step (batch 32)",
             15000.0,
-            time(21, 3, || {
-                black_box(lstm.train(&windows, &targets, &cfg, |_| {}).expect("train"));
+            time(21, 5, || {
+                black_box(
+                    lstm.train_batch(&mut opt, &windows, &targets, Some(&mut dropout_rng))
+                        .expect("train"),
+                );
             }),
         );
     }

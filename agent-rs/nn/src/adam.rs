@@ -47,6 +47,8 @@ struct Slot {
 /// θ ← θ − (α / (1 − β1ᵗ)) · m / (√v / √(1 − β2ᵗ) + ε)
 /// ```
 ///
+/// One deviation, far below f32 resolution of any update: subnormal moments are flushed to zero.
+///
 /// The moments live in plain `Vec<f32>`s and the update runs as one loop per parameter, which is
 /// much cheaper than a dozen candle ops per tensor at these sizes. Parameters without a gradient
 /// in the [`GradStore`] are left alone (their moments too), as in PyTorch.
@@ -130,6 +132,15 @@ impl Optimizer for Adam {
                 let g = if wd != 0.0 { g + wd * *p } else { g };
                 *m += w1 * (g - *m);
                 *v = *v * b2 + w2 * g * g;
+                // Flush subnormal moments to zero: a parameter whose gradient stays exactly zero
+                // (a dead ReLU unit) otherwise decays into subnormals, which are ~100× slower
+                // to compute with; the effect on θ is below 1e-30.
+                if m.abs() < f32::MIN_POSITIVE {
+                    *m = 0.0;
+                }
+                if *v < f32::MIN_POSITIVE {
+                    *v = 0.0;
+                }
                 let denom = v.sqrt() / bc2_sqrt + eps;
                 *p += -step_size * (*m / denom);
             }

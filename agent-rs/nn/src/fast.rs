@@ -196,3 +196,52 @@ impl LstmNet {
         self.head.forward(&input[(steps - 1) * h..steps * h], out);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dot_matches_a_naive_sum() {
+        for n in [0, 1, 7, 8, 9, 50, 58, 100] {
+            let a: Vec<f32> = (0..n).map(|i| (i as f32 * 0.37).sin()).collect();
+            let b: Vec<f32> = (0..n).map(|i| (i as f32 * 0.11).cos()).collect();
+            let naive: f64 = a.iter().zip(&b).map(|(x, y)| (x * y) as f64).sum();
+            assert!((dot(&a, &b) as f64 - naive).abs() < 1e-5, "n {n}");
+        }
+    }
+
+    #[test]
+    fn tanh_and_sigmoid_are_accurate() {
+        for i in -2000..=2000 {
+            let x = i as f32 / 100.0;
+            assert!((tanh(x) - x.tanh()).abs() < 2e-7, "tanh({x})");
+            let s = 1.0 / (1.0 + (-(x as f64)).exp());
+            assert!((sigmoid(x) as f64 - s).abs() < 2e-7, "sigmoid({x})");
+        }
+        assert_eq!((tanh(100.0), tanh(-100.0)), (1.0, -1.0));
+        assert_eq!((sigmoid(200.0), sigmoid(-200.0)), (1.0, 0.0));
+    }
+
+    #[test]
+    fn mlp_forward_applies_relu_between_layers() {
+        let l1 = Dense {
+            w: vec![1.0, -1.0],
+            b: vec![0.0, 0.0],
+            n_in: 1,
+            n_out: 2,
+        };
+        let l2 = Dense {
+            w: vec![1.0, 1.0],
+            b: vec![0.5],
+            n_in: 2,
+            n_out: 1,
+        };
+        let mlp = Mlp {
+            layers: vec![l1, l2],
+        };
+        let mut out = [0f32];
+        mlp.forward(&[2.0], &mut out);
+        assert_eq!(out, [2.5]); // relu(2) + relu(−2) + 0.5
+    }
+}

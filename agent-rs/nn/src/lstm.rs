@@ -65,8 +65,11 @@ pub(crate) struct LayerVars {
 /// `norm.target_mean`, `norm.target_std` `[4]`. The network's output is the standardised target;
 /// [`LstmPredictor::predict`] returns positions in metres.
 ///
-/// Training runs through candle's autograd (see [`crate::TrainConfig`]); [`LstmPredictor::predict`]
-/// uses a hand-written f32 forward pass over weights copied out of candle.
+/// Training runs through candle's autograd (see [`crate::TrainConfig`]): the matmuls are candle
+/// ops, the cell's element-wise part three fused custom ops with hand-written backward passes
+/// (`lstm_cell.rs`, about 2× faster than plain candle ops here). [`LstmPredictor::predict`] uses
+/// a hand-written f32 forward pass over weights copied out of candle after every update; both
+/// match PyTorch within 1e-6 (tests/pytorch_parity.rs).
 #[derive(Debug)]
 pub struct LstmPredictor {
     pub(crate) config: LstmConfig,
@@ -255,7 +258,9 @@ impl LstmPredictor {
                 let a = pre.apply_op2(&bias, GateActivation)?;
                 let c = a.apply_op2(&c_t, CellState)?;
                 let hn = a.apply_op2(&c, CellOutput)?;
-                outs.push(hn.clone());
+                if l + 1 < n_layers {
+                    outs.push(hn.clone());
+                }
                 h_t = Some(hn);
                 c_t = c;
             }

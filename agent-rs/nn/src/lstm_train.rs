@@ -116,47 +116,20 @@ impl LstmPredictor {
         let (train_y, val_y) = targets.split_at(n_train);
         self.norm = Normalization::fit(train_w, train_y)?;
 
-        // Standardised training data, flattened once.
-        let xs: Vec<f32> = train_w
-            .iter()
-            .flat_map(|w| w.iter().flat_map(|r| self.norm.standardize_input(r)))
-            .collect();
-        let ys: Vec<f32> = train_y
-            .iter()
-            .flat_map(|y| self.norm.standardize_target(y))
-            .collect();
-
-        let mut opt = Adam::new(
-            self.vars(),
-            AdamConfig {
-                lr: config.lr,
-                weight_decay: config.weight_decay,
-                ..AdamConfig::default()
-            },
-        )?;
+        let mut opt = self.optimizer(config)?;
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
         let mut order: Vec<usize> = (0..n_train).collect();
         let mut reports = Vec::with_capacity(config.epochs);
         let mut best: Option<(f32, usize, Vec<Tensor>)> = None;
         let mut stopped_early = false;
-        let row = WINDOW * N_FEATURES;
         for epoch in 1..=config.epochs {
             order.shuffle(&mut rng);
             let mut loss_sum = 0f64;
             for batch in order.chunks(config.batch_size) {
-                let b = batch.len();
-                let mut bx = Vec::with_capacity(b * row);
-                let mut by = Vec::with_capacity(b * N_OUTPUTS);
-                for &i in batch {
-                    bx.extend_from_slice(&xs[i * row..(i + 1) * row]);
-                    by.extend_from_slice(&ys[i * N_OUTPUTS..(i + 1) * N_OUTPUTS]);
-                }
-                let x = Tensor::from_vec(bx, (b, WINDOW, N_FEATURES), &Device::Cpu)?;
-                let y = Tensor::from_vec(by, (b, N_OUTPUTS), &Device::Cpu)?;
-                let out = self.forward_t(&x, Some(&mut rng))?;
-                let loss = (out - y)?.sqr()?.mean_all()?;
-                loss_sum += loss.to_scalar::<f32>()? as f64 * b as f64;
-                opt.backward_step(&loss)?;
+                let bw: Vec<Window> = batch.iter().map(|&i| train_w[i]).collect();
+                let by: Vec<[f32; N_OUTPUTS]> = batch.iter().map(|&i| train_y[i]).collect();
+                let loss = self.step(&mut opt, &bw, &by, Some(&mut rng))?;
+                loss_sum += loss as f64 * batch.len() as f64;
             }
             self.refresh_fast()?;
             let (val_loss, val_rmse) = match self.evaluate(val_w, val_y)? {
@@ -205,6 +178,69 @@ impl LstmPredictor {
             final_epoch,
             final_val_rmse,
         })
+    }
+
+    /// An Adam optimiser over this model's parameters with `config`'s learning rate and weight
+    /// decay (for driving [`LstmPredictor::train_batch`] yourself).
+    pub fn optimizer(&self, config: &TrainConfig) -> Result<Adam> {
+        Ok(Adam::new(
+            self.vars(),
+            AdamConfig {
+                lr: config.lr,
+                weight_decay: config.weight_decay,
+                ..AdamConfig::default()
+            },
+        )?)
+    }
+
+    /// One gradient step on one batch of raw windows and targets with the current
+    /// [`Normalization`] (not refitted): MSE of standardised targets, then `opt.step`. With
+    /// `dropout_rng`, training mode (dropout masks drawn from it); without, no dropout. Returns
+    /// the loss before the step.
+    pub fn train_batch(
+        &mut self,
+        opt: &mut Adam,
+        windows: &[Window],
+        targets: &[[f32; N_OUTPUTS]],
+        dropout_rng: Option<&mut ChaCha8Rng>,
+    ) -> Result<f32> {
+        let loss = self.step(opt, windows, targets, dropout_rng)?;
+        self.refresh_fast()?;
+        Ok(loss)
+    }
+
+    /// [`LstmPredictor::train_batch`] without refreshing the inference weights.
+    fn step(
+        &mut self,
+        opt: &mut Adam,
+        windows: &[Window],
+        targets: &[[f32; N_OUTPUTS]],
+        dropout_rng: Option<&mut ChaCha8Rng>,
+    ) -> Result<f32> {
+        let b = windows.len();
+        if b == 0 || targets.len() != b {
+            return Err(NnError::InvalidArgument(format!(
+                "batch of {b} windows and {} targets",
+                targets.len()
+            )));
+        }
+        let mut bx = Vec::with_capacity(b * WINDOW * N_FEATURES);
+        for w in windows {
+            for r in w {
+                bx.extend_from_slice(&self.norm.standardize_input(r));
+            }
+        }
+        let by: Vec<f32> = targets
+            .iter()
+            .flat_map(|y| self.norm.standardize_target(y))
+            .collect();
+        let x = Tensor::from_vec(bx, (b, WINDOW, N_FEATURES), &Device::Cpu)?;
+        let y = Tensor::from_vec(by, (b, N_OUTPUTS), &Device::Cpu)?;
+        let out = self.forward_t(&x, dropout_rng)?;
+        let loss = (out - y)?.sqr()?.mean_all()?;
+        let value = loss.to_scalar::<f32>()?;
+        opt.backward_step(&loss)?;
+        Ok(value)
     }
 
     /// `(standardised MSE, RMSE in metres)` on a data set in eval mode, None if it is empty.

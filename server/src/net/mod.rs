@@ -387,15 +387,14 @@ impl Server {
                 truth_json(tick, &before, &events).into_bytes(),
             );
         }
-        let run = &self.config.run;
+        // The same reward function the agents use, on the noiseless ground truth.
+        let reward = arena_core::RewardConfig {
+            collision_threshold_m: self.config.run.reward_collision_m,
+            near_threshold_m: self.config.run.reward_near_m,
+            ..arena_core::RewardConfig::default()
+        };
         let truth_rewards: Vec<f64> = (0..self.robot_count())
-            .map(|r| {
-                truth_reward(
-                    self.world.truth(r).frontal_min_m,
-                    run.reward_collision_m,
-                    run.reward_near_m,
-                )
-            })
+            .map(|r| reward.reward(self.world.truth(r).frontal_min_m))
             .collect();
         let telemetry: Vec<_> = self.telemetry.iter_mut().map(Option::take).collect();
         self.records
@@ -556,17 +555,6 @@ impl Server {
             "attached": self.attached_list(),
         });
         put(&self.link.status, status.to_string().into_bytes());
-    }
-}
-
-/// The paper's reward from a frontal minimum measured after the action.
-fn truth_reward(frontal_min_m: f64, collision_m: f64, near_m: f64) -> f64 {
-    if frontal_min_m < collision_m {
-        -1.0
-    } else if frontal_min_m < near_m {
-        -0.2
-    } else {
-        1.0
     }
 }
 

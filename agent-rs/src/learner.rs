@@ -1,0 +1,244 @@
+//! The paper's learning agent: DQN with a Boltzmann policy, optionally with the LSTM
+//! anticipation term Cr in its Bellman target. Everything that is not a neural network comes
+//! from `arena-core` (shared with the Python agent); the networks from `arena-nn`.
+//!
+//! One tick, for observation t:
+//! observe → identify self → state s_t → reward R_t (of a_{t−1}, from this scan) → history row →
+//! (anticipation with a full 20-step history) predict positions at t+1 → Cr_t → store
+//! (s_{t−1}, a_{t−1}, R_t, Cr_t, s_t) → one training step after the warm-up → act a_t.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use arena_core::{
+    build_state, AnticipationConfig, BoltzmannPolicy, HistoryRow, HistoryWriter, IdentifyConfig,
+    Pose2, ReplayBuffer, RewardConfig, RollingHistory, SelfIdentifier, State, StateConfig,
+};
+use arena_nn::{Dqn, DqnConfig, DqnSample, LstmPredictor, Window, WINDOW};
+use arena_protocol::msg::{Observation, Pose};
+use arena_protocol::telemetry::Telemetry;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::policy::{Action, Decision, Policy};
+
+/// Everything a learning agent is configured with (the paper's values by default).
+#[derive(Clone, Debug)]
+pub struct LearnerConfig {
+    /// Seed of the weights, the policy's draws and the replay sampling.
+    pub seed: u64,
+    /// DQN hyper-parameters.
+    pub dqn: DqnConfig,
+    /// Transitions stored before training starts.
+    pub warmup_steps: usize,
+    /// Replay buffer capacity.
+    pub buffer_capacity: usize,
+    /// k_t = 1 + ⌊t / period⌋.
+    pub kt_period_steps: u64,
+    /// Forward speed of every action (m/s).
+    pub linear_mps: f64,
+    /// State normalisation and pose order.
+    pub state: StateConfig,
+    /// Reward thresholds.
+    pub reward: RewardConfig,
+    /// Cr metric, thresholds and weight (used only with a model).
+    pub anticipation: AnticipationConfig,
+    /// The LSTM predictor, for anticipation.
+    pub model: Option<PathBuf>,
+    /// Start from these DQN weights instead of a fresh initialisation.
+    pub load_model: Option<PathBuf>,
+    /// Write the DQN weights here when the run ends.
+    pub save_model: Option<PathBuf>,
+    /// Record the 8 LSTM features per tick to this CSV (the LSTM's training data).
+    pub record: Option<PathBuf>,
+}
+
+impl Default for LearnerConfig {
+    fn default() -> Self {
+        LearnerConfig {
+            seed: 0,
+            dqn: DqnConfig::default(),
+            warmup_steps: 1000,
+            buffer_capacity: 10_000,
+            kt_period_steps: arena_core::DEFAULT_KT_PERIOD_STEPS,
+            linear_mps: arena_core::LINEAR_MPS,
+            state: StateConfig::default(),
+            reward: RewardConfig::default(),
+            anticipation: AnticipationConfig::default(),
+            model: None,
+            load_model: None,
+            save_model: None,
+            record: None,
+        }
+    }
+}
+
+/// The DQN agent of one robot.
+pub struct Learner {
+    config: LearnerConfig,
+    dqn: Dqn,
+    lstm: Option<LstmPredictor>,
+    identifier: SelfIdentifier,
+    boltzmann: BoltzmannPolicy,
+    replay: ReplayBuffer<DqnSample>,
+    history: RollingHistory,
+    recorder: Option<HistoryWriter>,
+    rng: ChaCha8Rng,
+    previous: Option<(State, usize)>,
+    decisions: u64,
+    last_tick: Option<u64>,
+}
+
+fn pose2(p: &Pose) -> Pose2 {
+    Pose2::new(p.position.x, p.position.y, p.orientation.yaw_rad())
+}
+
+impl Learner {
+    /// Builds the agent: fresh or loaded DQN, optional LSTM, optional history recorder.
+    pub fn new(config: LearnerConfig) -> Result<Learner> {
+        let mut dqn_config = config.dqn;
+        dqn_config.seed = config.seed;
+        dqn_config.anticipation_weight = config.anticipation.k as f32;
+        let dqn = match &config.load_model {
+            Some(path) => Dqn::load(path, dqn_config)
+                .with_context(|| format!("cannot load DQN {}", path.display()))?,
+            None => Dqn::new(dqn_config).context("cannot build the DQN")?,
+        };
+        let lstm = match &config.model {
+            Some(path) => Some(
+                LstmPredictor::load(path)
+                    .with_context(|| format!("cannot load LSTM {}", path.display()))?,
+            ),
+            None => None,
+        };
+        let recorder = match &config.record {
+            Some(path) => {
+                if let Some(dir) = path.parent() {
+                    std::fs::create_dir_all(dir)
+                        .with_context(|| format!("cannot create {}", dir.display()))?;
+                }
+                Some(
+                    HistoryWriter::create(path)
+                        .with_context(|| format!("cannot create {}", path.display()))?,
+                )
+            }
+            None => None,
+        };
+        let identify = IdentifyConfig {
+            arena_side_m: config.state.arena_side_m,
+            range_max_m: config.state.range_max_m,
+            ..IdentifyConfig::default()
+        };
+        Ok(Learner {
+            identifier: SelfIdentifier::new(identify),
+            boltzmann: BoltzmannPolicy { period_steps: config.kt_period_steps },
+            replay: ReplayBuffer::new(config.buffer_capacity.max(1))
+                .map_err(|e| anyhow::anyhow!("{e}"))?,
+            history: RollingHistory::new(WINDOW),
+            rng: ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_0f_a9e47),
+            recorder,
+            dqn,
+            lstm,
+            config,
+            previous: None,
+            decisions: 0,
+            last_tick: None,
+        })
+    }
+
+    fn decide(&mut self, obs: &Observation) -> Result<Decision> {
+        let scan = &obs.scan.ranges;
+        let odom = pose2(&obs.odom.pose.pose);
+        let twist = &obs.odom.twist.twist;
+        let poses: Vec<Pose2> = obs.poses.poses.iter().map(pose2).collect();
+        let me = self.identifier.identify(odom, scan, &poses)?;
+        let state = build_state(&self.config.state, twist.linear.x, scan, &poses, me.self_index)?;
+        let other = arena_core::nearest_other(&poses, me.self_index)
+            .map(|i| poses[i])
+            .unwrap_or(me.self_pose);
+        let row = HistoryRow::new(obs.tick, twist.linear.x, twist.angular.z, me.self_pose, other);
+        if self.last_tick.is_some_and(|t| t + 1 != obs.tick) {
+            self.history.clear();
+        }
+        self.last_tick = Some(obs.tick);
+        self.history.push(&row);
+        if let Some(recorder) = &mut self.recorder {
+            recorder.write_row(&row)?;
+        }
+        let mut telemetry = Telemetry {
+            tick: obs.tick,
+            self_index: Some(me.self_index),
+            ..Telemetry::default()
+        };
+        let mut cr = 0.0;
+        if let (Some(lstm), Some(window)) = (&self.lstm, self.history.window()) {
+            let window: Window = window
+                .try_into()
+                .map_err(|_| anyhow::anyhow!("history window is not {WINDOW} rows"))?;
+            let prediction = lstm.predict(&window);
+            cr = self.config.anticipation.cr_from_prediction(prediction);
+            telemetry.cr = Some(cr);
+            telemetry.prediction = Some(prediction.map(f64::from));
+        }
+        if let Some((prev_state, prev_action)) = self.previous {
+            let reward = self.config.reward.reward_for_scan(scan);
+            telemetry.reward = Some(reward);
+            self.replay.push(DqnSample {
+                state: prev_state,
+                action: prev_action,
+                reward: reward as f32,
+                cr: cr as f32,
+                next_state: state,
+            });
+            if self.replay.len() >= self.config.warmup_steps.max(1) {
+                let batch = self.replay.sample(self.config.dqn.batch_size, &mut self.rng);
+                telemetry.loss = Some(f64::from(self.dqn.train_step(&batch)?));
+            }
+        }
+        let q = self.dqn.q_values(&state);
+        let choice = self.boltzmann.choose(&q, self.decisions, &mut self.rng);
+        self.decisions += 1;
+        self.previous = Some((state, choice.action));
+        telemetry.action = Some(choice.action);
+        telemetry.q_values = q.iter().map(|&v| f64::from(v)).collect();
+        telemetry.k_t = Some(choice.k_t);
+        Ok(Decision {
+            action: Action {
+                linear_mps: self.config.linear_mps,
+                angular_radps: arena_core::action_angular_radps(choice.action)
+                    .ok_or_else(|| anyhow::anyhow!("action {} out of range", choice.action))?,
+            },
+            telemetry: Some(telemetry),
+        })
+    }
+}
+
+impl Policy for Learner {
+    fn decide(&mut self, obs: &Observation) -> Result<Decision> {
+        Learner::decide(self, obs)
+    }
+
+    fn finish(&mut self) -> Result<()> {
+        if let Some(recorder) = self.recorder.take() {
+            let rows = recorder.finish()?;
+            tracing::info!("history: {rows} rows recorded");
+        }
+        if let Some(path) = &self.config.save_model {
+            if let Some(dir) = path.parent() {
+                std::fs::create_dir_all(dir)?;
+            }
+            self.dqn
+                .save(path)
+                .with_context(|| format!("cannot save DQN {}", path.display()))?;
+            tracing::info!("DQN saved to {}", path.display());
+        }
+        let stats = self.identifier.stats();
+        tracing::info!(
+            "{} decisions; self-identification: {} calls, {} bootstraps",
+            self.decisions,
+            stats.calls,
+            stats.bootstraps
+        );
+        Ok(())
+    }
+}
