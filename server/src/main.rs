@@ -116,9 +116,25 @@ struct RunArgs {
     /// Listen endpoint of the server (default: a free port on 127.0.0.1); agents connect to it.
     #[command(flatten)]
     connect: ConnectArgs,
-    /// Policy of every agent.
+    /// Policy of every agent: dqn, random or straight.
     #[arg(long, default_value = "random")]
     policy: String,
+    /// Anticipation of the DQN agents: none or lstm (needs --model).
+    #[arg(long, default_value = "none")]
+    anticipation: String,
+    /// LSTM model of each agent; `{robot}` is replaced by the robot index,
+    /// e.g. `runs/base/robot_{robot}/lstm.safetensors`.
+    #[arg(long, value_name = "FILE")]
+    model: Option<String>,
+    /// Distance of the anticipation term: euclidean, manhattan, squared_euclidean.
+    #[arg(long)]
+    metric: Option<String>,
+    /// Weight k of the anticipation term.
+    #[arg(long)]
+    k: Option<f64>,
+    /// Do not record each DQN agent's history (robot_<k>/history.csv in the run directory).
+    #[arg(long)]
+    no_history: bool,
     /// The `arena-agent` executable (default: next to `arena`).
     #[arg(long, value_name = "FILE")]
     agent_bin: Option<PathBuf>,
@@ -187,6 +203,23 @@ fn real_main() -> Result<()> {
                 None => run::sibling_binary("arena-agent")?,
             };
             let mut agent_args = vec!["--policy".to_string(), args.policy.clone()];
+            if args.policy == "dqn" {
+                agent_args.extend(["--anticipation".into(), args.anticipation.clone()]);
+                if let Some(model) = &args.model {
+                    agent_args.extend(["--model".into(), model.clone()]);
+                }
+                if let Some(metric) = &args.metric {
+                    agent_args.extend(["--metric".into(), metric.clone()]);
+                }
+                if let Some(k) = args.k {
+                    agent_args.extend(["--k".into(), k.to_string()]);
+                }
+                if !args.no_history {
+                    agent_args.extend(["--record".into(), "{run}/robot_{robot}/history.csv".into()]);
+                }
+            } else if args.anticipation != "none" || args.model.is_some() {
+                anyhow::bail!("--anticipation and --model need --policy dqn");
+            }
             agent_args.extend(args.agent_args.iter().cloned());
             let outcome = run::run(
                 run::RunOptions {

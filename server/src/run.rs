@@ -26,7 +26,8 @@ pub struct RunOptions {
     /// The `arena-agent` executable.
     pub agent_bin: PathBuf,
     /// Extra arguments for every agent (policy and its options). `--robot`, `--seed` and the
-    /// connection flags are added per robot.
+    /// connection flags are added per robot; in each argument `{robot}` becomes the robot index
+    /// and `{run}` the run directory.
     pub agent_args: Vec<String>,
     /// Draw a progress bar on the terminal.
     pub progress_bar: bool,
@@ -106,7 +107,10 @@ impl Agents {
                 .arg("--seed")
                 .arg(agent_seed(opts.config.sim.seed, robot).to_string())
                 .args(connect.to_cli_args())
-                .args(&opts.agent_args)
+                .args(opts.agent_args.iter().map(|a| {
+                    a.replace("{robot}", &robot.to_string())
+                        .replace("{run}", &dir.display().to_string())
+                }))
                 .stdin(Stdio::null())
                 .stdout(log.try_clone()?)
                 .stderr(log)
