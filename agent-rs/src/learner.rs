@@ -22,6 +22,10 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::policy::{Action, Decision, Policy};
 
+/// Mixed into the seed of the policy/replay RNG so that it is a different stream from the one
+/// that initialises the weights (which uses the seed itself).
+const POLICY_RNG_STREAM: u64 = 0x9e37_79b9_7f4a_7c15;
+
 /// Everything a learning agent is configured with (the paper's values by default).
 #[derive(Clone, Debug)]
 pub struct LearnerConfig {
@@ -131,11 +135,13 @@ impl Learner {
         };
         Ok(Learner {
             identifier: SelfIdentifier::new(identify),
-            boltzmann: BoltzmannPolicy { period_steps: config.kt_period_steps },
+            boltzmann: BoltzmannPolicy {
+                period_steps: config.kt_period_steps,
+            },
             replay: ReplayBuffer::new(config.buffer_capacity.max(1))
                 .map_err(|e| anyhow::anyhow!("{e}"))?,
             history: RollingHistory::new(WINDOW),
-            rng: ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed_0f_a9e47),
+            rng: ChaCha8Rng::seed_from_u64(config.seed ^ POLICY_RNG_STREAM),
             recorder,
             dqn,
             lstm,
@@ -152,11 +158,23 @@ impl Learner {
         let twist = &obs.odom.twist.twist;
         let poses: Vec<Pose2> = obs.poses.poses.iter().map(pose2).collect();
         let me = self.identifier.identify(odom, scan, &poses)?;
-        let state = build_state(&self.config.state, twist.linear.x, scan, &poses, me.self_index)?;
+        let state = build_state(
+            &self.config.state,
+            twist.linear.x,
+            scan,
+            &poses,
+            me.self_index,
+        )?;
         let other = arena_core::nearest_other(&poses, me.self_index)
             .map(|i| poses[i])
             .unwrap_or(me.self_pose);
-        let row = HistoryRow::new(obs.tick, twist.linear.x, twist.angular.z, me.self_pose, other);
+        let row = HistoryRow::new(
+            obs.tick,
+            twist.linear.x,
+            twist.angular.z,
+            me.self_pose,
+            other,
+        );
         if self.last_tick.is_some_and(|t| t + 1 != obs.tick) {
             self.history.clear();
         }
@@ -191,7 +209,9 @@ impl Learner {
                 next_state: state,
             });
             if self.replay.len() >= self.config.warmup_steps.max(1) {
-                let batch = self.replay.sample(self.config.dqn.batch_size, &mut self.rng);
+                let batch = self
+                    .replay
+                    .sample(self.config.dqn.batch_size, &mut self.rng);
                 telemetry.loss = Some(f64::from(self.dqn.train_step(&batch)?));
             }
         }

@@ -113,7 +113,10 @@ pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
             Ok(decision) => decision,
             Err(e) => {
                 let _ = policy.finish();
-                return Err(e.context(format!("robot {robot}: decision at tick {} failed", obs.tick)));
+                return Err(e.context(format!(
+                    "robot {robot}: decision at tick {} failed",
+                    obs.tick
+                )));
             }
         };
         let action = decision.action;

@@ -165,7 +165,9 @@ fn run(cli: RunArgs) -> Result<()> {
         other => bail!("unknown --anticipation {other:?}: expected none or lstm"),
     };
     let mut policy: Box<dyn Policy> = match cli.policy.as_str() {
-        "straight" => Box::new(Straight { linear_mps: cli.speed_mps }),
+        "straight" => Box::new(Straight {
+            linear_mps: cli.speed_mps,
+        }),
         "random" => Box::new(RandomTurns::new(cli.speed_mps, cli.seed)),
         "dqn" => {
             let mut config = LearnerConfig {
@@ -231,7 +233,10 @@ fn train(args: TrainArgs) -> Result<()> {
         bar.set_message(format!(
             "train {:.4}  val {}",
             epoch.train_loss,
-            epoch.val_loss.map(|v| format!("{v:.4}")).unwrap_or_else(|| "-".into())
+            epoch
+                .val_loss
+                .map(|v| format!("{v:.4}"))
+                .unwrap_or_else(|| "-".into())
         ));
     })?;
     bar.finish_and_clear();
@@ -242,12 +247,16 @@ fn train(args: TrainArgs) -> Result<()> {
         r.n_train,
         r.n_val,
         r.epochs.len(),
-        if r.stopped_early { " (stopped early)" } else { "" }
+        if r.stopped_early {
+            " (stopped early)"
+        } else {
+            ""
+        }
     );
     match (r.final_val_rmse, outcome.baseline_rmse_m) {
-        (Some(rmse), Some(base)) => println!(
-            "test RMSE {rmse:.4} m (constant-velocity baseline {base:.4} m)"
-        ),
+        (Some(rmse), Some(base)) => {
+            println!("test RMSE {rmse:.4} m (constant-velocity baseline {base:.4} m)")
+        }
         (Some(rmse), None) => println!("test RMSE {rmse:.4} m"),
         _ => println!("no validation split: no test RMSE"),
     }

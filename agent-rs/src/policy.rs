@@ -50,7 +50,10 @@ pub struct Straight {
 impl Policy for Straight {
     fn decide(&mut self, _obs: &Observation) -> anyhow::Result<Decision> {
         Ok(Decision {
-            action: Action { linear_mps: self.linear_mps, angular_radps: 0.0 },
+            action: Action {
+                linear_mps: self.linear_mps,
+                angular_radps: 0.0,
+            },
             telemetry: None,
         })
     }

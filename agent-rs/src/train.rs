@@ -100,7 +100,10 @@ pub fn train_lstm(
     let mut csv = std::fs::File::create(&losses_csv)
         .with_context(|| format!("cannot create {}", losses_csv.display()))?;
     writeln!(csv, "epoch,train_loss,val_loss,val_rmse_m")?;
-    let mut model = LstmPredictor::new(LstmConfig { seed: opts.seed, ..LstmConfig::default() })?;
+    let mut model = LstmPredictor::new(LstmConfig {
+        seed: opts.seed,
+        ..LstmConfig::default()
+    })?;
     let mut write_error = None;
     let report = model.train(&inputs, &targets, &opts.train, |epoch| {
         let opt = |v: Option<f32>| v.map(|x| x.to_string()).unwrap_or_default();

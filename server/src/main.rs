@@ -215,7 +215,8 @@ fn real_main() -> Result<()> {
                     agent_args.extend(["--k".into(), k.to_string()]);
                 }
                 if !args.no_history {
-                    agent_args.extend(["--record".into(), "{run}/robot_{robot}/history.csv".into()]);
+                    agent_args
+                        .extend(["--record".into(), "{run}/robot_{robot}/history.csv".into()]);
                 }
             } else if args.anticipation != "none" || args.model.is_some() {
                 anyhow::bail!("--anticipation and --model need --policy dqn");

@@ -2,5 +2,6 @@
 //! on loopback. Every wait is bounded; every process is killed by PID if a test fails.
 
 mod faults;
+mod learning;
 mod lockstep;
 mod support;
