@@ -88,6 +88,13 @@ pub struct SegmentSummary {
     pub robots: Vec<RobotSegmentSummary>,
 }
 
+impl SegmentSummary {
+    /// Whether this is the run's optimum segment.
+    pub fn segment_is_optimum(&self, optimum: Option<u64>) -> bool {
+        optimum == Some(self.segment)
+    }
+}
+
 /// Collisions in the window from `start_tick` to the end of the run.
 #[derive(Clone, Debug, Serialize)]
 pub struct WindowSummary {
