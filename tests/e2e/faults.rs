@@ -249,3 +249,110 @@ fn agent_without_server_gives_up_after_its_bounded_wait() {
         agent.log_text()
     );
 }
+
+#[test]
+fn stop_query_ends_the_run_cleanly_and_a_killed_server_leaves_readable_records() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    // Two servers, each with its own agents: one is asked to stop, the other is SIGKILLed.
+    let (port_stop, port_kill) = (free_port(), free_port());
+    let (out_stop, out_kill) = (dir.join("stopped"), dir.join("killed"));
+    let mut stopped = start_server(port_stop, &out_stop, 1_000_000, 8, &[]).unwrap();
+    let mut killed = start_server(
+        port_kill,
+        &out_kill,
+        1_000_000,
+        9,
+        &["--set", "run.flush_every_ticks=100"],
+    )
+    .unwrap();
+    let mut agents = vec![
+        start_agent(port_stop, 0, 1, dir, "s0").unwrap(),
+        start_agent(port_stop, 1, 2, dir, "s1").unwrap(),
+        start_agent(port_kill, 0, 1, dir, "k0").unwrap(),
+        start_agent(port_kill, 1, 2, dir, "k1").unwrap(),
+    ];
+    let session = test_session(port_stop).unwrap();
+    wait_until(Duration::from_secs(30), "both runs past tick 500", || {
+        let done = |d: &std::path::Path| {
+            summary(d)
+                .ok()
+                .and_then(|s| s["ticks_completed"].as_u64())
+                .unwrap_or(0)
+        };
+        done(&out_stop) >= 500 && done(&out_kill) >= 500
+    })
+    .unwrap();
+    assert_eq!(
+        control(&session, ControlOp::Stop).unwrap()["stopping"],
+        true
+    );
+    killed.kill();
+    assert!(
+        stopped.wait(Duration::from_secs(30)).unwrap().success(),
+        "{}",
+        stopped.log_text()
+    );
+    let s = summary(&out_stop).unwrap();
+    assert_eq!(s["status"], "stopped");
+    let ticks = s["ticks_completed"].as_u64().unwrap();
+    assert_eq!(
+        tick_rows(&out_stop).unwrap().len() as u64,
+        2 * ticks,
+        "every completed tick recorded"
+    );
+    // The killed server's records end on whole rows and its summary says it was still running.
+    let k = summary(&out_kill).unwrap();
+    assert_eq!(k["status"], "running");
+    let text = std::fs::read_to_string(out_kill.join("ticks.csv")).unwrap();
+    assert!(text.ends_with('\n'));
+    let rows = tick_rows(&out_kill).unwrap();
+    assert!(
+        rows.len() >= 2 * 500 - 200,
+        "records up to the last flush: {} rows",
+        rows.len()
+    );
+    assert_eq!(rows.len() % 200, 0, "whole flushes of 100 ticks × 2 robots");
+    for agent in &mut agents {
+        // Agents leave when their server's token goes, whether it stopped or died.
+        assert!(
+            agent.wait(Duration::from_secs(30)).unwrap().success(),
+            "{}",
+            agent.log_text()
+        );
+    }
+}
+
+#[test]
+fn realtime_mode_ticks_on_the_wall_clock() {
+    let tmp = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let out = tmp.path().join("run");
+    let mut server = start_server(port, &out, 40, 2, &["--realtime", "--rate", "40"]).unwrap();
+    let mut agents = [
+        start_agent(port, 0, 1, tmp.path(), "a").unwrap(),
+        start_agent(port, 1, 2, tmp.path(), "a").unwrap(),
+    ];
+    assert!(
+        server.wait(Duration::from_secs(60)).unwrap().success(),
+        "{}",
+        server.log_text()
+    );
+    for agent in &mut agents {
+        assert!(agent.wait(Duration::from_secs(20)).unwrap().success());
+    }
+    let s = summary(&out).unwrap();
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["clock"], "realtime");
+    assert_eq!(s["ticks_completed"], 40);
+    // 40 ticks at 40 Hz take about a second of wall time, whatever the agents do.
+    let wall = s["wall_secs"].as_f64().unwrap();
+    assert!(
+        wall >= 0.9,
+        "ticks ran faster than the wall clock: {wall} s"
+    );
+    let missed: u64 = (0..2)
+        .map(|k| s["robots"][k]["missed_deadlines"].as_u64().unwrap())
+        .sum();
+    assert!(missed < 80, "agents answered some ticks in time");
+}
