@@ -240,7 +240,7 @@ pub fn serve(opts: ServeOptions) -> Result<Outcome> {
         Err(e) => ("failed", Some(format!("{e:#}"))),
     };
     server.records.finish(status, error, wall_secs)?;
-    server.publish_status(status, &[]);
+    server.publish_status(status);
     let summary = server.records.summary.clone();
     let dir = server.records.dir().to_path_buf();
     let Server { link, .. } = server;
@@ -284,7 +284,7 @@ impl Server {
                 }
                 let waited = wait_started.elapsed();
                 if self.last_status.elapsed().as_secs_f64() >= self.config.run.status_period_secs {
-                    self.publish_status(if self.paused { "paused" } else { "waiting" }, &[]);
+                    self.publish_status(if self.paused { "paused" } else { "waiting" });
                 }
                 if waited.as_secs_f64() > self.config.run.agent_timeout_secs {
                     let missing = self.missing();
@@ -332,7 +332,7 @@ impl Server {
                     deadline = Instant::now() + period;
                 }
                 if self.last_status.elapsed().as_secs_f64() >= self.config.run.status_period_secs {
-                    self.publish_status(if self.paused { "paused" } else { "running" }, &[]);
+                    self.publish_status(if self.paused { "paused" } else { "running" });
                 }
             }
             for (robot, command) in self.commands.iter().enumerate() {
@@ -490,7 +490,7 @@ impl Server {
             self.attached[robot] = false;
             tracing::warn!("agent of robot {robot} left at tick {}", self.world.tick());
         }
-        self.publish_status("waiting", &[]);
+        self.publish_status("waiting");
     }
 
     fn on_control(&mut self, op: ControlOp, query: Query) {
@@ -537,7 +537,7 @@ impl Server {
         .to_string()
     }
 
-    fn publish_status(&mut self, state: &str, _extra: &[(&str, &str)]) {
+    fn publish_status(&mut self, state: &str) {
         let now = Instant::now();
         let ticks = self.world.tick();
         let secs = now.duration_since(self.last_status).as_secs_f64();
