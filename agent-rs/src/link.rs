@@ -8,7 +8,7 @@ use anyhow::{anyhow, Result};
 use arena_protocol::cdr::CdrMessage;
 use arena_protocol::keys;
 use arena_protocol::msg::{Header, Observation, Twist, TwistStamped, Vector3};
-use arena_transport::{declare_publisher, wait_for_token, ConnectArgs, Role};
+use arena_transport::{declare_publisher, put_logged, wait_for_token, ConnectArgs, Role};
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
@@ -105,7 +105,7 @@ pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
         if let Some((tick, reply)) = &last {
             if *tick == obs.tick {
                 stats.repeats += 1;
-                put(&cmd_pub, reply.clone());
+                put_logged(&cmd_pub, reply.clone());
                 continue;
             }
         }
@@ -123,7 +123,7 @@ pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
         // Telemetry first: the server records tick n when it has every tick-n command, and
         // messages of one session arrive in order.
         if let Some(telemetry) = decision.telemetry {
-            put(&telemetry_pub, telemetry.encode());
+            put_logged(&telemetry_pub, telemetry.encode());
         }
         let cmd = TwistStamped {
             header: Header {
@@ -145,7 +145,7 @@ pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
         };
         buf.clear();
         cmd.encode_into(&mut buf);
-        put(&cmd_pub, buf.clone());
+        put_logged(&cmd_pub, buf.clone());
         stats.decisions += 1;
         last = Some((obs.tick, buf.clone()));
     }
@@ -159,10 +159,4 @@ pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
     let _ = session.close().wait();
     policy.finish()?;
     Ok(stats)
-}
-
-fn put(publisher: &zenoh::pubsub::Publisher<'_>, payload: Vec<u8>) {
-    if let Err(e) = publisher.put(payload).wait() {
-        tracing::warn!("cmd_vel publication failed: {e}");
-    }
 }

@@ -226,6 +226,14 @@ pub fn declare_publisher(
         .map_err(|e| anyhow!("cannot declare publisher on {key}: {e}"))
 }
 
+/// Puts `payload` on `publisher`, logging (not returning) a failure: a lost publication is the
+/// receiver's to detect (lockstep waits, then re-sends), never a reason to stop a loop.
+pub fn put_logged(publisher: &zenoh::pubsub::Publisher<'_>, payload: Vec<u8>) {
+    if let Err(e) = publisher.put(payload).wait() {
+        tracing::warn!("publication on {} failed: {e}", publisher.key_expr());
+    }
+}
+
 /// Waits until a liveliness token matching `key` is alive, for at most `timeout`, logging every
 /// few seconds what it waits for. Returns an error naming the key when the time is up.
 pub fn wait_for_token(session: &Session, key: &str, timeout: Duration) -> Result<()> {

@@ -18,7 +18,7 @@ use arena_protocol::cdr::CdrMessage;
 use arena_protocol::keys::{self, ControlOp};
 use arena_protocol::telemetry::Telemetry;
 use arena_sim::{Command, RobotTruth, StepEvents, World};
-use arena_transport::{declare_publisher, ConnectArgs, Role};
+use arena_transport::{declare_publisher, put_logged, ConnectArgs, Role};
 use zenoh::pubsub::Publisher;
 use zenoh::query::Query;
 use zenoh::sample::SampleKind;
@@ -164,12 +164,6 @@ impl Link {
     }
 }
 
-fn put(publisher: &Publisher<'_>, payload: Vec<u8>) {
-    if let Err(e) = publisher.put(payload).wait() {
-        tracing::warn!("publication on {} failed: {e}", publisher.key_expr());
-    }
-}
-
 /// The running state of one run.
 struct Server {
     config: ServerConfig,
@@ -259,7 +253,7 @@ impl Server {
             let buf = &mut self.obs_bytes[robot];
             buf.clear();
             observe::observation(&self.world, robot).encode_into(buf);
-            put(&self.link.obs[robot], buf.clone());
+            put_logged(&self.link.obs[robot], buf.clone());
         }
     }
 
@@ -382,7 +376,7 @@ impl Server {
             self.publish_observations();
         }
         if self.config.run.publish_truth {
-            put(
+            put_logged(
                 &self.link.truth,
                 truth_json(tick, &before, &events).into_bytes(),
             );
@@ -483,7 +477,7 @@ impl Server {
             );
             if self.commands[robot].is_none() && !self.obs_bytes[robot].is_empty() {
                 // A subscriber that joins late misses earlier puts: send it the current tick.
-                put(&self.link.obs[robot], self.obs_bytes[robot].clone());
+                put_logged(&self.link.obs[robot], self.obs_bytes[robot].clone());
             }
         } else {
             counters.leaves += 1;
@@ -554,7 +548,7 @@ impl Server {
             "waiting_for": self.missing(),
             "attached": self.attached_list(),
         });
-        put(&self.link.status, status.to_string().into_bytes());
+        put_logged(&self.link.status, status.to_string().into_bytes());
     }
 }
 
