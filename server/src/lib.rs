@@ -10,5 +10,7 @@ pub mod metrics;
 pub mod net;
 pub mod observe;
 pub mod overrides;
+pub mod paper;
 pub mod records;
+pub mod report;
 pub mod run;

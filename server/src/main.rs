@@ -28,6 +28,53 @@ enum Cmd {
     Serve(ServeArgs),
     /// Run one experiment: the server plus one `arena-agent` process per robot.
     Run(RunArgs),
+    /// Reproduce the paper: tests 1–4 per seed (DQN, LSTMs, anticipation), then DIR/report.md.
+    Paper(PaperArgs),
+    /// Recompute DIR/report.md and its figures from the records of an `arena paper` directory.
+    Report {
+        /// The `arena paper` output directory.
+        dir: PathBuf,
+    },
+}
+
+#[derive(Args)]
+struct PaperArgs {
+    /// Number of seeds (0 … N−1); each changes spawn poses, lidar noise and agents' draws.
+    #[arg(long, default_value_t = 1)]
+    seeds: u64,
+    /// Ticks per test (default 100 000, the paper's; 20 000 with --quick).
+    #[arg(long)]
+    ticks: Option<u64>,
+    /// A small version (20 000 ticks, 5 LSTM epochs): minutes, not the paper's length.
+    #[arg(long)]
+    quick: bool,
+    /// LSTM epochs (default 50, the paper's; 5 with --quick).
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Agents' language: rust, python, or mixed.
+    #[arg(long, value_enum, default_value = "rust")]
+    agents: run::AgentKind,
+    /// Output directory (default runs/paper-<id>); run again with the same one to resume.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Stages at once (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// TOML configuration file for the world (`[sim]`); lengths and seeds are set per stage.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Any world parameter, as SECTION.KEY=VALUE (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    set: Vec<String>,
+    /// The `arena-agent` executable (default: next to `arena`).
+    #[arg(long, value_name = "FILE")]
+    agent_bin: Option<PathBuf>,
+    /// Python interpreter with `arena_agent` installed (default: <repo>/.venv/bin/python).
+    #[arg(long, value_name = "FILE")]
+    python: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
 }
 
 /// Configuration flags shared by `serve` and `run`; each overrides the config file.
@@ -138,6 +185,12 @@ struct RunArgs {
     /// The `arena-agent` executable (default: next to `arena`).
     #[arg(long, value_name = "FILE")]
     agent_bin: Option<PathBuf>,
+    /// Agents' language: rust, python, or mixed (robot 0 Rust, robot 1 Python, …).
+    #[arg(long, value_enum, default_value = "rust")]
+    agents: run::AgentKind,
+    /// Python interpreter with `arena_agent` installed (default: <repo>/.venv/bin/python).
+    #[arg(long, value_name = "FILE")]
+    python: Option<PathBuf>,
     /// Extra argument passed to every agent (repeatable), e.g. `--agent-arg=--speed-mps=0.2`.
     #[arg(long = "agent-arg", value_name = "ARG", allow_hyphen_values = true)]
     agent_args: Vec<String>,
@@ -198,9 +251,14 @@ fn real_main() -> Result<()> {
                 print!("{}", config.to_toml());
                 return Ok(());
             }
-            let agent_bin = match args.agent_bin {
-                Some(path) => path,
-                None => run::sibling_binary("arena-agent")?,
+            let agents = run::AgentLaunch {
+                kind: args.agents,
+                rust_bin: match args.agent_bin {
+                    Some(path) => path,
+                    None if args.agents == run::AgentKind::Python => PathBuf::new(),
+                    None => run::sibling_binary("arena-agent")?,
+                },
+                python: args.python.unwrap_or_else(run::default_python),
             };
             let mut agent_args = vec!["--policy".to_string(), args.policy.clone()];
             if args.policy == "dqn" {
@@ -227,14 +285,70 @@ fn real_main() -> Result<()> {
                     config,
                     connect: args.connect,
                     out_dir: args.config.out.clone(),
-                    agent_bin,
+                    agents,
                     agent_args,
                     progress_bar: !args.quiet,
+                    progress: None,
                 },
                 cancel_on_ctrl_c(),
             )
             .context("the run failed")?;
             report(&outcome);
+        }
+        Cmd::Paper(args) => {
+            let base = match &args.config {
+                Some(path) => ServerConfig::from_file(path)?,
+                None => ServerConfig::default(),
+            };
+            let config = overrides::apply(&base, &args.set)?;
+            config.validate()?;
+            let agents = run::AgentLaunch {
+                kind: args.agents,
+                rust_bin: match args.agent_bin {
+                    Some(path) => path,
+                    None if args.agents == run::AgentKind::Python => PathBuf::new(),
+                    None => run::sibling_binary("arena-agent")?,
+                },
+                python: args.python.unwrap_or_else(run::default_python),
+            };
+            let out = args.out.unwrap_or_else(|| {
+                PathBuf::from("runs").join(format!(
+                    "paper-{}",
+                    run::run_id(0).trim_end_matches("-seed0")
+                ))
+            });
+            let jobs = args.jobs.unwrap_or_else(|| {
+                std::thread::available_parallelism()
+                    .map(|n| n.get())
+                    .unwrap_or(1)
+            });
+            if args.quick {
+                eprintln!("--quick: a small version of the protocol, NOT the paper's length");
+            }
+            let started = std::time::Instant::now();
+            let report = arena_server::paper::paper(
+                arena_server::paper::PaperOptions {
+                    seeds: args.seeds,
+                    ticks: args.ticks,
+                    quick: args.quick,
+                    epochs: args.epochs,
+                    out,
+                    jobs,
+                    agents,
+                    config,
+                    progress_bar: !args.quiet,
+                },
+                cancel_on_ctrl_c(),
+            )?;
+            println!(
+                "done in {:.1} s; report: {}",
+                started.elapsed().as_secs_f64(),
+                report.display()
+            );
+        }
+        Cmd::Report { dir } => {
+            let report = arena_server::report::write(&dir)?;
+            println!("report: {}", report.display());
         }
     }
     Ok(())

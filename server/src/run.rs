@@ -23,14 +23,107 @@ pub struct RunOptions {
     pub connect: ConnectArgs,
     /// Run directory; `runs/<id>` when not given.
     pub out_dir: Option<PathBuf>,
-    /// The `arena-agent` executable.
-    pub agent_bin: PathBuf,
+    /// How to start each robot's agent.
+    pub agents: AgentLaunch,
     /// Extra arguments for every agent (policy and its options). `--robot`, `--seed` and the
     /// connection flags are added per robot; in each argument `{robot}` becomes the robot index
     /// and `{run}` the run directory.
     pub agent_args: Vec<String>,
     /// Draw a progress bar on the terminal.
     pub progress_bar: bool,
+    /// Completed ticks, for a caller that draws its own progress (e.g. `arena paper`).
+    pub progress: Option<Arc<AtomicU64>>,
+}
+
+/// Which language drives which robot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum AgentKind {
+    /// Every robot: `arena-agent`.
+    Rust,
+    /// Every robot: `python -m arena_agent run`.
+    Python,
+    /// Even robots Rust, odd robots Python (robot 0 Rust, robot 1 Python).
+    Mixed,
+}
+
+impl AgentKind {
+    /// Lower-case name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            AgentKind::Rust => "rust",
+            AgentKind::Python => "python",
+            AgentKind::Mixed => "mixed",
+        }
+    }
+}
+
+/// The programs that start agents: both take the same flags.
+#[derive(Clone, Debug)]
+pub struct AgentLaunch {
+    /// Which robots get which language.
+    pub kind: AgentKind,
+    /// The `arena-agent` executable.
+    pub rust_bin: PathBuf,
+    /// The Python interpreter of the environment where `arena_agent` is installed.
+    pub python: PathBuf,
+}
+
+impl AgentLaunch {
+    fn is_python(&self, robot: usize) -> bool {
+        match self.kind {
+            AgentKind::Rust => false,
+            AgentKind::Python => true,
+            AgentKind::Mixed => robot % 2 == 1,
+        }
+    }
+
+    /// The command (program and leading arguments) that starts robot `robot`'s agent.
+    pub fn command(&self, robot: usize) -> Command {
+        self.subcommand(robot, "run")
+    }
+
+    /// The command that trains robot `robot`'s LSTM (`train-lstm`, same options in both languages).
+    pub fn train_command(&self, robot: usize) -> Command {
+        let mut command = self.subcommand(robot, "train-lstm");
+        if !self.is_python(robot) {
+            command.arg("train-lstm");
+        }
+        command
+    }
+
+    fn subcommand(&self, robot: usize, python_subcommand: &str) -> Command {
+        if self.is_python(robot) {
+            let mut command = Command::new(&self.python);
+            command.args(["-m", "arena_agent", python_subcommand]);
+            command
+        } else {
+            Command::new(&self.rust_bin)
+        }
+    }
+
+    /// Checks that the programs this launch needs exist, with a hint if not.
+    pub fn check(&self) -> Result<()> {
+        if self.kind != AgentKind::Rust && !self.python.is_file() {
+            bail!(
+                "no Python environment at {}: run scripts/setup-python.sh (or pass --python)",
+                self.python.display()
+            );
+        }
+        if self.kind != AgentKind::Python && !self.rust_bin.is_file() {
+            bail!("no agent binary at {}", self.rust_bin.display());
+        }
+        Ok(())
+    }
+}
+
+/// The repository's Python environment (`<repo>/.venv/bin/python`), found from the `arena`
+/// executable's place in `<repo>/target/<profile>/`.
+pub fn default_python() -> PathBuf {
+    std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.ancestors().nth(3).map(Path::to_path_buf))
+        .unwrap_or_default()
+        .join(".venv/bin/python")
 }
 
 /// A fresh run id: UTC time and seed, e.g. `20261213-120501-seed0`.
@@ -101,7 +194,9 @@ impl Agents {
             connect.listen.clear();
             connect.connect = vec![endpoint.to_string()];
             connect.mode = None;
-            let child = Command::new(&opts.agent_bin)
+            let child = opts
+                .agents
+                .command(robot)
                 .arg("--robot")
                 .arg(robot.to_string())
                 .arg("--seed")
@@ -115,7 +210,7 @@ impl Agents {
                 .stdout(log.try_clone()?)
                 .stderr(log)
                 .spawn()
-                .with_context(|| format!("cannot start {}", opts.agent_bin.display()))?;
+                .with_context(|| format!("cannot start the agent of robot {robot}"))?;
             children.push((robot, child));
         }
         Ok(Agents { children })
@@ -172,7 +267,8 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
         .out_dir
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(run_id(opts.config.sim.seed)));
-    let progress = Arc::new(AtomicU64::new(0));
+    opts.agents.check()?;
+    let progress = opts.progress.clone().unwrap_or_default();
     let serve_opts = ServeOptions {
         config: opts.config.clone(),
         connect: opts.connect.clone(),
