@@ -61,6 +61,9 @@ pub struct Choice {
 /// `DIR/paper.json`: the whole protocol, written before anything runs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PaperPlan {
+    /// The command line that wrote this plan.
+    #[serde(default)]
+    pub command: String,
     /// Seeds (each changes spawn poses, lidar noise and agents' random draws).
     pub seeds: Vec<u64>,
     /// Ticks per test.
@@ -457,6 +460,7 @@ pub fn plan(opts: &PaperOptions) -> PaperPlan {
         serde_json::json!(env!("ARENA_RAPIER_VERSION")),
     );
     PaperPlan {
+        command: std::env::args().collect::<Vec<_>>().join(" "),
         seeds: (0..opts.seeds).collect(),
         ticks,
         // The paper's 10 segments and its 40 % window, at any length.

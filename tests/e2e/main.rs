@@ -4,4 +4,5 @@
 mod faults;
 mod learning;
 mod lockstep;
+mod paper;
 mod support;

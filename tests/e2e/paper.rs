@@ -1,0 +1,135 @@
+//! `arena paper`: the whole protocol at tiny sizes, its report, and resuming.
+
+use std::time::Duration;
+
+use arena_tests::{bin, Proc};
+
+fn paper(out: &std::path::Path, tag: &str) -> Proc {
+    let args: Vec<String> = [
+        "paper",
+        "--quick",
+        "--ticks",
+        "3000",
+        "--epochs",
+        "2",
+        "--jobs",
+        "2",
+        "--quiet",
+        "--out",
+        &out.display().to_string(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    Proc::start(
+        &format!("arena paper ({tag})"),
+        &bin("arena"),
+        &args,
+        &out.with_extension(format!("{tag}.log")),
+    )
+    .unwrap()
+}
+
+#[test]
+fn paper_quick_runs_every_stage_once_and_writes_the_report() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("paper");
+    let mut first = paper(&out, "first");
+    let status = first.wait(Duration::from_secs(600)).unwrap();
+    assert!(status.success(), "{}", first.log_text());
+
+    let stages: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("stages.json")).unwrap()).unwrap();
+    let stages = stages.as_array().unwrap().clone();
+    let names: Vec<&str> = stages
+        .iter()
+        .map(|s| s["stage"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "lstm_robot_0",
+            "lstm_robot_1",
+            "test1",
+            "test2",
+            "test3",
+            "test4"
+        ]
+    );
+    assert!(stages.iter().all(|s| s["status"] == "done"), "{stages:?}");
+    for test in ["test1", "test2", "test3", "test4"] {
+        let summary = arena_tests::summary(&out.join("seed_0").join(test)).unwrap();
+        assert_eq!(summary["status"], "completed");
+        assert_eq!(summary["ticks_completed"], 3000);
+        assert_eq!(
+            summary["metrics"]["segments"].as_array().unwrap().len(),
+            10,
+            "ten segments at any length"
+        );
+    }
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("paper.json")).unwrap()).unwrap();
+    assert_eq!(plan["quick"], true);
+    assert!(
+        plan["choices"].as_array().unwrap().len() >= 10,
+        "the open choices are listed"
+    );
+    // Tests 3 and 4 repeat one configuration with different draws: they must differ.
+    let t3 = std::fs::read(out.join("seed_0/test3/ticks.csv")).unwrap();
+    let t4 = std::fs::read(out.join("seed_0/test4/ticks.csv")).unwrap();
+    assert!(t3 != t4, "test 4 must not replay test 3");
+
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("NOT the paper"),
+        "a quick report says so:\n{report}"
+    );
+    let figures: Vec<_> = std::fs::read_dir(out.join("figures"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert!(figures.len() >= 3, "{figures:?}");
+    for figure in &figures {
+        let bytes = std::fs::read(figure).unwrap();
+        assert!(
+            bytes.starts_with(b"\x89PNG\r\n\x1a\n"),
+            "{} is not a PNG",
+            figure.display()
+        );
+        let name = figure.file_name().unwrap().to_string_lossy().to_string();
+        assert!(
+            report.contains(&name),
+            "{name} is not embedded in the report"
+        );
+    }
+
+    // The same command again: nothing is redone.
+    let mtime = |p: &std::path::Path| std::fs::metadata(p).unwrap().modified().unwrap();
+    let before = [
+        mtime(&out.join("seed_0/test1/ticks.csv")),
+        mtime(&out.join("seed_0/lstm/robot_0.safetensors")),
+    ];
+    let mut second = paper(&out, "second");
+    assert!(
+        second.wait(Duration::from_secs(120)).unwrap().success(),
+        "{}",
+        second.log_text()
+    );
+    let after = [
+        mtime(&out.join("seed_0/test1/ticks.csv")),
+        mtime(&out.join("seed_0/lstm/robot_0.safetensors")),
+    ];
+    assert_eq!(before, after, "a finished stage was run again");
+    let again: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("stages.json")).unwrap()).unwrap();
+    assert_eq!(
+        again.as_array().unwrap(),
+        &stages,
+        "stage records unchanged"
+    );
+    assert!(
+        second.log_text().contains("already done"),
+        "{}",
+        second.log_text()
+    );
+}
