@@ -9,3 +9,7 @@ cargo fmt --all -- --check
 # compiled twice), then run every test binary even if one fails.
 cargo build --release --workspace
 cargo test --release --workspace --no-fail-fast "$@"
+# The Python agent (agent-py/): its virtual environment and native module (idempotent, fast when
+# done), then its pytest suite, which starts the release binaries built above.
+./scripts/setup-python.sh
+(cd agent-py && ../.venv/bin/python -m pytest)

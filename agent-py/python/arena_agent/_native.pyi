@@ -1,0 +1,305 @@
+"""Type stubs of ``arena_agent._native``: thin wrappers over the Rust ``arena-protocol`` and
+``arena-core`` crates (see their documentation for the rules; units are in the names).
+
+Poses are ``(x_m, y_m, heading_rad)`` tuples or ``[N, 3]`` float64 arrays (arena frame for the
+pose list, the robot's odom frame for odometry). Scans, states and features are float32. Errors
+of the Rust code raise ``ValueError`` (``OSError`` for file errors)."""
+
+from collections.abc import Sequence
+from os import PathLike
+from pathlib import Path
+from typing import Literal, final
+
+import numpy as np
+import numpy.typing as npt
+
+_F32 = npt.NDArray[np.float32]
+_F64 = npt.NDArray[np.float64]
+_Floats = _F32 | Sequence[float]
+_Pose = tuple[float, float, float]
+_Poses = _F64 | Sequence[_Pose]
+_Path = str | PathLike[str]
+
+# ----------------------------------------------------------------------------------- protocol
+
+PROTOCOL_VERSION: int
+DEFAULT_PREFIX: str
+OBSERVATION_MSG: str
+"""The ROS 2 definition of ``arena_msgs/msg/Observation``."""
+MAX_TELEMETRY_BYTES: int
+
+@final
+class Observation:
+    """A decoded ``arena_msgs/msg/Observation`` (server → agent k, once per tick)."""
+
+    @staticmethod
+    def decode(data: bytes) -> Observation:
+        """Decodes CDR bytes; ``ValueError`` if they are not a valid observation."""
+    @staticmethod
+    def from_json(json: str) -> Observation:
+        """From the message's JSON (ROS field names)."""
+    def encode(self) -> bytes:
+        """CDR bytes (the server's encoder)."""
+    def to_json(self) -> str:
+        """The whole message as JSON with ROS field names."""
+    @property
+    def tick(self) -> int: ...
+    @property
+    def stamp(self) -> tuple[int, int]:
+        """Header stamp ``(sec, nanosec)``."""
+    @property
+    def frame_id(self) -> str: ...
+    @property
+    def ranges(self) -> _F32:
+        """Lidar ranges (m); ray i at i° counter-clockwise from the heading."""
+    @property
+    def range_limits(self) -> tuple[float, float]: ...
+    @property
+    def odom_pose(self) -> _Pose:
+        """Odometry pose in the robot's own odom frame."""
+    @property
+    def odom_twist(self) -> tuple[float, float]:
+        """Measured ``(linear_mps, angular_radps)``."""
+    @property
+    def poses(self) -> _F64:
+        """The anonymous, shuffled pose list, ``[N, 3]``, in received order."""
+
+def encode_cmd_vel(
+    stamp: tuple[int, int], frame_id: str, linear_mps: float, angular_radps: float
+) -> bytes:
+    """A ``geometry_msgs/msg/TwistStamped`` answering the observation of ``stamp``."""
+
+def decode_to_json(type_name: str, data: bytes) -> str:
+    """CDR bytes of a TwistStamped, PoseArray, LaserScan, Odometry or Observation → JSON."""
+
+def encode_from_json(type_name: str, json: str) -> bytes:
+    """JSON (ROS field names) of one of those types → CDR bytes."""
+
+def encode_telemetry(
+    tick: int,
+    *,
+    reward: float | None = None,
+    cr: float | None = None,
+    action: int | None = None,
+    q_values: Sequence[float] | None = None,
+    k_t: float | None = None,
+    loss: float | None = None,
+    self_index: int | None = None,
+    prediction: Sequence[float] | None = None,
+) -> bytes:
+    """Telemetry JSON exactly as the Rust agent writes it (absent fields left out)."""
+
+def decode_telemetry(data: bytes) -> str:
+    """Validates telemetry bytes (size, schema, finite numbers); returns the JSON text."""
+
+def validate_prefix(prefix: str) -> None: ...
+def key_obs(prefix: str, k: int) -> str: ...
+def key_cmd_vel(prefix: str, k: int) -> str: ...
+def key_telemetry(prefix: str, k: int) -> str: ...
+def key_agent_token(prefix: str, k: int) -> str: ...
+def key_server_token(prefix: str) -> str: ...
+def key_status(prefix: str) -> str: ...
+def key_truth(prefix: str) -> str: ...
+def key_control(prefix: str, op: str) -> str: ...
+def robot_of(prefix: str, key: str) -> int | None: ...
+
+# --------------------------------------------------------------------------------------- core
+
+STATE_LEN: int
+N_ACTIONS: int
+ACTIONS_RADPS: list[float]
+LINEAR_MPS: float
+DEFAULT_KT_PERIOD_STEPS: int
+FEATURE_LEN: int
+TARGET_LEN: int
+WINDOW_LEN: int
+HISTORY_HEADER: str
+FRONTAL_HALF_ANGLE_DEG: float
+METRICS: list[str]
+
+class Rng:
+    """``ChaCha8Rng::seed_from_u64(seed)``: the Rust agent's draws, bit for bit."""
+
+    def __init__(self, seed: int) -> None: ...
+    def random_f64(self) -> float: ...
+    def random_range(self, n: int) -> int: ...
+
+def wrap_angle_rad(angle_rad: float) -> float: ...
+def zone_minima(scan: _Floats, half_angle_deg: float = 70.0) -> tuple[float, float, float]: ...
+def frontal_min_m(scan: _Floats, half_angle_deg: float = 70.0) -> float: ...
+
+@final
+class StateConfig:
+    def __init__(
+        self,
+        *,
+        v_max_mps: float = 0.25,
+        range_max_m: float = 3.5,
+        arena_side_m: float = 2.5,
+        zone_half_angle_deg: float = 70.0,
+        order: Literal["self_first", "received"] = "self_first",
+    ) -> None: ...
+    @property
+    def v_max_mps(self) -> float: ...
+    @property
+    def range_max_m(self) -> float: ...
+    @property
+    def arena_side_m(self) -> float: ...
+    @property
+    def zone_half_angle_deg(self) -> float: ...
+    @property
+    def order(self) -> str: ...
+
+def build_state(
+    config: StateConfig, linear_mps: float, scan: _Floats, poses: _Poses, self_index: int
+) -> _F32:
+    """The normalised 11-variable state."""
+
+def nearest_other(poses: _Poses, self_index: int) -> int | None: ...
+def expected_scan(
+    pose: _Pose,
+    obstacles: _Poses,
+    n_rays: int = 360,
+    *,
+    arena_side_m: float = 2.5,
+    robot_radius_m: float = 0.105,
+    range_min_m: float = 0.12,
+    range_max_m: float = 3.5,
+) -> _F32: ...
+
+@final
+class Identification:
+    @property
+    def self_index(self) -> int: ...
+    @property
+    def self_pose(self) -> _Pose: ...
+    @property
+    def margin_m(self) -> float: ...
+    @property
+    def method(self) -> Literal["tracking", "bootstrap"]: ...
+
+class SelfIdentifier:
+    def __init__(
+        self,
+        *,
+        arena_side_m: float = 2.5,
+        robot_radius_m: float = 0.105,
+        range_min_m: float = 0.12,
+        range_max_m: float = 3.5,
+        lost_threshold_m: float = 0.25,
+        tie_epsilon_m: float = 0.02,
+        bootstrap_error_cap_m: float = 0.5,
+        bootstrap_min_margin_m: float = 0.02,
+    ) -> None: ...
+    def identify(self, odom: _Pose, scan: _Floats, poses: _Poses) -> Identification: ...
+    def predict(self, odom: _Pose) -> _Pose | None: ...
+    def reset(self) -> None: ...
+    def record_truth(self, was_correct: bool) -> None: ...
+    def stats(self) -> dict[str, int]: ...
+
+@final
+class RewardConfig:
+    def __init__(
+        self,
+        *,
+        collision_threshold_m: float = 0.225,
+        near_threshold_m: float = 0.45,
+        collision_reward: float = -1.0,
+        near_reward: float = -0.2,
+        clear_reward: float = 1.0,
+        zone_half_angle_deg: float = 70.0,
+    ) -> None: ...
+    def reward(self, frontal_min_m: float) -> float: ...
+    def reward_for_scan(self, next_scan: _Floats) -> float: ...
+
+@final
+class AnticipationConfig:
+    def __init__(
+        self,
+        *,
+        metric: str = "euclidean",
+        k: float = 1.0,
+        danger_threshold: float = 0.225,
+        caution_threshold: float = 0.45,
+        danger_cr: float = -0.2,
+        caution_cr: float = 0.0,
+        clear_cr: float = 0.2,
+    ) -> None: ...
+    @property
+    def metric(self) -> str: ...
+    @property
+    def k(self) -> float: ...
+    def cr(self, p1: tuple[float, float], p2: tuple[float, float]) -> float: ...
+    def cr_from_prediction(self, prediction: _Floats) -> float: ...
+    def weighted(self, cr: float) -> float: ...
+
+def metric_distance(metric: str, p1: tuple[float, float], p2: tuple[float, float]) -> float: ...
+def k_t(step: int, period: int) -> float: ...
+def boltzmann_probabilities(q: _Floats, k_t: float) -> list[float]: ...
+def sample_action(probs: Sequence[float], rng: Rng) -> int: ...
+def action_angular_radps(index: int) -> float | None: ...
+
+@final
+class Choice:
+    @property
+    def action(self) -> int: ...
+    @property
+    def probabilities(self) -> list[float]: ...
+    @property
+    def k_t(self) -> float: ...
+
+@final
+class BoltzmannPolicy:
+    def __init__(self, period_steps: int = 10_000) -> None: ...
+    @property
+    def period_steps(self) -> int: ...
+    def k_t(self, step: int) -> float: ...
+    def choose(self, q: _Floats, step: int, rng: Rng) -> Choice: ...
+
+class ReplayBuffer:
+    def __init__(self, capacity: int) -> None: ...
+    def push(
+        self, state: _Floats, action: int, reward: float, cr: float, next_state: _Floats
+    ) -> None: ...
+    def __len__(self) -> int: ...
+    @property
+    def capacity(self) -> int: ...
+    def clear(self) -> None: ...
+    def sample(
+        self, batch: int, rng: Rng
+    ) -> tuple[_F32, npt.NDArray[np.int64], _F32, _F32, _F32]:
+        """``(states [B, 11], actions [B], rewards [B], crs [B], next_states [B, 11])``."""
+
+@final
+class HistoryRow:
+    def __init__(
+        self, tick: int, v_mps: float, omega_radps: float, me: _Pose, other: _Pose
+    ) -> None: ...
+    @staticmethod
+    def from_features(tick: int, features: _Floats) -> HistoryRow: ...
+    @property
+    def tick(self) -> int: ...
+    @property
+    def features(self) -> _F32: ...
+    def target(self) -> _F32: ...
+
+class RollingHistory:
+    def __init__(self, len: int = 20) -> None: ...
+    def push(self, row: HistoryRow) -> None: ...
+    def clear(self) -> None: ...
+    def __len__(self) -> int: ...
+    def is_full(self) -> bool: ...
+    def window(self) -> _F32 | None: ...
+
+class HistoryWriter:
+    def __init__(self, path: _Path, flush_every_rows: int = 100) -> None: ...
+    @property
+    def path(self) -> Path: ...
+    @property
+    def rows_written(self) -> int: ...
+    def write_row(self, row: HistoryRow) -> None: ...
+    def flush(self) -> None: ...
+    def finish(self) -> int: ...
+
+def read_history(path: _Path) -> tuple[npt.NDArray[np.uint64], _F32, int]: ...
+def load_windows(paths: Sequence[_Path], len: int = 20) -> tuple[_F32, _F32, int]: ...

@@ -1,0 +1,246 @@
+"""``python -m arena_agent``: drive robot K of an arena, or train an LSTM predictor.
+
+The options are those of the Rust ``arena-agent`` (``agent-rs/src/main.rs``), with the same
+names, defaults and file formats, so that ``arena run`` can start either binary with the same
+flags and datasets and models move freely between the two languages::
+
+    python -m arena_agent run --robot 1 --policy dqn [--anticipation lstm --model FILE] ...
+    python -m arena_agent --robot 1 --policy dqn ...        # `run` may be left out
+    python -m arena_agent train-lstm --data history.csv --out lstm.safetensors
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import random
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from arena_agent._native import LINEAR_MPS, METRICS
+from arena_agent.learner import Learner, LearnerConfig, RandomTurns, Straight
+from arena_agent.link import LinkOptions, Policy, run
+from arena_agent.models import DqnConfig, set_threads
+from arena_agent.transport import MODES, ConnectArgs
+
+log = logging.getLogger("arena_agent")
+
+SUBCOMMANDS = ("run", "train-lstm")
+
+
+def seed_everything(seed: int) -> None:
+    """Seeds every Python-side generator in one place (the core's draws take their own seeded
+    ``Rng``)."""
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def add_connect_args(p: argparse.ArgumentParser) -> None:
+    """The connection flags every Arena process takes (``arena_transport::ConnectArgs``)."""
+    p.add_argument("--mode", choices=MODES, help="Zenoh mode (default peer)")
+    p.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint to listen on (repeatable); default: an agent listens nowhere",
+    )
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="endpoint to connect to (repeatable); default tcp/127.0.0.1:7447",
+    )
+    p.add_argument(
+        "--zenoh-config", metavar="FILE", help="Zenoh JSON5 configuration, applied before the flags"
+    )
+    p.add_argument(
+        "--cfg",
+        action="append",
+        default=[],
+        metavar="KEY:VALUE",
+        help="extra Zenoh configuration as KEY:JSON5_VALUE (repeatable), applied last",
+    )
+    p.add_argument("--prefix", default="arena", help="key prefix of the arena (default arena)")
+
+
+def run_parser(prog: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=prog,
+        description="Arena robot agent (Python): scripted policies or the paper's DQN + LSTM "
+        "anticipation, PyTorch networks over the shared Rust core",
+        allow_abbrev=False,
+    )
+    p.add_argument("--robot", type=int, help="robot index to drive")
+    p.add_argument(
+        "--policy", default="random", help="dqn (the paper's agent), straight, or random"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of every random draw of the agent")
+    p.add_argument("--speed-mps", type=float, default=LINEAR_MPS, help="forward speed in m/s")
+    p.add_argument("--anticipation", default="none", help="none or lstm (needs --model)")
+    p.add_argument("--model", type=Path, metavar="FILE", help="LSTM predictor (safetensors)")
+    p.add_argument("--metric", default="euclidean", choices=METRICS, help="distance of Cr")
+    p.add_argument("--k", type=float, default=1.0, help="weight k of Cr in the Bellman target")
+    p.add_argument(
+        "--pose-order", default="self_first", choices=("self_first", "received"), help="poses"
+    )
+    p.add_argument("--record", type=Path, metavar="FILE", help="record the 8 LSTM features")
+    p.add_argument("--save-model", type=Path, metavar="FILE", help="save the DQN at the end")
+    p.add_argument("--load-model", type=Path, metavar="FILE", help="start from this DQN")
+    p.add_argument("--warmup-steps", type=int, default=1000, help="transitions before training")
+    p.add_argument(
+        "--target-sync-steps", type=int, default=1000, help="target sync period (0: none)"
+    )
+    p.add_argument("--buffer-capacity", type=int, default=10_000, help="replay buffer capacity")
+    p.add_argument(
+        "--wait-server-secs", type=float, default=30.0, help="seconds to wait for the server"
+    )
+    add_connect_args(p)
+    return p
+
+
+def train_parser(prog: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=prog,
+        description="Train the LSTM predictor on recorded histories (--record files)",
+        allow_abbrev=False,
+    )
+    p.add_argument("--data", type=Path, nargs="+", required=True, help="history CSV files")
+    p.add_argument("--out", type=Path, required=True, metavar="MODEL.safetensors")
+    p.add_argument("--losses-csv", type=Path, metavar="FILE", help="default <out>.losses.csv")
+    p.add_argument("--epochs", type=int, default=50)
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--lr", type=float, default=5e-4)
+    p.add_argument("--weight-decay", type=float, default=1e-5)
+    p.add_argument("--val-fraction", type=float, default=0.2)
+    p.add_argument("--early-stopping", type=int, metavar="N")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no per-epoch progress")
+    return p
+
+
+def make_policy(a: argparse.Namespace) -> Policy:
+    if a.anticipation == "none":
+        model = None
+    elif a.anticipation == "lstm":
+        if a.model is None:
+            raise SystemExit("error: --anticipation lstm needs --model FILE (train one with train-lstm)")
+        model = a.model
+    else:
+        raise SystemExit(f"error: unknown --anticipation {a.anticipation!r}: expected none or lstm")
+    if a.policy == "straight":
+        policy: Policy = Straight(a.speed_mps)
+    elif a.policy == "random":
+        policy = RandomTurns(a.speed_mps, a.seed)
+    elif a.policy == "dqn":
+        policy = Learner(
+            LearnerConfig(
+                seed=a.seed,
+                dqn=DqnConfig(target_sync_steps=a.target_sync_steps),
+                warmup_steps=a.warmup_steps,
+                buffer_capacity=a.buffer_capacity,
+                linear_mps=a.speed_mps,
+                pose_order=a.pose_order,
+                metric=a.metric,
+                k=a.k,
+                model=model,
+                load_model=a.load_model,
+                save_model=a.save_model,
+                record=a.record,
+            )
+        )
+    else:
+        raise SystemExit(f"error: unknown --policy {a.policy!r}: expected dqn, straight or random")
+    if a.policy != "dqn" and (a.record is not None or a.model is not None):
+        raise SystemExit("error: --record and --model need --policy dqn")
+    return policy
+
+
+def cmd_run(argv: Sequence[str], prog: str) -> int:
+    a = run_parser(prog).parse_args(argv)
+    if a.robot is None:
+        raise SystemExit("error: --robot K is required (or use the train-lstm subcommand)")
+    if not (math.isfinite(a.wait_server_secs) and a.wait_server_secs > 0):
+        raise SystemExit("error: --wait-server-secs must be positive")
+    seed_everything(a.seed)
+    connect = ConnectArgs(
+        mode=a.mode,
+        listen=a.listen,
+        connect=a.connect,
+        zenoh_config=a.zenoh_config,
+        cfg=a.cfg,
+        prefix=a.prefix,
+    )
+    policy = make_policy(a)
+    run(LinkOptions(a.robot, connect, a.wait_server_secs), policy)
+    return 0
+
+
+def cmd_train(argv: Sequence[str], prog: str) -> int:
+    from arena_agent.train import TrainConfig, train_lstm
+
+    a = train_parser(prog).parse_args(argv)
+    config = TrainConfig(
+        epochs=a.epochs,
+        batch_size=a.batch_size,
+        lr=a.lr,
+        weight_decay=a.weight_decay,
+        val_fraction=a.val_fraction,
+        early_stopping=a.early_stopping,
+        seed=a.seed,
+    )
+    seed_everything(a.seed)
+
+    def progress(e) -> None:  # noqa: ANN001
+        if not a.quiet:
+            val = "-" if e.val_loss is None else f"{e.val_loss:.4f}"
+            print(f"epoch {e.epoch}/{config.epochs}  train {e.train_loss:.4f}  val {val}",
+                  file=sys.stderr)
+
+    r = train_lstm(a.data, a.out, config, a.losses_csv, progress)
+    early = " (stopped early)" if r.stopped_early else ""
+    print(
+        f"trained on {r.samples} windows ({r.n_train} train / {r.n_val} validation), "
+        f"{len(r.epochs)} epochs{early}"
+    )
+    if r.final_val_rmse is not None and r.baseline_rmse_m is not None:
+        print(f"test RMSE {r.final_val_rmse:.4f} m (constant-velocity baseline "
+              f"{r.baseline_rmse_m:.4f} m)")
+    elif r.final_val_rmse is not None:
+        print(f"test RMSE {r.final_val_rmse:.4f} m")
+    else:
+        print("no validation split: no test RMSE")
+    print(f"model: {a.out}")
+    print(f"losses: {r.losses_csv}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    logging.basicConfig(
+        level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    set_threads()
+    prog = "python -m arena_agent"
+    if argv and argv[0] in ("-h", "--help"):
+        print(__doc__.strip())
+        print(f"\nsubcommands: {', '.join(SUBCOMMANDS)} (default run); "
+              f"`{prog} run --help` lists the options")
+        return 0
+    if argv and argv[0] == "train-lstm":
+        return cmd_train(argv[1:], f"{prog} train-lstm")
+    if argv and argv[0] == "run":
+        argv = argv[1:]
+    try:
+        return cmd_run(argv, f"{prog} run")
+    except (TimeoutError, ValueError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1

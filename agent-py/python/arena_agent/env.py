@@ -1,0 +1,181 @@
+"""``RobotEnv``: a Gymnasium environment for *one* robot of a live Arena server.
+
+The other robots are other processes (Rust or Python agents), as in the paper; the server runs
+the world in lockstep and waits for this robot's command every tick, so an episode is the run
+itself. Over the Zenoh link of :mod:`arena_agent.link`:
+
+* ``reset()`` attaches (the first time) and returns the observation of the tick that awaits a
+  command — the same tick again if no step was made since;
+* ``step(action)`` answers that tick with angular speed ``ACTIONS_RADPS[action]`` at the linear
+  speed, waits for the next tick and returns its state, the reward R of the action (from the new
+  scan), ``terminated=False`` (a robot never leaves the arena) and ``truncated=True`` once the
+  server has finished.
+
+The observation is the DQN's 11-variable normalised state, and the reward the paper's R, both
+computed by the Rust core (self-identification in the anonymous pose list included), exactly as
+the Rust agent computes them. ``info`` holds the tick, the identification and the raw
+:class:`~arena_agent._native.Observation`.
+
+The environment is registered as ``arena_agent/Robot-v0`` with ``nondeterministic=True``: what it
+returns depends on the other agents and on when the call is made, not only on the seed.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
+
+from arena_agent._native import (
+    LINEAR_MPS,
+    N_ACTIONS,
+    STATE_LEN,
+    Observation,
+    RewardConfig,
+    SelfIdentifier,
+    StateConfig,
+    action_angular_radps,
+    build_state,
+)
+from arena_agent.link import Action, Link, ServerGone
+from arena_agent.transport import ConnectArgs
+
+ENV_ID = "arena_agent/Robot-v0"
+
+# Bounds of the normalised state (speed / v_max, three zone minima / range_max, x / side,
+# y / side, θ / π for both poses, distance / range_max), with room for measured speeds above
+# v_max and poses slightly outside the walls.
+_LOW = np.array([-2, 0, 0, 0, -0.5, -0.5, -1, -0.5, -0.5, -1, 0], dtype=np.float32)
+_HIGH = np.array([2, 1, 1, 1, 1.5, 1.5, 1, 1.5, 1.5, 1, 2], dtype=np.float32)
+
+
+class RobotEnv(gym.Env[np.ndarray, np.int64]):
+    """One robot of a live arena as a Gymnasium environment (see the module docs)."""
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(
+        self,
+        robot: int = 0,
+        connect: ConnectArgs | None = None,
+        wait_server_secs: float = 30.0,
+        obs_timeout_secs: float = 60.0,
+        linear_mps: float = LINEAR_MPS,
+        pose_order: str = "self_first",
+    ):
+        self.robot = robot
+        self.connect = connect or ConnectArgs()
+        self.wait_server_secs = wait_server_secs
+        self.obs_timeout_secs = obs_timeout_secs
+        self.linear_mps = linear_mps
+        self.action_space = spaces.Discrete(N_ACTIONS)
+        self.observation_space = spaces.Box(_LOW, _HIGH, shape=(STATE_LEN,), dtype=np.float32)
+        self.spec = EnvSpec(
+            ENV_ID,
+            entry_point="arena_agent.env:RobotEnv",
+            nondeterministic=True,
+            kwargs={
+                "robot": robot,
+                "connect": self.connect,
+                "wait_server_secs": wait_server_secs,
+                "obs_timeout_secs": obs_timeout_secs,
+                "linear_mps": linear_mps,
+                "pose_order": pose_order,
+            },
+        )
+        self._state_config = StateConfig(order=pose_order)
+        self._reward = RewardConfig()
+        self._identifier = SelfIdentifier(
+            arena_side_m=self._state_config.arena_side_m,
+            range_max_m=self._state_config.range_max_m,
+        )
+        self._link: Link | None = None
+        self._pending: tuple[Observation, np.ndarray, dict[str, Any]] | None = None
+        self._last_cmd: tuple[int, bytes] | None = None
+        self._server_gone = False
+
+    # ------------------------------------------------------------------------------ internals
+
+    def _perceive(self, obs: Observation) -> tuple[np.ndarray, dict[str, Any]]:
+        scan, poses = obs.ranges, obs.poses
+        me = self._identifier.identify(obs.odom_pose, scan, poses)
+        v_mps, _ = obs.odom_twist
+        state = build_state(self._state_config, v_mps, scan, poses, me.self_index)
+        info = {
+            "tick": obs.tick,
+            "self_index": me.self_index,
+            "self_pose": me.self_pose,
+            "identification": me.method,
+        }
+        return state, info
+
+    def _next_observation(self, after_tick: int | None) -> Observation | None:
+        """The next observation of a tick after ``after_tick`` (re-sent ticks already answered
+        get the same command again), or None once the server is gone."""
+        assert self._link is not None
+        remaining = self.obs_timeout_secs
+        while remaining > 0:
+            item = self._link.recv(min(1.0, remaining))
+            remaining -= 1.0
+            if item is None:
+                continue
+            if isinstance(item, ServerGone):
+                self._server_gone = True
+                return None
+            obs = Observation.decode(item)
+            if after_tick is not None and obs.tick <= after_tick:
+                if self._last_cmd is not None and self._last_cmd[0] == obs.tick:
+                    self._link.resend(self._last_cmd[1])
+                continue
+            return obs
+        raise TimeoutError(
+            f"robot {self.robot}: no observation within {self.obs_timeout_secs} s"
+        )
+
+    # -------------------------------------------------------------------------------- the API
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        if self._link is None:
+            self._link = Link(self.robot, self.connect, self.wait_server_secs)
+        if self._pending is None:
+            obs = self._next_observation(None)
+            if obs is None:
+                raise RuntimeError(f"robot {self.robot}: the server finished before reset")
+            state, info = self._perceive(obs)
+            self._pending = (obs, state, info)
+        obs, state, info = self._pending
+        return state.copy(), {**info, "observation": obs}
+
+    def step(self, action: np.int64 | int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._pending is None or self._link is None:
+            raise RuntimeError("call reset() before step()")
+        obs, state, info = self._pending
+        if self._server_gone:
+            return state.copy(), 0.0, False, True, {**info, "observation": obs}
+        angular = action_angular_radps(int(action))
+        if angular is None:
+            raise ValueError(f"action {action} out of range 0..{N_ACTIONS}")
+        cmd = self._link.send(obs, Action(self.linear_mps, angular))
+        self._last_cmd = (obs.tick, cmd)
+        nxt = self._next_observation(obs.tick)
+        if nxt is None:
+            return state.copy(), 0.0, False, True, {**info, "observation": obs}
+        reward = self._reward.reward_for_scan(nxt.ranges)
+        state, info = self._perceive(nxt)
+        self._pending = (nxt, state, info)
+        return state.copy(), float(reward), False, False, {**info, "observation": nxt}
+
+    def close(self) -> None:
+        if self._link is not None:
+            self._link.close()
+            self._link = None
+        self._pending = None
+
+
+gym.register(ENV_ID, entry_point="arena_agent.env:RobotEnv", nondeterministic=True)

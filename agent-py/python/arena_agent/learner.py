@@ -1,0 +1,215 @@
+"""The paper's learning agent in Python: DQN with a Boltzmann policy, optionally with the LSTM
+anticipation term Cr in its Bellman target — ``agent-rs/src/learner.rs`` line for line.
+
+Everything that is not a neural network comes from the Rust core (``arena_agent._native``); the
+networks are PyTorch (:mod:`arena_agent.models`). One tick, for observation t (the order of the
+Rust agent):
+
+observe → identify self → state s_t → reward R_t (of a_{t−1}, from this scan) → history row →
+(anticipation with a full 20-step history) predict positions at t+1 → Cr_t → store
+(s_{t−1}, a_{t−1}, R_t, Cr_t, s_t) → one training step after the warm-up → act a_t.
+
+Seeds, as in Rust: ``seed`` initialises the weights (through ``torch.manual_seed``; PyTorch's
+initial weights differ from candle's) and ``seed ^ POLICY_RNG_STREAM`` seeds the ``ChaCha8Rng``
+of the policy draws and replay batches, the same stream the Rust agent draws from.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from arena_agent._native import (
+    DEFAULT_KT_PERIOD_STEPS,
+    LINEAR_MPS,
+    WINDOW_LEN,
+    AnticipationConfig,
+    BoltzmannPolicy,
+    HistoryRow,
+    HistoryWriter,
+    Observation,
+    ReplayBuffer,
+    RewardConfig,
+    Rng,
+    RollingHistory,
+    SelfIdentifier,
+    StateConfig,
+    action_angular_radps,
+    build_state,
+    encode_telemetry,
+    nearest_other,
+)
+from arena_agent.link import Action, Decision
+from arena_agent.models import Dqn, DqnConfig, LstmPredictor
+
+log = logging.getLogger("arena_agent")
+
+POLICY_RNG_STREAM = 0x9E37_79B9_7F4A_7C15
+"""Mixed into the seed of the policy/replay RNG (as ``learner.rs``), so that it is a different
+stream from the one that initialises the weights."""
+
+
+@dataclass
+class LearnerConfig:
+    """Everything a learning agent is configured with (the paper's values by default)."""
+
+    seed: int = 0
+    """Seed of the weights, the policy's draws and the replay sampling."""
+    dqn: DqnConfig = field(default_factory=DqnConfig)
+    """DQN hyper-parameters."""
+    warmup_steps: int = 1000
+    """Transitions stored before training starts."""
+    buffer_capacity: int = 10_000
+    """Replay buffer capacity."""
+    kt_period_steps: int = DEFAULT_KT_PERIOD_STEPS
+    """k_t = 1 + ⌊t / period⌋."""
+    linear_mps: float = LINEAR_MPS
+    """Forward speed of every action (m/s)."""
+    pose_order: str = "self_first"
+    """Order of the two poses in the state: self_first or received."""
+    metric: str = "euclidean"
+    """Distance of the anticipation term: euclidean, manhattan, squared_euclidean."""
+    k: float = 1.0
+    """Weight k of Cr in the Bellman target."""
+    model: Path | None = None
+    """The LSTM predictor, for anticipation."""
+    load_model: Path | None = None
+    """Start from these DQN weights instead of a fresh initialisation."""
+    save_model: Path | None = None
+    """Write the DQN weights here when the run ends."""
+    record: Path | None = None
+    """Record the 8 LSTM features per tick to this CSV (the LSTM's training data)."""
+
+
+class Learner:
+    """The DQN agent of one robot (a :class:`arena_agent.link.Policy`)."""
+
+    def __init__(self, config: LearnerConfig):
+        self.config = config
+        dqn_config = DqnConfig(**{**config.dqn.__dict__, "anticipation_weight": config.k})
+        if config.load_model is not None:
+            self.dqn = Dqn.load(config.load_model, dqn_config)
+        else:
+            torch.manual_seed(config.seed)
+            self.dqn = Dqn(dqn_config)
+        self.lstm = LstmPredictor.load(config.model) if config.model is not None else None
+        self.recorder: HistoryWriter | None = None
+        if config.record is not None:
+            config.record.parent.mkdir(parents=True, exist_ok=True)
+            self.recorder = HistoryWriter(config.record)
+        self.state_config = StateConfig(order=config.pose_order)
+        self.identifier = SelfIdentifier(
+            arena_side_m=self.state_config.arena_side_m,
+            range_max_m=self.state_config.range_max_m,
+        )
+        self.boltzmann = BoltzmannPolicy(config.kt_period_steps)
+        self.reward = RewardConfig()
+        self.anticipation = AnticipationConfig(metric=config.metric, k=config.k)
+        self.replay = ReplayBuffer(max(config.buffer_capacity, 1))
+        self.history = RollingHistory(WINDOW_LEN)
+        self.rng = Rng(config.seed ^ POLICY_RNG_STREAM)
+        self.previous: tuple[np.ndarray, int] | None = None
+        self.decisions = 0
+        self.last_tick: int | None = None
+
+    def decide(self, obs: Observation) -> Decision:
+        scan = obs.ranges
+        odom = obs.odom_pose
+        v_mps, omega_radps = obs.odom_twist
+        poses = obs.poses
+        me = self.identifier.identify(odom, scan, poses)
+        state = build_state(self.state_config, v_mps, scan, poses, me.self_index)
+        other_index = nearest_other(poses, me.self_index)
+        other = tuple(poses[other_index]) if other_index is not None else me.self_pose
+        row = HistoryRow(obs.tick, v_mps, omega_radps, me.self_pose, other)
+        if self.last_tick is not None and self.last_tick + 1 != obs.tick:
+            self.history.clear()
+        self.last_tick = obs.tick
+        self.history.push(row)
+        if self.recorder is not None:
+            self.recorder.write_row(row)
+        telemetry: dict = {"self_index": me.self_index}
+        cr = 0.0
+        window = self.history.window() if self.lstm is not None else None
+        if self.lstm is not None and window is not None:
+            prediction = self.lstm.predict(window)
+            cr = self.anticipation.cr_from_prediction(prediction)
+            telemetry["cr"] = cr
+            telemetry["prediction"] = [float(p) for p in prediction]
+        if self.previous is not None:
+            prev_state, prev_action = self.previous
+            reward = self.reward.reward_for_scan(scan)
+            telemetry["reward"] = reward
+            self.replay.push(prev_state, prev_action, reward, cr, state)
+            if len(self.replay) >= max(self.config.warmup_steps, 1):
+                batch = self.replay.sample(self.dqn.config.batch_size, self.rng)
+                telemetry["loss"] = self.dqn.train_step(*batch)
+        q = self.dqn.q_values(state)
+        choice = self.boltzmann.choose(q, self.decisions, self.rng)
+        self.decisions += 1
+        self.previous = (state, choice.action)
+        angular = action_angular_radps(choice.action)
+        if angular is None:
+            raise ValueError(f"action {choice.action} out of range")
+        return Decision(
+            action=Action(self.config.linear_mps, angular),
+            telemetry=encode_telemetry(
+                obs.tick,
+                action=choice.action,
+                q_values=[float(v) for v in q],
+                k_t=choice.k_t,
+                **telemetry,
+            ),
+        )
+
+    def finish(self) -> None:
+        if self.recorder is not None:
+            rows = self.recorder.finish()
+            self.recorder = None
+            log.info("history: %d rows recorded", rows)
+        if self.config.save_model is not None:
+            self.config.save_model.parent.mkdir(parents=True, exist_ok=True)
+            self.dqn.save(self.config.save_model)
+            log.info("DQN saved to %s", self.config.save_model)
+        stats = self.identifier.stats()
+        log.info(
+            "%d decisions; self-identification: %d calls, %d bootstraps",
+            self.decisions,
+            stats["calls"],
+            stats["bootstraps"],
+        )
+
+
+class Straight:
+    """Always straight ahead at a fixed speed."""
+
+    def __init__(self, linear_mps: float = LINEAR_MPS):
+        self.linear_mps = linear_mps
+
+    def decide(self, obs: Observation) -> Decision:
+        return Decision(Action(self.linear_mps, 0.0))
+
+    def finish(self) -> None:
+        pass
+
+
+class RandomTurns:
+    """A uniformly random angular action of the paper's set each tick, from the same seeded
+    ``ChaCha8Rng`` draws as the Rust ``RandomTurns``."""
+
+    def __init__(self, linear_mps: float, seed: int):
+        self.linear_mps = linear_mps
+        self.rng = Rng(seed)
+
+    def decide(self, obs: Observation) -> Decision:
+        index = self.rng.random_range(3)
+        angular = action_angular_radps(index)
+        assert angular is not None
+        return Decision(Action(self.linear_mps, angular))
+
+    def finish(self) -> None:
+        pass

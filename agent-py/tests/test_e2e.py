@@ -1,0 +1,84 @@
+"""Mixed-language runs end to end: a real `arena serve`, a Rust `arena-agent` as robot 0 and the
+Python agent (`python -m arena_agent run`) as robot 1, in lockstep over Zenoh on loopback."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import arena_agent as aa
+from harness import PYTHON, binary, endpoint, free_port, python_agent, read_csv, rust_agent, serve
+
+
+def check_run(run: Path, ticks: int, warmup: int, anticipating: bool) -> list[dict[str, str]]:
+    s = json.loads((run / "summary.json").read_text())
+    assert s["status"] == "completed", s
+    assert s["ticks_completed"] == ticks
+    assert s["telemetry_rejected"] == 0, s
+    for k in range(2):
+        assert s["self_identification"][k]["scored"] == ticks, s
+        assert s["self_identification"][k]["correct"] == ticks, s
+    assert len(read_csv(run / "ticks.csv")) == 2 * ticks
+    rows = read_csv(run / "telemetry.csv")
+    assert len(rows) == 2 * ticks, "one telemetry row per tick and robot"
+    for k in range(2):
+        mine = [r for r in rows if r["robot"] == str(k)]
+        assert [int(r["tick"]) for r in mine] == list(range(ticks))
+        assert all(r["self_correct"] == "true" for r in mine)
+        assert all(len(r["q_values"].split(";")) == 3 and r["k_t"] == "1" for r in mine)
+        assert all(r["reward"] != "" for r in mine[1:])
+        assert all(r["loss"] != "" for r in mine[warmup + 1 :])
+        with_cr = [r for r in mine if r["cr"] != "" and r["prediction"] != ""]
+        assert len(with_cr) == (ticks - aa.WINDOW_LEN + 1 if anticipating else 0)
+    return rows
+
+
+def test_mixed_dqn_run_2000_ticks(procs, tmp_path: Path) -> None:
+    ticks = 2000
+    ep = endpoint(free_port())
+    run = tmp_path / "run"
+    server = serve(ep, run, ticks, 7, tmp_path / "serve.log")
+    procs.append(server)
+    procs.append(rust_agent(0, ep, tmp_path / "agent_0.log", "--policy", "dqn", "--seed", "1",
+                            "--record", run / "robot_0" / "history.csv"))
+    py = python_agent(1, ep, tmp_path / "agent_1.log", "--policy", "dqn", "--seed", "2",
+                      "--record", run / "robot_1" / "history.csv",
+                      "--save-model", tmp_path / "py_dqn.safetensors")
+    procs.append(py)
+    assert server.wait(600) == 0, server.log_text()
+    for p in procs[1:]:
+        assert p.wait(60) == 0, f"{p.name}:\n{p.log_text()}"
+    check_run(run, ticks, warmup=1000, anticipating=False)
+    for k in range(2):
+        assert len((run / f"robot_{k}" / "history.csv").read_text().splitlines()) == ticks + 1
+    assert (tmp_path / "py_dqn.safetensors").is_file()
+    assert "2000 decisions" in py.log_text()
+
+
+def test_mixed_anticipation_with_models_of_the_other_language(live_run, procs,
+                                                              tmp_path: Path) -> None:
+    """Robot 0 (Rust) anticipates with an LSTM trained in PyTorch, robot 1 (Python) with one
+    trained by the Rust agent, each on the other's recorded history."""
+    py_model, rust_model = tmp_path / "py_lstm.safetensors", tmp_path / "rust_lstm.safetensors"
+    for cmd in (
+        [PYTHON, "-m", "arena_agent", "train-lstm", "--quiet", "--epochs", "2",
+         "--data", live_run.rust_history, "--out", py_model],
+        [binary("arena-agent"), "train-lstm", "--quiet", "--epochs", "2",
+         "--data", live_run.python_history, "--out", rust_model],
+    ):
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+        assert out.returncode == 0, out.stderr
+    ticks = 300
+    ep = endpoint(free_port())
+    run = tmp_path / "run"
+    server = serve(ep, run, ticks, 8, tmp_path / "serve.log")
+    procs.append(server)
+    common = ["--policy", "dqn", "--warmup-steps", "50", "--anticipation", "lstm",
+              "--metric", "manhattan"]
+    procs.append(rust_agent(0, ep, tmp_path / "agent_0.log", *common, "--model", py_model))
+    procs.append(python_agent(1, ep, tmp_path / "agent_1.log", *common, "--model", rust_model))
+    assert server.wait(300) == 0, server.log_text()
+    for p in procs[1:]:
+        assert p.wait(60) == 0, f"{p.name}:\n{p.log_text()}"
+    check_run(run, ticks, warmup=50, anticipating=True)

@@ -1,0 +1,245 @@
+"""Models move between the languages: networks trained by the Rust agent load into the PyTorch
+modules with ``load_state_dict(strict=True)`` and give the Rust agent's outputs within 1e-5 on
+the same inputs, and networks trained in PyTorch give, inside a real ``arena-agent``, the PyTorch
+outputs within 1e-5. The Rust agent's outputs are read from its telemetry (Q-values, LSTM
+predictions) while it answers recorded observations replayed to it over Zenoh."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file
+from torch import nn
+
+import arena_agent as aa
+from arena_agent.models import Dqn, DqnConfig, LstmPredictor, QNetwork
+from harness import PYTHON, ROOT, binary, endpoint, free_port, read_csv, replay, rust_agent
+
+NN_FIXTURES = ROOT / "agent-rs" / "nn" / "tests" / "fixtures"
+TOL = 1e-5
+
+
+class FixturePredictor(nn.Module):
+    """The module of ``agent-rs/nn/tests/fixtures/make_fixtures.py``, without statistics."""
+
+    def __init__(self, hidden: int = 50):
+        super().__init__()
+        self.lstm = nn.LSTM(8, hidden, num_layers=2, batch_first=True, dropout=0.3)
+        self.head = nn.Linear(hidden, 4)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out, _ = self.lstm(x)
+        return self.head(out[:, -1])
+
+
+def states_of(observations: list[bytes]) -> np.ndarray:
+    """The state of every observation, as a DQN agent computes it (the Rust core)."""
+    identifier, config = aa.SelfIdentifier(), aa.StateConfig()
+    states = []
+    for raw in observations:
+        obs = aa.Observation.decode(raw)
+        me = identifier.identify(obs.odom_pose, obs.ranges, obs.poses)
+        states.append(aa.build_state(config, obs.odom_twist[0], obs.ranges, obs.poses,
+                                     me.self_index))
+    return np.stack(states)
+
+
+def windows_of(history: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(ticks, windows [n, 20, 8]) of every full 20-tick window, ending at each tick."""
+    ticks, features, _ = aa.read_history(history)
+    ends = np.arange(aa.WINDOW_LEN - 1, len(ticks))
+    assert np.all(np.diff(ticks) == 1)
+    return ticks[ends], np.stack([features[e - aa.WINDOW_LEN + 1 : e + 1] for e in ends])
+
+
+def rust_replay(live_run, tmp: Path, procs, *args: object) -> tuple[list, Path]:
+    """Replays the live run's robot-1 observations to a real `arena-agent --policy dqn` with
+    ``args``; returns its replies and the history it recorded."""
+    ep = endpoint(free_port())
+    record = tmp / "replay_history.csv"
+    agent = rust_agent(1, ep, tmp / "agent.log", "--policy", "dqn", "--record", record, *args)
+    procs.append(agent)
+    return replay(agent, ep, 1, live_run.observations), record
+
+
+# ------------------------------------------------------------------ the PyTorch reference files
+
+
+def test_reference_fixtures_load_strict_and_match() -> None:
+    expected = json.loads((NN_FIXTURES / "expected.json").read_text())
+    dqn = QNetwork()
+    dqn.load_state_dict(load_file(NN_FIXTURES / "dqn_torch.safetensors"), strict=True)
+    states = torch.tensor(expected["dqn_forward"]["states"]).reshape(-1, 11)
+    with torch.no_grad():
+        q = dqn(states).reshape(-1).numpy()
+    assert np.max(np.abs(q - expected["dqn_forward"]["q"])) < TOL
+    lstm = LstmPredictor.load(NN_FIXTURES / "lstm_torch.safetensors")
+    windows = np.float32(expected["lstm_forward"]["windows"]).reshape(-1, 20, 8)
+    p = lstm.predict(windows).reshape(-1)
+    assert np.max(np.abs(p - expected["lstm_forward"]["predictions"])) < TOL
+
+
+def test_dqn_train_step_is_the_reference_step() -> None:
+    """Our Dqn.train_step reproduces make_fixtures.py's three steps (MSE, γ 0.9, k 1, Adam
+    0.0075, frozen target network) — the same numbers the Rust DQN is tested against."""
+    e = json.loads((NN_FIXTURES / "expected.json").read_text())["dqn_train"]
+    online = QNetwork()
+    online.load_state_dict(load_file(NN_FIXTURES / "dqn_torch.safetensors"), strict=True)
+    dqn = Dqn(DqnConfig(), online)
+    batch = (
+        np.float32(e["state"]).reshape(-1, 11),
+        np.int64(e["action"]),
+        np.float32(e["reward"]),
+        np.float32(e["cr"]),
+        np.float32(e["next_state"]).reshape(-1, 11),
+    )
+    losses = [dqn.train_step(*batch) for _ in range(3)]
+    assert np.max(np.abs(np.array(losses) - e["losses"])) < TOL
+    states = json.loads((NN_FIXTURES / "expected.json").read_text())["dqn_forward"]["states"]
+    q = np.stack([dqn.q_values(s) for s in np.float32(states).reshape(-1, 11)]).reshape(-1)
+    assert np.max(np.abs(q - e["q_after"])) < TOL
+
+
+def test_lstm_train_step_is_the_reference_step() -> None:
+    """Two steps without dropout, Adam 5e-4 with L2 1e-5, statistics fixed: make_fixtures.py's
+    numbers (the same the Rust trainer is tested against)."""
+    from arena_agent.train import TrainConfig, optimizer
+
+    e = json.loads((NN_FIXTURES / "expected.json").read_text())
+    model = LstmPredictor.load(NN_FIXTURES / "lstm_torch.safetensors", dropout=0.0)
+    opt = optimizer(model, TrainConfig())
+    x = torch.tensor(e["lstm_train"]["windows"]).reshape(-1, 20, 8)
+    y = torch.tensor(e["lstm_train"]["targets"]).reshape(-1, 4)
+    model.train()
+    losses = []
+    for _ in range(2):
+        z = model(model.norm.standardize_input(x))
+        loss = nn.functional.mse_loss(z, model.norm.standardize_target(y))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert np.max(np.abs(np.array(losses) - e["lstm_train"]["losses"])) < TOL
+    windows = np.float32(e["lstm_forward"]["windows"]).reshape(-1, 20, 8)
+    after = model.predict(windows).reshape(-1)
+    assert np.max(np.abs(after - e["lstm_train"]["predictions_after"])) < TOL
+
+
+# ------------------------------------------------------------------------- Rust → PyTorch
+
+
+@pytest.fixture(scope="module")
+def rust_models(live_run, tmp_path_factory) -> dict:
+    """An LSTM trained by `arena-agent train-lstm` (on the Rust agent's history) and a DQN
+    trained by `arena-agent` itself (replayed observations, short warm-up, --save-model)."""
+    d = tmp_path_factory.mktemp("rust_models")
+    lstm = d / "rust_lstm.safetensors"
+    out = subprocess.run(
+        [binary("arena-agent"), "train-lstm", "--quiet", "--epochs", "3", "--seed", "1",
+         "--data", live_run.rust_history, "--out", lstm],
+        capture_output=True, text=True, timeout=300, check=False,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "test RMSE" in out.stdout
+    dqn = d / "rust_dqn.safetensors"
+    procs: list = []
+    try:
+        rust_replay(live_run, d, procs, "--seed", "3", "--warmup-steps", "40",
+                    "--save-model", dqn)
+    finally:
+        for p in procs:
+            p.kill()
+    return {"lstm": lstm, "dqn": dqn, "dir": d}
+
+
+def test_rust_models_load_strict(rust_models) -> None:
+    state = load_file(rust_models["lstm"])
+    # Our module holds the statistics as buffers: the whole file loads strictly.
+    LstmPredictor().load_state_dict(state, strict=True)
+    # The reference module has none: the norm.* statistics are dropped explicitly, and the
+    # rest loads strictly.
+    weights = {k: v for k, v in state.items() if not k.startswith("norm.")}
+    assert sorted(set(state) - set(weights)) == [
+        "norm.input_mean", "norm.input_std", "norm.target_mean", "norm.target_std"]
+    FixturePredictor().load_state_dict(weights, strict=True)
+    QNetwork().load_state_dict(load_file(rust_models["dqn"]), strict=True)
+
+
+def test_rust_trained_models_give_the_rust_outputs(live_run, rust_models, procs,
+                                                   tmp_path: Path) -> None:
+    replies, record = rust_replay(
+        live_run, tmp_path, procs, "--load-model", rust_models["dqn"], "--warmup-steps",
+        "1000000", "--anticipation", "lstm", "--model", rust_models["lstm"])
+    assert all(r.telemetry is not None for r in replies)
+    # Q-values: the PyTorch module on the states the core computes from the same observations.
+    dqn = Dqn.load(rust_models["dqn"], DqnConfig())
+    q_torch = np.stack([dqn.q_values(s) for s in states_of(live_run.observations)])
+    q_rust = np.array([r.telemetry["q_values"] for r in replies])
+    assert np.max(np.abs(q_torch - q_rust)) < TOL
+    assert all("loss" not in r.telemetry for r in replies), "no training with a huge warm-up"
+    # LSTM predictions: the PyTorch module on the windows the Rust agent recorded.
+    lstm = LstmPredictor.load(rust_models["lstm"])
+    ticks, windows = windows_of(record)
+    p_torch = lstm.predict(windows)
+    by_tick = {r.telemetry["tick"]: r.telemetry for r in replies}
+    p_rust = np.array([by_tick[int(t)]["prediction"] for t in ticks])
+    assert len(p_rust) == len(replies) - (aa.WINDOW_LEN - 1)
+    assert np.max(np.abs(p_torch - p_rust)) < TOL
+    # ... and Cr follows from them with the same thresholds.
+    cr = aa.AnticipationConfig()
+    assert [cr.cr_from_prediction(p) for p in p_torch] == [by_tick[int(t)]["cr"] for t in ticks]
+
+
+# ------------------------------------------------------------------------- PyTorch → Rust
+
+
+@pytest.fixture(scope="module")
+def python_lstm(live_run, tmp_path_factory) -> Path:
+    """An LSTM trained by `python -m arena_agent train-lstm` on the Python agent's history."""
+    d = tmp_path_factory.mktemp("python_lstm")
+    model = d / "py_lstm.safetensors"
+    out = subprocess.run(
+        [PYTHON, "-m", "arena_agent", "train-lstm", "--quiet", "--epochs", "3", "--seed", "3",
+         "--data", live_run.python_history, "--out", model],
+        capture_output=True, text=True, timeout=300, check=False,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "test RMSE" in out.stdout and "constant-velocity baseline" in out.stdout
+    losses = read_csv(Path(str(model) + ".losses.csv"))
+    assert [int(r["epoch"]) for r in losses] == [1, 2, 3]
+    assert all(float(r["val_rmse_m"]) > 0 for r in losses)
+    return model
+
+
+def test_pytorch_trained_models_give_the_pytorch_outputs_in_rust(
+    live_run, python_lstm, procs, tmp_path: Path
+) -> None:
+    state = load_file(live_run.python_dqn)
+    assert sorted(state) == sorted(QNetwork().state_dict())
+    replies, record = rust_replay(
+        live_run, tmp_path, procs, "--load-model", live_run.python_dqn, "--warmup-steps",
+        "1000000", "--anticipation", "lstm", "--model", python_lstm)
+    dqn = Dqn.load(live_run.python_dqn, DqnConfig())
+    q_torch = np.stack([dqn.q_values(s) for s in states_of(live_run.observations)])
+    q_rust = np.array([r.telemetry["q_values"] for r in replies])
+    assert np.max(np.abs(q_torch - q_rust)) < TOL
+    lstm = LstmPredictor.load(python_lstm)
+    ticks, windows = windows_of(record)
+    by_tick = {r.telemetry["tick"]: r.telemetry for r in replies}
+    p_rust = np.array([by_tick[int(t)]["prediction"] for t in ticks])
+    assert np.max(np.abs(lstm.predict(windows) - p_rust)) < TOL
+
+
+def test_rust_train_lstm_reads_python_histories(live_run, tmp_path: Path) -> None:
+    out = subprocess.run(
+        [binary("arena-agent"), "train-lstm", "--quiet", "--epochs", "1",
+         "--data", live_run.python_history, "--out", tmp_path / "m.safetensors"],
+        capture_output=True, text=True, timeout=300, check=False,
+    )
+    assert out.returncode == 0, out.stderr
+    assert f"trained on {len(live_run.observations) - aa.WINDOW_LEN} windows" in out.stdout
