@@ -82,3 +82,39 @@ def test_mixed_anticipation_with_models_of_the_other_language(live_run, procs,
     for p in procs[1:]:
         assert p.wait(60) == 0, f"{p.name}:\n{p.log_text()}"
     check_run(run, ticks, warmup=50, anticipating=True)
+
+
+def test_arena_run_agents_mixed_one_command(tmp_path: Path) -> None:
+    """`arena run --agents mixed`: the server starts robot 0's `arena-agent` and robot 1's
+    `python -m arena_agent run` itself (with this environment's interpreter)."""
+    run = tmp_path / "run"
+    out = subprocess.run(
+        [binary("arena"), "run", "--agents", "mixed", "--python", PYTHON, "--policy", "dqn",
+         "--ticks", "2000", "--seed", "3", "--quiet", "--out", run],
+        capture_output=True, text=True, timeout=600, check=False,
+    )
+    assert out.returncode == 0, out.stderr
+    check_run(run, 2000, warmup=1000, anticipating=False)
+    log_1, log_0 = (run / "agent_1.log").read_text(), (run / "agent_0.log").read_text()
+    # Python's logging writes "arena_agent: …"; the Rust agent's tracing "arena_agent::link: …".
+    assert "arena_agent: robot 1" in log_1 and "arena_agent::" not in log_1, log_1
+    assert "arena_agent::link" in log_0, log_0
+    for k in range(2):
+        assert len((run / f"robot_{k}" / "history.csv").read_text().splitlines()) == 2001
+
+
+def test_arena_paper_quick_with_mixed_agents(tmp_path: Path) -> None:
+    """The paper protocol with robot 1 in Python, its LSTM trained by `python -m arena_agent
+    train-lstm`, at tiny sizes."""
+    out_dir = tmp_path / "paper"
+    out = subprocess.run(
+        [binary("arena"), "paper", "--quick", "--agents", "mixed", "--python", PYTHON,
+         "--ticks", "1500", "--epochs", "1", "--quiet", "--out", out_dir],
+        capture_output=True, text=True, timeout=900, check=False,
+    )
+    assert out.returncode == 0, out.stderr
+    stages = json.loads((out_dir / "stages.json").read_text())
+    assert [s["status"] for s in stages] == ["done"] * 6, stages
+    lstm = json.loads((out_dir / "seed_0" / "lstm" / "robot_1.json").read_text())
+    assert lstm["test_rmse_m"] is not None and lstm["samples"] > 0, lstm
+    assert (out_dir / "report.md").is_file()
