@@ -251,15 +251,7 @@ fn real_main() -> Result<()> {
                 print!("{}", config.to_toml());
                 return Ok(());
             }
-            let agents = run::AgentLaunch {
-                kind: args.agents,
-                rust_bin: match args.agent_bin {
-                    Some(path) => path,
-                    None if args.agents == run::AgentKind::Python => PathBuf::new(),
-                    None => run::sibling_binary("arena-agent")?,
-                },
-                python: args.python.unwrap_or_else(run::default_python),
-            };
+            let agents = run::AgentLaunch::resolve(args.agents, args.agent_bin, args.python)?;
             let mut agent_args = vec!["--policy".to_string(), args.policy.clone()];
             if args.policy == "dqn" {
                 agent_args.extend(["--anticipation".into(), args.anticipation.clone()]);
@@ -302,15 +294,7 @@ fn real_main() -> Result<()> {
             };
             let config = overrides::apply(&base, &args.set)?;
             config.validate()?;
-            let agents = run::AgentLaunch {
-                kind: args.agents,
-                rust_bin: match args.agent_bin {
-                    Some(path) => path,
-                    None if args.agents == run::AgentKind::Python => PathBuf::new(),
-                    None => run::sibling_binary("arena-agent")?,
-                },
-                python: args.python.unwrap_or_else(run::default_python),
-            };
+            let agents = run::AgentLaunch::resolve(args.agents, args.agent_bin, args.python)?;
             let out = args.out.unwrap_or_else(|| {
                 PathBuf::from("runs").join(format!(
                     "paper-{}",

@@ -8,7 +8,7 @@
 //! can be re-run on the same directory to resume. Stage timings go to `DIR/stages.json`.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Stdio;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
@@ -19,6 +19,7 @@ use arena_transport::ConnectArgs;
 use serde::{Deserialize, Serialize};
 
 use crate::config::ServerConfig;
+use crate::records::write_json_atomic;
 use crate::run::{self, AgentLaunch, RunOptions};
 
 /// One test of the protocol.
@@ -427,13 +428,6 @@ impl Paper {
         progress.store(weight, Ordering::Relaxed);
         Ok(())
     }
-}
-
-fn write_json_atomic<T: Serialize + ?Sized>(path: &Path, value: &T) -> Result<()> {
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, serde_json::to_string_pretty(value)? + "\n")
-        .with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// The plan `opts` asks for.

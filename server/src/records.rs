@@ -342,12 +342,17 @@ impl Records {
     }
 
     fn write_summary(&self) -> Result<()> {
-        let tmp = self.dir.join("summary.json.tmp");
-        let text = serde_json::to_string_pretty(&self.summary)?;
-        fs::write(&tmp, text + "\n").context("cannot write summary.json")?;
-        fs::rename(&tmp, self.dir.join("summary.json")).context("cannot write summary.json")?;
-        Ok(())
+        write_json_atomic(&self.dir.join("summary.json"), &self.summary)
     }
+}
+
+/// Writes `value` as pretty JSON to `path` through a temporary file and a rename, so a reader
+/// (or a crash) never sees half a file.
+pub fn write_json_atomic<T: Serialize + ?Sized>(path: &Path, value: &T) -> Result<()> {
+    let tmp = path.with_extension("json.tmp");
+    fs::write(&tmp, serde_json::to_string_pretty(value)? + "\n")
+        .with_context(|| format!("cannot write {}", tmp.display()))?;
+    fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
 }
 
 fn write_telemetry_row(out: &mut Vec<u8>, robot: usize, t: &Telemetry, correct: Option<bool>) {

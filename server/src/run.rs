@@ -69,6 +69,26 @@ pub struct AgentLaunch {
 }
 
 impl AgentLaunch {
+    /// The launch for `kind`: `arena-agent` from `rust_bin` or next to `arena`, Python from
+    /// `python` or the repository's `.venv`.
+    pub fn resolve(
+        kind: AgentKind,
+        rust_bin: Option<PathBuf>,
+        python: Option<PathBuf>,
+    ) -> Result<AgentLaunch> {
+        let rust_bin = match rust_bin {
+            Some(path) => path,
+            // Not needed, and `check` does not look for it.
+            None if kind == AgentKind::Python => PathBuf::new(),
+            None => sibling_binary("arena-agent")?,
+        };
+        Ok(AgentLaunch {
+            kind,
+            rust_bin,
+            python: python.unwrap_or_else(default_python),
+        })
+    }
+
     fn is_python(&self, robot: usize) -> bool {
         match self.kind {
             AgentKind::Rust => false,
