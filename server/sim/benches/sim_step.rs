@@ -56,6 +56,7 @@ fn bench_bare_rapier(substeps: usize) -> Vec<Duration> {
     world.gravity = Vector::ZERO;
     world.integration_parameters.dt = 1.0 / 30.0;
     world.integration_parameters.contact_recycling = false; // as arena-sim sets it
+    world.integration_parameters.num_solver_iterations = 1; // idem
     for (cx, cy, hx, hy) in [
         (-0.5f32, 1.25f32, 0.5f32, 2.25f32),
         (3.0, 1.25, 0.5, 2.25),

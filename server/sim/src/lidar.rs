@@ -114,7 +114,14 @@ pub(crate) struct Lidar {
     range_max_m: f64,
     noise_std_m: f64,
     side_m: f64,
+    /// A frontal scan between ticks whose every return is at least this far needs no ray: its
+    /// noisy readings cannot fall below the reflex threshold (see [`Lidar::frontal_scan`]).
+    frontal_clear_m: f64,
 }
+
+/// How many noise standard deviations below its true distance a reading is allowed to fall in
+/// [`Lidar::frontal_scan`]'s shortcut: P(z < −8) ≈ 6·10⁻¹⁶ per reading.
+const CLEAR_NOISE_SIGMAS: f64 = 8.0;
 
 impl Lidar {
     pub fn new(config: &SimConfig) -> Self {
@@ -141,6 +148,8 @@ impl Lidar {
             range_max_m: config.lidar_range_max_m,
             noise_std_m: config.lidar_noise_std_m,
             side_m: config.arena_side_m,
+            frontal_clear_m: config.reflex_threshold_m
+                + CLEAR_NOISE_SIGMAS * config.lidar_noise_std_m,
         }
     }
 
@@ -148,6 +157,21 @@ impl Lidar {
     #[cfg(test)]
     pub fn frontal_ray_count(&self) -> usize {
         self.frontal.len()
+    }
+
+    /// Straight-line distance from the sensor to the nearest wall or other robot's circle.
+    fn clearance_m(&self, pose: &SensorPose, circles: &[Circle], own: usize) -> f64 {
+        let walls_m = pose
+            .x_m
+            .min(pose.y_m)
+            .min(self.side_m - pose.x_m)
+            .min(self.side_m - pose.y_m);
+        circles
+            .iter()
+            .enumerate()
+            .filter(|&(index, _)| index != own)
+            .map(|(_, c)| (c.x_m - pose.x_m).hypot(c.y_m - pose.y_m) - c.radius_m)
+            .fold(walls_m, f64::min)
     }
 
     fn hit(&self, ray: usize, pose: &SensorPose, circles: &[Circle], own: usize) -> RayHit {
@@ -204,7 +228,16 @@ impl Lidar {
         frontal
     }
 
-    /// Only the frontal rays, for the firmware between two ticks (nobody reads the others).
+    /// Only the frontal rays, for the firmware between two ticks: nobody reads the others, and
+    /// these only go to the reflex, which compares their minimum with its threshold.
+    ///
+    /// So when nothing is near, no ray is cast and no noise is drawn: a return is never closer
+    /// than the straight-line distance to the nearest wall or other robot, and if that is at
+    /// least the threshold plus 8 σ of noise, no reading can fall below the threshold. The scan
+    /// then answers that distance as its minimum (a lower bound of the true one), with no cause.
+    ///
+    /// # Performance
+    /// Most lidar instants between ticks take this shortcut (see the `sim_step` bench).
     pub fn frontal_scan(
         &self,
         pose: &SensorPose,
@@ -212,6 +245,13 @@ impl Lidar {
         own: usize,
         rng: &mut ChaCha8Rng,
     ) -> Frontal {
+        let clearance_m = self.clearance_m(pose, circles, own);
+        if clearance_m >= self.frontal_clear_m {
+            return Frontal {
+                min_m: clearance_m,
+                cause: None,
+            };
+        }
         let mut frontal = Frontal {
             min_m: f64::INFINITY,
             cause: None,
@@ -379,10 +419,75 @@ mod tests {
         lidar.full_scan(&from_1, &circles, 1, &mut rng, &mut ranges, &mut bodies);
         assert!((f64::from(ranges[225]) - 0.395).abs() < 1e-6);
         assert_eq!(bodies[225], Some(Body::Robot(0)));
-        // The frontal-only scan agrees with the full one.
+        // Nothing within the threshold (0.225 m): the frontal-only scan answers the clearance.
         let quick = lidar.frontal_scan(&pose(1.0, 1.25, 0.0), &circles, 0, &mut rng);
         assert!((quick.min_m - 0.395).abs() < 1e-6);
+        assert_eq!(quick.cause, None);
+    }
+
+    #[test]
+    fn frontal_scan_agrees_with_the_full_one_when_something_is_near() {
+        let config = SimConfig {
+            lidar_noise_std_m: 0.01,
+            ..SimConfig::default()
+        };
+        let lidar = Lidar::new(&config);
+        let mut ranges = vec![0.0f32; 360];
+        let mut bodies = vec![None; 360];
+        // Another robot 0.3 m ahead (0.195 m to its surface); a wall 0.28 m behind.
+        let circles = [
+            Circle {
+                x_m: 0.28,
+                y_m: 1.25,
+                radius_m: 0.105,
+            },
+            Circle {
+                x_m: 0.58,
+                y_m: 1.25,
+                radius_m: 0.105,
+            },
+        ];
+        let sensor = pose(0.28, 1.25, 0.0);
+        let (mut a, mut b) = (ChaCha8Rng::seed_from_u64(3), ChaCha8Rng::seed_from_u64(3));
+        let full = lidar.full_scan(&sensor, &circles, 0, &mut a, &mut ranges, &mut bodies);
+        // The two draw their noise at different positions of the stream: compare within noise.
+        let quick = lidar.frontal_scan(&sensor, &circles, 0, &mut b);
         assert_eq!(quick.cause, Some(Body::Robot(1)));
+        assert_eq!(full.cause, Some(Body::Robot(1)));
+        assert!((quick.min_m - 0.195).abs() < 0.06, "{}", quick.min_m);
+        assert!(quick.min_m < config.reflex_threshold_m);
+    }
+
+    #[test]
+    fn frontal_scan_draws_nothing_when_no_reading_can_reach_the_threshold() {
+        let config = SimConfig {
+            lidar_noise_std_m: 0.01,
+            ..SimConfig::default()
+        };
+        let lidar = Lidar::new(&config);
+        let circles = [
+            Circle {
+                x_m: 1.25,
+                y_m: 1.25,
+                radius_m: 0.105,
+            },
+            Circle {
+                x_m: 2.0,
+                y_m: 2.0,
+                radius_m: 0.105,
+            },
+        ];
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let before = rng.get_word_pos();
+        let quick = lidar.frontal_scan(&pose(1.25, 1.25, 0.3), &circles, 0, &mut rng);
+        assert_eq!(rng.get_word_pos(), before, "no draw");
+        assert_eq!(quick.cause, None);
+        assert!(quick.min_m >= config.reflex_threshold_m);
+        // 0.30 m from a wall, facing away from it: 0.225 + 8 × 0.01 = 0.305 > 0.30, so the rays
+        // are cast (and draw) even though none can see the wall.
+        let quick = lidar.frontal_scan(&pose(0.30, 1.25, 0.0), &circles, 0, &mut rng);
+        assert!(rng.get_word_pos() > before);
+        assert!(quick.min_m > 0.9, "{}", quick.min_m);
     }
 
     #[test]

@@ -23,6 +23,9 @@ const WALL_USER_DATA: u128 = u128::MAX;
 /// contacts.
 pub(crate) const CONTACT_TOLERANCE_M: f32 = 1e-3;
 
+/// Rapier solver substeps per physics substep.
+const SOLVER_ITERATIONS: usize = 1;
+
 /// Mass of a Burger (about 1 kg), spread over its disc.
 const ROBOT_MASS_KG: f64 = 1.0;
 
@@ -48,6 +51,24 @@ impl BodyState {
 pub(crate) struct Physics {
     world: PhysicsWorld,
     robots: Vec<RigidBodyHandle>,
+    /// Length of one rapier solver substep, over which it integrates a rotation.
+    solver_step_secs: f64,
+}
+
+/// The body yaw rate that makes rapier turn a body by exactly `angvel_radps · h` per solver
+/// substep of length `h`.
+///
+/// Rapier integrates a rotation linearised: `(cos, sin) += ω·h·(−sin, cos)`, renormalised,
+/// which turns by `atan(ω·h)` instead of `ω·h` (−1.5·10⁻⁶ rad per 1/30 s substep at
+/// 0.5 rad/s, a drift the odometry would see). Asking for `tan(ω·h)/h` cancels it; a contact
+/// cannot change it (frictionless discs take no torque).
+fn rapier_angvel(angvel_radps: f64, h_secs: f64) -> f64 {
+    (angvel_radps * h_secs).tan() / h_secs
+}
+
+/// Inverse of [`rapier_angvel`]: the yaw rate a body of rapier angular velocity `angvel` turns at.
+fn turned_angvel(angvel: f64, h_secs: f64) -> f64 {
+    (angvel * h_secs).atan() / h_secs
 }
 
 fn rapier_pose(pose: &Pose2) -> Pose {
@@ -65,6 +86,10 @@ impl Physics {
         // Recycling keeps a pair's manifold (and its distances) from an earlier substep while the
         // pair moved less than a few cm, which would make contact onsets late or missed.
         world.integration_parameters.contact_recycling = false;
+        // One solver substep per physics substep: the robots' velocities are imposed, so the
+        // extra substeps only refine contact impulses (a disc against a wall or a disc needs no
+        // more), and each costs a solver pass (see the `sim_step` bench).
+        world.integration_parameters.num_solver_iterations = SOLVER_ITERATIONS;
 
         let side = config.arena_side_m;
         let half_t = 0.5 * WALL_THICKNESS_M;
@@ -104,7 +129,13 @@ impl Physics {
                 body
             })
             .collect();
-        Self { world, robots }
+        let solver_step_secs =
+            f64::from(world.integration_parameters.dt) / SOLVER_ITERATIONS as f64;
+        Self {
+            world,
+            robots,
+            solver_step_secs,
+        }
     }
 
     pub fn body_state(&self, robot: usize) -> BodyState {
@@ -121,7 +152,7 @@ impl Physics {
             cos: cos / norm,
             sin: sin / norm,
             linvel_mps: [f64::from(linvel.x), f64::from(linvel.y)],
-            angvel_radps: f64::from(body.angvel()),
+            angvel_radps: turned_angvel(f64::from(body.angvel()), self.solver_step_secs),
         }
     }
 
@@ -132,7 +163,10 @@ impl Physics {
             Vector::new(linvel_mps[0] as f32, linvel_mps[1] as f32),
             true,
         );
-        body.set_angvel(angvel_radps as f32, true);
+        body.set_angvel(
+            rapier_angvel(angvel_radps, self.solver_step_secs) as f32,
+            true,
+        );
     }
 
     /// Moves a robot instantly and stops it.

@@ -41,3 +41,22 @@ fn free_motion_odometry_is_spawn_inverse_times_pose() {
     // 20 s at 0.5 rad/s is 10 rad: more than a full circle, so headings wrapped.
     assert!(world.odometry(0).pose.heading_rad.abs() <= std::f64::consts::PI);
 }
+
+#[test]
+fn a_commanded_yaw_rate_turns_the_body_at_that_rate() {
+    // Turning on the spot in the middle: 0.5 rad/s for 20 s is 10 rad. Rapier's linearised
+    // rotation alone would fall ~1e-3 rad short; compensated, only f32 rounding is left.
+    let config = exact_config(1);
+    let centre = 0.5 * config.arena_side_m;
+    let mut world = super::support::world_at(config, &[Pose2::new(centre, centre, 0.0)]);
+    let mut turned_rad = 0.0;
+    let mut last_rad = world.truth(0).pose.heading_rad;
+    for _ in 0..20 {
+        world.step(&[Command::new(0.0, 0.5)]).unwrap();
+        let now_rad = world.truth(0).pose.heading_rad;
+        turned_rad += (now_rad - last_rad).sin().atan2((now_rad - last_rad).cos());
+        last_rad = now_rad;
+        assert!((world.truth(0).measured.angular_radps - 0.5).abs() < 1e-6);
+    }
+    assert!((turned_rad - 10.0).abs() < 2e-5, "turned {turned_rad} rad");
+}
