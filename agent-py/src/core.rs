@@ -446,10 +446,12 @@ fn sample_action(probs: Vec<f64>, rng: &mut PyRng) -> PyResult<usize> {
     Ok(arena_core::sample_action(&probs, &mut rng.inner))
 }
 
-/// Angular speed of action `index`, None if there is no such action.
+/// Angular speed of action `index` with turning actions of ±`turn_radps` (default the
+/// paper's 0.15), None if there is no such action.
 #[pyfunction]
-fn action_angular_radps(index: usize) -> Option<f64> {
-    arena_core::action_angular_radps(index)
+#[pyo3(signature = (index, turn_radps = arena_core::TURN_RADPS))]
+fn action_angular_radps(index: usize, turn_radps: f64) -> Option<f64> {
+    arena_core::action_angular_radps_with(index, turn_radps)
 }
 
 /// One decision of a BoltzmannPolicy.
@@ -818,6 +820,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("N_ACTIONS", arena_core::N_ACTIONS)?;
     m.add("ACTIONS_RADPS", arena_core::ACTIONS_RADPS.to_vec())?;
     m.add("LINEAR_MPS", arena_core::LINEAR_MPS)?;
+    m.add("TURN_RADPS", arena_core::TURN_RADPS)?;
     m.add(
         "DEFAULT_KT_PERIOD_STEPS",
         arena_core::DEFAULT_KT_PERIOD_STEPS,

@@ -120,6 +120,24 @@ def test_kt_schedule() -> None:
     assert aa.BoltzmannPolicy().k_t(20_000) == 3.0
 
 
+def test_action_set_and_turn_rate() -> None:
+    assert [aa.action_angular_radps(i) for i in range(4)] == [-0.15, 0.0, 0.15, None]
+    assert aa.TURN_RADPS == 0.15
+    assert [aa.action_angular_radps(i, 0.5) for i in range(4)] == [-0.5, 0.0, 0.5, None]
+
+
+def test_avoid_turns_towards_the_open_side() -> None:
+    """policy.rs `avoid_turns_towards_the_open_side`, and the same zones as the Rust agent."""
+    from arena_agent.learner import Avoid
+
+    p = Avoid()
+    assert p.turn_radps_for((0.3, 1.0, 2.0)) == 0.15
+    assert p.turn_radps_for((2.0, 1.0, 0.3)) == -0.15
+    assert p.turn_radps_for((2.0, 3.0, 1.6)) == 0.0
+    # crafted_scan: right 1.75, centre 0.7, left 0.35 -> more room on the right: turn right.
+    assert Avoid(turn_radps=0.5).turn_radps_for(aa.zone_minima(crafted_scan())) == -0.5
+
+
 def close(a, b) -> None:
     assert len(a) == len(b) and all(abs(x - y) < 1e-12 for x, y in zip(a, b, strict=True)), (a, b)
 

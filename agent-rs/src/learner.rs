@@ -41,6 +41,8 @@ pub struct LearnerConfig {
     pub kt_period_steps: u64,
     /// Forward speed of every action (m/s).
     pub linear_mps: f64,
+    /// Turn rate of the two turning actions (rad/s): the actions are `[−turn, 0, +turn]`.
+    pub turn_radps: f64,
     /// State normalisation and pose order.
     pub state: StateConfig,
     /// Reward thresholds.
@@ -66,6 +68,7 @@ impl Default for LearnerConfig {
             buffer_capacity: 10_000,
             kt_period_steps: arena_core::DEFAULT_KT_PERIOD_STEPS,
             linear_mps: arena_core::LINEAR_MPS,
+            turn_radps: arena_core::TURN_RADPS,
             state: StateConfig::default(),
             reward: RewardConfig::default(),
             anticipation: AnticipationConfig::default(),
@@ -225,8 +228,11 @@ impl Learner {
         Ok(Decision {
             action: Action {
                 linear_mps: self.config.linear_mps,
-                angular_radps: arena_core::action_angular_radps(choice.action)
-                    .ok_or_else(|| anyhow::anyhow!("action {} out of range", choice.action))?,
+                angular_radps: arena_core::action_angular_radps_with(
+                    choice.action,
+                    self.config.turn_radps,
+                )
+                .ok_or_else(|| anyhow::anyhow!("action {} out of range", choice.action))?,
             },
             telemetry: Some(telemetry),
         })

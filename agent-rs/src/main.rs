@@ -6,7 +6,7 @@ use std::time::Duration;
 use anyhow::{bail, Result};
 use arena_agent::learner::{Learner, LearnerConfig};
 use arena_agent::link::{self, LinkOptions};
-use arena_agent::policy::{Policy, RandomTurns, Straight, PAPER_LINEAR_MPS};
+use arena_agent::policy::{Avoid, Policy, RandomTurns, Straight, PAPER_LINEAR_MPS};
 use arena_agent::train::{train_lstm, TrainLstmOptions};
 use arena_core::{Metric, PoseOrder};
 use arena_nn::TrainConfig;
@@ -38,8 +38,8 @@ struct RunArgs {
     /// Robot index to drive.
     #[arg(long)]
     robot: Option<usize>,
-    /// Policy: `dqn` (the paper's agent), `straight`, or `random` (uniform over the paper's
-    /// three turn rates).
+    /// Policy: `dqn` (the paper's agent), `straight`, `random` (uniform over the paper's
+    /// three turn rates) or `avoid` (a reactive baseline: turn towards the open side).
     #[arg(long, default_value = "random")]
     policy: String,
     /// Seed of every random draw of the agent (weights, policy, replay sampling).
@@ -48,6 +48,10 @@ struct RunArgs {
     /// Forward speed in m/s.
     #[arg(long, default_value_t = PAPER_LINEAR_MPS)]
     speed_mps: f64,
+    /// Turn rate of the turning actions in rad/s: the actions are [-turn, 0, +turn] (the
+    /// paper's 0.15 by default).
+    #[arg(long, default_value_t = arena_agent::core::TURN_RADPS)]
+    turn_radps: f64,
     /// Anticipation: `none` or `lstm` (needs --model).
     #[arg(long, default_value = "none")]
     anticipation: String,
@@ -156,6 +160,9 @@ fn run(cli: RunArgs) -> Result<()> {
     if !(cli.wait_server_secs.is_finite() && cli.wait_server_secs > 0.0) {
         bail!("--wait-server-secs must be positive");
     }
+    if !(cli.turn_radps.is_finite() && cli.turn_radps >= 0.0) {
+        bail!("--turn-radps must be a finite rate >= 0");
+    }
     let model = match cli.anticipation.as_str() {
         "none" => None,
         "lstm" => match &cli.model {
@@ -168,13 +175,23 @@ fn run(cli: RunArgs) -> Result<()> {
         "straight" => Box::new(Straight {
             linear_mps: cli.speed_mps,
         }),
-        "random" => Box::new(RandomTurns::new(cli.speed_mps, cli.seed)),
+        "random" => Box::new(RandomTurns::with_turn(
+            cli.speed_mps,
+            cli.turn_radps,
+            cli.seed,
+        )),
+        "avoid" => Box::new(Avoid {
+            linear_mps: cli.speed_mps,
+            turn_radps: cli.turn_radps,
+            ..Avoid::default()
+        }),
         "dqn" => {
             let mut config = LearnerConfig {
                 seed: cli.seed,
                 warmup_steps: cli.warmup_steps,
                 buffer_capacity: cli.buffer_capacity,
                 linear_mps: cli.speed_mps,
+                turn_radps: cli.turn_radps,
                 model,
                 load_model: cli.load_model.clone(),
                 save_model: cli.save_model.clone(),
@@ -187,7 +204,7 @@ fn run(cli: RunArgs) -> Result<()> {
             config.anticipation.k = cli.k;
             Box::new(Learner::new(config)?)
         }
-        other => bail!("unknown --policy {other:?}: expected dqn, straight or random"),
+        other => bail!("unknown --policy {other:?}: expected dqn, straight, random or avoid"),
     };
     if cli.policy != "dqn" && (cli.record.is_some() || cli.model.is_some()) {
         bail!("--record and --model need --policy dqn");

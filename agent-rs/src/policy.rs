@@ -59,18 +59,26 @@ impl Policy for Straight {
     }
 }
 
-/// A uniformly random angular action of the paper's set each tick, from a seeded RNG.
+/// A uniformly random action of the set `[−turn, 0, +turn]` each tick, from a seeded RNG.
 #[derive(Clone, Debug)]
 pub struct RandomTurns {
     linear_mps: f64,
+    turn_radps: f64,
     rng: ChaCha8Rng,
 }
 
 impl RandomTurns {
-    /// A random policy driving at `linear_mps`, reproducible from `seed`.
+    /// A random policy driving at `linear_mps` with the paper's turn rate, reproducible from
+    /// `seed`.
     pub fn new(linear_mps: f64, seed: u64) -> Self {
+        Self::with_turn(linear_mps, PAPER_ANGULAR_ACTIONS_RADPS[2], seed)
+    }
+
+    /// The same with turning actions of `±turn_radps`.
+    pub fn with_turn(linear_mps: f64, turn_radps: f64, seed: u64) -> Self {
         RandomTurns {
             linear_mps,
+            turn_radps,
             rng: ChaCha8Rng::seed_from_u64(seed),
         }
     }
@@ -82,7 +90,62 @@ impl Policy for RandomTurns {
         Ok(Decision {
             action: Action {
                 linear_mps: self.linear_mps,
-                angular_radps: PAPER_ANGULAR_ACTIONS_RADPS[index],
+                angular_radps: PAPER_ANGULAR_ACTIONS_RADPS[index] / PAPER_ANGULAR_ACTIONS_RADPS[2]
+                    * self.turn_radps,
+            },
+            telemetry: None,
+        })
+    }
+}
+
+/// A reactive baseline without learning: turns, at its turn rate, towards whichever
+/// side zone (right or left third of the frontal −70°..+70°, as in the DQN's state) has more
+/// room, and goes straight only when everything ahead is farther than `clear_m`.
+///
+/// It bounds from below what a policy over the same actions can reach in the arena, so a DQN
+/// doing worse than it has not learnt what the state allows.
+#[derive(Clone, Debug)]
+pub struct Avoid {
+    /// Forward speed in m/s.
+    pub linear_mps: f64,
+    /// Turn rate in rad/s.
+    pub turn_radps: f64,
+    /// Go straight when every frontal zone is at least this far.
+    pub clear_m: f64,
+}
+
+impl Default for Avoid {
+    fn default() -> Self {
+        Self {
+            linear_mps: PAPER_LINEAR_MPS,
+            turn_radps: PAPER_ANGULAR_ACTIONS_RADPS[2],
+            clear_m: 1.5,
+        }
+    }
+}
+
+impl Avoid {
+    /// The angular speed for zone minima `[right, centre, left]` in metres.
+    pub fn turn_radps(&self, zones_m: [f64; 3]) -> f64 {
+        let [right, centre, left] = zones_m;
+        let turn = self.turn_radps;
+        if right.min(centre).min(left) >= self.clear_m {
+            0.0
+        } else if left >= right {
+            turn
+        } else {
+            -turn
+        }
+    }
+}
+
+impl Policy for Avoid {
+    fn decide(&mut self, obs: &Observation) -> anyhow::Result<Decision> {
+        let zones_m = arena_core::zones::zone_minima(&obs.scan.ranges);
+        Ok(Decision {
+            action: Action {
+                linear_mps: self.linear_mps,
+                angular_radps: self.turn_radps(zones_m),
             },
             telemetry: None,
         })
@@ -92,6 +155,14 @@ impl Policy for RandomTurns {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn avoid_turns_towards_the_open_side() {
+        let p = Avoid::default();
+        assert_eq!(p.turn_radps([0.3, 1.0, 2.0]), 0.15);
+        assert_eq!(p.turn_radps([2.0, 1.0, 0.3]), -0.15);
+        assert_eq!(p.turn_radps([2.0, 3.0, 1.6]), 0.0);
+    }
 
     #[test]
     fn random_turns_are_seeded_and_cover_the_action_set() {

@@ -51,6 +51,10 @@ struct PaperArgs {
     /// LSTM epochs (default 50, the paper's; 5 with --quick).
     #[arg(long)]
     epochs: Option<usize>,
+    /// Turn rate of the agents' turning actions in rad/s: [-turn, 0, +turn] (default the
+    /// paper's 0.15; at 0.25 m/s that is a 1.67 m turning radius in a 2.5 m arena).
+    #[arg(long, default_value_t = arena_core::TURN_RADPS)]
+    turn_radps: f64,
     /// Agents' language: rust, python, or mixed.
     #[arg(long, value_enum, default_value = "rust")]
     agents: run::AgentKind,
@@ -163,7 +167,7 @@ struct RunArgs {
     /// Listen endpoint of the server (default: a free port on 127.0.0.1); agents connect to it.
     #[command(flatten)]
     connect: ConnectArgs,
-    /// Policy of every agent: dqn, random or straight.
+    /// Policy of every agent: dqn, random, straight or avoid (a reactive baseline).
     #[arg(long, default_value = "random")]
     policy: String,
     /// Anticipation of the DQN agents: none or lstm (needs --model).
@@ -288,6 +292,9 @@ fn real_main() -> Result<()> {
             report(&outcome);
         }
         Cmd::Paper(args) => {
+            if !(args.turn_radps.is_finite() && args.turn_radps >= 0.0) {
+                anyhow::bail!("--turn-radps must be a finite rate >= 0");
+            }
             let base = match &args.config {
                 Some(path) => ServerConfig::from_file(path)?,
                 None => ServerConfig::default(),
@@ -312,6 +319,7 @@ fn real_main() -> Result<()> {
             let started = std::time::Instant::now();
             let report = arena_server::paper::paper(
                 arena_server::paper::PaperOptions {
+                    turn_radps: args.turn_radps,
                     seeds: args.seeds,
                     ticks: args.ticks,
                     quick: args.quick,

@@ -77,6 +77,9 @@ pub struct PaperPlan {
     pub quick: bool,
     /// Agents' language.
     pub agents: String,
+    /// Turn rate of the agents' turning actions in rad/s (the paper's 0.15).
+    #[serde(default = "paper_turn_radps")]
+    pub turn_radps: f64,
     /// LSTM training.
     pub lstm: LstmPlan,
     /// The four tests.
@@ -87,8 +90,14 @@ pub struct PaperPlan {
     pub choices: Vec<Choice>,
 }
 
+fn paper_turn_radps() -> f64 {
+    arena_core::TURN_RADPS
+}
+
 /// What `arena paper` was asked for.
 pub struct PaperOptions {
+    /// Turn rate of the agents' turning actions in rad/s (the paper's 0.15).
+    pub turn_radps: f64,
     /// Number of seeds (0, 1, …, n−1).
     pub seeds: u64,
     /// Ticks per test; default 100 000 (20 000 with `quick`).
@@ -124,7 +133,7 @@ pub fn paper_tests() -> Vec<TestPlan> {
     ]
 }
 
-fn choices(plan_ticks: u64, config: &ServerConfig) -> Vec<Choice> {
+fn choices(plan_ticks: u64, config: &ServerConfig, turn_radps: f64) -> Vec<Choice> {
     let c = |item: &str, value: String| Choice {
         item: item.to_string(),
         value,
@@ -143,6 +152,7 @@ fn choices(plan_ticks: u64, config: &ServerConfig) -> Vec<Choice> {
         c("frontal zones", "−70°..+70° split into thirds by ray angle (47 rays each)".into()),
         c("pose order", "self first, then the nearest other robot".into()),
         c("self-identification", "odometry tracking, bootstrapped at the first tick by matching the scan against the known walls".into()),
+        c("actions", format!("0.25 m/s with turn rates [−{turn_radps}, 0, +{turn_radps}] rad/s{}", if turn_radps == arena_core::TURN_RADPS { " (the paper's)" } else { " — NOT the paper's 0.15" })),
         c("reflex", format!("frontal minimum < {} m at {} Hz: stop {} s, then turn on the spot at {} rad/s until clear", sim.reflex_threshold_m, sim.lidar_hz, sim.reflex_stop_secs, sim.reflex_turn_rate_radps)),
         c("lidar", format!("{} rays, {}–{} m, Gaussian noise σ = {} m, readings clamped to the range", sim.lidar_rays, sim.lidar_range_min_m, sim.lidar_range_max_m, sim.lidar_noise_std_m)),
         c("physics", format!("rapier2d dynamic bodies, {} substeps per second", sim.physics_hz)),
@@ -296,7 +306,12 @@ impl Paper {
         config.run.ticks = self.plan.ticks;
         config.run.segment_ticks = self.plan.segment_ticks;
         config.run.window_start_tick = self.plan.window_start_tick;
-        let mut agent_args: Vec<String> = vec!["--policy".into(), "dqn".into()];
+        let mut agent_args: Vec<String> = vec![
+            "--policy".into(),
+            "dqn".into(),
+            "--turn-radps".into(),
+            self.plan.turn_radps.to_string(),
+        ];
         if plan_test.anticipation {
             let model = self
                 .seed_dir(seed)
@@ -466,6 +481,7 @@ pub fn plan(opts: &PaperOptions) -> PaperPlan {
         window_start_tick: if paper_length { 40_000 } else { ticks * 2 / 5 },
         quick: opts.quick,
         agents: opts.agents.kind.as_str().to_string(),
+        turn_radps: opts.turn_radps,
         lstm: LstmPlan {
             epochs: opts.epochs.unwrap_or(if opts.quick { 5 } else { 50 }),
             batch_size: 32,
@@ -476,7 +492,7 @@ pub fn plan(opts: &PaperOptions) -> PaperPlan {
         },
         tests: paper_tests(),
         versions,
-        choices: choices(ticks, &opts.config),
+        choices: choices(ticks, &opts.config, opts.turn_radps),
     }
 }
 
@@ -500,13 +516,14 @@ pub fn paper(opts: PaperOptions, cancel: Arc<AtomicBool>) -> Result<PathBuf> {
                 p.ticks,
                 p.quick,
                 p.agents.clone(),
+                p.turn_radps,
                 p.lstm.clone(),
                 p.tests.clone(),
             )
         };
         if comparable(&previous) != comparable(&plan) {
             bail!(
-                "{} holds a paper run with another protocol (seeds, ticks, agents or LSTM settings): \
+                "{} holds a paper run with another protocol (seeds, ticks, agents, turn rate or LSTM settings): \
                  resume it with the same flags or choose another --out",
                 opts.out.display()
             );

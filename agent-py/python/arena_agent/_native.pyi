@@ -109,6 +109,7 @@ STATE_LEN: int
 N_ACTIONS: int
 ACTIONS_RADPS: list[float]
 LINEAR_MPS: float
+TURN_RADPS: float
 DEFAULT_KT_PERIOD_STEPS: int
 FEATURE_LEN: int
 TARGET_LEN: int
@@ -237,7 +238,7 @@ def metric_distance(metric: str, p1: tuple[float, float], p2: tuple[float, float
 def k_t(step: int, period: int) -> float: ...
 def boltzmann_probabilities(q: _Floats, k_t: float) -> list[float]: ...
 def sample_action(probs: Sequence[float], rng: Rng) -> int: ...
-def action_angular_radps(index: int) -> float | None: ...
+def action_angular_radps(index: int, turn_radps: float = 0.15) -> float | None: ...
 
 @final
 class Choice:

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from arena_agent._native import LINEAR_MPS, METRICS
-from arena_agent.learner import Learner, LearnerConfig, RandomTurns, Straight
+from arena_agent._native import LINEAR_MPS, METRICS, TURN_RADPS
+from arena_agent.learner import Avoid, Learner, LearnerConfig, RandomTurns, Straight
 from arena_agent.link import LinkOptions, Policy, run
 from arena_agent.models import DqnConfig, set_threads
 from arena_agent.transport import MODES, ConnectArgs
@@ -80,10 +80,18 @@ def run_parser(prog: str) -> argparse.ArgumentParser:
     )
     p.add_argument("--robot", type=int, help="robot index to drive")
     p.add_argument(
-        "--policy", default="random", help="dqn (the paper's agent), straight, or random"
+        "--policy",
+        default="random",
+        help="dqn (the paper's agent), straight, random, or avoid (a reactive baseline)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of every random draw of the agent")
     p.add_argument("--speed-mps", type=float, default=LINEAR_MPS, help="forward speed in m/s")
+    p.add_argument(
+        "--turn-radps",
+        type=float,
+        default=TURN_RADPS,
+        help="turn rate of the turning actions in rad/s: [-turn, 0, +turn] (the paper's 0.15)",
+    )
     p.add_argument("--anticipation", default="none", help="none or lstm (needs --model)")
     p.add_argument("--model", type=Path, metavar="FILE", help="LSTM predictor (safetensors)")
     p.add_argument("--metric", default="euclidean", choices=METRICS, help="distance of Cr")
@@ -138,7 +146,9 @@ def make_policy(a: argparse.Namespace) -> Policy:
     if a.policy == "straight":
         policy: Policy = Straight(a.speed_mps)
     elif a.policy == "random":
-        policy = RandomTurns(a.speed_mps, a.seed)
+        policy = RandomTurns(a.speed_mps, a.seed, a.turn_radps)
+    elif a.policy == "avoid":
+        policy = Avoid(a.speed_mps, a.turn_radps)
     elif a.policy == "dqn":
         policy = Learner(
             LearnerConfig(
@@ -147,6 +157,7 @@ def make_policy(a: argparse.Namespace) -> Policy:
                 warmup_steps=a.warmup_steps,
                 buffer_capacity=a.buffer_capacity,
                 linear_mps=a.speed_mps,
+                turn_radps=a.turn_radps,
                 pose_order=a.pose_order,
                 metric=a.metric,
                 k=a.k,
@@ -157,7 +168,7 @@ def make_policy(a: argparse.Namespace) -> Policy:
             )
         )
     else:
-        raise SystemExit(f"error: unknown --policy {a.policy!r}: expected dqn, straight or random")
+        raise SystemExit(f"error: unknown --policy {a.policy!r}: expected dqn, straight, random or avoid")
     if a.policy != "dqn" and (a.record is not None or a.model is not None):
         raise SystemExit("error: --record and --model need --policy dqn")
     return policy
@@ -169,6 +180,8 @@ def cmd_run(argv: Sequence[str], prog: str) -> int:
         raise SystemExit("error: --robot K is required (or use the train-lstm subcommand)")
     if not (math.isfinite(a.wait_server_secs) and a.wait_server_secs > 0):
         raise SystemExit("error: --wait-server-secs must be positive")
+    if not (math.isfinite(a.turn_radps) and a.turn_radps >= 0):
+        raise SystemExit("error: --turn-radps must be a finite rate >= 0")
     seed_everything(a.seed)
     connect = ConnectArgs(
         mode=a.mode,

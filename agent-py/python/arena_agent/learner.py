@@ -26,6 +26,7 @@ import torch
 from arena_agent._native import (
     DEFAULT_KT_PERIOD_STEPS,
     LINEAR_MPS,
+    TURN_RADPS,
     WINDOW_LEN,
     AnticipationConfig,
     BoltzmannPolicy,
@@ -42,6 +43,7 @@ from arena_agent._native import (
     build_state,
     encode_telemetry,
     nearest_other,
+    zone_minima,
 )
 from arena_agent.link import Action, Decision
 from arena_agent.models import Dqn, DqnConfig, LstmPredictor
@@ -68,6 +70,7 @@ class LearnerConfig:
     kt_period_steps: int = DEFAULT_KT_PERIOD_STEPS
     """k_t = 1 + ⌊t / period⌋."""
     linear_mps: float = LINEAR_MPS
+    turn_radps: float = TURN_RADPS
     """Forward speed of every action (m/s)."""
     pose_order: str = "self_first"
     """Order of the two poses in the state: self_first or received."""
@@ -152,7 +155,7 @@ class Learner:
         choice = self.boltzmann.choose(q, self.decisions, self.rng)
         self.decisions += 1
         self.previous = (state, choice.action)
-        angular = action_angular_radps(choice.action)
+        angular = action_angular_radps(choice.action, self.config.turn_radps)
         if angular is None:
             raise ValueError(f"action {choice.action} out of range")
         return Decision(
@@ -198,18 +201,44 @@ class Straight:
 
 
 class RandomTurns:
-    """A uniformly random angular action of the paper's set each tick, from the same seeded
+    """A uniformly random action of ``[-turn, 0, +turn]`` each tick, from the same seeded
     ``ChaCha8Rng`` draws as the Rust ``RandomTurns``."""
 
-    def __init__(self, linear_mps: float, seed: int):
+    def __init__(self, linear_mps: float, seed: int, turn_radps: float = TURN_RADPS):
         self.linear_mps = linear_mps
+        self.turn_radps = turn_radps
         self.rng = Rng(seed)
 
     def decide(self, obs: Observation) -> Decision:
         index = self.rng.random_range(3)
-        angular = action_angular_radps(index)
+        angular = action_angular_radps(index, self.turn_radps)
         assert angular is not None
         return Decision(Action(self.linear_mps, angular))
+
+    def finish(self) -> None:
+        pass
+
+
+class Avoid:
+    """The Rust ``Avoid`` baseline: no learning; turns at ``turn_radps`` towards whichever side
+    zone (right or left third of the frontal -70..+70 degrees) has more room, straight only when
+    every frontal zone is at least ``clear_m`` away."""
+
+    def __init__(
+        self, linear_mps: float = LINEAR_MPS, turn_radps: float = TURN_RADPS, clear_m: float = 1.5
+    ):
+        self.linear_mps = linear_mps
+        self.turn_radps = turn_radps
+        self.clear_m = clear_m
+
+    def turn_radps_for(self, zones_m: tuple[float, float, float]) -> float:
+        right, centre, left = zones_m
+        if min(right, centre, left) >= self.clear_m:
+            return 0.0
+        return self.turn_radps if left >= right else -self.turn_radps
+
+    def decide(self, obs: Observation) -> Decision:
+        return Decision(Action(self.linear_mps, self.turn_radps_for(zone_minima(obs.ranges))))
 
     def finish(self) -> None:
         pass

@@ -18,9 +18,25 @@ pub const LINEAR_MPS: f64 = 0.25;
 /// The paper's k_t period: k_t grows by one every 10 000 decisions.
 pub const DEFAULT_KT_PERIOD_STEPS: u64 = 10_000;
 
-/// Angular speed of action `index`, `None` if there is no such action.
+/// The paper's turn rate: the magnitude of the two turning actions, in rad/s.
+pub const TURN_RADPS: f64 = 0.15;
+
+/// Angular speed of action `index` of the paper's set, `None` if there is no such action.
 pub fn action_angular_radps(index: usize) -> Option<f64> {
     ACTIONS_RADPS.get(index).copied()
+}
+
+/// Angular speed of action `index` when the turning actions are `±turn_radps` (the set
+/// `[−turn, 0, +turn]`; `turn_radps = TURN_RADPS` is the paper's), `None` if there is no such
+/// action.
+///
+/// At the paper's 0.25 m/s and 0.15 rad/s the turning radius is 1.67 m, more than half the
+/// 2.5 m arena, so no policy can stay clear of the walls; a larger turn rate is the knob that
+/// tests whether that, and not learning, limits the reward.
+pub fn action_angular_radps_with(index: usize, turn_radps: f64) -> Option<f64> {
+    ACTIONS_RADPS
+        .get(index)
+        .map(|&paper| paper / TURN_RADPS * turn_radps)
 }
 
 /// `k_t = 1 + ⌊step / period⌋`, `step` counting decisions from 0. A `period` of 0 disables the
@@ -249,6 +265,16 @@ mod tests {
         assert_eq!(action_angular_radps(0), Some(-0.15));
         assert_eq!(action_angular_radps(2), Some(0.15));
         assert_eq!(action_angular_radps(3), None);
+        for i in 0..N_ACTIONS {
+            assert_eq!(
+                action_angular_radps_with(i, TURN_RADPS),
+                action_angular_radps(i)
+            );
+        }
+        assert_eq!(action_angular_radps_with(0, 0.5), Some(-0.5));
+        assert_eq!(action_angular_radps_with(1, 0.5), Some(0.0));
+        assert_eq!(action_angular_radps_with(2, 0.5), Some(0.5));
+        assert_eq!(action_angular_radps_with(3, 0.5), None);
         assert_eq!(N_ACTIONS, 3);
     }
 }
