@@ -158,17 +158,24 @@ fn main() {
     let cmd_len = 76; // an encoded TwistStamped with frame_id "robot_0"
     println!("lockstep bench: {ROBOTS} robots, {ticks} ticks per round, {rounds} rounds");
     println!("message sizes: observation {obs_len} B, command {cmd_len} B");
-    let (mut bare, mut full) = (Vec::new(), Vec::new());
+    let (mut bare, mut full, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
     for round in 0..rounds {
         let b = bare_run(ticks, obs_len, cmd_len);
         let f = full_run(ticks);
-        println!("round {round}: bare zenoh loop {b:8.0} ticks/s   full arena {f:8.0} ticks/s");
+        println!(
+            "round {round}: bare zenoh loop {b:8.0} ticks/s   full arena {f:8.0} ticks/s   \
+             full/bare {:.2}",
+            f / b
+        );
         bare.push(b);
         full.push(f);
+        ratios.push(f / b);
     }
     let (b, f) = (median(&mut bare), median(&mut full));
     println!(
-        "median: bare {b:.0} ticks/s, full {f:.0} ticks/s, full/bare = {:.2}",
-        f / b
+        "median: bare {b:.0} ticks/s, full {f:.0} ticks/s, full/bare = {:.2}; \
+         median of the rounds' full/bare = {:.2}",
+        f / b,
+        median(&mut ratios)
     );
 }

@@ -40,14 +40,26 @@ fn bench_world(config: SimConfig) -> Vec<Duration> {
     for tick in 0..WARM_UP {
         world.step(&commands(tick)).unwrap();
     }
-    (0..TIMED)
+    let before = world.substep_counts();
+    let samples = (0..TIMED)
         .map(|tick| {
             let cmds = commands(tick);
             let start = Instant::now();
             black_box(world.step(black_box(&cmds)).unwrap());
             start.elapsed()
         })
-        .collect()
+        .collect();
+    let after = world.substep_counts();
+    let (rapier, shortcut) = (
+        after.rapier - before.rapier,
+        after.shortcut - before.shortcut,
+    );
+    println!(
+        "    substeps: {:.1} % by rapier, {:.1} % contact-free shortcut",
+        100.0 * rapier as f64 / (rapier + shortcut) as f64,
+        100.0 * shortcut as f64 / (rapier + shortcut) as f64
+    );
+    samples
 }
 
 /// The rapier share alone: the same scene, `substeps` steps per sample.
@@ -115,14 +127,23 @@ fn main() {
         &format!("World::step physics {} Hz", config.physics_hz),
         bench_world(config.clone()),
     );
+    let every = report(
+        "  the same, rapier every substep (no shortcut)",
+        bench_world(SimConfig {
+            contact_free_shortcut: false,
+            ..config.clone()
+        }),
+    );
     let rapier = report(
         &format!("  bare rapier, {substeps} substeps"),
         bench_bare_rapier(substeps),
     );
     println!(
-        "  -> rapier ≈ {:.0} % of a step; ours (lidar, firmware, odometry, contacts) ≈ {:.1} µs",
-        100.0 * rapier / default,
-        default - rapier
+        "  -> shortcut / rapier every substep = {:.2}; with rapier every substep, rapier ≈ {:.0} % \
+         of a step and ours (lidar, firmware, odometry, contacts) ≈ {:.1} µs",
+        default / every,
+        100.0 * rapier / every,
+        every - rapier
     );
     report(
         "World::step physics 60 Hz",

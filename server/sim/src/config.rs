@@ -54,6 +54,11 @@ pub struct SimConfig {
     /// Smallest distance between robot centres at spawn; robots also spawn at least half of it
     /// from every wall. At least two robot radii.
     pub spawn_clearance_m: f64,
+    /// Move the bodies without a rapier step during a substep in which no two colliders can
+    /// come within rapier's contact prediction distance, with rapier's own integration
+    /// arithmetic (bit-identical results; see `physics::Physics::step`). `false` steps rapier
+    /// every substep.
+    pub contact_free_shortcut: bool,
 }
 
 impl Default for SimConfig {
@@ -80,6 +85,7 @@ impl Default for SimConfig {
             reflex_stop_secs: 5.0,
             reflex_turn_rate_radps: 0.5,
             spawn_clearance_m: 0.5,
+            contact_free_shortcut: true,
         }
     }
 }

@@ -32,6 +32,7 @@ pub use config::{SimConfig, MAX_ROBOT_COUNT};
 pub use error::SimError;
 pub use events::{Body, Contact, ReflexTrigger, StepEvents};
 pub use odometry::Odometry;
+pub use physics::SubstepCounts;
 pub use pose::Pose2;
 pub use reflex::ReflexState;
 pub use velocity::{Command, Twist2};

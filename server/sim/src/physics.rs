@@ -53,6 +53,30 @@ pub(crate) struct Physics {
     robots: Vec<RigidBodyHandle>,
     /// Length of one rapier solver substep, over which it integrates a rotation.
     solver_step_secs: f64,
+    /// See [`Physics::step`]; `None`: rapier steps every substep.
+    shortcut: Option<Shortcut>,
+    /// Substeps taken by rapier and by the shortcut.
+    counts: SubstepCounts,
+}
+
+/// How many physics substeps rapier took, and how many the contact-free shortcut took.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SubstepCounts {
+    /// Substeps stepped by rapier.
+    pub rapier: u64,
+    /// Contact-free substeps integrated without a rapier step.
+    pub shortcut: u64,
+}
+
+/// What [`Physics::step`] needs to know that a substep is free of contacts.
+#[derive(Clone, Copy, Debug)]
+struct Shortcut {
+    side_m: f64,
+    radius_m: f64,
+    /// Two colliders farther apart than this plus what they can travel in the substep
+    /// cannot produce a contact point in it: twice rapier's prediction distance.
+    gap_m: f64,
+    substep_secs: f64,
 }
 
 /// The body yaw rate that makes rapier turn a body by exactly `angvel_radps · h` per solver
@@ -131,10 +155,18 @@ impl Physics {
             .collect();
         let solver_step_secs =
             f64::from(world.integration_parameters.dt) / SOLVER_ITERATIONS as f64;
+        let shortcut = config.contact_free_shortcut.then(|| Shortcut {
+            side_m: side,
+            radius_m: radius,
+            gap_m: 2.0 * f64::from(world.integration_parameters.prediction_distance()),
+            substep_secs: f64::from(world.integration_parameters.dt),
+        });
         Self {
             world,
             robots,
             solver_step_secs,
+            shortcut,
+            counts: SubstepCounts::default(),
         }
     }
 
@@ -158,13 +190,17 @@ impl Physics {
 
     /// Sets the velocity a robot moves with during the next substep.
     pub fn set_velocity(&mut self, robot: usize, linvel_mps: [f64; 2], angvel_radps: f64) {
+        // `+ 0.0` turns a −0.0 into +0.0, as rapier's solver does when it writes velocities
+        // back; rapier's setters ignore a value equal to the stored one, and −0.0 == +0.0, so
+        // a −0.0 given here would survive a shortcut substep but not a rapier step.
+        let f32_of = |v: f64| v as f32 + 0.0;
         let body = &mut self.world.bodies[self.robots[robot]];
         body.set_linvel(
-            Vector::new(linvel_mps[0] as f32, linvel_mps[1] as f32),
+            Vector::new(f32_of(linvel_mps[0]), f32_of(linvel_mps[1])),
             true,
         );
         body.set_angvel(
-            rapier_angvel(angvel_radps, self.solver_step_secs) as f32,
+            f32_of(rapier_angvel(angvel_radps, self.solver_step_secs)),
             true,
         );
     }
@@ -177,12 +213,81 @@ impl Physics {
         body.set_angvel(0.0, true);
     }
 
-    /// One physics substep.
+    /// One physics substep. Returns `false` if it was taken without rapier: the narrow phase
+    /// is then stale and [`for_each_contact`](Self::for_each_contact) must not be asked.
+    ///
+    /// When, at the start of the substep, every gap between a robot and a wall or between two
+    /// robots exceeds twice rapier's prediction distance plus what the bodies can travel in
+    /// the substep, rapier would find no contact point and build no constraint: its step would
+    /// only integrate the imposed velocities. The bodies are then moved here with the very
+    /// arithmetic of rapier's solver (`integrate_linearized`: f32, the same operations in the
+    /// same order), which the `contact_free_shortcut_is_bit_identical` test checks against
+    /// rapier stepping every substep. Rapier sees the moves as user changes at its next step.
     ///
     /// # Performance
-    /// This is most of the cost of a tick (see the `sim_step` bench).
-    pub fn step(&mut self) {
-        self.world.step();
+    /// A rapier step is most of the cost of a tick and the robots are rarely near contact
+    /// (the reflex keeps them ≥ 0.12 m from what they face), so most substeps take the
+    /// shortcut (see the `sim_step` bench).
+    pub fn step(&mut self) -> bool {
+        if self.shortcut.is_some_and(|s| self.contact_free(&s)) {
+            self.integrate_free();
+            self.counts.shortcut += 1;
+            false
+        } else {
+            self.world.step();
+            self.counts.rapier += 1;
+            true
+        }
+    }
+
+    /// Substeps so far, by who took them.
+    pub fn counts(&self) -> SubstepCounts {
+        self.counts
+    }
+
+    fn contact_free(&self, s: &Shortcut) -> bool {
+        let body = |handle: RigidBodyHandle| {
+            let body = &self.world.bodies[handle];
+            let t = body.translation();
+            let travel_m = f64::from(body.linvel().length()) * s.substep_secs;
+            ([f64::from(t.x), f64::from(t.y)], travel_m)
+        };
+        let walls_clear = self.robots.iter().all(|&handle| {
+            let ([x, y], travel_m) = body(handle);
+            let wall_m = x.min(y).min(s.side_m - x).min(s.side_m - y) - s.radius_m;
+            wall_m > s.gap_m + travel_m
+        });
+        walls_clear
+            && self.robots.iter().enumerate().all(|(i, &first)| {
+                let (a, travel_a) = body(first);
+                self.robots[i + 1..].iter().all(|&second| {
+                    let (b, travel_b) = body(second);
+                    let gap_m = (a[0] - b[0]).hypot(a[1] - b[1]) - 2.0 * s.radius_m;
+                    gap_m > s.gap_m + travel_a + travel_b
+                })
+            })
+    }
+
+    /// Rapier's integration of a free dynamic body, for every robot (see [`Physics::step`]).
+    fn integrate_free(&mut self) {
+        let h = self.world.integration_parameters.dt / SOLVER_ITERATIONS as f32;
+        for &handle in &self.robots {
+            let body = &mut self.world.bodies[handle];
+            // The solver's velocity: the body's (never −0.0, see `set_velocity`), no forces.
+            let linvel = body.linvel();
+            let angvel = body.angvel();
+            let mut translation = body.translation();
+            let mut rotation = *body.rotation();
+            for _ in 0..SOLVER_ITERATIONS {
+                let dang = angvel * h;
+                let new_cos = rotation.re - dang * rotation.im;
+                let new_sin = rotation.im + dang * rotation.re;
+                rotation = Rotation::from_cos_sin_unchecked(new_cos, new_sin);
+                rotation.normalize_mut();
+                translation += linvel * h;
+            }
+            body.set_position(Pose::from_parts(translation, rotation), true);
+        }
     }
 
     /// Calls `touching(robot, other)` for every pair of colliders in contact, as the narrow

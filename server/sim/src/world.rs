@@ -23,7 +23,7 @@ use crate::error::SimError;
 use crate::events::{Body, Contact, ReflexTrigger, StepEvents};
 use crate::lidar::{Circle, Frontal, Lidar, SensorPose};
 use crate::odometry::Odometry;
-use crate::physics::{BodyState, Physics};
+use crate::physics::{BodyState, Physics, SubstepCounts};
 use crate::pose::Pose2;
 use crate::reflex::{Firmware, ReflexParams, ReflexState};
 use crate::spawn::spawn_poses;
@@ -207,6 +207,12 @@ impl World {
         Ok(events)
     }
 
+    /// Physics substeps so far, by who took them: rapier, or the contact-free shortcut
+    /// (`SimConfig::contact_free_shortcut`). For benches and tests.
+    pub fn substep_counts(&self) -> SubstepCounts {
+        self.physics.counts()
+    }
+
     /// Ground truth of `robot` at the current tick. Panics if `robot >= robot_count()`.
     pub fn truth(&self, robot: usize) -> &RobotTruth {
         &self.robots[robot].truth
@@ -322,7 +328,7 @@ impl World {
                 twist.angular_radps,
             );
         }
-        self.physics.step();
+        let rapier_stepped = self.physics.step();
         let dt_secs = self.timing.substep_secs;
         for (index, robot) in self.robots.iter_mut().enumerate() {
             let before = self.states[index];
@@ -338,7 +344,7 @@ impl World {
             self.circles[index].x_m = after.x_m;
             self.circles[index].y_m = after.y_m;
         }
-        self.record_contacts(&mut events.contacts);
+        self.record_contacts(rapier_stepped, &mut events.contacts);
         for (i, a) in self.states.iter().enumerate() {
             for b in &self.states[i + 1..] {
                 let distance_m = (a.x_m - b.x_m).hypot(a.y_m - b.y_m);
@@ -347,11 +353,16 @@ impl World {
         }
     }
 
-    fn record_contacts(&mut self, contacts: &mut Vec<Contact>) {
+    /// Contact onsets of the last substep; with `rapier_stepped = false` it was contact-free.
+    fn record_contacts(&mut self, rapier_stepped: bool, contacts: &mut Vec<Contact>) {
         let n = self.robots.len();
         let row = n + 1;
         let now = &mut self.touching_now;
         now.fill(false);
+        if !rapier_stepped {
+            self.touching.fill(false);
+            return;
+        }
         self.physics.for_each_contact(|robot, other| {
             let column = match other {
                 Body::Robot(j) => j,

@@ -98,3 +98,40 @@ fn bad_commands_are_errors_and_change_nothing() {
     assert_eq!(world.truth(0).commanded, Command::new(0.26, -2.84));
     assert_eq!(world.truth(1).commanded, Command::new(-0.26, 2.84));
 }
+
+#[test]
+fn contact_free_shortcut_is_bit_identical_to_rapier_every_substep() {
+    // Four robots in the 2.5 m square with random and wild commands: walls, robot encounters,
+    // the reflex and real contacts, so rapier and the shortcut take turns all along.
+    let make = |contact_free_shortcut| {
+        World::new(SimConfig {
+            robot_count: 4,
+            contact_free_shortcut,
+            ..config(7)
+        })
+        .unwrap()
+    };
+    let (mut fast, mut exact) = (make(true), make(false));
+    let mut commands_rng = ChaCha8Rng::seed_from_u64(11);
+    let mut contacts = 0;
+    for tick in 0..3000 {
+        let cmds = commands(&mut commands_rng, 4);
+        let ef = fast.step(&cmds).unwrap();
+        let ee = exact.step(&cmds).unwrap();
+        assert_eq!(ef, ee, "events at tick {tick}");
+        assert_eq!(
+            fast.state_fingerprint(),
+            exact.state_fingerprint(),
+            "state at tick {}",
+            tick + 1
+        );
+        contacts += ef.contacts.len();
+    }
+    let counts = fast.substep_counts();
+    assert_eq!(exact.substep_counts().shortcut, 0);
+    assert!(contacts > 0, "no contact in 3000 ticks");
+    assert!(
+        counts.shortcut > counts.rapier && counts.rapier > 0,
+        "both paths must be exercised: {counts:?}"
+    );
+}
