@@ -71,3 +71,14 @@ def test_wildcard_listen_is_refused() -> None:
         [PYTHON, "-m", "arena_agent", "--robot", "0", "--listen", "tcp/0.0.0.0:7447",
          "--wait-server-secs", "1"], capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode == 1 and "refusing to listen on all interfaces" in out.stderr
+
+
+def test_only_a_final_status_ends_the_link() -> None:
+    """link.rs `only_a_final_status_ends_the_link`."""
+    from arena_agent.link import run_is_over
+
+    for state in ("completed", "stopped", "failed"):
+        assert run_is_over(f'{{"tick":3,"state":"{state}","waiting_for":[]}}'.encode())
+    for text in ('{"tick":3,"state":"waiting"}', '{"state":"running"}', '{"state":"paused"}',
+                 '{"state":7}', "[1]", "not json", ""):
+        assert not run_is_over(text.encode()), text

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+import time
 from pathlib import Path
 
 import arena_agent as aa
@@ -118,3 +119,24 @@ def test_arena_paper_quick_with_mixed_agents(tmp_path: Path) -> None:
     lstm = json.loads((out_dir / "seed_0" / "lstm" / "robot_1.json").read_text())
     assert lstm["test_rmse_m"] is not None and lstm["samples"] > 0, lstm
     assert (out_dir / "report.md").is_file()
+
+
+def test_client_agents_started_before_their_router_server(procs, tmp_path: Path) -> None:
+    """The server as the Zenoh router, both agents (Python and Rust) in client mode and started
+    first: a client's open fails while its router is down, so the agents retry until it is up,
+    then leave on the server's final status (a client never sees its router's token go)."""
+    ep = endpoint(free_port())
+    run = tmp_path / "run"
+    py = python_agent(1, ep, tmp_path / "agent_1.log", "--policy", "avoid", "--mode", "client")
+    procs.append(py)
+    procs.append(rust_agent(0, ep, tmp_path / "agent_0.log", "--mode", "client"))
+    time.sleep(1.5)  # both agents are retrying by now
+    server = serve(ep, run, 200, 4, tmp_path / "serve.log", "--mode", "router")
+    procs.append(server)
+    assert server.wait(120) == 0, server.log_text()
+    for p in procs[:2]:
+        assert p.wait(30) == 0, f"{p.name}:\n{p.log_text()}"
+    assert "no router yet" in py.log_text(), py.log_text()
+    s = json.loads((run / "summary.json").read_text())
+    assert s["status"] == "completed" and s["ticks_completed"] == 200, s
+    assert s["rejected_total"] == 0, s

@@ -2,7 +2,7 @@
 //! `cmd_vel` stamped like the observation it answers, and leave when the server goes away.
 
 use std::sync::mpsc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
 use arena_protocol::cdr::CdrMessage;
@@ -10,7 +10,7 @@ use arena_protocol::keys;
 use arena_protocol::msg::{Header, Observation, Twist, TwistStamped, Vector3};
 use arena_transport::{declare_publisher, put_logged, wait_for_token, ConnectArgs, Role};
 use zenoh::sample::SampleKind;
-use zenoh::Wait;
+use zenoh::{Session, Wait};
 
 use crate::policy::Policy;
 
@@ -41,17 +41,57 @@ enum Event {
     ServerGone,
 }
 
-/// Runs `policy` for robot `opts.robot` until the server's liveliness token disappears (the
-/// server finished or stopped). Waits at most `opts.wait_server` for the server to appear.
+/// Opens the agent's session, retrying (100 ms, doubling up to 1 s) until `deadline`: a peer's
+/// `open` returns at once and retries in the background, but a client's fails at once while its
+/// router (possibly the server itself) is not up yet.
+fn open_before(connect: &ConnectArgs, deadline: Instant, robot: usize) -> Result<Session> {
+    let mut backoff = Duration::from_millis(100);
+    let mut attempts = 0u32;
+    loop {
+        attempts += 1;
+        match connect.open(Role::Agent) {
+            Ok(session) => return Ok(session),
+            Err(e) if Instant::now() + backoff < deadline => {
+                if attempts == 1 {
+                    tracing::info!("robot {robot}: no router yet ({e:#}); retrying");
+                }
+                std::thread::sleep(backoff);
+                backoff = (backoff * 2).min(Duration::from_secs(1));
+            }
+            Err(e) => {
+                return Err(e.context(format!(
+                    "robot {robot}: no Zenoh session after {attempts} attempts; \
+                     is the server (or its router) up at {:?}?",
+                    connect.connect
+                )))
+            }
+        }
+    }
+}
+
+/// Whether a `<arena>/status` message says the run ended (`completed`, `stopped` or `failed`).
+pub fn run_is_over(status_json: &[u8]) -> bool {
+    #[derive(serde::Deserialize)]
+    struct Status {
+        state: String,
+    }
+    serde_json::from_slice::<Status>(status_json)
+        .is_ok_and(|s| matches!(s.state.as_str(), "completed" | "stopped" | "failed"))
+}
+
+/// Runs `policy` for robot `opts.robot` until the server's liveliness token disappears or its
+/// status says the run is over (the server finished or stopped). Waits at most `opts.wait_server` for the server to appear.
 pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
     let prefix = opts.connect.prefix.as_str();
     let robot = opts.robot;
-    let session = opts.connect.open(Role::Agent)?;
+    let deadline = Instant::now() + opts.wait_server;
+    let session = open_before(&opts.connect, deadline, robot)?;
     tracing::info!(
         "robot {robot}: waiting for the server ({})",
         keys::server_token(prefix)
     );
-    wait_for_token(&session, &keys::server_token(prefix), opts.wait_server)?;
+    let left = deadline.saturating_duration_since(Instant::now());
+    wait_for_token(&session, &keys::server_token(prefix), left)?;
 
     let (tx, rx) = mpsc::channel();
     let obs_tx = tx.clone();
@@ -64,16 +104,29 @@ pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
         })
         .wait()
         .map_err(|e| anyhow!("cannot subscribe to observations: {e}"))?;
+    let token_tx = tx.clone();
     let _server_sub = session
         .liveliness()
         .declare_subscriber(keys::server_token(prefix))
         .callback(move |sample| {
             if sample.kind() == SampleKind::Delete {
-                let _ = tx.send(Event::ServerGone);
+                let _ = token_tx.send(Event::ServerGone);
             }
         })
         .wait()
         .map_err(|e| anyhow!("cannot watch the server's token: {e}"))?;
+    // The server's last status says the run is over. A client whose router is the server
+    // itself never sees the token go (it loses the only node that would tell it), so this is
+    // what ends it there.
+    let _status_sub = session
+        .declare_subscriber(keys::status(prefix))
+        .callback(move |sample| {
+            if run_is_over(&sample.payload().to_bytes()) {
+                let _ = tx.send(Event::ServerGone);
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow!("cannot watch the server's status: {e}"))?;
     let cmd_pub = declare_publisher(&session, keys::cmd_vel(prefix, robot))?;
     let telemetry_pub = declare_publisher(&session, keys::telemetry(prefix, robot))?;
     let _token = session
@@ -159,4 +212,27 @@ pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
     let _ = session.close().wait();
     policy.finish()?;
     Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::run_is_over;
+
+    #[test]
+    fn only_a_final_status_ends_the_link() {
+        for state in ["completed", "stopped", "failed"] {
+            let json = format!(r#"{{"tick":3,"state":"{state}","waiting_for":[]}}"#);
+            assert!(run_is_over(json.as_bytes()), "{state}");
+        }
+        for json in [
+            r#"{"tick":3,"state":"waiting"}"#,
+            r#"{"tick":3,"state":"running"}"#,
+            r#"{"tick":3,"state":"paused"}"#,
+            r#"{"state":7}"#,
+            "not json",
+            "",
+        ] {
+            assert!(!run_is_over(json.as_bytes()), "{json}");
+        }
+    }
 }

@@ -1,7 +1,8 @@
 """The agent's Zenoh client loop, as ``agent-rs/src/link.rs`` runs it.
 
 Subscribe to robot k's observations, answer each with a ``cmd_vel`` stamped like the
-observation it answers, and leave when the server's liveliness token goes away:
+observation it answers, and leave when the server's liveliness token goes away or its status
+says the run is over (a client whose router is the server never sees the token go):
 
 * wait (bounded) for the server's token ``<prefix>/server``;
 * declare the observation subscriber **before** the agent's token ``<prefix>/robot_<k>/agent``:
@@ -15,8 +16,10 @@ observation it answers, and leave when the server's liveliness token goes away:
 
 from __future__ import annotations
 
+import json
 import logging
 import queue
+import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -85,6 +88,36 @@ class LinkOptions:
     """How long to wait for the server to appear before giving up."""
 
 
+def open_before(connect: ConnectArgs, deadline: float, robot: int) -> zenoh.Session:
+    """Opens the agent's session, retrying (0.1 s, doubling up to 1 s) until the monotonic
+    ``deadline``: a client's open fails at once while its router (possibly the server itself) is
+    not up yet (``link.rs`` ``open_before``)."""
+    backoff, attempts = 0.1, 0
+    while True:
+        attempts += 1
+        try:
+            return connect.open(Role.AGENT)
+        except Exception as e:  # zenoh raises its own ZError
+            if time.monotonic() + backoff >= deadline:
+                raise RuntimeError(
+                    f"robot {robot}: no Zenoh session after {attempts} attempts; is the server "
+                    f"(or its router) up at {connect.connect or 'the default endpoint'}?"
+                ) from e
+            if attempts == 1:
+                log.info("robot %d: no router yet (%s); retrying", robot, e)
+            time.sleep(backoff)
+            backoff = min(2 * backoff, 1.0)
+
+
+def run_is_over(status_json: bytes) -> bool:
+    """Whether a ``<prefix>/status`` message says the run ended (``link.rs`` ``run_is_over``)."""
+    try:
+        state = json.loads(status_json).get("state")
+    except (ValueError, AttributeError):
+        return False
+    return state in ("completed", "stopped", "failed")
+
+
 class ServerGone:
     """Marker returned by :meth:`Link.recv` once the server's token is deleted."""
 
@@ -101,11 +134,12 @@ class Link:
         self.prefix = connect.prefix
         self.frame_id = f"robot_{robot}"
         self._queue: queue.SimpleQueue[bytes | ServerGone] = queue.SimpleQueue()
-        self.session = connect.open(Role.AGENT)
+        deadline = time.monotonic() + wait_server_secs
+        self.session = open_before(connect, deadline, robot)
         try:
             server = keys.server_token(self.prefix)
             log.info("robot %d: waiting for the server (%s)", robot, server)
-            wait_for_token(self.session, server, wait_server_secs)
+            wait_for_token(self.session, server, max(deadline - time.monotonic(), 0.0))
             put = self._queue.put
             self._obs_sub = self.session.declare_subscriber(
                 keys.obs(self.prefix, robot), lambda sample: put(sample.payload.to_bytes())
@@ -116,6 +150,14 @@ class Link:
                     put(SERVER_GONE)
 
             self._server_sub = self.session.liveliness().declare_subscriber(server, on_server)
+
+            def on_status(sample: zenoh.Sample) -> None:
+                if run_is_over(sample.payload.to_bytes()):
+                    put(SERVER_GONE)
+
+            self._status_sub = self.session.declare_subscriber(
+                keys.status(self.prefix), on_status
+            )
             self._cmd_pub = declare_publisher(self.session, keys.cmd_vel(self.prefix, robot))
             self._telemetry_pub = declare_publisher(
                 self.session, keys.telemetry(self.prefix, robot)

@@ -1,0 +1,194 @@
+//! Distributed runs (DESIGN §9): the server on one "host", the agents on another. Each host is a
+//! network namespace that this test creates, joined by a veth pair whose two addresses exist only
+//! inside them; both are removed when the test ends, whatever happens. Needs root and iproute2's
+//! `ip`; without them the test says SKIPPED and passes (CI runs it as root).
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use arena_tests::{bin, summary, tick_rows, Proc};
+
+const SERVER_ADDR: &str = "10.213.0.1";
+const AGENT_ADDR: &str = "10.213.0.2";
+
+/// Two network namespaces ("hosts") joined by a veth pair; deleted on drop.
+struct TwoHosts {
+    server_ns: String,
+    agent_ns: String,
+}
+
+fn ip(args: &[&str]) -> Result<()> {
+    let out = Command::new("ip")
+        .args(args)
+        .output()
+        .with_context(|| format!("run ip {}", args.join(" ")))?;
+    if !out.status.success() {
+        bail!(
+            "ip {} failed: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    Ok(())
+}
+
+fn euid() -> Option<u32> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("Uid:"))?;
+    line.split_whitespace().nth(2)?.parse().ok()
+}
+
+impl TwoHosts {
+    /// `None` when this machine cannot make namespaces (not root, or no `ip`).
+    fn create(tag: &str) -> Result<Option<TwoHosts>> {
+        let has_ip = Command::new("ip").arg("-V").output().is_ok();
+        if euid() != Some(0) || !has_ip {
+            return Ok(None);
+        }
+        let pid = std::process::id();
+        let hosts = TwoHosts {
+            server_ns: format!("arena-{pid}-{tag}-srv"),
+            agent_ns: format!("arena-{pid}-{tag}-agt"),
+        };
+        // Interface names are at most 15 bytes and live in the root namespace until moved.
+        let (veth_s, veth_a) = (format!("ar{pid}{tag}s"), format!("ar{pid}{tag}a"));
+        ip(&["netns", "add", &hosts.server_ns])?;
+        ip(&["netns", "add", &hosts.agent_ns])?;
+        ip(&[
+            "link", "add", &veth_s, "type", "veth", "peer", "name", &veth_a,
+        ])?;
+        ip(&["link", "set", &veth_s, "netns", &hosts.server_ns])?;
+        ip(&["link", "set", &veth_a, "netns", &hosts.agent_ns])?;
+        for (ns, dev, addr) in [
+            (&hosts.server_ns, &veth_s, SERVER_ADDR),
+            (&hosts.agent_ns, &veth_a, AGENT_ADDR),
+        ] {
+            ip(&["-n", ns, "addr", "add", &format!("{addr}/24"), "dev", dev])?;
+            ip(&["-n", ns, "link", "set", dev, "up"])?;
+            ip(&["-n", ns, "link", "set", "lo", "up"])?;
+        }
+        Ok(Some(hosts))
+    }
+
+    /// Starts `program args` inside namespace `ns`.
+    fn start(&self, ns: &str, name: &str, program: &Path, args: &[String], log: &Path) -> Proc {
+        let mut all: Vec<String> = vec![
+            "netns".into(),
+            "exec".into(),
+            ns.into(),
+            program.display().to_string(),
+        ];
+        all.extend(args.iter().cloned());
+        // `ip netns exec` execs the program: the PID is the program's.
+        Proc::start(name, Path::new("ip"), &all, log).unwrap()
+    }
+}
+
+impl Drop for TwoHosts {
+    fn drop(&mut self) {
+        // Deleting a namespace destroys its end of the veth pair, and so the pair.
+        let _ = ip(&["netns", "del", &self.server_ns]);
+        let _ = ip(&["netns", "del", &self.agent_ns]);
+    }
+}
+
+fn strings(args: &[&str]) -> Vec<String> {
+    args.iter().map(|s| s.to_string()).collect()
+}
+
+/// One 300-tick run with the server listening on `SERVER_ADDR` in its namespace (with `mode`)
+/// and both agents connecting from the other namespace (with `agent_mode`).
+fn run_across(hosts: &TwoHosts, dir: &Path, mode: &str, agent_mode: &str) {
+    let out = dir.join(format!("run-{mode}"));
+    let endpoint = format!("tcp/{SERVER_ADDR}:7447");
+    let mut server = hosts.start(
+        &hosts.server_ns,
+        &format!("server ({mode})"),
+        &bin("arena"),
+        &strings(&[
+            "serve",
+            "--mode",
+            mode,
+            "--listen",
+            &endpoint,
+            "--ticks",
+            "300",
+            "--seed",
+            "3",
+            "--out",
+            &out.display().to_string(),
+        ]),
+        &dir.join(format!("server-{mode}.log")),
+    );
+    let mut agents: Vec<Proc> = (0..2)
+        .map(|robot| {
+            hosts.start(
+                &hosts.agent_ns,
+                &format!("agent {robot} ({agent_mode})"),
+                &bin("arena-agent"),
+                &strings(&[
+                    "--robot",
+                    &robot.to_string(),
+                    "--policy",
+                    "random",
+                    "--seed",
+                    &(10 + robot).to_string(),
+                    "--mode",
+                    agent_mode,
+                    "--connect",
+                    &endpoint,
+                    "--wait-server-secs",
+                    "30",
+                ]),
+                &dir.join(format!("agent-{robot}-{agent_mode}.log")),
+            )
+        })
+        .collect();
+    let status = server.wait(Duration::from_secs(120)).unwrap();
+    assert!(
+        status.success(),
+        "server failed:\n{}\nagents:\n{}",
+        server.log_text(),
+        agents
+            .iter()
+            .map(|a| format!("{}:\n{}", a.name, a.log_text()))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    for agent in &mut agents {
+        let status = agent.wait(Duration::from_secs(30)).unwrap();
+        assert!(
+            status.success(),
+            "{} failed:\n{}",
+            agent.name,
+            agent.log_text()
+        );
+        assert!(
+            agent.log_text().contains("attached"),
+            "{}",
+            agent.log_text()
+        );
+    }
+    let s = summary(&out).unwrap();
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["ticks_completed"], 300);
+    assert_eq!(s["rejected_total"], 0);
+    let rows = tick_rows(&out).unwrap();
+    let expected: Vec<(u64, usize)> = (0..300).flat_map(|t| [(t, 0), (t, 1)]).collect();
+    assert_eq!(rows, expected, "every tick of every robot, in order");
+}
+
+#[test]
+fn agents_on_another_host_drive_the_server_peer_to_peer_and_through_it_as_a_router() {
+    let Some(hosts) = TwoHosts::create("p").unwrap() else {
+        eprintln!("SKIPPED: network namespaces need root and iproute2's `ip`");
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    // The agents' host has no server on its loopback: only the veth address reaches it.
+    run_across(&hosts, tmp.path(), "peer", "peer");
+    // The server as the Zenoh router of the experiment, the agents as its clients.
+    run_across(&hosts, tmp.path(), "router", "client");
+}
