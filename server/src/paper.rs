@@ -457,6 +457,10 @@ pub fn plan(opts: &PaperOptions) -> PaperPlan {
         serde_json::json!(env!("CARGO_PKG_VERSION")),
     );
     versions.insert(
+        "commit".to_string(),
+        serde_json::json!(env!("ARENA_GIT_COMMIT")),
+    );
+    versions.insert(
         "protocol".to_string(),
         serde_json::json!(arena_protocol::PROTOCOL_VERSION),
     );

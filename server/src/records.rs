@@ -393,8 +393,10 @@ fn write_body(out: &mut Vec<u8>, body: Body) {
 pub fn resolved_config_toml(config: &ServerConfig) -> String {
     format!(
         "# Resolved configuration of this run.\n\
-         [versions]\narena = \"{}\"\nprotocol = {}\nzenoh = \"{}\"\nrapier2d = \"{}\"\n\n{}",
+         [versions]\narena = \"{}\"\ncommit = \"{}\"\nprotocol = {}\nzenoh = \"{}\"\n\
+         rapier2d = \"{}\"\n\n{}",
         env!("CARGO_PKG_VERSION"),
+        env!("ARENA_GIT_COMMIT"),
         arena_protocol::PROTOCOL_VERSION,
         env!("ARENA_ZENOH_VERSION"),
         env!("ARENA_RAPIER_VERSION"),
