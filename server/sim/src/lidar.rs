@@ -332,7 +332,8 @@ impl Lidar {
     /// then answers that distance as its minimum (a lower bound of the true one), with no cause.
     ///
     /// # Performance
-    /// Most lidar instants between ticks take this shortcut (see the `sim_step` bench).
+    /// Instants with nothing near (most of a robot's time away from walls) cost one distance
+    /// per wall and robot instead of 141 rays and draws (see the `sim_step` bench).
     pub fn frontal_scan(
         &mut self,
         pose: &SensorPose,
