@@ -221,8 +221,9 @@ impl Physics {
     /// the substep, rapier would find no contact point and build no constraint: its step would
     /// only integrate the imposed velocities. The bodies are then moved here with the very
     /// arithmetic of rapier's solver (`integrate_linearized`: f32, the same operations in the
-    /// same order), which the `contact_free_shortcut_is_bit_identical` test checks against
-    /// rapier stepping every substep. Rapier sees the moves as user changes at its next step.
+    /// same order), which `contact_free_shortcut_is_bit_identical_to_rapier_every_substep` checks
+    /// (4 robots, 3 000 ticks with contacts). Rapier sees the moves as user changes at its next
+    /// step.
     ///
     /// # Performance
     /// A rapier step is most of the cost of a tick and the robots are rarely near contact
