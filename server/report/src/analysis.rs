@@ -227,6 +227,9 @@ pub struct Figure {
     pub caption: String,
 }
 
+/// The paper's turn rate of the agents' turning actions, in rad/s.
+pub const PAPER_TURN_RADPS: f64 = 0.15;
+
 /// Every number of the report (`report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
@@ -469,6 +472,9 @@ fn reconstructed_command(config: &PaperConfig, dir: &Path) -> String {
     }
     if let Some(a) = &config.agents {
         cmd += &format!(" --agents {a}");
+    }
+    if let Some(w) = config.turn_radps.filter(|&w| w != PAPER_TURN_RADPS) {
+        cmd += &format!(" --turn-radps {w}");
     }
     cmd + &format!(" --out {}", dir.display())
 }

@@ -50,6 +50,9 @@ pub struct PaperConfig {
     pub quick: bool,
     /// `rust`, `python` or `mixed`.
     pub agents: Option<String>,
+    /// Turn rate of the agents' turning actions in rad/s (`None`: the paper's, before it was
+    /// recorded).
+    pub turn_radps: Option<f64>,
     /// LSTM training parameters.
     pub lstm: Option<serde_json::Value>,
     /// The tests, in order; the first without anticipation is the baseline.

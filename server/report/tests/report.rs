@@ -235,6 +235,7 @@ fn report_of_a_complete_directory() {
     let r = &out.report;
 
     assert!(r.missing.is_empty(), "{:?}", r.missing);
+    assert!(!md.contains("NOT the paper's actions"), "{md}");
     assert_eq!(r.seeds, vec![0, 1, 2]);
     let t1 = r.tests[0].summary.as_ref().unwrap();
     assert_eq!(t1.n, 3);
@@ -381,6 +382,22 @@ fn report_with_missing_stages_is_still_written() {
     // Figures still drawn from what exists (test4's running run included).
     assert!(out.figures.iter().all(|f| f.is_file()));
     assert!(out.figures.iter().any(|f| f.ends_with("reward_test4.png")));
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn another_turn_rate_than_the_papers_is_flagged() {
+    let dir = full_dir("turn");
+    let path = dir.join("paper.json");
+    let mut paper: Value = serde_json::from_str(&fs::read_to_string(&path).unwrap()).unwrap();
+    for (turn, flagged) in [(0.15, false), (0.5, true)] {
+        paper["turn_radps"] = json!(turn);
+        fs::write(&path, paper.to_string()).unwrap();
+        let out = write_report(&dir).unwrap();
+        let md = fs::read_to_string(&out.markdown).unwrap();
+        assert_eq!(md.contains("**NOT the paper's actions:**"), flagged, "{turn}: {md}");
+        assert_eq!(md.contains("±0.5 rad/s instead of"), flagged, "{turn}");
+    }
     fs::remove_dir_all(&dir).unwrap();
 }
 
