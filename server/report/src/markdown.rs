@@ -152,7 +152,10 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
             ticks.unwrap_or(0)
         );
     }
-    if let Some(turn) = cfg.turn_radps.filter(|&t| t != crate::analysis::PAPER_TURN_RADPS) {
+    if let Some(turn) = cfg
+        .turn_radps
+        .filter(|&t| t != crate::analysis::PAPER_TURN_RADPS)
+    {
         let _ = writeln!(
             w,
             "> **NOT the paper's actions:** the agents turn at ±{turn} rad/s instead of the \

@@ -395,7 +395,11 @@ fn another_turn_rate_than_the_papers_is_flagged() {
         fs::write(&path, paper.to_string()).unwrap();
         let out = write_report(&dir).unwrap();
         let md = fs::read_to_string(&out.markdown).unwrap();
-        assert_eq!(md.contains("**NOT the paper's actions:**"), flagged, "{turn}: {md}");
+        assert_eq!(
+            md.contains("**NOT the paper's actions:**"),
+            flagged,
+            "{turn}: {md}"
+        );
         assert_eq!(md.contains("±0.5 rad/s instead of"), flagged, "{turn}");
     }
     fs::remove_dir_all(&dir).unwrap();
