@@ -158,6 +158,12 @@ struct ServeArgs {
     config: ConfigArgs,
     #[command(flatten)]
     connect: ConnectArgs,
+    /// The secure profile: be the experiment's Zenoh router, require a user and password
+    /// (`user:password` lines of FILE, one `robot_<k>` per robot) and let agent k touch only its
+    /// own keys. Agents then connect in client mode with
+    /// `--cfg 'transport/auth/usrpwd/user:"robot_<k>"' --cfg 'transport/auth/usrpwd/password:"…"'`.
+    #[arg(long, value_name = "FILE")]
+    secure: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -229,11 +235,23 @@ fn cancel_on_ctrl_c() -> Arc<AtomicBool> {
 fn real_main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        Cmd::Serve(args) => {
+        Cmd::Serve(mut args) => {
             let config = args.config.resolve()?;
             if args.config.print_config {
                 print!("{}", config.to_toml());
                 return Ok(());
+            }
+            if let Some(credentials) = &args.secure {
+                // Appended after the user's --cfg items: nothing can loosen the profile.
+                let cfg = arena_server::secure::server_cfg(
+                    credentials,
+                    &args.connect.prefix,
+                    config.sim.robot_count,
+                )?;
+                args.connect.cfg.extend(cfg);
+                tracing::info!(
+                    "secure profile: router with user/password authentication and per-robot access control"
+                );
             }
             let out_dir = args
                 .config

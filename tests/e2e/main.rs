@@ -6,4 +6,5 @@ mod faults;
 mod learning;
 mod lockstep;
 mod paper;
+mod secure;
 mod support;

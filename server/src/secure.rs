@@ -1,0 +1,185 @@
+//! The secure profile of DESIGN §8: the server is the experiment's Zenoh router, requires a user
+//! name and password of every node that connects, and an access-control list lets agent k
+//! (user `robot_<k>`) publish only its own `cmd_vel` and telemetry and read only its own
+//! observations, the server's status and token: never another robot's keys, nor `<arena>/truth`.
+//! The no-communication rule of the experiment is then enforced by the transport, not by trust.
+//!
+//! `arena serve --secure CREDENTIALS` where CREDENTIALS holds one `user:password` per line with a
+//! `robot_<k>` for every robot. Agents connect in client mode with their credentials:
+//! `--cfg 'transport/auth/usrpwd/user:"robot_0"' --cfg 'transport/auth/usrpwd/password:"…"'`.
+
+use std::collections::BTreeSet;
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use arena_protocol::keys;
+use serde_json::{json, Value};
+
+/// The user name of robot `robot`'s agent.
+pub fn robot_user(robot: usize) -> String {
+    format!("robot_{robot}")
+}
+
+/// Reads the user names of a `user:password` file, refusing a malformed one.
+fn users(credentials: &Path) -> Result<BTreeSet<String>> {
+    let text = std::fs::read_to_string(credentials)
+        .with_context(|| format!("cannot read credentials {}", credentials.display()))?;
+    let mut users = BTreeSet::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() {
+            continue;
+        }
+        match line.split_once(':') {
+            Some((user, password)) if !user.is_empty() && !password.is_empty() => {
+                users.insert(user.to_string());
+            }
+            _ => bail!(
+                "{} line {}: expected user:password",
+                credentials.display(),
+                n + 1
+            ),
+        }
+    }
+    Ok(users)
+}
+
+/// The access-control list for `robot_count` robots under `prefix` (deny by default).
+pub fn access_control(prefix: &str, robot_count: usize) -> Value {
+    let mut rules = Vec::new();
+    let mut subjects = Vec::new();
+    let mut policies = Vec::new();
+    for k in 0..robot_count {
+        let user = robot_user(k);
+        let id = |what: &str| format!("{user} {what}");
+        // What agent k sends to the router.
+        rules.push(json!({
+            "id": id("sends"),
+            "permission": "allow",
+            "flows": ["ingress"],
+            "messages": ["put"],
+            "key_exprs": [keys::cmd_vel(prefix, k), keys::telemetry(prefix, k)],
+        }));
+        rules.push(json!({
+            "id": id("subscribes"),
+            "permission": "allow",
+            "flows": ["ingress"],
+            "messages": ["declare_subscriber"],
+            "key_exprs": [keys::obs(prefix, k), keys::status(prefix)],
+        }));
+        rules.push(json!({
+            "id": id("is alive"),
+            "permission": "allow",
+            "flows": ["ingress"],
+            "messages": ["liveliness_token"],
+            "key_exprs": [keys::agent_token(prefix, k)],
+        }));
+        rules.push(json!({
+            "id": id("watches the server"),
+            "permission": "allow",
+            "flows": ["ingress", "egress"],
+            "messages": ["declare_liveliness_subscriber", "liveliness_query", "liveliness_token", "reply"],
+            "key_exprs": [keys::server_token(prefix)],
+        }));
+        // What the router forwards to agent k.
+        rules.push(json!({
+            "id": id("receives"),
+            "permission": "allow",
+            "flows": ["egress"],
+            "messages": ["put"],
+            "key_exprs": [keys::obs(prefix, k), keys::status(prefix)],
+        }));
+        // The server subscribes to every robot's commands with one wildcard; a client that does
+        // not learn of it would not even send its commands. Knowing that the server listens
+        // tells agent k nothing about the other robots, and its puts stay confined above.
+        rules.push(json!({
+            "id": id("learns who listens"),
+            "permission": "allow",
+            "flows": ["egress"],
+            "messages": ["declare_subscriber"],
+            "key_exprs": [keys::cmd_vel_all(prefix), keys::telemetry_all(prefix)],
+        }));
+        subjects.push(json!({ "id": user, "usernames": [user] }));
+        policies.push(json!({
+            "rules": [id("sends"), id("subscribes"), id("is alive"), id("watches the server"),
+                      id("receives"), id("learns who listens")],
+            "subjects": [user],
+        }));
+    }
+    json!({
+        "enabled": true,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    })
+}
+
+/// The `--cfg KEY:VALUE` items that turn a server session into the secure router: router mode,
+/// user/password authentication from `credentials`, and the access-control list. Fails if the
+/// file is unreadable, malformed or lacks a `robot_<k>` user for some robot.
+pub fn server_cfg(credentials: &Path, prefix: &str, robot_count: usize) -> Result<Vec<String>> {
+    let users = users(credentials)?;
+    let missing: Vec<String> = (0..robot_count)
+        .map(robot_user)
+        .filter(|u| !users.contains(u))
+        .collect();
+    if !missing.is_empty() {
+        bail!(
+            "{} has no credentials for {missing:?}: one `robot_<k>:password` line per robot",
+            credentials.display()
+        );
+    }
+    let path = credentials
+        .canonicalize()
+        .with_context(|| format!("cannot resolve {}", credentials.display()))?;
+    Ok(vec![
+        "mode:\"router\"".to_string(),
+        format!(
+            "transport/auth/usrpwd/dictionary_file:{}",
+            json!(path.display().to_string())
+        ),
+        format!("access_control:{}", access_control(prefix, robot_count)),
+    ])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn credentials_must_cover_every_robot() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("users.txt");
+        std::fs::write(&file, "robot_0:a\nrobot_1:b\n\n").unwrap();
+        let cfg = server_cfg(&file, "arena", 2).unwrap();
+        assert_eq!(cfg[0], "mode:\"router\"");
+        assert!(cfg[2].starts_with("access_control:{"));
+        let err = server_cfg(&file, "arena", 3).unwrap_err().to_string();
+        assert!(err.contains("robot_2"), "{err}");
+        std::fs::write(&file, "robot_0\n").unwrap();
+        assert!(server_cfg(&file, "arena", 1).is_err());
+        assert!(server_cfg(&dir.path().join("none"), "arena", 1).is_err());
+    }
+
+    #[test]
+    fn each_agent_is_allowed_only_its_own_keys() {
+        let acl = access_control("arena", 2);
+        assert_eq!(acl["default_permission"], "deny");
+        let text = acl.to_string();
+        assert!(!text.contains("truth"), "{text}");
+        let rules = acl["rules"].as_array().unwrap();
+        let of = |user: &str| -> Vec<&Value> {
+            rules
+                .iter()
+                .filter(|r| r["id"].as_str().unwrap().starts_with(&format!("{user} ")))
+                .collect()
+        };
+        for (me, other) in [("robot_0", "robot_1"), ("robot_1", "robot_0")] {
+            let mine = serde_json::to_string(&of(me)).unwrap();
+            assert!(mine.contains(&format!("arena/{me}/cmd_vel")));
+            assert!(mine.contains(&format!("arena/{me}/obs")));
+            assert!(!mine.contains(&format!("arena/{other}/")), "{mine}");
+        }
+    }
+}
