@@ -140,3 +140,34 @@ def test_client_agents_started_before_their_router_server(procs, tmp_path: Path)
     s = json.loads((run / "summary.json").read_text())
     assert s["status"] == "completed" and s["ticks_completed"] == 200, s
     assert s["rejected_total"] == 0, s
+
+
+def test_python_agent_in_the_secure_profile(procs, tmp_path: Path) -> None:
+    """`arena serve --secure`: the Python agent authenticates with its own credentials (the same
+    ``--cfg`` items as the Rust agent's) and drives robot 1; with robot 0's password it gets no
+    session at all."""
+    users = tmp_path / "users.txt"
+    users.write_text("robot_0:zero-secret\nrobot_1:one-secret\n")
+    ep = endpoint(free_port())
+    run = tmp_path / "run"
+
+    def creds(user: str, password: str) -> list[str]:
+        return ["--mode", "client",
+                "--cfg", f'transport/auth/usrpwd/user:"{user}"',
+                "--cfg", f'transport/auth/usrpwd/password:"{password}"']
+
+    server = serve(ep, run, 200, 6, tmp_path / "serve.log", "--secure", users)
+    procs.append(server)
+    impostor = python_agent(1, ep, tmp_path / "impostor.log", "--wait-server-secs", "3",
+                            *creds("robot_1", "zero-secret"))
+    procs.append(impostor)
+    assert impostor.wait(60) != 0, impostor.log_text()
+    procs.append(python_agent(1, ep, tmp_path / "agent_1.log", "--policy", "avoid",
+                              *creds("robot_1", "one-secret")))
+    procs.append(rust_agent(0, ep, tmp_path / "agent_0.log", *creds("robot_0", "zero-secret")))
+    assert server.wait(120) == 0, server.log_text()
+    for p in procs[2:]:
+        assert p.wait(30) == 0, f"{p.name}:\n{p.log_text()}"
+    s = json.loads((run / "summary.json").read_text())
+    assert s["status"] == "completed" and s["ticks_completed"] == 200, s
+    assert s["rejected_total"] == 0, s
