@@ -158,13 +158,7 @@ fn run_across(hosts: &TwoHosts, dir: &Path, mode: &str, agent_mode: &str) {
             .join("\n")
     );
     for agent in &mut agents {
-        let status = agent.wait(Duration::from_secs(30)).unwrap();
-        assert!(
-            status.success(),
-            "{} failed:\n{}",
-            agent.name,
-            agent.log_text()
-        );
+        agent.expect_success(Duration::from_secs(30));
         assert!(
             agent.log_text().contains("attached"),
             "{}",

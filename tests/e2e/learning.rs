@@ -12,13 +12,7 @@ fn arena(args: &[&str], log: &Path) -> Proc {
 }
 
 fn finish(mut proc: Proc) {
-    let status = proc.wait(Duration::from_secs(300)).unwrap();
-    assert!(
-        status.success(),
-        "{} failed:\n{}",
-        proc.name,
-        proc.log_text()
-    );
+    proc.expect_success(Duration::from_secs(300));
 }
 
 fn dqn_run(out: &Path, extra: &[&str]) -> Proc {

@@ -150,13 +150,7 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
     garbage.join().unwrap();
     assert!(status.success(), "server failed:\n{}", server.log_text());
     for agent in &mut agents {
-        let status = agent.wait(Duration::from_secs(30)).unwrap();
-        assert!(
-            status.success(),
-            "{} failed:\n{}",
-            agent.name,
-            agent.log_text()
-        );
+        agent.expect_success(Duration::from_secs(30));
     }
     let s = summary(&out).unwrap();
     assert_eq!(s["status"], "completed");

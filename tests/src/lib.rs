@@ -102,6 +102,18 @@ impl Proc {
         }
     }
 
+    /// Waits (at most `timeout`) for the process to exit by itself and panics, with its log,
+    /// unless it succeeded.
+    pub fn expect_success(&mut self, timeout: Duration) {
+        let status = self.wait(timeout).unwrap();
+        assert!(
+            status.success(),
+            "{} failed:\n{}",
+            self.name,
+            self.log_text()
+        );
+    }
+
     /// Whether it is still running.
     pub fn running(&mut self) -> bool {
         matches!(self.child.as_mut().map(|c| c.try_wait()), Some(Ok(None)))
