@@ -49,9 +49,7 @@ pub(crate) struct Frontal {
 }
 
 /// Casts one ray from `origin` along the unit vector `dir` in the arena `[0, side]²`,
-/// skipping the circle of index `own` (the sensor's own body). The reference that
-/// [`Lidar::cast_range`] must equal bit for bit.
-#[cfg(test)]
+/// skipping the circle of index `own` (the sensor's own body).
 pub(crate) fn cast_ray(
     origin: [f64; 2],
     dir: [f64; 2],
@@ -105,18 +103,6 @@ pub(crate) fn cast_ray(
     best
 }
 
-/// The ascending ray indices `rays` as contiguous ranges.
-fn frontal_spans(rays: &[usize]) -> Vec<std::ops::Range<usize>> {
-    let mut spans: Vec<std::ops::Range<usize>> = Vec::new();
-    for &ray in rays {
-        match spans.last_mut() {
-            Some(span) if span.end == ray => span.end += 1,
-            _ => spans.push(ray..ray + 1),
-        }
-    }
-    spans
-}
-
 /// The lidar model shared by every robot of a world.
 #[derive(Clone, Debug)]
 pub(crate) struct Lidar {
@@ -124,8 +110,6 @@ pub(crate) struct Lidar {
     directions: Vec<[f64; 2]>,
     /// Indices of the rays within the frontal zone, ascending.
     frontal: Vec<usize>,
-    /// The same as contiguous ranges of rays.
-    frontal_spans: Vec<std::ops::Range<usize>>,
     range_min_m: f64,
     range_max_m: f64,
     noise_std_m: f64,
@@ -133,11 +117,6 @@ pub(crate) struct Lidar {
     /// A frontal scan between ticks whose every return is at least this far needs no ray: its
     /// noisy readings cannot fall below the reflex threshold (see [`Lidar::frontal_scan`]).
     frontal_clear_m: f64,
-    /// Scratch of [`Lidar::cast_range`]: per ray, its world direction, then its nearest hit.
-    dir_x: Vec<f64>,
-    dir_y: Vec<f64>,
-    distance_m: Vec<f64>,
-    body: Vec<Body>,
 }
 
 /// How many noise standard deviations below its true distance a reading is allowed to fall in
@@ -153,7 +132,7 @@ impl Lidar {
                 [cos, sin]
             })
             .collect();
-        let frontal: Vec<usize> = (0..n)
+        let frontal = (0..n)
             .filter(|&i| {
                 let mut angle_deg = 360.0 * i as f64 / n as f64;
                 if angle_deg > 180.0 {
@@ -164,7 +143,6 @@ impl Lidar {
             .collect();
         Self {
             directions,
-            frontal_spans: frontal_spans(&frontal),
             frontal,
             range_min_m: config.lidar_range_min_m,
             range_max_m: config.lidar_range_max_m,
@@ -172,10 +150,6 @@ impl Lidar {
             side_m: config.arena_side_m,
             frontal_clear_m: config.reflex_threshold_m
                 + CLEAR_NOISE_SIGMAS * config.lidar_noise_std_m,
-            dir_x: vec![0.0; n],
-            dir_y: vec![0.0; n],
-            distance_m: vec![0.0; n],
-            body: vec![Body::Wall; n],
         }
     }
 
@@ -200,78 +174,10 @@ impl Lidar {
             .fold(walls_m, f64::min)
     }
 
-    /// [`cast_ray`] for the rays `rays`, into the scratch `distance_m` and `body`: the same
-    /// arithmetic (so bit-identical results, see `batch_casts_equal_cast_ray`), laid out ray by
-    /// ray in flat arrays with the branches turned into selects so that the loops vectorise.
-    ///
-    /// # Performance
-    /// The lidar is most of a tick once rapier is out of the way (see the `sim_step` bench).
-    fn cast_range(
-        &mut self,
-        rays: std::ops::Range<usize>,
-        pose: &SensorPose,
-        circles: &[Circle],
-        own: usize,
-    ) {
-        let (x, y, side) = (pose.x_m, pose.y_m, self.side_m);
-        let axis = |p: f64, d: f64| {
-            let forward = (side - p) / d;
-            let backward = -p / d;
-            if d > 0.0 {
-                forward
-            } else if d < 0.0 {
-                backward
-            } else {
-                f64::INFINITY
-            }
-        };
-        let dirs = &self.directions[rays.clone()];
-        let dir_x = &mut self.dir_x[rays.clone()];
-        let dir_y = &mut self.dir_y[rays.clone()];
-        let distance = &mut self.distance_m[rays.clone()];
-        for (((&[dx, dy], ux), uy), t) in dirs.iter().zip(dir_x).zip(dir_y).zip(distance) {
-            *ux = pose.cos * dx - pose.sin * dy;
-            *uy = pose.sin * dx + pose.cos * dy;
-            *t = axis(x, *ux).min(axis(y, *uy)).max(0.0);
-        }
-        self.body[rays.clone()].fill(Body::Wall);
-        for (index, circle) in circles.iter().enumerate() {
-            if index == own {
-                continue;
-            }
-            let ox = circle.x_m - x;
-            let oy = circle.y_m - y;
-            let c = ox * ox + oy * oy - circle.radius_m * circle.radius_m;
-            let rays_xy = self.dir_x[rays.clone()]
-                .iter()
-                .zip(&self.dir_y[rays.clone()]);
-            let hits = self.distance_m[rays.clone()]
-                .iter_mut()
-                .zip(&mut self.body[rays.clone()]);
-            for ((&ux, &uy), (best, body)) in rays_xy.zip(hits) {
-                let b = ox * ux + oy * uy;
-                let disc = b * b - c;
-                let t = if c <= 0.0 {
-                    0.0 // origin inside the other robot (overlap)
-                } else if b <= 0.0 || disc < 0.0 {
-                    f64::INFINITY
-                } else {
-                    b - disc.sqrt()
-                };
-                if t < *best {
-                    *best = t;
-                    *body = Body::Robot(index);
-                }
-            }
-        }
-    }
-
-    /// The hit of ray `ray` cast by the last [`cast_range`](Self::cast_range) that covered it.
-    fn cast_hit(&self, ray: usize) -> RayHit {
-        RayHit {
-            distance_m: self.distance_m[ray],
-            body: self.body[ray],
-        }
+    fn hit(&self, ray: usize, pose: &SensorPose, circles: &[Circle], own: usize) -> RayHit {
+        let [dx, dy] = self.directions[ray];
+        let dir = [pose.cos * dx - pose.sin * dy, pose.sin * dx + pose.cos * dy];
+        cast_ray([pose.x_m, pose.y_m], dir, self.side_m, circles, own)
     }
 
     /// Noisy, clamped reading of a hit; `None` body when nothing returns within range.
@@ -293,7 +199,7 @@ impl Lidar {
 
     /// A full scan into `ranges` and `bodies` (length `lidar_rays`), with its frontal minimum.
     pub fn full_scan(
-        &mut self,
+        &self,
         pose: &SensorPose,
         circles: &[Circle],
         own: usize,
@@ -301,9 +207,8 @@ impl Lidar {
         ranges: &mut [f32],
         bodies: &mut [Option<Body>],
     ) -> Frontal {
-        self.cast_range(0..self.directions.len(), pose, circles, own);
         for ray in 0..self.directions.len() {
-            let (range, body) = self.reading(self.cast_hit(ray), rng);
+            let (range, body) = self.reading(self.hit(ray, pose, circles, own), rng);
             ranges[ray] = range;
             bodies[ray] = body;
         }
@@ -335,7 +240,7 @@ impl Lidar {
     /// Instants with nothing near (most of a robot's time away from walls) cost one distance
     /// per wall and robot instead of 141 rays and draws (see the `sim_step` bench).
     pub fn frontal_scan(
-        &mut self,
+        &self,
         pose: &SensorPose,
         circles: &[Circle],
         own: usize,
@@ -352,11 +257,8 @@ impl Lidar {
             min_m: f64::INFINITY,
             cause: None,
         };
-        for i in 0..self.frontal_spans.len() {
-            self.cast_range(self.frontal_spans[i].clone(), pose, circles, own);
-        }
         for &ray in &self.frontal {
-            let (range, body) = self.reading(self.cast_hit(ray), rng);
+            let (range, body) = self.reading(self.hit(ray, pose, circles, own), rng);
             let range = f64::from(range);
             if range < frontal.min_m {
                 frontal = Frontal {
@@ -418,7 +320,7 @@ mod tests {
     #[test]
     fn known_pose_against_walls() {
         let config = exact_config();
-        let mut lidar = Lidar::new(&config);
+        let lidar = Lidar::new(&config);
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let circles = [Circle {
             x_m: 1.0,
@@ -472,7 +374,7 @@ mod tests {
     #[test]
     fn hits_another_robot_circle() {
         let config = exact_config();
-        let mut lidar = Lidar::new(&config);
+        let lidar = Lidar::new(&config);
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let (c45, s45) = (45f64.to_radians().cos(), 45f64.to_radians().sin());
         let circles = [
@@ -530,7 +432,7 @@ mod tests {
             lidar_noise_std_m: 0.01,
             ..SimConfig::default()
         };
-        let mut lidar = Lidar::new(&config);
+        let lidar = Lidar::new(&config);
         let mut ranges = vec![0.0f32; 360];
         let mut bodies = vec![None; 360];
         // Another robot 0.3 m ahead (0.195 m to its surface); a wall 0.28 m behind.
@@ -563,7 +465,7 @@ mod tests {
             lidar_noise_std_m: 0.01,
             ..SimConfig::default()
         };
-        let mut lidar = Lidar::new(&config);
+        let lidar = Lidar::new(&config);
         let circles = [
             Circle {
                 x_m: 1.25,
@@ -590,59 +492,12 @@ mod tests {
     }
 
     #[test]
-    fn batch_casts_equal_cast_ray() {
-        let mut lidar = Lidar::new(&exact_config());
-        let mut rng = ChaCha8Rng::seed_from_u64(12);
-        let n = lidar.directions.len();
-        let mut grazing = 0;
-        for case in 0..200 {
-            let circles: Vec<Circle> = (0..3)
-                .map(|_| Circle {
-                    x_m: rng.random_range(-0.1..2.6),
-                    y_m: rng.random_range(-0.1..2.6),
-                    radius_m: 0.105,
-                })
-                .collect();
-            // Some sensors exactly axis-aligned (a zero direction component), some outside.
-            let heading = if case % 10 == 0 {
-                std::f64::consts::FRAC_PI_2 * (case / 10) as f64
-            } else {
-                rng.random_range(-4.0..4.0)
-            };
-            let sensor = pose(circles[0].x_m, circles[0].y_m, heading);
-            lidar.cast_range(0..n, &sensor, &circles, 0);
-            for ray in 0..n {
-                let [dx, dy] = lidar.directions[ray];
-                let dir = [
-                    sensor.cos * dx - sensor.sin * dy,
-                    sensor.sin * dx + sensor.cos * dy,
-                ];
-                let want = cast_ray([sensor.x_m, sensor.y_m], dir, SIDE, &circles, 0);
-                let got = lidar.cast_hit(ray);
-                assert_eq!(got.body, want.body, "case {case} ray {ray}");
-                assert_eq!(
-                    got.distance_m.to_bits(),
-                    want.distance_m.to_bits(),
-                    "case {case} ray {ray}: {} vs {}",
-                    got.distance_m,
-                    want.distance_m
-                );
-                grazing += usize::from(matches!(got.body, Body::Robot(_)));
-            }
-        }
-        assert!(
-            grazing > 1000,
-            "the other robots were hit {grazing} times only"
-        );
-    }
-
-    #[test]
     fn clamps_and_noise() {
         let config = SimConfig {
             lidar_noise_std_m: 0.01,
             ..SimConfig::default()
         };
-        let mut lidar = Lidar::new(&config);
+        let lidar = Lidar::new(&config);
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let mut ranges = vec![0.0f32; 360];
         let mut bodies = vec![None; 360];
