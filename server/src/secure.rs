@@ -74,11 +74,19 @@ pub fn access_control(prefix: &str, robot_count: usize) -> Value {
             "messages": ["liveliness_token"],
             "key_exprs": [keys::agent_token(prefix, k)],
         }));
+        // Agent k may watch the server's token, never declare one of that name itself.
         rules.push(json!({
             "id": id("watches the server"),
             "permission": "allow",
-            "flows": ["ingress", "egress"],
-            "messages": ["declare_liveliness_subscriber", "liveliness_query", "liveliness_token", "reply"],
+            "flows": ["ingress"],
+            "messages": ["declare_liveliness_subscriber", "liveliness_query"],
+            "key_exprs": [keys::server_token(prefix)],
+        }));
+        rules.push(json!({
+            "id": id("sees the server"),
+            "permission": "allow",
+            "flows": ["egress"],
+            "messages": ["liveliness_token", "reply"],
             "key_exprs": [keys::server_token(prefix)],
         }));
         // What the router forwards to agent k.
@@ -102,7 +110,7 @@ pub fn access_control(prefix: &str, robot_count: usize) -> Value {
         subjects.push(json!({ "id": user, "usernames": [user] }));
         policies.push(json!({
             "rules": [id("sends"), id("subscribes"), id("is alive"), id("watches the server"),
-                      id("receives"), id("learns who listens")],
+                      id("sees the server"), id("receives"), id("learns who listens")],
             "subjects": [user],
         }));
     }
@@ -180,6 +188,17 @@ mod tests {
             assert!(mine.contains(&format!("arena/{me}/cmd_vel")));
             assert!(mine.contains(&format!("arena/{me}/obs")));
             assert!(!mine.contains(&format!("arena/{other}/")), "{mine}");
+        }
+        // The only token an agent may declare is its own: never the server's.
+        for rule in rules {
+            let has = |field: &str, v: &str| rule[field].as_array().unwrap().iter().any(|x| x == v);
+            if has("flows", "ingress") && has("messages", "liveliness_token") {
+                let keys = rule["key_exprs"].as_array().unwrap();
+                assert!(
+                    keys.iter().all(|k| k.as_str().unwrap().ends_with("/agent")),
+                    "{rule}"
+                );
+            }
         }
     }
 }
