@@ -130,13 +130,16 @@ def test_client_agents_started_before_their_router_server(procs, tmp_path: Path)
     py = python_agent(1, ep, tmp_path / "agent_1.log", "--policy", "avoid", "--mode", "client")
     procs.append(py)
     procs.append(rust_agent(0, ep, tmp_path / "agent_0.log", "--mode", "client"))
-    time.sleep(1.5)  # both agents are retrying by now
+    # Start the router only once the Python agent (seconds to import torch) is retrying.
+    deadline = time.monotonic() + 30
+    while "no router yet" not in py.log_text():
+        assert time.monotonic() < deadline, f"the Python agent never retried:\n{py.log_text()}"
+        time.sleep(0.05)
     server = serve(ep, run, 200, 4, tmp_path / "serve.log", "--mode", "router")
     procs.append(server)
     assert server.wait(120) == 0, server.log_text()
     for p in procs[:2]:
         assert p.wait(30) == 0, f"{p.name}:\n{p.log_text()}"
-    assert "no router yet" in py.log_text(), py.log_text()
     s = json.loads((run / "summary.json").read_text())
     assert s["status"] == "completed" and s["ticks_completed"] == 200, s
     assert s["rejected_total"] == 0, s

@@ -80,7 +80,8 @@ pub fn run_is_over(status_json: &[u8]) -> bool {
 }
 
 /// Runs `policy` for robot `opts.robot` until the server's liveliness token disappears or its
-/// status says the run is over (the server finished or stopped). Waits at most `opts.wait_server` for the server to appear.
+/// status says the run is over (the server finished or stopped). Waits at most
+/// `opts.wait_server` for the server to appear.
 pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
     let prefix = opts.connect.prefix.as_str();
     let robot = opts.robot;

@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 /// The paper's linear speed while no obstacle is near, in m/s (above a real Burger's 0.22).
 pub const PAPER_LINEAR_MPS: f64 = 0.25;
 /// The paper's action set: angular speeds in rad/s.
-pub const PAPER_ANGULAR_ACTIONS_RADPS: [f64; 3] = [-0.15, 0.0, 0.15];
+pub const PAPER_ANGULAR_ACTIONS_RADPS: [f64; 3] = arena_core::ACTIONS_RADPS;
 
 /// A velocity command in the robot's frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -71,7 +71,7 @@ impl RandomTurns {
     /// A random policy driving at `linear_mps` with the paper's turn rate, reproducible from
     /// `seed`.
     pub fn new(linear_mps: f64, seed: u64) -> Self {
-        Self::with_turn(linear_mps, PAPER_ANGULAR_ACTIONS_RADPS[2], seed)
+        Self::with_turn(linear_mps, arena_core::TURN_RADPS, seed)
     }
 
     /// The same with turning actions of `±turn_radps`.
@@ -90,8 +90,8 @@ impl Policy for RandomTurns {
         Ok(Decision {
             action: Action {
                 linear_mps: self.linear_mps,
-                angular_radps: PAPER_ANGULAR_ACTIONS_RADPS[index] / PAPER_ANGULAR_ACTIONS_RADPS[2]
-                    * self.turn_radps,
+                angular_radps: arena_core::action_angular_radps_with(index, self.turn_radps)
+                    .ok_or_else(|| anyhow::anyhow!("action {index} out of range"))?,
             },
             telemetry: None,
         })
@@ -118,7 +118,7 @@ impl Default for Avoid {
     fn default() -> Self {
         Self {
             linear_mps: PAPER_LINEAR_MPS,
-            turn_radps: PAPER_ANGULAR_ACTIONS_RADPS[2],
+            turn_radps: arena_core::TURN_RADPS,
             clear_m: 1.5,
         }
     }

@@ -93,20 +93,16 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
         prefix: keys::DEFAULT_PREFIX.into(),
         ..ConnectArgs::default()
     };
-    let session = {
-        let mut tries = 0;
-        loop {
-            match rogue.open(Role::Agent) {
-                Ok(session) => break session,
-                Err(e) if tries < 50 => {
-                    tries += 1;
-                    let _ = e;
-                    std::thread::sleep(Duration::from_millis(100));
-                }
-                Err(e) => panic!("robot 0's credentials refused: {e:#}"),
+    // A client's open fails at once while the router is not up: retry, bounded (5 s).
+    let session = (0..50)
+        .find_map(|_| {
+            let opened = rogue.open(Role::Agent).ok();
+            if opened.is_none() {
+                std::thread::sleep(Duration::from_millis(100));
             }
-        }
-    };
+            opened
+        })
+        .expect("robot 0's credentials refused for 5 s");
     let counter = |key: String| {
         let count = Arc::new(AtomicU64::new(0));
         let seen = count.clone();

@@ -70,8 +70,9 @@ class LearnerConfig:
     kt_period_steps: int = DEFAULT_KT_PERIOD_STEPS
     """k_t = 1 + ⌊t / period⌋."""
     linear_mps: float = LINEAR_MPS
-    turn_radps: float = TURN_RADPS
     """Forward speed of every action (m/s)."""
+    turn_radps: float = TURN_RADPS
+    """Turn rate of the two turning actions (rad/s): the actions are [-turn, 0, +turn]."""
     pose_order: str = "self_first"
     """Order of the two poses in the state: self_first or received."""
     metric: str = "euclidean"

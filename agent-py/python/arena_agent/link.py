@@ -119,7 +119,8 @@ def run_is_over(status_json: bytes) -> bool:
 
 
 class ServerGone:
-    """Marker returned by :meth:`Link.recv` once the server's token is deleted."""
+    """Marker returned by :meth:`Link.recv` once the server's token is deleted or its status says
+    the run is over."""
 
 
 SERVER_GONE = ServerGone()
