@@ -35,9 +35,9 @@ if [[ "$(cat "$req_stamp" 2>/dev/null || true)" != "$req_hash" ]]; then
 fi
 
 # Everything the native module is built from.
-mapfile -t sources < <(find agent-py/src protocol/src protocol/msg agent-rs/core/src -type f | sort)
+mapfile -t sources < <(find agent-py/src protocol/src protocol/msg core/src -type f | sort)
 native_hash="$(hash_of agent-py/Cargo.toml agent-py/Cargo.lock agent-py/pyproject.toml \
-    protocol/Cargo.toml agent-rs/core/Cargo.toml "${sources[@]}")"
+    protocol/Cargo.toml core/Cargo.toml "${sources[@]}")"
 native_stamp="$venv/.arena-native.sha256"
 if [[ "$(cat "$native_stamp" 2>/dev/null || true)" != "$native_hash" ]] \
     || ! "$venv/bin/python" -c 'import arena_agent._native' 2>/dev/null; then
