@@ -1,0 +1,42 @@
+//! Every record Arena writes or reads, declared once.
+//!
+//! A run directory (`arena run`, `arena serve`, each stage of `arena paper`) holds
+//! `summary.json` ([`RunSummary`]), `ticks.csv` ([`TickRow`]), `telemetry.csv`
+//! ([`TelemetryRow`]), `segments.csv` ([`SegmentRow`]) and `robot_<k>/agent.json`
+//! ([`AgentRecord`]); an `arena paper` directory adds `paper.json` ([`PaperPlan`]),
+//! `stages.json` ([`StagesFile`]) and, per LSTM, `<model>.json` ([`LstmOutcome`]) beside
+//! `<model>.losses.csv` ([`EpochLoss`]). Every writer (the server, both agents' `train-lstm`,
+//! `arena paper`) and every reader (`arena-report`, the tests) uses these types.
+//!
+//! **Versioning.** Every JSON record carries `schema_version` ([`SCHEMA_VERSION`]); the CSV files
+//! of a run directory are versioned by the `summary.json` beside them. A reader meeting another
+//! version, a missing required field or a missing CSV column fails with a [`RecordError`] naming
+//! the file and the field. Fields typed `Option` are optional; every other field is required.
+//!
+//! **The optimum segment** (docs/design.md §7) is decided by [`optimum_segment`] and nowhere else.
+
+mod agent;
+mod csv;
+mod error;
+mod json;
+mod lstm;
+mod paper;
+mod run;
+
+pub use agent::{AgentLanguage, AgentRecord};
+pub use csv::{
+    read_csv, Body, CellError, Cells, CsvRecord, Reflex, SegmentRow, TelemetryRow, TickRow,
+    LOSSES_FILE_SUFFIX,
+};
+pub use error::RecordError;
+pub use json::{read_json, read_json_optional, write_json_atomic, JsonRecord};
+pub use lstm::{EpochLoss, LstmOutcome, LstmSettings};
+pub use paper::{Choice, PaperPlan, StageRecord, StageStatus, StagesFile, TestPlan};
+pub use run::{
+    optimum_segment, EventTotals, Metrics, RobotCounters, RobotSegment, RunStatus, RunSummary,
+    Segment, SelfIdScore, Window,
+};
+
+/// Version of every record's schema. Bump it when a field is added, removed, renamed or changes
+/// meaning; readers refuse records of another version.
+pub const SCHEMA_VERSION: u32 = 1;

@@ -1,0 +1,81 @@
+//! What `train-lstm` (Rust and Python) writes beside a model: `<model>.json` ([`LstmOutcome`])
+//! and `<model>.losses.csv` ([`EpochLoss`] rows).
+
+use serde::{Deserialize, Serialize};
+
+use crate::json::JsonRecord;
+use crate::AgentLanguage;
+
+/// The LSTM training hyper-parameters (the paper's: 50 epochs, batch 32, Adam 5e-4, L2 1e-5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LstmSettings {
+    /// Epochs.
+    pub epochs: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// L2 weight decay.
+    pub weight_decay: f64,
+    /// Chronological validation fraction (the last part of the history).
+    pub val_fraction: f64,
+    /// Early-stopping patience in epochs (`None`: never; the paper trains every epoch).
+    pub early_stopping: Option<usize>,
+}
+
+impl Default for LstmSettings {
+    fn default() -> Self {
+        LstmSettings {
+            epochs: 50,
+            batch_size: 32,
+            lr: 5e-4,
+            weight_decay: 1e-5,
+            val_fraction: 0.2,
+            early_stopping: None,
+        }
+    }
+}
+
+/// `<model>.json`: the outcome of one `train-lstm`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LstmOutcome {
+    /// [`crate::SCHEMA_VERSION`].
+    pub schema_version: u32,
+    /// Which trainer produced the model.
+    pub language: AgentLanguage,
+    /// The history files trained on, in order.
+    pub data: Vec<String>,
+    /// The hyper-parameters used.
+    pub settings: LstmSettings,
+    /// Seed of the weight initialisation and the batch order.
+    pub seed: u64,
+    /// Training windows.
+    pub train_samples: u64,
+    /// Held-out (validation) windows.
+    pub val_samples: u64,
+    /// Epochs run (fewer than `settings.epochs` after early stopping).
+    pub epochs_run: u64,
+    /// RMSE in metres of the predicted positions on the held-out windows after the last epoch.
+    pub test_rmse_m: Option<f64>,
+    /// RMSE of the constant-velocity baseline on the same windows: the bar to clear.
+    pub baseline_rmse_m: Option<f64>,
+    /// Wall time of the training.
+    pub wall_secs: f64,
+}
+
+impl JsonRecord for LstmOutcome {}
+
+/// One row of `<model>.losses.csv`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct EpochLoss {
+    /// Epoch (1-based).
+    pub epoch: u64,
+    /// Mean training loss (standardised units).
+    pub train_loss: f64,
+    /// Validation loss (`None` without a validation split).
+    pub val_loss: Option<f64>,
+    /// Validation RMSE in metres.
+    pub val_rmse_m: Option<f64>,
+}
