@@ -39,8 +39,8 @@ pub struct ReplayBuffer<T: Clone> {
 }
 
 impl<T: Clone> ReplayBuffer<T> {
-    /// An empty buffer holding at most `capacity` items (the paper's size is unstated; DESIGN §2
-    /// uses 10 000).
+    /// An empty buffer holding at most `capacity` items (the paper's size is unstated;
+    /// docs/design.md §2 uses 10 000).
     pub fn new(capacity: usize) -> Result<Self, ZeroCapacityError> {
         if capacity == 0 {
             return Err(ZeroCapacityError);

@@ -50,9 +50,9 @@ impl RewardConfig {
     }
 
     /// R_t for the action A_t, from the scan of the observation that **follows** A_t (R_t is the
-    /// consequence of A_t, DESIGN §2): at tick t+1 an agent computes the reward of the transition
-    /// (s_t, a_t, R_t, s_{t+1}) from the scan it has just received. NaN rays are ignored; a scan
-    /// with no frontal ray reads as clear.
+    /// consequence of A_t, docs/design.md §6.4): at tick t+1 an agent computes the reward of the
+    /// transition (s_t, a_t, R_t, s_{t+1}) from the scan it has just received. NaN rays are
+    /// ignored; a scan with no frontal ray reads as clear.
     pub fn reward_for_scan(&self, next_scan: &[f32]) -> f64 {
         self.reward(frontal_min_with(next_scan, self.zone_half_angle_deg))
     }

@@ -1,4 +1,4 @@
-//! The DQN's 11-variable state, normalised (DESIGN §2).
+//! The DQN's 11-variable state, normalised (docs/design.md §6.3).
 //!
 //! | index | variable                                   | normalised by   |
 //! |-------|--------------------------------------------|-----------------|

@@ -1,5 +1,5 @@
-//! Every Zenoh key expression of the protocol (DESIGN §4). No other module or crate builds or
-//! parses keys by hand.
+//! Every Zenoh key expression of the protocol (docs/design.md §4.3). No other module or crate
+//! builds or parses keys by hand.
 //!
 //! `prefix` is the arena's prefix ([`DEFAULT_PREFIX`] unless configured; check configured ones
 //! with [`validate_prefix`]) and `k` the robot index.

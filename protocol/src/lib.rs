@@ -1,7 +1,7 @@
 //! Arena wire protocol.
 //!
 //! This crate is the only place that knows the byte layout of what travels between the Arena
-//! server and its agents (DESIGN §4):
+//! server and its agents (docs/design.md §4):
 //!
 //! * [`msg`]: the ROS 2 Jazzy message types we use (`TwistStamped`, `PoseArray`, `LaserScan`,
 //!   `Odometry`) and our one custom type, [`msg::Observation`] (`arena_msgs/msg/Observation`,

@@ -165,7 +165,7 @@ pub fn rolling_mean(values: &[f64], window: usize) -> Vec<f64> {
     out
 }
 
-/// The optimum segment (DESIGN §7): the complete segment with the fewest collisions, the
+/// The optimum segment (docs/design.md §7.3): the complete segment with the fewest collisions, the
 /// earliest on ties; the partial last one only if no segment is complete. Returns its position
 /// in `segments`.
 pub fn optimum_segment(segments: &[Segment]) -> Option<usize> {

@@ -1,5 +1,5 @@
-//! Turns the world's state into the wire messages of DESIGN §4. The only place that maps `sim`
-//! types to `protocol` types.
+//! Turns the world's state into the wire messages of docs/design.md §4. The only place that maps
+//! `sim` types to `protocol` types.
 
 use arena_protocol::msg::{
     Header, LaserScan, Observation, Odometry, Point, Pose, PoseArray, PoseWithCovariance,

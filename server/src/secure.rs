@@ -1,6 +1,6 @@
-//! The secure profile of DESIGN §8: the server is the experiment's Zenoh router, requires a user
-//! name and password of every node that connects, and an access-control list lets agent k
-//! (user `robot_<k>`) publish only its own `cmd_vel` and telemetry and read only its own
+//! The secure profile of docs/design.md §8.3: the server is the experiment's Zenoh router,
+//! requires a user name and password of every node that connects, and an access-control list lets
+//! agent k (user `robot_<k>`) publish only its own `cmd_vel` and telemetry and read only its own
 //! observations, the server's status and token: never another robot's keys, nor `<arena>/truth`.
 //! The no-communication rule of the experiment is then enforced by the transport, not by trust.
 //!

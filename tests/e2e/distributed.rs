@@ -1,7 +1,7 @@
-//! Distributed runs (DESIGN §9): the server on one "host", the agents on another. Each host is a
-//! network namespace that this test creates, joined by a veth pair whose two addresses exist only
-//! inside them; both are removed when the test ends, whatever happens. Needs root and iproute2's
-//! `ip`; without them the test says SKIPPED and passes (CI runs it as root).
+//! Distributed runs (docs/design.md §9): the server on one "host", the agents on another. Each
+//! host is a network namespace that this test creates, joined by a veth pair whose two addresses
+//! exist only inside them; both are removed when the test ends, whatever happens. Needs root and
+//! iproute2's `ip`; without them the test says SKIPPED and passes (CI runs it as root).
 
 use std::path::Path;
 use std::process::Command;

@@ -1,5 +1,6 @@
-//! The secure profile (DESIGN §8): `arena serve --secure FILE` is the router of the experiment,
-//! authenticates every node by user and password and lets agent k touch only its own keys.
+//! The secure profile (docs/design.md §8.3): `arena serve --secure FILE` is the router of the
+//! experiment, authenticates every node by user and password and lets agent k touch only its own
+//! keys.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;

@@ -164,7 +164,7 @@ class LstmPredictor(nn.Module):
 
 @dataclass
 class DqnConfig:
-    """Hyper-parameters of a :class:`Dqn` (DESIGN §2, as ``arena_nn::DqnConfig``)."""
+    """Hyper-parameters of a :class:`Dqn` (docs/design.md §2, as ``arena_nn::DqnConfig``)."""
 
     gamma: float = 0.9
     """Discount γ."""

@@ -14,7 +14,7 @@ use crate::fast::{Dense, Mlp};
 use crate::init::uniform;
 use crate::io::{self, TensorFile};
 
-/// Size of the state vector (DESIGN §2).
+/// Size of the state vector (docs/design.md §6.3).
 pub const STATE_DIM: usize = 11;
 /// Number of actions (angular speed −0.15, 0, +0.15 rad/s).
 pub const N_ACTIONS: usize = 3;
@@ -30,7 +30,7 @@ pub enum DqnLoss {
     Huber,
 }
 
-/// Hyper-parameters of a [`Dqn`]; the defaults are DESIGN §2's.
+/// Hyper-parameters of a [`Dqn`]; the defaults are those of docs/design.md §2.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default)]
 pub struct DqnConfig {

@@ -2,7 +2,7 @@
 
 use crate::error::{NnError, Result};
 
-/// Features per time step: v, ω, self x, y, θ, other x, y, θ (DESIGN §2).
+/// Features per time step: v, ω, self x, y, θ, other x, y, θ (docs/design.md §6.5).
 pub const N_FEATURES: usize = 8;
 /// Outputs: self x, y and other x, y at t + 1.
 pub const N_OUTPUTS: usize = 4;

@@ -4,8 +4,8 @@ use crate::error::SimError;
 
 /// Every parameter of the simulated arena, robots, lidar and firmware.
 ///
-/// Defaults reproduce the paper's setup (DESIGN §2): a 2.5 m walled square, two TurtleBot3 Burger
-/// robots, a 360-ray lidar at 5 Hz, a 0.225 m reflex with a 5 s stop, a 1 s control period.
+/// Defaults reproduce the paper's setup (docs/design.md §2): a 2.5 m walled square, two TurtleBot3
+/// Burger robots, a 360-ray lidar at 5 Hz, a 0.225 m reflex with a 5 s stop, a 1 s control period.
 /// Lengths are in metres, angles in radians unless the name says `deg`, rates in hertz.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -1,4 +1,4 @@
-//! `arena-sim`: the deterministic world of the Arena simulator (DESIGN §5).
+//! `arena-sim`: the deterministic world of the Arena simulator (docs/design.md §5).
 //!
 //! A walled square, N differential-drive robots as rapier2d dynamic bodies driven by the
 //! unicycle model, a simulated 360-ray lidar, the robots' firmware reflex (stop 5 s, turn until

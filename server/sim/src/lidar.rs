@@ -2,9 +2,9 @@
 //! circles.
 //!
 //! # Performance
-//! DESIGN §5 measured rapier's ray casts at ~8× the cost of this for our scene. A ray costs two
-//! divisions (walls, exploiting that the origin is inside an axis-aligned square) plus one
-//! quadratic per other robot; ray directions come from a precomputed table rotated by the
+//! Rapier's ray casts were measured at ~8× the cost of this for our scene (docs/design.md §5.3).
+//! A ray costs two divisions (walls, exploiting that the origin is inside an axis-aligned square)
+//! plus one quadratic per other robot; ray directions come from a precomputed table rotated by the
 //! robot's heading, so no trigonometry runs per scan.
 
 use rand::Rng;

@@ -1,4 +1,4 @@
-//! Same seed + same commands ⇒ bit-identical runs (DESIGN §3 invariant).
+//! Same seed + same commands ⇒ bit-identical runs (docs/design.md §3 invariant).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
