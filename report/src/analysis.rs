@@ -8,7 +8,10 @@ use std::path::Path;
 use anyhow::Result;
 use serde::Serialize;
 
-use crate::records::{self, LstmResult, PaperConfig, RunSummary, Segment, StageRecord, TestSpec};
+use crate::records::{
+    self, LstmOutcome, PaperPlan, RunStatus, RunSummary, Segment, StageRecord, StageStatus,
+    TestPlan,
+};
 use crate::stats::{self, Estimate, TTest};
 
 /// Every run's `summary.json`, by (seed, test).
@@ -71,8 +74,6 @@ pub struct SeedResult {
     pub segment_start_tick: Option<u64>,
     /// One past its last tick.
     pub segment_end_tick: Option<u64>,
-    /// The optimum segment as the server recorded it, when it differs.
-    pub server_optimum_segment: Option<u64>,
     /// Mean reward per robot on the optimum segment.
     pub reward_mean: Vec<Option<f64>>,
     /// Reward standard deviation per robot on the optimum segment.
@@ -136,7 +137,7 @@ pub struct TestSummary {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct TestReport {
     /// The test as listed in `paper.json`.
-    pub spec: TestSpec,
+    pub spec: TestPlan,
     /// Each seed with a completed run.
     pub seeds: Vec<SeedResult>,
     /// Seeds whose run is missing or not completed, with why.
@@ -196,7 +197,7 @@ pub struct LstmRobot {
     /// Robot.
     pub robot: usize,
     /// `robot_<k>.json`.
-    pub result: Option<LstmResult>,
+    pub result: Option<LstmOutcome>,
     /// Epochs recorded in the losses file.
     pub epochs: usize,
     /// Last training loss.
@@ -237,12 +238,10 @@ pub struct Report {
     pub generated_at: String,
     /// The command that ran the protocol (recorded or reconstructed).
     pub command: String,
-    /// Whether `command` was reconstructed from `paper.json`.
-    pub command_reconstructed: bool,
     /// Whether this is a `--quick` run.
     pub quick: bool,
     /// `paper.json` as read (defaults if missing).
-    pub config: PaperConfig,
+    pub config: PaperPlan,
     /// Seeds.
     pub seeds: Vec<u64>,
     /// Robots per run.
@@ -289,7 +288,7 @@ pub fn tick_label(t: u64) -> String {
 
 fn seed_result(seed: u64, s: &RunSummary, robots: usize) -> SeedResult {
     let metrics = s.metrics.clone().unwrap_or_default();
-    let opt = stats::optimum_segment(&metrics.segments);
+    let opt = arena_records::optimum_segment(&metrics.segments);
     let seg: Option<&Segment> = opt.map(|i| &metrics.segments[i]);
     let mut reward_mean = vec![None; robots];
     let mut reward_std = vec![None; robots];
@@ -302,16 +301,14 @@ fn seed_result(seed: u64, s: &RunSummary, robots: usize) -> SeedResult {
             agent_reward &= agent;
         }
     }
-    let server_opt = metrics.optimum_segment;
     let index = seg.map(|s| s.segment);
     SeedResult {
         seed,
-        status: s.status.clone(),
+        status: s.status.to_string(),
         ticks_completed: s.ticks_completed,
         segment: index,
         segment_start_tick: seg.map(|s| s.start_tick),
         segment_end_tick: seg.map(|s| s.end_tick),
-        server_optimum_segment: (server_opt != index).then_some(server_opt).flatten(),
         reward_mean,
         reward_std,
         agent_reward,
@@ -457,48 +454,13 @@ pub fn utc_string(secs: u64) -> String {
     )
 }
 
-fn reconstructed_command(config: &PaperConfig, dir: &Path) -> String {
-    let mut cmd = String::from("arena paper");
-    if !config.seeds.is_empty() {
-        cmd += &format!(" --seeds {}", config.seeds.len());
-    }
-    if config.quick {
-        cmd += " --quick";
-    }
-    if let Some(t) = config.ticks {
-        if !config.quick {
-            cmd += &format!(" --ticks {t}");
-        }
-    }
-    if let Some(a) = &config.agents {
-        cmd += &format!(" --agents {a}");
-    }
-    if let Some(w) = config.turn_radps.filter(|&w| w != PAPER_TURN_RADPS) {
-        cmd += &format!(" --turn-radps {w}");
-    }
-    cmd + &format!(" --out {}", dir.display())
-}
-
 /// Reads the records of `dir` and computes every number of the report (figures excepted).
 pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
     let mut missing = Vec::new();
     let mut notes = Vec::new();
     let paper = records::read_paper(dir)?;
     let on_disk = records::seeds_on_disk(dir);
-    let config = match paper {
-        Some(p) => p,
-        None => {
-            missing.push(
-                "`paper.json` is missing: seeds taken from the `seed_<s>` directories, tests \
-                 assumed to be the paper's four"
-                    .into(),
-            );
-            PaperConfig {
-                seeds: on_disk.clone(),
-                ..PaperConfig::default()
-            }
-        }
-    };
+    let config = paper;
     let mut seeds = config.seeds.clone();
     for s in &on_disk {
         if !seeds.contains(s) {
@@ -508,11 +470,7 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
             seeds.push(*s);
         }
     }
-    let specs = if config.tests.is_empty() {
-        PaperConfig::default_tests()
-    } else {
-        config.tests.clone()
-    };
+    let specs = config.tests.clone();
 
     // Every run summary.
     let mut summaries = Summaries::new();
@@ -539,7 +497,7 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
             let run = format!("`seed_{seed}/{}`", spec.name);
             match summaries.get(&(seed, spec.name.clone())) {
                 None => incomplete.push(format!("{run}: missing (no `summary.json`)")),
-                Some(s) if s.status != "completed" => incomplete.push(format!(
+                Some(s) if s.status != RunStatus::Completed => incomplete.push(format!(
                     "{run}: status `{}` at tick {} of {}{}",
                     s.status,
                     s.ticks_completed,
@@ -553,7 +511,8 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
                     incomplete.push(format!("{run}: `summary.json` has no metrics"))
                 }
                 Some(s) => {
-                    if let Some(t) = config.ticks {
+                    {
+                        let t = config.ticks;
                         if s.ticks_completed != t {
                             notes.push(format!(
                                 "{run} ran {} ticks, `paper.json` says {t}",
@@ -562,16 +521,6 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
                         }
                     }
                     let r = seed_result(seed, s, robots);
-                    if let Some(server) = r.server_optimum_segment {
-                        notes.push(format!(
-                            "{run}: the server recorded segment {server} as the optimum; \
-                             recomputed from the segments (fewest collisions, earliest on \
-                             ties) it is {}, which the tables use",
-                            r.segment
-                                .map(|i| i.to_string())
-                                .unwrap_or_else(|| "none".into())
-                        ));
-                    }
                     results.push(r);
                     used.push(s);
                 }
@@ -652,7 +601,7 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
                         "`seed_{seed}/lstm/robot_{robot}.safetensors.losses.csv`: missing"
                     ));
                 }
-                let result = records::read_lstm_result(&ldir, robot)?;
+                let result = records::read_lstm_outcome(&ldir, robot)?;
                 if result.is_none() && model.exists() {
                     missing.push(format!("`seed_{seed}/lstm/robot_{robot}.json`: missing"));
                 }
@@ -665,7 +614,7 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
                         result,
                         epochs: losses.len(),
                         final_train_loss: last.map(|l| l.train_loss),
-                        final_val_loss: last.map(|l| l.val_loss),
+                        final_val_loss: last.and_then(|l| l.val_loss),
                         final_val_rmse_m: last.and_then(|l| l.val_rmse_m),
                     });
                 }
@@ -682,7 +631,7 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
         }
     };
     for s in &stages {
-        if s.status != "done" {
+        if s.status != StageStatus::Done {
             missing.push(format!(
                 "stage `{}` of seed {}: `{}`{}",
                 s.stage,
@@ -697,7 +646,7 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
     }
     let mut stage_totals: Vec<StageTotal> = Vec::new();
     for s in &stages {
-        let Some(w) = s.wall_secs else { continue };
+        let w = s.wall_secs;
         match stage_totals.iter_mut().find(|t| t.stage == s.stage) {
             Some(t) => {
                 t.count += 1;
@@ -712,14 +661,10 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
     }
     let total_stage_secs = stage_totals.iter().map(|t| t.wall_secs).sum();
 
-    let (command, command_reconstructed) = match &config.command {
-        Some(c) => (c.clone(), false),
-        None => (reconstructed_command(&config, dir), true),
-    };
+    let command = config.command.clone();
     let report = Report {
         generated_at: utc_now(),
         command,
-        command_reconstructed,
         quick: config.quick,
         seeds,
         robots,

@@ -301,7 +301,8 @@ pub fn loss_figure(path: &Path, title: &str, robots: &[Vec<EpochLoss>]) -> Resul
         let epochs = losses.iter().map(|l| l.epoch).max().unwrap_or(1).max(1) as f64;
         let top = losses
             .iter()
-            .flat_map(|l| [l.train_loss, l.val_loss])
+            .flat_map(|l| [Some(l.train_loss), l.val_loss])
+            .flatten()
             .filter(|v| v.is_finite())
             .fold(0.0f64, f64::max);
         let top = if top > 0.0 { top * 1.08 } else { 1.0 };
@@ -338,7 +339,7 @@ pub fn loss_figure(path: &Path, title: &str, robots: &[Vec<EpochLoss>]) -> Resul
                 VAL_COLOR,
                 losses
                     .iter()
-                    .map(|l| (l.epoch as f64, l.val_loss))
+                    .filter_map(|l| Some((l.epoch as f64, l.val_loss?)))
                     .collect(),
             ),
         ];

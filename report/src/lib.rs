@@ -134,7 +134,7 @@ fn draw_figures(
         });
         written.push(path);
     };
-    let tests: Vec<records::TestSpec> = report.tests.iter().map(|t| t.spec.clone()).collect();
+    let tests: Vec<records::TestPlan> = report.tests.iter().map(|t| t.spec.clone()).collect();
     let seeds = report.seeds.clone();
 
     // Figure 5, one per test.
@@ -271,7 +271,7 @@ fn draw_figures(
 }
 
 /// "no anticipation" or "LSTM anticipation, manhattan".
-fn describe(spec: &records::TestSpec) -> String {
+fn describe(spec: &records::TestPlan) -> String {
     if spec.anticipation {
         format!(
             "LSTM anticipation, {}",

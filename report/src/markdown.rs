@@ -109,13 +109,7 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
     let w = &mut md;
     let robots = r.robots;
     let cfg = &r.config;
-    let ticks = cfg.ticks.or_else(|| {
-        r.tests
-            .iter()
-            .flat_map(|t| &t.seeds)
-            .map(|s| s.ticks_completed)
-            .max()
-    });
+    let ticks = Some(cfg.ticks);
     let window = r
         .tests
         .iter()
@@ -124,11 +118,7 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
         .map(|s| (s.window_start_tick, s.window_end_tick));
     let window_label = window
         .map(|(a, b)| segment_label(a, b))
-        .or_else(|| {
-            cfg.window_start_tick
-                .map(|a| format!("{}–end", tick_label(a)))
-        })
-        .unwrap_or_else(|| "window".into());
+        .unwrap_or_else(|| format!("{}–end", tick_label(cfg.window_start_tick)));
 
     let _ = writeln!(w, "# Arena: the paper's Table 1 and figures, reproduced\n");
     let _ = writeln!(
@@ -152,10 +142,7 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
             ticks.unwrap_or(0)
         );
     }
-    if let Some(turn) = cfg
-        .turn_radps
-        .filter(|&t| t != crate::analysis::PAPER_TURN_RADPS)
-    {
+    if let Some(turn) = Some(cfg.turn_radps).filter(|&t| t != crate::analysis::PAPER_TURN_RADPS) {
         let _ = writeln!(
             w,
             "> **NOT the paper's actions:** the agents turn at ±{turn} rad/s instead of the \
@@ -171,16 +158,7 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
             r.missing.len()
         );
     }
-    let _ = writeln!(
-        w,
-        "- Command: `{}`{}",
-        r.command,
-        if r.command_reconstructed {
-            " (reconstructed from `paper.json`)"
-        } else {
-            ""
-        }
-    );
+    let _ = writeln!(w, "- Command: `{}`", r.command);
     let _ = writeln!(
         w,
         "- Report: `arena report {}`, written {}",
@@ -197,17 +175,10 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
             .collect::<Vec<_>>()
             .join(", "),
         ticks.map(|t| t.to_string()).unwrap_or_else(|| "?".into()),
-        cfg.segment_ticks
-            .map(|t| t.to_string())
-            .unwrap_or_else(|| "?".into()),
+        cfg.segment_ticks,
         window_label
     );
-    let _ = writeln!(
-        w,
-        "- Agents: {}; {} robots",
-        cfg.agents.as_deref().unwrap_or("?"),
-        robots
-    );
+    let _ = writeln!(w, "- Agents: {}; {} robots", cfg.agents, robots);
     if r.total_stage_secs > 0.0 {
         let _ = writeln!(
             w,
@@ -382,16 +353,27 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
     // LSTM.
     if !r.lstm.is_empty() {
         let _ = writeln!(w, "## LSTM predictors\n");
-        if let Some(l) = &cfg.lstm {
-            let _ = writeln!(w, "Training parameters: `{l}`.\n");
-        }
+        let l = &cfg.lstm;
+        let _ = writeln!(
+            w,
+            "Training parameters: {} epochs, batch {}, Adam lr {}, L2 weight decay {}, \
+             chronological validation fraction {}, early stopping {}.\n",
+            l.epochs,
+            l.batch_size,
+            l.lr,
+            l.weight_decay,
+            l.val_fraction,
+            l.early_stopping.map_or("never".to_string(), |p| format!(
+                "after {p} epochs without progress"
+            ))
+        );
         let _ = writeln!(
             w,
             "| Seed | Robot | Epochs | Final train loss | Final val loss | Final val RMSE (m) | Test RMSE (m) | Constant-velocity RMSE (m) | Samples |"
         );
         let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|");
         for l in &r.lstm {
-            let res = l.result.clone().unwrap_or_default();
+            let res = l.result.as_ref();
             let _ = writeln!(
                 w,
                 "| {} | R{} | {} | {} | {} | {} | {} | {} | {} |",
@@ -401,10 +383,9 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
                 opt(l.final_train_loss, 4),
                 opt(l.final_val_loss, 4),
                 opt(l.final_val_rmse_m, 4),
-                opt(res.test_rmse_m, 4),
-                opt(res.baseline_rmse_m, 4),
-                res.samples
-                    .map(|s| s.to_string())
+                opt(res.and_then(|r| r.test_rmse_m), 4),
+                opt(res.and_then(|r| r.baseline_rmse_m), 4),
+                res.map(|r| r.train_samples.to_string())
                     .unwrap_or_else(|| "–".into()),
             );
         }
@@ -487,7 +468,7 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
                 s.seed,
                 s.stage,
                 s.status,
-                s.wall_secs.map(secs).unwrap_or_else(|| "–".into())
+                secs(s.wall_secs)
             );
         }
         let _ = writeln!(w);

@@ -1,10 +1,8 @@
 //! Statistics over seeds: mean with a 95 % confidence interval (Student's t), paired and Welch
-//! t-tests, relative change, rolling mean, and the optimum segment of a run.
+//! t-tests, relative change, rolling mean. (The optimum segment is `arena_records::optimum_segment`.)
 
 use serde::Serialize;
 use statrs::distribution::{ContinuousCDF, StudentsT};
-
-use crate::records::Segment;
 
 /// Arithmetic mean; `None` for no values.
 pub fn mean(values: &[f64]) -> Option<f64> {
@@ -165,21 +163,6 @@ pub fn rolling_mean(values: &[f64], window: usize) -> Vec<f64> {
     out
 }
 
-/// The optimum segment (docs/design.md §7.3): the complete segment with the fewest collisions, the
-/// earliest on ties; the partial last one only if no segment is complete. Returns its position
-/// in `segments`.
-pub fn optimum_segment(segments: &[Segment]) -> Option<usize> {
-    let best = |complete_only: bool| {
-        segments
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| s.complete || !complete_only)
-            .min_by_key(|(i, s)| (s.collisions, *i))
-            .map(|(i, _)| i)
-    };
-    best(true).or_else(|| best(false))
-}
-
 /// The most frequent value, the earliest (in `values` order) on ties, with its count.
 pub fn mode<T: PartialEq + Clone>(values: &[T]) -> Option<(T, usize)> {
     let mut best: Option<(T, usize)> = None;
@@ -281,32 +264,6 @@ mod tests {
             vec![1.0, 1.5, 2.5, 3.5, 4.5]
         );
         assert_eq!(rolling_mean(&[2.0, 4.0], 100), vec![2.0, 3.0]);
-    }
-
-    fn seg(i: u64, collisions: u64, complete: bool) -> Segment {
-        Segment {
-            segment: i,
-            start_tick: i * 10,
-            end_tick: i * 10 + 10,
-            complete,
-            collisions,
-            robots: Vec::new(),
-        }
-    }
-
-    #[test]
-    fn optimum_segment_ties_and_partial() {
-        // Ties: the earliest of the two 2-collision segments.
-        let s = [
-            seg(0, 5, true),
-            seg(1, 2, true),
-            seg(2, 2, true),
-            seg(3, 0, false),
-        ];
-        assert_eq!(optimum_segment(&s), Some(1));
-        // Only a partial segment: it is the optimum.
-        assert_eq!(optimum_segment(&[seg(0, 3, false)]), Some(0));
-        assert_eq!(optimum_segment(&[]), None);
     }
 
     #[test]

@@ -387,10 +387,7 @@ fn report(outcome: &net::Outcome) {
                 .robots
                 .iter()
                 .map(|r| {
-                    let (mean, std) = match r.agent_reward_mean {
-                        Some(_) => (r.agent_reward_mean, r.agent_reward_std),
-                        None => (r.reward_mean, r.reward_std),
-                    };
+                    let (mean, std, _) = r.reward();
                     format!(
                         "{} / {} ± {}",
                         r.collisions,
@@ -402,7 +399,7 @@ fn report(outcome: &net::Outcome) {
             println!(
                 "{:>7}{} {:>6}..{:<8} {:>10}  {}",
                 seg.segment,
-                if seg.segment_is_optimum(m.optimum_segment) {
+                if m.optimum_segment == Some(seg.segment) {
                     "*"
                 } else {
                     " "

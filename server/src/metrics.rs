@@ -1,4 +1,4 @@
-//! Run metrics of DESIGN §7, computed from the ground truth as the run goes: per segment of
+//! Run metrics of docs/design.md §7, computed from the ground truth as the run goes: per segment of
 //! `run.segment_ticks` ticks (the paper's 10 000) and robot, collisions (reflex triggers caused by
 //! another robot, counted at their onset), wall triggers, physical contacts, and the mean and
 //! standard deviation of the reward; the optimum segment; collisions from `run.window_start_tick`
@@ -14,12 +14,10 @@ use std::io::Write;
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use arena_records::{optimum_segment, CsvRecord, RobotSegment, Segment, SegmentRow, Window};
 use arena_sim::{Body, StepEvents};
-use serde::Serialize;
 
-/// `segments.csv` header.
-pub const SEGMENTS_HEADER: &str = "segment,start_tick,end_tick,complete,robot,collisions,\
-wall_triggers,contacts,reward_mean,reward_std,agent_reward_mean,agent_reward_std,agent_reward_count\n";
+pub use arena_records::Metrics as MetricsSummary;
 
 #[derive(Clone, Debug, Default)]
 struct Moments {
@@ -44,7 +42,7 @@ impl Moments {
 }
 
 #[derive(Clone, Debug, Default)]
-struct RobotSegment {
+struct Accumulator {
     collisions: u64,
     wall_triggers: u64,
     contacts: u64,
@@ -52,81 +50,15 @@ struct RobotSegment {
     agent_reward: Moments,
 }
 
-/// One robot's numbers in one segment.
-#[derive(Clone, Debug, Serialize)]
-pub struct RobotSegmentSummary {
-    /// Reflex triggers caused by another robot.
-    pub collisions: u64,
-    /// Reflex triggers caused by a wall.
-    pub wall_triggers: u64,
-    /// Physical contact onsets (robot or wall).
-    pub contacts: u64,
-    /// Mean ground-truth reward.
-    pub reward_mean: Option<f64>,
-    /// Its standard deviation.
-    pub reward_std: Option<f64>,
-    /// Mean reward reported by the agent.
-    pub agent_reward_mean: Option<f64>,
-    /// Its standard deviation.
-    pub agent_reward_std: Option<f64>,
-}
-
-/// One segment of the run.
-#[derive(Clone, Debug, Serialize)]
-pub struct SegmentSummary {
-    /// Index (0-based).
-    pub segment: u64,
-    /// First tick.
-    pub start_tick: u64,
-    /// One past the last tick.
-    pub end_tick: u64,
-    /// False for a last segment cut short by the end of the run.
-    pub complete: bool,
-    /// Collisions of all robots (the paper's "R1 + R2").
-    pub collisions: u64,
-    /// Per robot.
-    pub robots: Vec<RobotSegmentSummary>,
-}
-
-impl SegmentSummary {
-    /// Whether this is the run's optimum segment.
-    pub fn segment_is_optimum(&self, optimum: Option<u64>) -> bool {
-        optimum == Some(self.segment)
-    }
-}
-
-/// Collisions in the window from `start_tick` to the end of the run.
-#[derive(Clone, Debug, Serialize)]
-pub struct WindowSummary {
-    /// First tick of the window (the paper's 40 000).
-    pub start_tick: u64,
-    /// One past the last tick recorded.
-    pub end_tick: u64,
-    /// Collisions of all robots in the window; `None` if the run ended before it started.
-    pub collisions: Option<u64>,
-}
-
-/// Everything `summary.json` says about metrics.
-#[derive(Clone, Debug, Serialize)]
-pub struct MetricsSummary {
-    /// Every segment, in order.
-    pub segments: Vec<SegmentSummary>,
-    /// The complete segment with the fewest collisions (ties: the earliest); the partial last
-    /// one only if no segment is complete.
-    pub optimum_segment: Option<u64>,
-    /// The late-run collision window.
-    pub window: WindowSummary,
-}
-
 /// Accumulates metrics tick by tick and appends `segments.csv` as segments complete.
 pub struct Metrics {
     segment_ticks: u64,
     window_start_tick: u64,
     window_collisions: u64,
-    current: Vec<RobotSegment>,
+    current: Vec<Accumulator>,
     current_start: u64,
     next_tick: u64,
-    done: Vec<SegmentSummary>,
+    done: Vec<Segment>,
     file: File,
 }
 
@@ -141,12 +73,12 @@ impl Metrics {
         let path = dir.join("segments.csv");
         let mut file =
             File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
-        file.write_all(SEGMENTS_HEADER.as_bytes())?;
+        file.write_all(SegmentRow::header().as_bytes())?;
         Ok(Metrics {
             segment_ticks,
             window_start_tick,
             window_collisions: 0,
-            current: vec![RobotSegment::default(); robots],
+            current: vec![Accumulator::default(); robots],
             current_start: 0,
             next_tick: 0,
             done: Vec::new(),
@@ -196,10 +128,10 @@ impl Metrics {
 
     fn close_segment(&mut self, complete: bool) -> Result<()> {
         let segment = self.done.len() as u64;
-        let robots: Vec<RobotSegmentSummary> = self
+        let robots: Vec<RobotSegment> = self
             .current
             .iter()
-            .map(|s| RobotSegmentSummary {
+            .map(|s| RobotSegment {
                 collisions: s.collisions,
                 wall_triggers: s.wall_triggers,
                 contacts: s.contacts,
@@ -207,9 +139,10 @@ impl Metrics {
                 reward_std: s.reward.std(),
                 agent_reward_mean: s.agent_reward.mean(),
                 agent_reward_std: s.agent_reward.std(),
+                agent_reward_count: s.agent_reward.count,
             })
             .collect();
-        let summary = SegmentSummary {
+        let summary = Segment {
             segment,
             start_tick: self.current_start,
             end_tick: self.next_tick,
@@ -217,33 +150,18 @@ impl Metrics {
             collisions: robots.iter().map(|r| r.collisions).sum(),
             robots,
         };
-        let mut text = String::new();
-        for (robot, (r, s)) in summary.robots.iter().zip(&self.current).enumerate() {
-            let opt = |v: Option<f64>| v.map(|x| x.to_string()).unwrap_or_default();
-            text += &format!(
-                "{},{},{},{},{robot},{},{},{},{},{},{},{},{}\n",
-                segment,
-                summary.start_tick,
-                summary.end_tick,
-                complete,
-                r.collisions,
-                r.wall_triggers,
-                r.contacts,
-                opt(r.reward_mean),
-                opt(r.reward_std),
-                opt(r.agent_reward_mean),
-                opt(r.agent_reward_std),
-                s.agent_reward.count
-            );
+        let mut text = Vec::new();
+        for row in SegmentRow::of(&summary) {
+            row.write_csv(&mut text);
         }
         self.file
-            .write_all(text.as_bytes())
+            .write_all(&text)
             .context("cannot append to segments.csv")?;
         self.file.flush()?;
         self.done.push(summary);
         self.current
             .iter_mut()
-            .for_each(|s| *s = RobotSegment::default());
+            .for_each(|s| *s = Accumulator::default());
         self.current_start = self.next_tick;
         Ok(())
     }
@@ -258,18 +176,11 @@ impl Metrics {
 
     /// The metrics so far (complete segments only, plus the window).
     pub fn summary(&self) -> MetricsSummary {
-        let complete: Vec<&SegmentSummary> = self.done.iter().filter(|s| s.complete).collect();
-        let pool: Vec<&SegmentSummary> = if complete.is_empty() {
-            self.done.iter().collect()
-        } else {
-            complete
-        };
-        // min_by_key returns the first minimum: ties go to the earliest segment.
-        let optimum_segment = pool.iter().min_by_key(|s| s.collisions).map(|s| s.segment);
+        let optimum_segment = optimum_segment(&self.done).map(|i| self.done[i].segment);
         MetricsSummary {
             segments: self.done.clone(),
             optimum_segment,
-            window: WindowSummary {
+            window: Window {
                 start_tick: self.window_start_tick,
                 end_tick: self.next_tick,
                 collisions: (self.next_tick > self.window_start_tick)

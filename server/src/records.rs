@@ -11,131 +11,14 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use arena_sim::{Body, Command, RobotTruth, StepEvents};
-use serde::Serialize;
-
 use arena_protocol::telemetry::Telemetry;
+use arena_records::{CsvRecord, Reflex, RobotCounters, RunStatus, TelemetryRow, TickRow};
+use arena_sim::{Body, Command, ReflexState, RobotTruth, StepEvents};
+
+pub use arena_records::{write_json_atomic, RunSummary};
 
 use crate::config::ServerConfig;
-use crate::metrics::{Metrics, MetricsSummary};
-
-/// The `telemetry.csv` header: what each agent reported for each tick, and whether its
-/// self-identification was right (scored against the server's ground truth of the shuffle).
-pub const TELEMETRY_HEADER: &str = "tick,robot,reward,cr,action,q_values,k_t,loss,self_index,\
-self_correct,prediction\n";
-
-/// The `ticks.csv` header. One row per tick and robot: the state observed at tick `n`, the command
-/// applied at `n`, and the events of the period `[n, n+1)`.
-pub const TICKS_HEADER: &str = "tick,robot,x_m,y_m,heading_rad,cmd_linear_mps,cmd_angular_radps,\
-linear_mps,angular_radps,frontal_min_m,reflex,reflex_trigger,contacts,min_robot_distance_m\n";
-
-/// Counters of what the server received from (or missed of) one robot's agent.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct RobotCounters {
-    /// Commands whose bytes did not decode as a `TwistStamped`.
-    pub rejected_undecodable: u64,
-    /// Commands with a NaN or infinite value.
-    pub rejected_non_finite: u64,
-    /// Commands beyond the robot's speed limits.
-    pub rejected_out_of_range: u64,
-    /// Commands stamped with a tick other than the one being decided.
-    pub rejected_wrong_stamp: u64,
-    /// Second and later commands for a tick already decided (e.g. after a re-sent observation).
-    pub duplicates: u64,
-    /// Real-time ticks for which no fresh command arrived before the deadline.
-    pub missed_deadlines: u64,
-    /// Times the agent's liveliness token appeared.
-    pub joins: u64,
-    /// Times it disappeared.
-    pub leaves: u64,
-}
-
-impl RobotCounters {
-    /// All rejected commands.
-    pub fn rejected(&self) -> u64 {
-        self.rejected_undecodable
-            + self.rejected_non_finite
-            + self.rejected_out_of_range
-            + self.rejected_wrong_stamp
-    }
-}
-
-/// Ground-truth event totals of a run.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct EventTotals {
-    /// Reflex triggers caused by another robot (the paper's collisions), counted at onset.
-    pub reflex_triggers_robot: u64,
-    /// Reflex triggers caused by a wall.
-    pub reflex_triggers_wall: u64,
-    /// Physical robot–robot contact onsets.
-    pub contacts_robot_robot: u64,
-    /// Physical robot–wall contact onsets.
-    pub contacts_robot_wall: u64,
-    /// Smallest centre distance between two robots over the run.
-    pub min_robot_distance_m: f64,
-}
-
-impl Default for EventTotals {
-    fn default() -> Self {
-        EventTotals {
-            reflex_triggers_robot: 0,
-            reflex_triggers_wall: 0,
-            contacts_robot_robot: 0,
-            contacts_robot_wall: 0,
-            min_robot_distance_m: f64::INFINITY,
-        }
-    }
-}
-
-/// `summary.json`.
-#[derive(Clone, Debug, Serialize)]
-pub struct Summary {
-    /// `running`, `completed`, `stopped` or `failed`.
-    pub status: String,
-    /// Why the run failed, if it did.
-    pub error: Option<String>,
-    /// Ticks simulated and recorded.
-    pub ticks_completed: u64,
-    /// Ticks asked for.
-    pub ticks_requested: u64,
-    /// Wall time since the first tick was published.
-    pub wall_secs: f64,
-    /// `ticks_completed / wall_secs`.
-    pub ticks_per_sec: f64,
-    /// Wall time until the first tick completed (agents attaching, start-up).
-    pub startup_secs: f64,
-    /// Ticks per second after the first tick: the steady-state speed of the loop.
-    pub steady_ticks_per_sec: f64,
-    /// `lockstep` or `realtime`.
-    pub clock: String,
-    /// The world's seed.
-    pub seed: u64,
-    /// Number of robots.
-    pub robot_count: usize,
-    /// Ground-truth event totals.
-    pub events: EventTotals,
-    /// Per-robot counters, indexed by robot.
-    pub robots: Vec<RobotCounters>,
-    /// Sum of every robot's rejected commands.
-    pub rejected_total: u64,
-    /// Messages on command keys of robots that do not exist.
-    pub rejected_unknown_robot: u64,
-    /// Telemetry messages refused (undecodable, non-finite, or for another tick than current).
-    pub telemetry_rejected: u64,
-    /// Per robot: ticks whose self-identification was scored, and how many were right.
-    pub self_identification: Vec<SelfIdScore>,
-    /// Segments, optimum segment and late-run window (DESIGN §7).
-    pub metrics: Option<MetricsSummary>,
-}
-
-/// Self-identification accuracy of one agent, scored by the recorder.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct SelfIdScore {
-    /// Ticks for which the agent reported which pose it took for its own.
-    pub scored: u64,
-    /// Of those, how many were right.
-    pub correct: u64,
-}
+use crate::metrics::Metrics;
 
 /// Writer of one run directory.
 pub struct Records {
@@ -146,7 +29,7 @@ pub struct Records {
     telemetry_pending: Vec<u8>,
     metrics: Metrics,
     /// Totals so far; the server updates the counters directly.
-    pub summary: Summary,
+    pub summary: RunSummary,
 }
 
 impl Records {
@@ -164,10 +47,10 @@ impl Records {
             .with_context(|| format!("cannot write {}/config.toml", dir.display()))?;
         let mut ticks = File::create(&ticks_path)
             .with_context(|| format!("cannot create {}", ticks_path.display()))?;
-        ticks.write_all(TICKS_HEADER.as_bytes())?;
+        ticks.write_all(TickRow::header().as_bytes())?;
         let mut telemetry = File::create(dir.join("telemetry.csv"))
             .with_context(|| format!("cannot create {}/telemetry.csv", dir.display()))?;
-        telemetry.write_all(TELEMETRY_HEADER.as_bytes())?;
+        telemetry.write_all(TelemetryRow::header().as_bytes())?;
         let robot_count = config.sim.robot_count;
         let metrics = Metrics::create(
             dir,
@@ -182,26 +65,12 @@ impl Records {
             telemetry_pending: Vec::new(),
             metrics,
             pending: Vec::with_capacity(256 * robot_count * config.run.flush_every_ticks as usize),
-            summary: Summary {
-                status: "running".into(),
-                error: None,
-                ticks_completed: 0,
-                ticks_requested: config.run.ticks,
-                wall_secs: 0.0,
-                ticks_per_sec: 0.0,
-                startup_secs: 0.0,
-                steady_ticks_per_sec: 0.0,
-                clock: config.run.clock.as_str().into(),
-                seed: config.sim.seed,
+            summary: RunSummary::new(
+                config.sim.seed,
                 robot_count,
-                events: EventTotals::default(),
-                robots: vec![RobotCounters::default(); robot_count],
-                rejected_total: 0,
-                rejected_unknown_robot: 0,
-                telemetry_rejected: 0,
-                self_identification: vec![SelfIdScore::default(); robot_count],
-                metrics: None,
-            },
+                config.run.ticks,
+                config.run.clock.as_str(),
+            ),
         };
         records.write_summary()?;
         Ok(records)
@@ -236,49 +105,58 @@ impl Records {
                 Body::Wall => totals.contacts_robot_wall += 1,
             }
         }
-        totals.min_robot_distance_m = totals.min_robot_distance_m.min(events.min_robot_distance_m);
+        totals.observe_robot_distance(events.min_robot_distance_m);
         for (robot, (truth, command)) in before.iter().zip(commands).enumerate() {
-            let out = &mut self.pending;
             let p = &truth.pose;
-            let _ = write!(
-                out,
-                "{tick},{robot},{},{},{},{},{},{},{},{},{},",
-                p.x_m,
-                p.y_m,
-                p.heading_rad,
-                command.linear_mps,
-                command.angular_radps,
-                truth.measured.linear_mps,
-                truth.measured.angular_radps,
-                truth.frontal_min_m,
-                truth.reflex.as_str(),
-            );
-            if let Some(t) = events.reflex_triggers.iter().find(|t| t.robot == robot) {
-                write_body(out, t.cause);
+            let contacts = events
+                .contacts
+                .iter()
+                .filter_map(|c| {
+                    if c.robot == robot {
+                        Some(body(c.other))
+                    } else if c.other == Body::Robot(robot) {
+                        Some(arena_records::Body::Robot(c.robot))
+                    } else {
+                        None
+                    }
+                })
+                .collect();
+            TickRow {
+                tick,
+                robot,
+                x_m: p.x_m,
+                y_m: p.y_m,
+                heading_rad: p.heading_rad,
+                cmd_linear_mps: command.linear_mps,
+                cmd_angular_radps: command.angular_radps,
+                linear_mps: truth.measured.linear_mps,
+                angular_radps: truth.measured.angular_radps,
+                frontal_min_m: truth.frontal_min_m,
+                reflex: match truth.reflex {
+                    ReflexState::Drive => Reflex::Drive,
+                    ReflexState::Stopped { .. } => Reflex::Stopped,
+                    ReflexState::Turning => Reflex::Turning,
+                },
+                reflex_trigger: events
+                    .reflex_triggers
+                    .iter()
+                    .find(|t| t.robot == robot)
+                    .map(|t| body(t.cause)),
+                contacts,
+                min_robot_distance_m: events.min_robot_distance_m,
             }
-            out.push(b',');
-            let mut first = true;
-            for c in &events.contacts {
-                let other = if c.robot == robot {
-                    c.other
-                } else if c.other == Body::Robot(robot) {
-                    Body::Robot(c.robot)
-                } else {
-                    continue;
-                };
-                if !first {
-                    out.push(b';');
-                }
-                first = false;
-                write_body(out, other);
-            }
-            let _ = writeln!(out, ",{}", events.min_robot_distance_m);
+            .write_csv(&mut self.pending);
         }
         let mut agent_rewards = Vec::with_capacity(telemetry.len());
         for (robot, entry) in telemetry.iter().enumerate() {
             agent_rewards.push(entry.as_ref().and_then(|(t, _)| t.reward));
             if let Some((t, correct)) = entry {
-                write_telemetry_row(&mut self.telemetry_pending, robot, t, *correct);
+                TelemetryRow {
+                    robot,
+                    telemetry: t.clone(),
+                    self_correct: *correct,
+                }
+                .write_csv(&mut self.telemetry_pending);
                 if let Some(correct) = correct {
                     let score = &mut self.summary.self_identification[robot];
                     score.scored += 1;
@@ -309,8 +187,13 @@ impl Records {
     }
 
     /// Flushes everything and writes the final summary with `status` (and `error`).
-    pub fn finish(&mut self, status: &str, error: Option<String>, wall_secs: f64) -> Result<()> {
-        self.summary.status = status.to_string();
+    pub fn finish(
+        &mut self,
+        status: RunStatus,
+        error: Option<String>,
+        wall_secs: f64,
+    ) -> Result<()> {
+        self.summary.status = status;
         self.summary.error = error;
         self.flush(wall_secs)?;
         self.summary.metrics = Some(self.metrics.finish()?);
@@ -342,51 +225,18 @@ impl Records {
     }
 
     fn write_summary(&self) -> Result<()> {
-        write_json_atomic(&self.dir.join("summary.json"), &self.summary)
+        Ok(write_json_atomic(
+            &self.dir.join("summary.json"),
+            &self.summary,
+        )?)
     }
 }
 
-/// Writes `value` as pretty JSON to `path` through a temporary file and a rename, so a reader
-/// (or a crash) never sees half a file.
-pub fn write_json_atomic<T: Serialize + ?Sized>(path: &Path, value: &T) -> Result<()> {
-    let tmp = path.with_extension("json.tmp");
-    fs::write(&tmp, serde_json::to_string_pretty(value)? + "\n")
-        .with_context(|| format!("cannot write {}", tmp.display()))?;
-    fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
-}
-
-fn write_telemetry_row(out: &mut Vec<u8>, robot: usize, t: &Telemetry, correct: Option<bool>) {
-    fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
-        v.map(|x| x.to_string()).unwrap_or_default()
+fn body(body: Body) -> arena_records::Body {
+    match body {
+        Body::Robot(k) => arena_records::Body::Robot(k),
+        Body::Wall => arena_records::Body::Wall,
     }
-    let join = |values: &[f64]| {
-        values
-            .iter()
-            .map(f64::to_string)
-            .collect::<Vec<_>>()
-            .join(";")
-    };
-    let _ = writeln!(
-        out,
-        "{},{robot},{},{},{},{},{},{},{},{},{}",
-        t.tick,
-        opt(t.reward),
-        opt(t.cr),
-        opt(t.action),
-        join(&t.q_values),
-        opt(t.k_t),
-        opt(t.loss),
-        opt(t.self_index),
-        opt(correct),
-        t.prediction.map(|p| join(&p)).unwrap_or_default(),
-    );
-}
-
-fn write_body(out: &mut Vec<u8>, body: Body) {
-    let _ = match body {
-        Body::Robot(k) => write!(out, "robot_{k}"),
-        Body::Wall => write!(out, "wall"),
-    };
 }
 
 /// The configuration as recorded in a run: the resolved config plus the versions that ran it.

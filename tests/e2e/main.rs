@@ -6,5 +6,6 @@ mod faults;
 mod learning;
 mod lockstep;
 mod paper;
+mod records;
 mod secure;
 mod support;

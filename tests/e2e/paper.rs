@@ -2,6 +2,7 @@
 
 use std::time::Duration;
 
+use arena_records::{PaperPlan, StageStatus, StagesFile};
 use arena_tests::{bin, Proc};
 
 fn paper(out: &std::path::Path, tag: &str) -> Proc {
@@ -38,13 +39,11 @@ fn paper_quick_runs_every_stage_once_and_writes_the_report() {
     let status = first.wait(Duration::from_secs(600)).unwrap();
     assert!(status.success(), "{}", first.log_text());
 
-    let stages: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("stages.json")).unwrap()).unwrap();
-    let stages = stages.as_array().unwrap().clone();
-    let names: Vec<&str> = stages
-        .iter()
-        .map(|s| s["stage"].as_str().unwrap())
-        .collect();
+    crate::records::every_record_round_trips(&out);
+    let stages = arena_records::read_json::<StagesFile>(&out.join("stages.json"))
+        .unwrap()
+        .stages;
+    let names: Vec<&str> = stages.iter().map(|s| s.stage.as_str()).collect();
     assert_eq!(
         names,
         [
@@ -56,7 +55,10 @@ fn paper_quick_runs_every_stage_once_and_writes_the_report() {
             "test4"
         ]
     );
-    assert!(stages.iter().all(|s| s["status"] == "done"), "{stages:?}");
+    assert!(
+        stages.iter().all(|s| s.status == StageStatus::Done),
+        "{stages:?}"
+    );
     for test in ["test1", "test2", "test3", "test4"] {
         let summary = arena_tests::summary(&out.join("seed_0").join(test)).unwrap();
         assert_eq!(summary["status"], "completed");
@@ -67,13 +69,9 @@ fn paper_quick_runs_every_stage_once_and_writes_the_report() {
             "ten segments at any length"
         );
     }
-    let plan: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("paper.json")).unwrap()).unwrap();
-    assert_eq!(plan["quick"], true);
-    assert!(
-        plan["choices"].as_array().unwrap().len() >= 10,
-        "the open choices are listed"
-    );
+    let plan: PaperPlan = arena_records::read_json(&out.join("paper.json")).unwrap();
+    assert!(plan.quick);
+    assert!(plan.choices.len() >= 10, "the open choices are listed");
     // Tests 3 and 4 repeat one configuration with different draws: they must differ.
     let t3 = std::fs::read(out.join("seed_0/test3/ticks.csv")).unwrap();
     let t4 = std::fs::read(out.join("seed_0/test4/ticks.csv")).unwrap();
@@ -120,13 +118,10 @@ fn paper_quick_runs_every_stage_once_and_writes_the_report() {
         mtime(&out.join("seed_0/lstm/robot_0.safetensors")),
     ];
     assert_eq!(before, after, "a finished stage was run again");
-    let again: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("stages.json")).unwrap()).unwrap();
-    assert_eq!(
-        again.as_array().unwrap(),
-        &stages,
-        "stage records unchanged"
-    );
+    let again = arena_records::read_json::<StagesFile>(&out.join("stages.json"))
+        .unwrap()
+        .stages;
+    assert_eq!(again, stages, "stage records unchanged");
     assert!(
         second.log_text().contains("already done"),
         "{}",

@@ -28,7 +28,8 @@ pub use command::{check_command, Reject};
 
 use crate::config::{ClockMode, ServerConfig};
 use crate::observe;
-use crate::records::{Records, Summary};
+use crate::records::{Records, RunSummary};
+use arena_records::RunStatus;
 
 /// What a caller of [`serve`] gives it.
 pub struct ServeOptions {
@@ -48,7 +49,7 @@ pub struct ServeOptions {
 #[derive(Debug)]
 pub struct Outcome {
     /// The final summary, as written to `summary.json`.
-    pub summary: Summary,
+    pub summary: RunSummary,
     /// The run directory.
     pub dir: PathBuf,
 }
@@ -229,12 +230,12 @@ pub fn serve(opts: ServeOptions) -> Result<Outcome> {
     };
     let wall_secs = server.started.elapsed().as_secs_f64();
     let (status, error) = match &result {
-        Ok(()) if server.stop_requested => ("stopped", None),
-        Ok(()) => ("completed", None),
-        Err(e) => ("failed", Some(format!("{e:#}"))),
+        Ok(()) if server.stop_requested => (RunStatus::Stopped, None),
+        Ok(()) => (RunStatus::Completed, None),
+        Err(e) => (RunStatus::Failed, Some(format!("{e:#}"))),
     };
     server.records.finish(status, error, wall_secs)?;
-    server.publish_status(status);
+    server.publish_status(status.as_str());
     let summary = server.records.summary.clone();
     let dir = server.records.dir().to_path_buf();
     let Server { link, .. } = server;

@@ -1,0 +1,99 @@
+//! Every record a real `arena paper` directory holds reads back with its `arena-records` type
+//! and, written again by the same type, gives the very bytes on disk: the writers and the
+//! readers share one declaration, and nothing is lost or reinterpreted in between.
+
+use std::path::{Path, PathBuf};
+
+use arena_records::{
+    read_csv, read_json, write_json_atomic, CsvRecord, EpochLoss, JsonRecord, LstmOutcome,
+    PaperPlan, RunSummary, SegmentRow, StagesFile, TelemetryRow, TickRow,
+};
+
+/// Reads `path` as `T`, writes it again beside it and compares the bytes.
+fn json_round_trip<T: JsonRecord>(path: &Path) -> T {
+    let record: T =
+        read_json(path).unwrap_or_else(|e| panic!("{} does not read back: {e}", path.display()));
+    let copy = path.with_extension("copy.json");
+    write_json_atomic(&copy, &record).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(&copy).unwrap(),
+        std::fs::read_to_string(path).unwrap(),
+        "{} changes when written again",
+        path.display()
+    );
+    std::fs::remove_file(copy).unwrap();
+    record
+}
+
+/// Reads the CSV file at `path` as rows of `T` and writes them again: same bytes.
+fn csv_round_trip<T: CsvRecord>(path: &Path) -> Vec<T> {
+    let rows: Vec<T> = read_csv(path)
+        .unwrap_or_else(|e| panic!("{} does not read back: {e}", path.display()))
+        .unwrap_or_else(|| panic!("{} is missing", path.display()));
+    let mut bytes = T::header().into_bytes();
+    for row in &rows {
+        row.write_csv(&mut bytes);
+    }
+    assert!(
+        bytes == std::fs::read(path).unwrap(),
+        "{} changes when written again",
+        path.display()
+    );
+    rows
+}
+
+/// Checks every record of the `arena paper` directory `out` (one seed, two robots).
+pub fn every_record_round_trips(out: &Path) {
+    let plan: PaperPlan = json_round_trip(&out.join("paper.json"));
+    let stages: StagesFile = json_round_trip(&out.join("stages.json"));
+    assert_eq!(stages.stages.len(), plan.tests.len() + 2);
+    for seed in &plan.seeds {
+        let seed_dir = out.join(format!("seed_{seed}"));
+        for test in &plan.tests {
+            let run: PathBuf = seed_dir.join(&test.name);
+            let summary: RunSummary = json_round_trip(&run.join("summary.json"));
+            let robots = summary.robot_count;
+            let ticks: Vec<TickRow> = csv_round_trip(&run.join("ticks.csv"));
+            assert_eq!(ticks.len() as u64, summary.ticks_completed * robots as u64);
+            let telemetry: Vec<TelemetryRow> = csv_round_trip(&run.join("telemetry.csv"));
+            assert_eq!(
+                telemetry.len(),
+                ticks.len(),
+                "the DQN agents report every tick"
+            );
+            assert!(
+                telemetry
+                    .iter()
+                    .all(|r| r.telemetry.reward.is_some() || r.telemetry.tick == 0),
+                "rewards from tick 1"
+            );
+            if test.anticipation {
+                assert!(telemetry.iter().any(|r| r.telemetry.prediction.is_some()));
+            }
+            // segments.csv is the per-robot view of the summary's segments, row for row.
+            let segments: Vec<SegmentRow> = csv_round_trip(&run.join("segments.csv"));
+            let metrics = summary
+                .metrics
+                .as_ref()
+                .expect("a finished run has metrics");
+            let from_summary: Vec<SegmentRow> =
+                metrics.segments.iter().flat_map(SegmentRow::of).collect();
+            assert_eq!(segments, from_summary, "{}", run.display());
+            assert_eq!(
+                metrics.optimum_segment,
+                arena_records::optimum_segment(&metrics.segments).map(|i| i as u64)
+            );
+        }
+        for robot in 0..2 {
+            let model = seed_dir.join(format!("lstm/robot_{robot}.safetensors"));
+            let outcome: LstmOutcome = json_round_trip(&model.with_extension("json"));
+            assert_eq!(outcome.settings, plan.lstm);
+            let losses: Vec<EpochLoss> = csv_round_trip(&PathBuf::from(format!(
+                "{}{}",
+                model.display(),
+                arena_records::LOSSES_FILE_SUFFIX
+            )));
+            assert_eq!(losses.len() as u64, outcome.epochs_run);
+        }
+    }
+}
