@@ -1,16 +1,26 @@
 //! The report written for synthetic `arena paper` directories: every file present, a missing
-//! stage, and the figures' PNG files.
+//! stage, the figures' PNG files, and records the report must refuse. Every record is built with
+//! the `arena-records` types and written by their own writers (`write_json_atomic`,
+//! `CsvRecord::write_csv`), as `arena paper`, the server and `train-lstm` write them.
 
+use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 
+use arena_records::{
+    optimum_segment, read_json, write_json_atomic, AgentLanguage, Choice, CsvRecord, EpochLoss,
+    EventTotals, LstmOutcome, LstmSettings, Metrics, PaperPlan, Reflex, RobotSegment, RunStatus,
+    RunSummary, Segment, SelfIdScore, StageRecord, StageStatus, StagesFile, TelemetryRow, TestPlan,
+    TickRow, Window, SCHEMA_VERSION,
+};
 use arena_report::analysis::Verdict;
 use arena_report::write_report;
-use serde_json::{json, Value};
+use serde_json::Value;
 
 const TICKS: u64 = 1000;
 const SEGMENT: u64 = 100;
 const WINDOW: u64 = 400;
+const TESTS: [&str; 4] = ["test1", "test2", "test3", "test4"];
 
 /// A fresh, empty temporary directory.
 fn temp_dir(name: &str) -> PathBuf {
@@ -20,15 +30,24 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
+/// Writes `rows` to the CSV file `path`, header first.
+fn write_csv_file<T: CsvRecord>(path: &Path, rows: &[T]) {
+    let mut bytes = T::header().into_bytes();
+    for row in rows {
+        row.write_csv(&mut bytes);
+    }
+    fs::write(path, bytes).unwrap();
+}
+
 /// A synthetic run: `collisions[i]` collisions in segment i (split between the robots), the
-/// window's collisions given separately, rewards from `reward(segment, robot)`.
+/// window's collisions given separately, rewards from `segment_reward(segment, robot)`.
 struct Run {
     collisions: Vec<u64>,
     window: u64,
     /// Whether the agents reported rewards (else only the ground-truth ones exist).
     agent: bool,
-    status: &'static str,
-    server_optimum: Option<u64>,
+    /// A run that is not completed stopped at tick `TICKS / 2`.
+    status: RunStatus,
 }
 
 fn segment_reward(segment: u64, robot: usize) -> (f64, f64) {
@@ -38,83 +57,129 @@ fn segment_reward(segment: u64, robot: usize) -> (f64, f64) {
     )
 }
 
-fn write_run(dir: &Path, run: &Run) {
-    fs::create_dir_all(dir).unwrap();
-    let segments: Vec<Value> = run
+/// The `summary.json` of `run`, as the server writes it.
+fn run_summary(seed: u64, run: &Run) -> RunSummary {
+    let ticks = if run.status == RunStatus::Completed {
+        TICKS
+    } else {
+        TICKS / 2
+    };
+    let segments: Vec<Segment> = run
         .collisions
         .iter()
         .enumerate()
         .map(|(i, &c)| {
-            let robots: Vec<Value> = (0..2)
+            let robots = (0..2)
                 .map(|k| {
                     let (m, s) = segment_reward(i as u64, k);
-                    let mut r = json!({
-                        "collisions": if k == 0 { c / 2 } else { c - c / 2 },
-                        "wall_triggers": 3, "contacts": 1,
-                        "reward_mean": m - 0.2, "reward_std": s + 0.2,
-                        "agent_reward_mean": null, "agent_reward_std": null,
-                    });
-                    if run.agent {
-                        r["agent_reward_mean"] = json!(m);
-                        r["agent_reward_std"] = json!(s);
+                    RobotSegment {
+                        collisions: if k == 0 { c / 2 } else { c - c / 2 },
+                        wall_triggers: 3,
+                        contacts: 1,
+                        reward_mean: Some(m - 0.2),
+                        reward_std: Some(s + 0.2),
+                        agent_reward_mean: run.agent.then_some(m),
+                        agent_reward_std: run.agent.then_some(s),
+                        agent_reward_count: if run.agent { SEGMENT } else { 0 },
                     }
-                    r
                 })
                 .collect();
-            json!({
-                "segment": i, "start_tick": i as u64 * SEGMENT, "end_tick": (i as u64 + 1) * SEGMENT,
-                "complete": true, "collisions": c, "robots": robots,
-            })
+            Segment {
+                segment: i as u64,
+                start_tick: i as u64 * SEGMENT,
+                end_tick: (i as u64 + 1) * SEGMENT,
+                complete: true,
+                collisions: c,
+                robots,
+            }
         })
+        .filter(|s| s.end_tick <= ticks)
         .collect();
-    let total: u64 = run.collisions.iter().sum();
-    let summary = json!({
-        "status": run.status, "error": null,
-        "ticks_completed": if run.status == "completed" { TICKS } else { TICKS / 2 },
-        "ticks_requested": TICKS, "wall_secs": 2.0, "ticks_per_sec": 500.0,
-        "startup_secs": 0.01, "steady_ticks_per_sec": 510.0, "clock": "lockstep", "seed": 0,
-        "robot_count": 2,
-        "events": {"reflex_triggers_robot": total, "reflex_triggers_wall": 60,
-                   "contacts_robot_robot": 2, "contacts_robot_wall": 18, "min_robot_distance_m": 0.31},
-        "robots": [], "rejected_total": 0, "rejected_unknown_robot": 0, "telemetry_rejected": 0,
-        "self_identification": [{"scored": 1000, "correct": 990}, {"scored": 1000, "correct": 1000}],
-        "metrics": {
-            "segments": segments,
-            "optimum_segment": run.server_optimum,
-            "window": {"start_tick": WINDOW, "end_tick": TICKS, "collisions": run.window},
+    let mut summary = RunSummary::new(seed, 2, TICKS, "lockstep");
+    summary.status = run.status;
+    summary.ticks_completed = ticks;
+    summary.wall_secs = 2.0;
+    summary.ticks_per_sec = 500.0;
+    summary.startup_secs = 0.01;
+    summary.steady_ticks_per_sec = 510.0;
+    summary.events = EventTotals {
+        reflex_triggers_robot: segments.iter().map(|s| s.collisions).sum(),
+        reflex_triggers_wall: 60,
+        contacts_robot_robot: 2,
+        contacts_robot_wall: 18,
+        min_robot_distance_m: Some(0.31),
+    };
+    summary.self_identification = vec![
+        SelfIdScore {
+            scored: 1000,
+            correct: 990,
+        },
+        SelfIdScore {
+            scored: 1000,
+            correct: 1000,
+        },
+    ];
+    summary.metrics = Some(Metrics {
+        // The server's optimum, by the one rule.
+        optimum_segment: optimum_segment(&segments).map(|i| segments[i].segment),
+        segments,
+        window: Window {
+            start_tick: WINDOW,
+            end_tick: ticks,
+            collisions: Some(run.window),
         },
     });
-    fs::write(dir.join("summary.json"), summary.to_string()).unwrap();
+    summary
+}
+
+fn write_run(dir: &Path, seed: u64, run: &Run) {
+    fs::create_dir_all(dir).unwrap();
+    let summary = run_summary(seed, run);
+    write_json_atomic(&dir.join("summary.json"), &summary).unwrap();
     // Robots circling in opposite corners, rewards oscillating.
-    let mut ticks = String::from(
-        "tick,robot,x_m,y_m,heading_rad,cmd_linear_mps,cmd_angular_radps,linear_mps,\
-         angular_radps,frontal_min_m,reflex,reflex_trigger,contacts,min_robot_distance_m\n",
-    );
-    let mut telemetry = String::from(
-        "tick,robot,reward,cr,action,q_values,k_t,loss,self_index,self_correct,prediction\n",
-    );
-    for t in 0..TICKS {
+    let mut ticks = Vec::new();
+    let mut telemetry = Vec::new();
+    for t in 0..summary.ticks_completed {
         for k in 0..2usize {
             let a = t as f64 * 0.05 * if k == 0 { 1.0 } else { -1.0 };
             let (cx, cy) = if k == 0 { (0.8, 0.8) } else { (1.7, 1.7) };
-            let front = 0.3 + 0.5 * (1.0 + (t as f64 * 0.11 + k as f64).sin());
-            ticks += &format!(
-                "{t},{k},{},{},{a},0.25,0.15,0.25,0.15,{front},drive,,,1.0\n",
-                cx + 0.5 * a.cos(),
-                cy + 0.5 * a.sin()
-            );
-            let reward = if t == 0 {
-                String::new()
-            } else {
-                format!("{}", if (t + k as u64) % 7 == 0 { -1.0 } else { 1.0 })
-            };
+            ticks.push(TickRow {
+                tick: t,
+                robot: k,
+                x_m: cx + 0.5 * a.cos(),
+                y_m: cy + 0.5 * a.sin(),
+                heading_rad: a,
+                cmd_linear_mps: 0.25,
+                cmd_angular_radps: 0.15,
+                linear_mps: 0.25,
+                angular_radps: 0.15,
+                frontal_min_m: 0.3 + 0.5 * (1.0 + (t as f64 * 0.11 + k as f64).sin()),
+                reflex: Reflex::Drive,
+                reflex_trigger: None,
+                contacts: Vec::new(),
+                min_robot_distance_m: 1.0,
+            });
             if run.agent {
-                telemetry += &format!("{t},{k},{reward},0.2,1,0.1;0.2;0.3,1,,{k},true,\n");
+                let mut row = TelemetryRow {
+                    robot: k,
+                    telemetry: Default::default(),
+                    self_correct: Some(true),
+                };
+                let m = &mut row.telemetry;
+                m.tick = t;
+                m.reward = (t > 0).then_some(if (t + k as u64) % 7 == 0 { -1.0 } else { 1.0 });
+                m.cr = Some(0.2);
+                m.action = Some(1);
+                m.q_values = vec![0.1, 0.2, 0.3];
+                m.k_t = Some(1.0);
+                m.self_index = Some(k);
+                telemetry.push(row);
             }
         }
     }
-    fs::write(dir.join("ticks.csv"), ticks).unwrap();
-    fs::write(dir.join("telemetry.csv"), telemetry).unwrap();
+    write_csv_file(&dir.join("ticks.csv"), &ticks);
+    write_csv_file(&dir.join("telemetry.csv"), &telemetry);
+    // config.toml is TOML, not an arena-records record: the report reads three numbers of it.
     fs::write(
         dir.join("config.toml"),
         "[versions]\narena = \"0.1.0\"\n\n[run]\nticks = 1000\nreward_collision_m = 0.225\n\
@@ -123,7 +188,32 @@ fn write_run(dir: &Path, run: &Run) {
     .unwrap();
 }
 
-fn write_lstm(dir: &Path, robots: &[usize]) {
+/// The LSTM settings of the synthetic directories: the paper's, with 10 epochs.
+fn lstm_settings() -> LstmSettings {
+    LstmSettings {
+        epochs: 10,
+        ..LstmSettings::default()
+    }
+}
+
+/// The outcome record `robot_<robot>.json` of seed `seed`'s LSTM.
+fn lstm_outcome(seed: u64, robot: usize) -> LstmOutcome {
+    LstmOutcome {
+        schema_version: SCHEMA_VERSION,
+        language: AgentLanguage::Rust,
+        data: vec![format!("seed_{seed}/test1/robot_{robot}/history.csv")],
+        settings: lstm_settings(),
+        seed,
+        train_samples: 980,
+        val_samples: 245,
+        epochs_run: 10,
+        test_rmse_m: Some(0.05),
+        baseline_rmse_m: Some(0.06),
+        wall_secs: 150.0,
+    }
+}
+
+fn write_lstm(dir: &Path, seed: u64, robots: &[usize]) {
     fs::create_dir_all(dir).unwrap();
     for &k in robots {
         fs::write(
@@ -131,58 +221,107 @@ fn write_lstm(dir: &Path, robots: &[usize]) {
             b"not a real model",
         )
         .unwrap();
-        let mut csv = String::from("epoch,train_loss,val_loss,val_rmse_m\n");
-        for e in 1..=10 {
-            let l = 1.0 / e as f64;
-            csv += &format!("{e},{l},{},{}\n", l * 0.8 + 0.01 * k as f64, l.sqrt() * 0.1);
-        }
-        fs::write(dir.join(format!("robot_{k}.safetensors.losses.csv")), csv).unwrap();
-        fs::write(
-            dir.join(format!("robot_{k}.json")),
-            r#"{"test_rmse_m":0.05,"baseline_rmse_m":0.06,"samples":980,"epochs":10}"#,
-        )
-        .unwrap();
+        let losses: Vec<EpochLoss> = (1..=10u64)
+            .map(|e| {
+                let l = 1.0 / e as f64;
+                EpochLoss {
+                    epoch: e,
+                    train_loss: l,
+                    val_loss: Some(l * 0.8 + 0.01 * k as f64),
+                    val_rmse_m: Some(l.sqrt() * 0.1),
+                }
+            })
+            .collect();
+        write_csv_file(
+            &dir.join(format!(
+                "robot_{k}.safetensors{}",
+                arena_records::LOSSES_FILE_SUFFIX
+            )),
+            &losses,
+        );
+        write_json_atomic(&dir.join(format!("robot_{k}.json")), &lstm_outcome(seed, k)).unwrap();
+    }
+}
+
+fn paper_plan(seeds: &[u64], quick: bool) -> PaperPlan {
+    let versions: BTreeMap<String, Value> = [
+        ("arena", Value::from("0.1.0")),
+        ("protocol", Value::from(1)),
+        ("zenoh", Value::from("1.10.2")),
+        ("rapier2d", Value::from("0.36.1")),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let choice = |item: &str, value: &str| Choice {
+        item: item.into(),
+        value: value.into(),
+    };
+    PaperPlan {
+        schema_version: SCHEMA_VERSION,
+        command: "arena paper --out DIR".into(),
+        seeds: seeds.to_vec(),
+        ticks: TICKS,
+        segment_ticks: SEGMENT,
+        window_start_tick: WINDOW,
+        quick,
+        agents: "rust".into(),
+        turn_radps: 0.15,
+        lstm: lstm_settings(),
+        tests: TestPlan::paper_tests(),
+        versions,
+        choices: vec![
+            choice("LSTM split", "chronological 80/20"),
+            choice("Boltzmann k_t increment", "+1 every 10 000 ticks"),
+        ],
     }
 }
 
 fn write_paper(dir: &Path, seeds: &[u64], quick: bool) {
-    let paper = json!({
-        "seeds": seeds, "ticks": TICKS, "segment_ticks": SEGMENT, "window_start_tick": WINDOW,
-        "quick": quick, "agents": "rust",
-        "lstm": {"epochs": 10, "batch_size": 32, "lr": 0.0005, "weight_decay": 1e-5,
-                 "val_fraction": 0.2, "early_stopping": null},
-        "tests": [
-            {"name": "test1", "anticipation": false, "metric": null},
-            {"name": "test2", "anticipation": true, "metric": "manhattan"},
-            {"name": "test3", "anticipation": true, "metric": "squared_euclidean"},
-            {"name": "test4", "anticipation": true, "metric": "squared_euclidean"}
-        ],
-        "versions": {"arena": "0.1.0", "protocol": 1, "zenoh": "1.10.2", "rapier2d": "0.36.1"},
-        "choices": [{"item": "LSTM split", "value": "chronological 80/20"},
-                    {"item": "Boltzmann k_t increment", "value": "+1 every 10 000 ticks"}],
-    });
-    fs::write(dir.join("paper.json"), paper.to_string()).unwrap();
+    write_json_atomic(&dir.join("paper.json"), &paper_plan(seeds, quick)).unwrap();
 }
 
-fn write_stages(dir: &Path, seeds: &[u64], failed: Option<(u64, &str)>) {
+/// Stages and their wall times, per seed (611 s).
+const STAGES: [(&str, f64); 6] = [
+    ("test1", 70.0),
+    ("lstm_robot_0", 150.0),
+    ("lstm_robot_1", 150.0),
+    ("test2", 80.0),
+    ("test3", 80.0),
+    ("test4", 81.0),
+];
+
+/// `stages.json`: every stage of every seed done, except where `outcome(seed, stage)` says
+/// otherwise (`None`: the stage has not ended, so it has no record).
+fn write_stages(
+    dir: &Path,
+    seeds: &[u64],
+    outcome: impl Fn(u64, &str) -> Option<(StageStatus, Option<String>)>,
+) {
     let mut stages = Vec::new();
-    for &s in seeds {
-        for (stage, secs) in [
-            ("test1", 70.0),
-            ("lstm", 300.0),
-            ("test2", 80.0),
-            ("test3", 80.0),
-            ("test4", 81.0),
-        ] {
-            let status = if failed == Some((s, stage)) {
-                "failed"
-            } else {
-                "done"
+    for &seed in seeds {
+        for (stage, secs) in STAGES {
+            let Some((status, error)) = outcome(seed, stage) else {
+                continue;
             };
-            stages.push(json!({"seed": s, "stage": stage, "status": status, "wall_secs": secs}));
+            stages.push(StageRecord {
+                seed,
+                stage: stage.into(),
+                status,
+                wall_secs: if status == StageStatus::Skipped {
+                    0.0
+                } else {
+                    secs
+                },
+                error,
+            });
         }
     }
-    fs::write(dir.join("stages.json"), Value::Array(stages).to_string()).unwrap();
+    write_json_atomic(&dir.join("stages.json"), &StagesFile::new(stages)).unwrap();
+}
+
+fn all_done(_: u64, _: &str) -> Option<(StageStatus, Option<String>)> {
+    Some((StageStatus::Done, None))
 }
 
 /// Segment collisions with the minimum (`min`) at `at`, and a tie at a later segment.
@@ -200,24 +339,23 @@ fn full_dir(name: &str) -> PathBuf {
     let dir = temp_dir(name);
     let seeds = [0u64, 1, 2];
     write_paper(&dir, &seeds, false);
-    write_stages(&dir, &seeds, None);
+    write_stages(&dir, &seeds, all_done);
     // Optimum segments per seed: test1 7, 7, 3 (mode 7 = 700–800, 2/3).
     let optima = [[7usize, 7, 3], [9, 2, 2], [6, 6, 6], [7, 7, 7]];
-    for (s, seed) in seeds.iter().enumerate() {
-        for (t, test) in ["test1", "test2", "test3", "test4"].iter().enumerate() {
-            let at = optima[t][s];
+    for (s, &seed) in seeds.iter().enumerate() {
+        for (t, test) in TESTS.iter().enumerate() {
             write_run(
                 &dir.join(format!("seed_{seed}/{test}")),
+                seed,
                 &Run {
-                    collisions: segments_with_optimum(at, 4 - t as u64),
+                    collisions: segments_with_optimum(optima[t][s], 4 - t as u64),
                     window: WINDOWS[t][s],
                     agent: t != 2, // test3 only has ground-truth rewards
-                    status: "completed",
-                    server_optimum: Some(at as u64),
+                    status: RunStatus::Completed,
                 },
             );
         }
-        write_lstm(&dir.join(format!("seed_{seed}/lstm")), &[0, 1]);
+        write_lstm(&dir.join(format!("seed_{seed}/lstm")), seed, &[0, 1]);
     }
     dir
 }
@@ -311,10 +449,15 @@ fn report_of_a_complete_directory() {
         "Nothing: every run and stage is complete.",
         "## Appendix: each seed",
         "Not the paper's length",
+        "| 0 | R1 | 10 | 0.1000 | 0.0800 | 0.0316 | 0.0500 | 0.0600 | 980 |",
     ] {
         assert!(md.contains(needle), "report.md lacks `{needle}`:\n{md}");
     }
     assert!(!md.contains("QUICK RUN"));
+    // The plan is read back as written, and each LSTM's outcome record with it.
+    assert_eq!(r.config, paper_plan(&[0, 1, 2], false));
+    assert_eq!(r.lstm.len(), 6);
+    assert_eq!(r.lstm[5].result, Some(lstm_outcome(2, 1)));
     // report.json holds the tables.
     assert_eq!(
         json["tests"][0]["summary"]["window_collisions"]["mean"],
@@ -330,31 +473,43 @@ fn report_with_missing_stages_is_still_written() {
     let dir = temp_dir("missing");
     let seeds = [0u64, 1];
     write_paper(&dir, &seeds, true);
-    write_stages(&dir, &seeds, Some((1, "test3")));
+    // Seed 1's test3 failed and its test4 was skipped; seed 0's test4 is still running (no
+    // record yet).
+    write_stages(&dir, &seeds, |seed, stage| match (seed, stage) {
+        (1, "test3") => Some((
+            StageStatus::Failed,
+            Some("robot_0's agent exited with status 1".into()),
+        )),
+        (1, "test4") => Some((
+            StageStatus::Skipped,
+            Some("needs seed 1 test3, which did not complete".into()),
+        )),
+        (0, "test4") => None,
+        _ => Some((StageStatus::Done, None)),
+    });
     for seed in seeds {
-        for (t, test) in ["test1", "test2", "test3", "test4"].iter().enumerate() {
+        for (t, test) in TESTS.iter().enumerate() {
             if seed == 1 && (*test == "test3" || *test == "test4") {
                 continue; // failed, and never started
             }
             write_run(
                 &dir.join(format!("seed_{seed}/{test}")),
+                seed,
                 &Run {
                     collisions: segments_with_optimum(5, 1),
                     window: WINDOWS[t][seed as usize],
                     agent: true,
                     status: if seed == 0 && *test == "test4" {
-                        "running"
+                        RunStatus::Running
                     } else {
-                        "completed"
+                        RunStatus::Completed
                     },
-                    // The server disagrees with the recomputed optimum: reported as a note.
-                    server_optimum: Some(if *test == "test2" { 9 } else { 5 }),
                 },
             );
         }
     }
-    write_lstm(&dir.join("seed_0/lstm"), &[0, 1]);
-    write_lstm(&dir.join("seed_1/lstm"), &[0]);
+    write_lstm(&dir.join("seed_0/lstm"), 0, &[0, 1]);
+    write_lstm(&dir.join("seed_1/lstm"), 1, &[0]);
 
     let out = write_report(&dir).unwrap();
     let md = fs::read_to_string(&out.markdown).unwrap();
@@ -364,13 +519,19 @@ fn report_with_missing_stages_is_still_written() {
         "INCOMPLETE",
         "`seed_1/test3`: missing (no `summary.json`)",
         "`seed_0/test4`: status `running` at tick 500 of 1000",
-        "stage `test3` of seed 1: `failed`",
+        "stage `test3` of seed 1: `failed` (robot_0's agent exited with status 1)",
+        "stage `test4` of seed 1: `skipped` (needs seed 1 test3, which did not complete)",
         "`seed_1/lstm/robot_1.safetensors`: missing",
         "| test4 | yes | squared euclidean | ours | **no completed run** |",
         "**cannot be tested** (n = 1 paired seed",
-        "the server recorded segment 9 as the optimum",
     ] {
         assert!(md.contains(needle), "report.md lacks `{needle}`:\n{md}");
+    }
+    // The optimum is the one rule's (segment 5, the earliest of the tie with 9) for every run.
+    for t in &r.tests {
+        for s in &t.seeds {
+            assert_eq!(s.segment, Some(5), "{} seed {}", t.spec.name, s.seed);
+        }
     }
     // test3 has one completed seed: no CI, and no test possible.
     let t3 = r.tests[2].summary.as_ref().unwrap();
@@ -389,10 +550,10 @@ fn report_with_missing_stages_is_still_written() {
 fn another_turn_rate_than_the_papers_is_flagged() {
     let dir = full_dir("turn");
     let path = dir.join("paper.json");
-    let mut paper: Value = serde_json::from_str(&fs::read_to_string(&path).unwrap()).unwrap();
+    let mut paper: PaperPlan = read_json(&path).unwrap();
     for (turn, flagged) in [(0.15, false), (0.5, true)] {
-        paper["turn_radps"] = json!(turn);
-        fs::write(&path, paper.to_string()).unwrap();
+        paper.turn_radps = turn;
+        write_json_atomic(&path, &paper).unwrap();
         let out = write_report(&dir).unwrap();
         let md = fs::read_to_string(&out.markdown).unwrap();
         assert_eq!(
@@ -405,15 +566,106 @@ fn another_turn_rate_than_the_papers_is_flagged() {
     fs::remove_dir_all(&dir).unwrap();
 }
 
+/// `paper.json` is required: `arena paper` writes it before anything runs.
 #[test]
-fn report_of_an_empty_directory() {
+fn a_directory_without_paper_json_is_an_error() {
     let dir = temp_dir("empty");
+    let err = format!("{:#}", write_report(&dir).unwrap_err());
+    assert!(
+        err.contains(&dir.join("paper.json").display().to_string()),
+        "{err}"
+    );
+    assert!(!dir.join("report.md").exists());
+    assert!(write_report(&dir.join("nope")).is_err());
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A directory with its `paper.json` and nothing else (`arena paper` killed before any stage
+/// ended): the report is written and lists everything as missing.
+#[test]
+fn report_of_a_directory_with_only_paper_json() {
+    let dir = temp_dir("plan-only");
+    write_paper(&dir, &[0], false);
     let out = write_report(&dir).unwrap();
     let md = fs::read_to_string(&out.markdown).unwrap();
-    assert!(md.contains("`paper.json` is missing"), "{md}");
-    assert!(md.contains("`stages.json` is missing"), "{md}");
+    for needle in [
+        "`stages.json` is missing",
+        "`seed_0/test1`: missing (no `summary.json`)",
+        "`seed_0/test4`: missing (no `summary.json`)",
+        "`seed_0/lstm/robot_0.safetensors`: missing",
+        "No figure could be drawn",
+    ] {
+        assert!(md.contains(needle), "report.md lacks `{needle}`:\n{md}");
+    }
     assert!(out.figures.is_empty());
-    assert!(write_report(&dir.join("nope")).is_err());
+    assert!(out.report.tests.iter().all(|t| t.summary.is_none()));
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Asserts that `write_report(dir)` fails with an error naming `file` and every one of `words`.
+fn assert_refused(dir: &Path, file: &Path, words: &[&str]) {
+    let err = format!("{:#}", write_report(dir).unwrap_err());
+    assert!(err.contains(&file.display().to_string()), "{err}");
+    for w in words {
+        assert!(err.contains(w), "error lacks `{w}`: {err}");
+    }
+}
+
+#[test]
+fn a_record_of_another_schema_version_is_refused() {
+    let dir = full_dir("version");
+    let summary = dir.join("seed_1/test2/summary.json");
+    let mut s: RunSummary = read_json(&summary).unwrap();
+    let good = s.clone();
+    s.schema_version = 999;
+    write_json_atomic(&summary, &s).unwrap();
+    assert_refused(&dir, &summary, &["schema_version 999", "schema_version 1"]);
+    write_json_atomic(&summary, &good).unwrap();
+
+    // The other records of the directory, one at a time.
+    let paper = dir.join("paper.json");
+    let mut plan: PaperPlan = read_json(&paper).unwrap();
+    plan.schema_version = 999;
+    write_json_atomic(&paper, &plan).unwrap();
+    assert_refused(&dir, &paper, &["schema_version 999"]);
+    plan.schema_version = SCHEMA_VERSION;
+    write_json_atomic(&paper, &plan).unwrap();
+
+    let stages = dir.join("stages.json");
+    let mut file: StagesFile = read_json(&stages).unwrap();
+    file.schema_version = 999;
+    write_json_atomic(&stages, &file).unwrap();
+    assert_refused(&dir, &stages, &["schema_version 999"]);
+    file.schema_version = SCHEMA_VERSION;
+    write_json_atomic(&stages, &file).unwrap();
+
+    let outcome = dir.join("seed_2/lstm/robot_1.json");
+    let mut lstm = lstm_outcome(2, 1);
+    lstm.schema_version = 999;
+    write_json_atomic(&outcome, &lstm).unwrap();
+    assert_refused(&dir, &outcome, &["schema_version 999"]);
+    write_json_atomic(&outcome, &lstm_outcome(2, 1)).unwrap();
+
+    // Restored, the directory reports again.
+    write_report(&dir).unwrap();
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_summary_missing_a_required_field_is_refused() {
+    let dir = full_dir("field");
+    let summary = dir.join("seed_0/test3/summary.json");
+    let s: RunSummary = read_json(&summary).unwrap();
+    // The record as serde writes it, less one required field.
+    let mut value = serde_json::to_value(&s).unwrap();
+    value.as_object_mut().unwrap().remove("ticks_completed");
+    write_json_atomic(&summary, &value).unwrap();
+    assert_refused(&dir, &summary, &["ticks_completed"]);
+    // And without `schema_version` at all.
+    let mut value = serde_json::to_value(&s).unwrap();
+    value.as_object_mut().unwrap().remove("schema_version");
+    write_json_atomic(&summary, &value).unwrap();
+    assert_refused(&dir, &summary, &["schema_version missing"]);
     fs::remove_dir_all(&dir).unwrap();
 }
 
