@@ -109,7 +109,7 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
     let w = &mut md;
     let robots = r.robots;
     let cfg = &r.config;
-    let ticks = Some(cfg.ticks);
+    let ticks = cfg.ticks;
     let window = r
         .tests
         .iter()
@@ -132,14 +132,14 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
             "> **QUICK RUN — NOT the paper's length.** {} ticks per test instead of the paper's \
              100 000 (and a shortened LSTM training): the numbers below show that the pipeline \
              works, not what the paper measured. Run `arena paper` without `--quick` for that.\n",
-            ticks.map(|t| t.to_string()).unwrap_or_else(|| "Few".into())
+            ticks
         );
-    } else if ticks.is_some_and(|t| t != PAPER_TICKS) {
+    } else if ticks != PAPER_TICKS {
         let _ = writeln!(
             w,
             "> **Not the paper's length:** {} ticks per test instead of the paper's 100 000; \
              collision counts are not on the paper's scale.\n",
-            ticks.unwrap_or(0)
+            ticks
         );
     }
     if let Some(turn) = Some(cfg.turn_radps).filter(|&t| t != crate::analysis::PAPER_TURN_RADPS) {
@@ -174,7 +174,7 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
             .map(u64::to_string)
             .collect::<Vec<_>>()
             .join(", "),
-        ticks.map(|t| t.to_string()).unwrap_or_else(|| "?".into()),
+        ticks,
         cfg.segment_ticks,
         window_label
     );
