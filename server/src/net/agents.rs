@@ -1,0 +1,80 @@
+//! What agents send: commands (validated, one per robot and tick), telemetry (scored for
+//! self-identification) and liveliness tokens (attach, leave, re-send the current tick).
+
+use arena_protocol::telemetry::Telemetry;
+use arena_transport::put_logged;
+
+use super::command::{check_command, Reject};
+use super::serve::Server;
+use crate::observe;
+
+impl Server {
+    /// Validates a command for the current tick and keeps the first valid one per robot;
+    /// everything else is counted (rejects by kind, duplicates).
+    pub(super) fn on_command(&mut self, robot: usize, payload: &[u8]) {
+        let stamp = observe::tick_stamp(self.world.tick(), self.config.sim.period_secs);
+        let counters = &mut self.records.summary.robots[robot];
+        match check_command(payload, stamp, &self.config.sim) {
+            Ok(command) => {
+                if self.commands[robot].is_some() {
+                    counters.duplicates += 1;
+                } else {
+                    self.commands[robot] = Some(command);
+                }
+            }
+            Err(reject) => {
+                match reject {
+                    Reject::Undecodable(_) => counters.rejected_undecodable += 1,
+                    Reject::NonFinite(_) => counters.rejected_non_finite += 1,
+                    Reject::OutOfRange { .. } => counters.rejected_out_of_range += 1,
+                    Reject::WrongStamp { .. } => counters.rejected_wrong_stamp += 1,
+                }
+                let rejected = counters.rejected();
+                // Log the first few and then every thousandth, so garbage cannot flood the log.
+                if rejected <= 5 || rejected % 1000 == 0 {
+                    tracing::warn!("robot {robot}: command rejected ({reject}); {rejected} so far");
+                }
+            }
+        }
+    }
+
+    /// Keeps the current tick's telemetry of `robot` with its self-identification score;
+    /// anything else is counted as rejected.
+    pub(super) fn on_telemetry(&mut self, robot: usize, payload: &[u8]) {
+        match Telemetry::decode(payload) {
+            Ok(t) if t.tick == self.world.tick() => {
+                let ids = self.world.shuffled_ids();
+                let correct = t.self_index.map(|i| ids.get(i) == Some(&robot));
+                self.telemetry[robot] = Some((t, correct));
+            }
+            Ok(_) | Err(_) => self.records.summary.telemetry_rejected += 1,
+        }
+    }
+
+    /// An agent's token appeared or went: counts it, and re-sends the current observation to an
+    /// agent that has not answered this tick yet.
+    pub(super) fn on_token(&mut self, robot: usize, alive: bool) {
+        if robot >= self.robot_count() {
+            tracing::warn!("an agent attached to robot {robot}, which does not exist");
+            return;
+        }
+        let counters = &mut self.records.summary.robots[robot];
+        if alive {
+            counters.joins += 1;
+            self.attached[robot] = true;
+            tracing::info!(
+                "agent of robot {robot} attached at tick {}",
+                self.world.tick()
+            );
+            if self.commands[robot].is_none() && !self.obs_bytes[robot].is_empty() {
+                // A subscriber that joins late misses earlier puts: send it the current tick.
+                put_logged(&self.link.obs[robot], self.obs_bytes[robot].clone());
+            }
+        } else {
+            counters.leaves += 1;
+            self.attached[robot] = false;
+            tracing::warn!("agent of robot {robot} left at tick {}", self.world.tick());
+        }
+        self.publish_status("waiting");
+    }
+}

@@ -1,0 +1,147 @@
+//! The server's Zenoh session and every entity declared on it: observation, truth and status
+//! publishers, the command and telemetry subscribers, the agents' liveliness tokens, the control
+//! queryables and the server's own token.
+//!
+//! Every callback only forwards an [`Event`] into one channel, which the tick loop drains: no
+//! Zenoh callback ever touches the world or the records.
+
+use std::sync::mpsc::{self, Receiver, Sender};
+
+use anyhow::{anyhow, Result};
+use arena_protocol::keys::{self, ControlOp};
+use arena_transport::{declare_publisher, ConnectArgs, Role};
+use zenoh::pubsub::Publisher;
+use zenoh::query::Query;
+use zenoh::sample::SampleKind;
+use zenoh::{Session, Wait};
+
+use crate::config::ServerConfig;
+
+/// What a Zenoh callback hands the tick loop.
+pub(super) enum Event {
+    /// A sample on `robot_<k>/cmd_vel` of an existing robot, not yet decoded.
+    Cmd { robot: usize, payload: Vec<u8> },
+    /// A sample on `robot_<k>/telemetry` of an existing robot, not yet decoded.
+    Telemetry { robot: usize, payload: Vec<u8> },
+    /// A sample on the command key of a robot that does not exist.
+    UnknownRobot,
+    /// An agent's liveliness token appeared (`alive`) or disappeared.
+    Token { robot: usize, alive: bool },
+    /// A query on `control/<op>`, to be answered by the loop.
+    Control(ControlOp, Query),
+}
+
+/// The session and every entity declared on it. Dropping it undeclares them (the server's
+/// liveliness token last disappears, which tells agents the run is over).
+pub(super) struct Link {
+    /// One observation publisher per robot, indexed by robot.
+    pub(super) obs: Vec<Publisher<'static>>,
+    /// `<arena>/truth`.
+    pub(super) truth: Publisher<'static>,
+    /// `<arena>/status`.
+    pub(super) status: Publisher<'static>,
+    /// Everything the callbacks forward, in arrival order.
+    pub(super) events: Receiver<Event>,
+    _declared: Vec<Box<dyn std::any::Any>>,
+    session: Session,
+}
+
+impl Link {
+    /// Opens the server's session and declares everything, the server's token last.
+    pub(super) fn open(config: &ServerConfig, connect: &ConnectArgs) -> Result<Link> {
+        let prefix = connect.prefix.as_str();
+        let robot_count = config.sim.robot_count;
+        let session = connect.open(Role::Server)?;
+        let (tx, events) = mpsc::channel();
+        let mut declared: Vec<Box<dyn std::any::Any>> = Vec::new();
+
+        let obs = (0..robot_count)
+            .map(|k| declare_publisher(&session, keys::obs(prefix, k)))
+            .collect::<Result<Vec<_>>>()?;
+        let truth = declare_publisher(&session, keys::truth(prefix))?;
+        let status = declare_publisher(&session, keys::status(prefix))?;
+
+        let cmd_tx = tx.clone();
+        let owned_prefix = prefix.to_string();
+        let sub = session
+            .declare_subscriber(keys::cmd_vel_all(prefix))
+            .callback(move |sample| {
+                let event = match keys::robot_of(&owned_prefix, sample.key_expr().as_str()) {
+                    Some(robot) if robot < robot_count => Event::Cmd {
+                        robot,
+                        payload: sample.payload().to_bytes().into_owned(),
+                    },
+                    _ => Event::UnknownRobot,
+                };
+                let _ = cmd_tx.send(event);
+            })
+            .wait()
+            .map_err(|e| anyhow!("cannot subscribe to commands: {e}"))?;
+        declared.push(Box::new(sub));
+
+        let telemetry_tx = tx.clone();
+        let owned_prefix = prefix.to_string();
+        let sub = session
+            .declare_subscriber(keys::telemetry_all(prefix))
+            .callback(move |sample| {
+                if let Some(robot) = keys::robot_of(&owned_prefix, sample.key_expr().as_str()) {
+                    if robot < robot_count {
+                        let payload = sample.payload().to_bytes().into_owned();
+                        let _ = telemetry_tx.send(Event::Telemetry { robot, payload });
+                    }
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow!("cannot subscribe to telemetry: {e}"))?;
+        declared.push(Box::new(sub));
+
+        let token_tx = tx.clone();
+        let owned_prefix = prefix.to_string();
+        let tokens = session
+            .liveliness()
+            .declare_subscriber(keys::agent_token_all(prefix))
+            .history(true)
+            .callback(move |sample| {
+                if let Some(robot) = keys::robot_of(&owned_prefix, sample.key_expr().as_str()) {
+                    let alive = sample.kind() == SampleKind::Put;
+                    let _ = token_tx.send(Event::Token { robot, alive });
+                }
+            })
+            .wait()
+            .map_err(|e| anyhow!("cannot watch agent tokens: {e}"))?;
+        declared.push(Box::new(tokens));
+
+        for op in ControlOp::ALL {
+            let control_tx: Sender<Event> = tx.clone();
+            let queryable = session
+                .declare_queryable(keys::control(prefix, op))
+                .callback(move |query| {
+                    let _ = control_tx.send(Event::Control(op, query));
+                })
+                .wait()
+                .map_err(|e| anyhow!("cannot declare control queryable: {e}"))?;
+            declared.push(Box::new(queryable));
+        }
+        let token = session
+            .liveliness()
+            .declare_token(keys::server_token(prefix))
+            .wait()
+            .map_err(|e| anyhow!("cannot declare the server's liveliness token: {e}"))?;
+        declared.push(Box::new(token));
+        Ok(Link {
+            obs,
+            truth,
+            status,
+            events,
+            _declared: declared,
+            session,
+        })
+    }
+
+    /// Undeclares the observation publishers, then closes the session (which undeclares the
+    /// rest, the server's token included).
+    pub(super) fn close(self) {
+        drop(self.obs);
+        let _ = self.session.close().wait();
+    }
+}

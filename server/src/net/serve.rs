@@ -1,0 +1,165 @@
+//! One run: [`serve`] builds the world, the records and the link, runs the loop of the configured
+//! clock, and writes the final summary however the run ended. [`Server`] is the state the loop
+//! owns; its methods are spread over the sibling modules by concern.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::RecvTimeoutError;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use arena_protocol::telemetry::Telemetry;
+use arena_sim::{Command, World};
+use arena_transport::ConnectArgs;
+
+use super::link::{Event, Link};
+use crate::config::{ClockMode, ServerConfig};
+use crate::records::{Records, Summary};
+
+/// What a caller of [`serve`] gives it.
+pub struct ServeOptions {
+    /// The resolved configuration.
+    pub config: ServerConfig,
+    /// Zenoh connection flags.
+    pub connect: ConnectArgs,
+    /// Run directory to create.
+    pub out_dir: PathBuf,
+    /// Updated with the number of completed ticks, for progress bars.
+    pub progress: Arc<AtomicU64>,
+    /// Set by the caller to end the run early (Ctrl-C, a dead agent): records are kept.
+    pub cancel: Arc<AtomicBool>,
+}
+
+/// How a run ended.
+#[derive(Debug)]
+pub struct Outcome {
+    /// The final summary, as written to `summary.json`.
+    pub summary: Summary,
+    /// The run directory.
+    pub dir: PathBuf,
+}
+
+/// The running state of one run.
+pub(super) struct Server {
+    pub(super) config: ServerConfig,
+    pub(super) world: World,
+    pub(super) records: Records,
+    pub(super) link: Link,
+    pub(super) prefix: String,
+    pub(super) attached: Vec<bool>,
+    /// Encoded observations of the current tick, kept for re-sending to a (re)joining agent.
+    pub(super) obs_bytes: Vec<Vec<u8>>,
+    pub(super) commands: Vec<Option<Command>>,
+    /// Telemetry of the current tick per robot, with its self-identification score.
+    pub(super) telemetry: Vec<Option<(Telemetry, Option<bool>)>>,
+    pub(super) paused: bool,
+    pub(super) stop_requested: bool,
+    pub(super) started: Instant,
+    pub(super) last_status: Instant,
+    pub(super) ticks_at_last_status: u64,
+    pub(super) ticks_per_sec: f64,
+    pub(super) opts_progress: Arc<AtomicU64>,
+    pub(super) cancel: Arc<AtomicBool>,
+}
+
+/// Runs one experiment: creates the records, serves ticks until the configured count, a stop
+/// request or a fatal error, and returns the final summary. A fatal error (an agent that never
+/// comes back) still writes `summary.json` with `status = "failed"` before it is returned.
+pub fn serve(opts: ServeOptions) -> Result<Outcome> {
+    opts.config.validate()?;
+    let world = World::new(opts.config.sim.clone()).context("cannot build the world")?;
+    let records = Records::create(&opts.out_dir, &opts.config)?;
+    let link = Link::open(&opts.config, &opts.connect)?;
+    let robot_count = opts.config.sim.robot_count;
+    let now = Instant::now();
+    let mut server = Server {
+        prefix: opts.connect.prefix.clone(),
+        config: opts.config,
+        world,
+        records,
+        link,
+        attached: vec![false; robot_count],
+        obs_bytes: vec![Vec::new(); robot_count],
+        commands: vec![None; robot_count],
+        telemetry: vec![None; robot_count],
+        paused: false,
+        stop_requested: false,
+        started: now,
+        last_status: now,
+        ticks_at_last_status: 0,
+        ticks_per_sec: 0.0,
+        opts_progress: opts.progress,
+        cancel: opts.cancel,
+    };
+    tracing::info!(
+        "serving {} robots, {} ticks, {} clock, records in {}",
+        robot_count,
+        server.config.run.ticks,
+        server.config.run.clock.as_str(),
+        opts.out_dir.display()
+    );
+    let result = match server.config.run.clock {
+        ClockMode::Lockstep => server.run_lockstep(),
+        ClockMode::Realtime => server.run_realtime(),
+    };
+    let wall_secs = server.started.elapsed().as_secs_f64();
+    let (status, error) = match &result {
+        Ok(()) if server.stop_requested => ("stopped", None),
+        Ok(()) => ("completed", None),
+        Err(e) => ("failed", Some(format!("{e:#}"))),
+    };
+    server.records.finish(status, error, wall_secs)?;
+    server.publish_status(status);
+    let summary = server.records.summary.clone();
+    let dir = server.records.dir().to_path_buf();
+    let Server { link, .. } = server;
+    link.close();
+    result.map(|()| Outcome { summary, dir })
+}
+
+impl Server {
+    pub(super) fn robot_count(&self) -> usize {
+        self.attached.len()
+    }
+
+    /// Whether the run is over: every tick served, a stop asked for, or the caller cancelled.
+    pub(super) fn done(&self) -> bool {
+        self.world.tick() >= self.config.run.ticks
+            || self.stop_requested
+            || self.cancel.load(Ordering::Relaxed)
+    }
+
+    /// Robots without a command for the current tick.
+    pub(super) fn missing(&self) -> Vec<usize> {
+        (0..self.robot_count())
+            .filter(|&r| self.commands[r].is_none())
+            .collect()
+    }
+
+    /// Robots whose agent's liveliness token is present.
+    pub(super) fn attached_list(&self) -> Vec<usize> {
+        (0..self.robot_count())
+            .filter(|&r| self.attached[r])
+            .collect()
+    }
+
+    /// Waits up to `timeout` for one event and handles it.
+    pub(super) fn next_event(&mut self, timeout: Duration) {
+        let event = match self.link.events.recv_timeout(timeout) {
+            Ok(event) => event,
+            Err(RecvTimeoutError::Timeout) => return,
+            Err(RecvTimeoutError::Disconnected) => {
+                std::thread::sleep(timeout);
+                return;
+            }
+        };
+        match event {
+            Event::Cmd { robot, payload } => self.on_command(robot, &payload),
+            Event::Telemetry { robot, payload } => self.on_telemetry(robot, &payload),
+            Event::UnknownRobot => self.records.summary.rejected_unknown_robot += 1,
+            Event::Token { robot, alive } => self.on_token(robot, alive),
+            Event::Control(op, query) => self.on_control(op, query),
+        }
+    }
+}

@@ -1,0 +1,72 @@
+//! The work of one tick, shared by both loops: step the world, publish the next observations and
+//! the ground truth, record.
+
+use std::sync::atomic::Ordering;
+
+use anyhow::{Context, Result};
+use arena_protocol::cdr::CdrMessage;
+use arena_sim::{Command, RobotTruth};
+use arena_transport::put_logged;
+
+use super::serve::Server;
+use super::truth::truth_json;
+use crate::observe;
+
+impl Server {
+    /// Encodes and publishes the current tick's observation of every robot, keeping the bytes
+    /// for re-sending to an agent that (re)joins.
+    pub(super) fn publish_observations(&mut self) {
+        for robot in 0..self.robot_count() {
+            let buf = &mut self.obs_bytes[robot];
+            buf.clear();
+            observe::observation(&self.world, robot).encode_into(buf);
+            put_logged(&self.link.obs[robot], buf.clone());
+        }
+    }
+
+    /// Steps the world with `commands`, publishes the next tick's observations, then records
+    /// the tick: recording and ground truth happen while the agents compute their next answer,
+    /// off the lockstep critical path.
+    pub(super) fn advance(&mut self, commands: &[Command]) -> Result<()> {
+        let tick = self.world.tick();
+        let before: Vec<RobotTruth> = (0..self.robot_count())
+            .map(|r| *self.world.truth(r))
+            .collect();
+        let events = self
+            .world
+            .step(commands)
+            .context("simulation step failed")?;
+        self.commands.iter_mut().for_each(|c| *c = None);
+        if !self.done() {
+            self.publish_observations();
+        }
+        if self.config.run.publish_truth {
+            put_logged(
+                &self.link.truth,
+                truth_json(tick, &before, &events).into_bytes(),
+            );
+        }
+        // The same reward function the agents use, on the noiseless ground truth.
+        let reward = arena_core::RewardConfig {
+            collision_threshold_m: self.config.run.reward_collision_m,
+            near_threshold_m: self.config.run.reward_near_m,
+            ..arena_core::RewardConfig::default()
+        };
+        let truth_rewards: Vec<f64> = (0..self.robot_count())
+            .map(|r| reward.reward(self.world.truth(r).frontal_min_m))
+            .collect();
+        let telemetry: Vec<_> = self.telemetry.iter_mut().map(Option::take).collect();
+        self.records
+            .record_tick(tick, &before, commands, &events, &truth_rewards, &telemetry)?;
+        let completed = tick + 1;
+        if completed == 1 {
+            self.records
+                .set_startup_secs(self.started.elapsed().as_secs_f64());
+        }
+        self.opts_progress.store(completed, Ordering::Relaxed);
+        if completed % self.config.run.flush_every_ticks == 0 {
+            self.records.flush(self.started.elapsed().as_secs_f64())?;
+        }
+        Ok(())
+    }
+}
