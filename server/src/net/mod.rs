@@ -10,6 +10,7 @@
 //! | `serve` | [`serve`]: one run from set-up to final summary; the loop's state |
 //! | `link` | the Zenoh session, every declaration, the events its callbacks forward |
 //! | `lockstep`, `realtime` | the two tick loops |
+//! | [`clock`] | when real-time ticks are due, late ticks; time source injectable for tests |
 //! | `tick` | one tick's work: step, publish the next observations and the truth, record |
 //! | `agents` | commands, telemetry and liveliness tokens from agents |
 //! | `command` | [`check_command`]: validation of a command's bytes |
@@ -17,6 +18,7 @@
 //! | `truth` | the ground-truth JSON of `<arena>/truth` |
 
 mod agents;
+pub mod clock;
 mod command;
 mod control;
 mod link;
