@@ -108,6 +108,9 @@ pub struct Summary {
     pub steady_ticks_per_sec: f64,
     /// `lockstep` or `realtime`.
     pub clock: String,
+    /// Real-time ticks that began past their deadline (the previous tick overran it; see
+    /// `net::clock`); always 0 in lockstep.
+    pub late_ticks: u64,
     /// The world's seed.
     pub seed: u64,
     /// Number of robots.
@@ -192,6 +195,7 @@ impl Records {
                 startup_secs: 0.0,
                 steady_ticks_per_sec: 0.0,
                 clock: config.run.clock.as_str().into(),
+                late_ticks: 0,
                 seed: config.sim.seed,
                 robot_count,
                 events: EventTotals::default(),

@@ -13,6 +13,7 @@ use arena_protocol::telemetry::Telemetry;
 use arena_sim::{Command, World};
 use arena_transport::ConnectArgs;
 
+use super::clock::{SystemClock, TickClock};
 use super::link::{Event, Link};
 use crate::config::{ClockMode, ServerConfig};
 use crate::records::{Records, Summary};
@@ -46,6 +47,8 @@ pub(super) struct Server {
     pub(super) world: World,
     pub(super) records: Records,
     pub(super) link: Link,
+    /// When real-time ticks are due (lockstep: never consulted, never late).
+    pub(super) clock: TickClock<SystemClock>,
     pub(super) prefix: String,
     pub(super) attached: Vec<bool>,
     /// Encoded observations of the current tick, kept for re-sending to a (re)joining agent.
@@ -69,6 +72,7 @@ pub(super) struct Server {
 pub fn serve(opts: ServeOptions) -> Result<Outcome> {
     opts.config.validate()?;
     let world = World::new(opts.config.sim.clone()).context("cannot build the world")?;
+    let clock = TickClock::for_run(&opts.config.run, SystemClock)?;
     let records = Records::create(&opts.out_dir, &opts.config)?;
     let link = Link::open(&opts.config, &opts.connect)?;
     let robot_count = opts.config.sim.robot_count;
@@ -79,6 +83,7 @@ pub fn serve(opts: ServeOptions) -> Result<Outcome> {
         world,
         records,
         link,
+        clock,
         attached: vec![false; robot_count],
         obs_bytes: vec![Vec::new(); robot_count],
         commands: vec![None; robot_count],
