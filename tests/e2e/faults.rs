@@ -323,36 +323,85 @@ fn stop_query_ends_the_run_cleanly_and_a_killed_server_leaves_readable_records()
     }
 }
 
+/// Real time as only a real run shows it; the timing rules themselves (deadlines, late ticks,
+/// no catch-up) are unit-tested on a manual clock (`net::clock`). A real-time server ticks from
+/// the moment it is up, attached agents or not, so agent 0 starts first and the server only once
+/// the agent's session is open; robot 1 has no agent at all. Every bound holds on a loaded
+/// machine: the server can never run ahead of the wall clock, but may fall behind it.
 #[test]
 fn realtime_mode_ticks_on_the_wall_clock() {
+    const TICKS: u64 = 50;
+    const RATE_HZ: u64 = 10;
     let tmp = tempfile::tempdir().unwrap();
     let port = free_port();
     let out = tmp.path().join("run");
-    let mut server = start_server(port, &out, 40, 2, &["--realtime", "--rate", "40"]).unwrap();
-    let mut agents = [
-        start_agent(port, 0, 1, tmp.path(), "a").unwrap(),
-        start_agent(port, 1, 2, tmp.path(), "a").unwrap(),
-    ];
-    assert!(
-        server.wait(Duration::from_secs(60)).unwrap().success(),
-        "{}",
-        server.log_text()
-    );
-    for agent in &mut agents {
-        assert!(agent.wait(Duration::from_secs(20)).unwrap().success());
-    }
+    let mut agent = start_agent(port, 0, 1, tmp.path(), "a").unwrap();
+    wait_until(Duration::from_secs(30), "agent 0's session", || {
+        agent.log_text().contains("waiting for the server")
+    })
+    .unwrap();
+    let rate = RATE_HZ.to_string();
+    let mut server = start_server(port, &out, TICKS, 2, &["--realtime", "--rate", &rate]).unwrap();
+    server.expect_success(Duration::from_secs(90));
+    agent.expect_success(Duration::from_secs(30));
     let s = summary(&out).unwrap();
     assert_eq!(s["status"], "completed");
     assert_eq!(s["clock"], "realtime");
-    assert_eq!(s["ticks_completed"], 40);
-    // 40 ticks at 40 Hz take about a second of wall time, whatever the agents do.
-    let wall = s["wall_secs"].as_f64().unwrap();
+    assert_eq!(s["ticks_completed"], TICKS);
+    // Tick n is decided no earlier than n + 1 periods after the run started.
+    let nominal_secs = TICKS as f64 / RATE_HZ as f64;
+    let wall_secs = s["wall_secs"].as_f64().unwrap();
     assert!(
-        wall >= 0.9,
-        "ticks ran faster than the wall clock: {wall} s"
+        wall_secs >= nominal_secs - 1e-3,
+        "ticks ran faster than the wall clock: {wall_secs} s for {nominal_secs} s of ticks"
     );
-    let missed: u64 = (0..2)
-        .map(|k| s["robots"][k]["missed_deadlines"].as_u64().unwrap())
-        .sum();
-    assert!(missed < 80, "agents answered some ticks in time");
+    assert!(
+        wall_secs < nominal_secs + 60.0,
+        "ticks stopped following the wall clock: {wall_secs} s for {nominal_secs} s of ticks"
+    );
+    let missed = |k: usize| s["robots"][k]["missed_deadlines"].as_u64().unwrap();
+    assert_eq!(
+        missed(1),
+        TICKS,
+        "robot 1 has no agent: each of its ticks is a missed deadline, and the run goes on"
+    );
+    assert!(
+        missed(0) < TICKS,
+        "agent 0 attached and answered some of its 100 ms deadlines:\n{}",
+        agent.log_text()
+    );
+    let late_ticks = s["late_ticks"].as_u64().unwrap();
+    assert!(
+        late_ticks < TICKS,
+        "the first tick cannot be late: {late_ticks}"
+    );
+}
+
+/// A server that cannot keep up: at 1 MHz no tick's work (a physics step, the publications, a
+/// record row) fits in its 1 µs period, so every tick after the first begins past its deadline.
+/// Each is counted as late, the schedule slips (no tick is skipped) and the run completes.
+#[test]
+fn realtime_overruns_are_counted_as_late_ticks_and_the_run_goes_on() {
+    const TICKS: u64 = 200;
+    let tmp = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let out = tmp.path().join("run");
+    let mut server =
+        start_server(port, &out, TICKS, 3, &["--realtime", "--rate", "1000000"]).unwrap();
+    server.expect_success(Duration::from_secs(60));
+    let s = summary(&out).unwrap();
+    assert_eq!(s["status"], "completed");
+    assert_eq!(s["ticks_completed"], TICKS);
+    assert_eq!(s["late_ticks"], TICKS - 1, "every tick but the first");
+    for k in 0..2 {
+        assert_eq!(
+            s["robots"][k]["missed_deadlines"], TICKS,
+            "no agents: robot {k}"
+        );
+    }
+    assert_eq!(
+        tick_rows(&out).unwrap().len() as u64,
+        2 * TICKS,
+        "every tick recorded"
+    );
 }
