@@ -1,9 +1,10 @@
 //! `arena_agent._native`: the Rust half of the Python agent.
 //!
-//! Thin `Py…` wrappers, nothing else: every computation is the `arena-protocol` or `arena-core`
-//! code the Rust agent runs, so that a Python agent and a Rust agent in the same arena follow
-//! exactly the same rules. The Python package (`arena_agent`) re-exports these names; their
-//! documentation for Python users is `python/arena_agent/_native.pyi`.
+//! Thin `Py…` wrappers, nothing else: every computation is the `arena-protocol`, `arena-core` or
+//! `arena-records` code the Rust agent runs, so that a Python agent and a Rust agent in the same
+//! arena follow exactly the same rules and write the same records. The Python package
+//! (`arena_agent`) re-exports these names; their documentation for Python users is
+//! `python/arena_agent/_native.pyi`.
 //!
 //! Conventions: poses cross the boundary as `(x_m, y_m, heading_rad)` tuples or `[N, 3]` float64
 //! arrays; scans and state vectors as float32 NumPy arrays (made from Rust vectors without a
@@ -13,6 +14,7 @@
 mod conv;
 mod core;
 mod protocol;
+mod records;
 
 use pyo3::prelude::*;
 
@@ -21,5 +23,6 @@ use pyo3::prelude::*;
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     protocol::register(m)?;
     core::register(m)?;
+    records::register(m)?;
     Ok(())
 }

@@ -243,3 +243,50 @@ def test_rust_train_lstm_reads_python_histories(live_run, tmp_path: Path) -> Non
     )
     assert out.returncode == 0, out.stderr
     assert f"trained on {len(live_run.observations) - aa.WINDOW_LEN} windows" in out.stdout
+
+
+# ---------------------------------------------------------------- train-lstm's records
+
+
+def test_train_lstm_outcomes_are_one_record_in_both_languages(live_run, python_lstm,
+                                                              rust_models) -> None:
+    """`<model>.json` (`arena_records::LstmOutcome`) beside each model, the same fields from
+    either trainer, consistent with its `<model>.losses.csv`."""
+    outcomes = {}
+    for language, model, seed, data in (
+        ("python", python_lstm, 3, live_run.python_history),
+        ("rust", rust_models["lstm"], 1, live_run.rust_history),
+    ):
+        o = json.loads(model.with_suffix(".json").read_text())
+        outcomes[language] = o
+        assert o["schema_version"] == aa.SCHEMA_VERSION and o["language"] == language
+        assert o["data"] == [str(data)] and o["seed"] == seed and o["epochs_run"] == 3
+        assert o["settings"] == {"epochs": 3, "batch_size": 32, "lr": 5e-4,
+                                 "weight_decay": 1e-5, "val_fraction": 0.2,
+                                 "early_stopping": None}
+        assert o["train_samples"] + o["val_samples"] == len(live_run.observations) - 20
+        assert o["val_samples"] == round(0.2 * (len(live_run.observations) - 20))
+        assert o["baseline_rmse_m"] > 0 and o["wall_secs"] > 0
+        losses = read_csv(Path(str(model) + ".losses.csv"))
+        assert list(losses[0]) == aa.EPOCH_LOSS_HEADER.strip().split(",")
+        # No early stopping: the final RMSE is the last epoch's.
+        assert o["test_rmse_m"] == pytest.approx(float(losses[-1]["val_rmse_m"]), rel=1e-6)
+    assert sorted(outcomes["python"]) == sorted(outcomes["rust"])
+
+
+def test_write_lstm_outcome_refuses_what_is_not_the_record(python_lstm, tmp_path: Path) -> None:
+    good = json.loads(python_lstm.with_suffix(".json").read_text())
+    path = tmp_path / "m.json"
+    for change, message in (
+        (lambda o: o.pop("seed"), "missing field `seed`"),
+        (lambda o: o["settings"].update(lr="fast"), "settings.lr: invalid type: string"),
+        (lambda o: o.update(samples=3), "unknown field `samples`"),
+        (lambda o: o.update(schema_version=aa.SCHEMA_VERSION + 1), "schema_version"),
+    ):
+        bad = json.loads(json.dumps(good))
+        change(bad)
+        with pytest.raises(ValueError, match=message.replace(".", r"\.")):
+            aa.write_lstm_outcome(path, json.dumps(bad))
+        assert not path.exists()
+    aa.write_lstm_outcome(path, json.dumps(good))
+    assert json.loads(path.read_text()) == good

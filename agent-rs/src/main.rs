@@ -279,5 +279,6 @@ fn train(args: TrainArgs) -> Result<()> {
     }
     println!("model: {}", opts.out.display());
     println!("losses: {}", outcome.losses_csv.display());
+    println!("outcome: {}", outcome.outcome_json.display());
     Ok(())
 }

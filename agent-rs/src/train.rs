@@ -1,13 +1,22 @@
 //! `train-lstm`: fit the LSTM predictor on recorded histories (one or more CSV files written by
 //! `--record`), with the paper's defaults, a per-epoch loss CSV, and the final validation RMSE in
 //! metres beside a constant-velocity baseline.
+//!
+//! Beside the model it writes `<model>.json` ([`arena_records::LstmOutcome`], at the end,
+//! atomically) and `<model>.losses.csv` ([`arena_records::EpochLoss`] rows, one per epoch as it
+//! ends), the records the Python trainer writes too.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use arena_core::{read_history_report, windows, WINDOW_LEN};
 use arena_nn::{EpochReport, LstmConfig, LstmPredictor, TrainConfig, TrainReport, Window};
+use arena_records::{
+    losses_csv_path, lstm_outcome_path, write_json_atomic, AgentLanguage, CsvRecord, EpochLoss,
+    LstmOutcome, LstmSettings, SCHEMA_VERSION,
+};
 
 /// What to train on and how.
 #[derive(Clone, Debug)]
@@ -36,6 +45,26 @@ pub struct TrainLstmOutcome {
     pub samples: usize,
     /// Where the loss CSV went.
     pub losses_csv: PathBuf,
+    /// The record written to [`TrainLstmOutcome::outcome_json`].
+    pub record: LstmOutcome,
+    /// Where the record went (`<model>.json`).
+    pub outcome_json: PathBuf,
+}
+
+/// An `f32` as the `f64` of its shortest decimal form, so that the records show the value the
+/// trainer computed (`0.1234`) rather than its binary widening (`0.12340000271797180`).
+fn widen(x: f32) -> f64 {
+    x.to_string().parse().unwrap_or(f64::from(x))
+}
+
+/// One loss row of an epoch.
+fn epoch_loss(epoch: &EpochReport) -> EpochLoss {
+    EpochLoss {
+        epoch: epoch.epoch as u64,
+        train_loss: widen(epoch.train_loss),
+        val_loss: epoch.val_loss.map(widen),
+        val_rmse_m: epoch.val_rmse.map(widen),
+    }
 }
 
 /// Reads the datasets into (window, target) pairs.
@@ -89,34 +118,27 @@ pub fn train_lstm(
     opts: &TrainLstmOptions,
     mut on_epoch: impl FnMut(&EpochReport),
 ) -> Result<TrainLstmOutcome> {
+    let started = Instant::now();
     let (inputs, targets) = load_windows(&opts.data)?;
     let losses_csv = opts
         .losses_csv
         .clone()
-        .unwrap_or_else(|| with_suffix(&opts.out, ".losses.csv"));
+        .unwrap_or_else(|| losses_csv_path(&opts.out));
     if let Some(dir) = losses_csv.parent() {
         std::fs::create_dir_all(dir)?;
     }
     let mut csv = std::fs::File::create(&losses_csv)
         .with_context(|| format!("cannot create {}", losses_csv.display()))?;
-    writeln!(csv, "epoch,train_loss,val_loss,val_rmse_m")?;
+    csv.write_all(EpochLoss::header().as_bytes())?;
     let mut model = LstmPredictor::new(LstmConfig {
         seed: opts.seed,
         ..LstmConfig::default()
     })?;
     let mut write_error = None;
     let report = model.train(&inputs, &targets, &opts.train, |epoch| {
-        let opt = |v: Option<f32>| v.map(|x| x.to_string()).unwrap_or_default();
-        if let Err(e) = writeln!(
-            csv,
-            "{},{},{},{}",
-            epoch.epoch,
-            epoch.train_loss,
-            opt(epoch.val_loss),
-            opt(epoch.val_rmse)
-        )
-        .and_then(|()| csv.flush())
-        {
+        let mut row = Vec::new();
+        epoch_loss(epoch).write_csv(&mut row);
+        if let Err(e) = csv.write_all(&row).and_then(|()| csv.flush()) {
             write_error.get_or_insert(e);
         }
         on_epoch(epoch);
@@ -130,16 +152,117 @@ pub fn train_lstm(
     model
         .save(&opts.out)
         .with_context(|| format!("cannot save {}", opts.out.display()))?;
+    let baseline_rmse_m = baseline_rmse(&inputs, &targets, opts.train.val_fraction);
+    let t = &opts.train;
+    let record = LstmOutcome {
+        schema_version: SCHEMA_VERSION,
+        language: AgentLanguage::Rust,
+        data: opts.data.iter().map(|p| p.display().to_string()).collect(),
+        settings: LstmSettings {
+            epochs: t.epochs,
+            batch_size: t.batch_size,
+            lr: t.lr,
+            weight_decay: t.weight_decay,
+            val_fraction: t.val_fraction,
+            early_stopping: t.early_stopping_patience,
+        },
+        seed: opts.seed,
+        train_samples: report.n_train as u64,
+        val_samples: report.n_val as u64,
+        epochs_run: report.epochs.len() as u64,
+        test_rmse_m: report.final_val_rmse.map(widen),
+        baseline_rmse_m,
+        wall_secs: started.elapsed().as_secs_f64(),
+    };
+    let outcome_json = lstm_outcome_path(&opts.out);
+    write_json_atomic(&outcome_json, &record)?;
     Ok(TrainLstmOutcome {
-        baseline_rmse_m: baseline_rmse(&inputs, &targets, opts.train.val_fraction),
+        baseline_rmse_m,
         samples: inputs.len(),
         report,
         losses_csv,
+        record,
+        outcome_json,
     })
 }
 
-fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(suffix);
-    path.with_file_name(name)
+#[cfg(test)]
+mod tests {
+    use arena_core::{HistoryRow, HistoryWriter, Pose2};
+    use arena_records::{read_csv, read_json};
+
+    use super::*;
+
+    #[test]
+    fn writes_the_outcome_and_the_losses_as_records() {
+        let dir = tempfile::tempdir().unwrap();
+        let history = dir.path().join("history.csv");
+        let mut writer = HistoryWriter::create(&history).unwrap();
+        for t in 0..80u64 {
+            let s = t as f64 * 0.05;
+            let me = Pose2::new(0.5 + 0.01 * s, 1.0 + s.sin() * 0.2, s);
+            let other = Pose2::new(2.0 - 0.01 * s, 1.5, -s);
+            writer
+                .write_row(&HistoryRow::new(t, 0.25, 0.15, me, other))
+                .unwrap();
+        }
+        writer.finish().unwrap();
+        let out = dir.path().join("lstm").join("robot_0.safetensors");
+        let opts = TrainLstmOptions {
+            data: vec![history.clone()],
+            out: out.clone(),
+            losses_csv: None,
+            train: TrainConfig {
+                epochs: 2,
+                seed: 3,
+                ..TrainConfig::default()
+            },
+            seed: 3,
+        };
+        let outcome = train_lstm(&opts, |_| {}).unwrap();
+        assert_eq!(outcome.outcome_json, dir.path().join("lstm/robot_0.json"));
+        let record: LstmOutcome = read_json(&outcome.outcome_json).unwrap();
+        // serde_json (without `float_roundtrip`) may read an f64 back one ulp off.
+        let close = |a: Option<f64>, b: Option<f64>| {
+            a.zip(b)
+                .is_some_and(|(a, b)| (a - b).abs() <= 1e-15 * a.abs())
+        };
+        assert!(close(
+            record.baseline_rmse_m,
+            outcome.record.baseline_rmse_m
+        ));
+        assert!(close(record.test_rmse_m, outcome.record.test_rmse_m));
+        assert_eq!(
+            LstmOutcome {
+                baseline_rmse_m: None,
+                test_rmse_m: None,
+                wall_secs: 0.0,
+                ..record.clone()
+            },
+            LstmOutcome {
+                baseline_rmse_m: None,
+                test_rmse_m: None,
+                wall_secs: 0.0,
+                ..outcome.record.clone()
+            }
+        );
+        assert_eq!(record.language, AgentLanguage::Rust);
+        assert_eq!(record.data, vec![history.display().to_string()]);
+        assert_eq!((record.seed, record.epochs_run), (3, 2));
+        assert_eq!(record.settings.epochs, 2);
+        // 80 rows → 60 windows of 20 (+ target); 12 of them validate.
+        assert_eq!((record.train_samples, record.val_samples), (48, 12));
+        assert!(record.test_rmse_m.is_some_and(|r| r > 0.0));
+        assert!(record.baseline_rmse_m.is_some() && record.wall_secs > 0.0);
+        let losses: Vec<EpochLoss> =
+            read_csv(&dir.path().join("lstm/robot_0.safetensors.losses.csv"))
+                .unwrap()
+                .unwrap();
+        assert_eq!(losses.len(), 2);
+        assert_eq!(losses[1].epoch, 2);
+        assert_eq!(
+            losses[1].val_rmse_m.map(|v| v as f32),
+            outcome.report.epochs[1].val_rmse
+        );
+    }
 }

@@ -27,12 +27,18 @@ pub fn read_json_optional<T: JsonRecord>(path: &Path) -> Result<Option<T>, Recor
     }
 }
 
-fn parse_json<T: JsonRecord>(path: &Path, text: &str) -> Result<T, RecordError> {
-    let invalid = |e: serde_json::Error| RecordError::Invalid {
+/// Parses `text` as the record that is (or will be) stored at `path`, with the checks of
+/// [`read_json`]: `schema_version` = [`SCHEMA_VERSION`], every required field present, no unknown
+/// field, every value of its field's type. The error names `path` and the field (as a dotted
+/// path, e.g. `settings.lr`). Writers of other languages hand their JSON text through this before
+/// [`write_json_atomic`], so that what they write is the record and nothing else.
+pub fn parse_json<T: JsonRecord>(path: &Path, text: &str) -> Result<T, RecordError> {
+    let invalid = |message: String| RecordError::Invalid {
         path: path.to_path_buf(),
-        message: e.to_string(),
+        message,
     };
-    let value: serde_json::Value = serde_json::from_str(text).map_err(invalid)?;
+    let value: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| invalid(e.to_string()))?;
     let found = value.get("schema_version").map(|v| v.as_u64());
     match found {
         Some(Some(v)) if v == u64::from(SCHEMA_VERSION) => {}
@@ -44,7 +50,8 @@ fn parse_json<T: JsonRecord>(path: &Path, text: &str) -> Result<T, RecordError> 
             })
         }
     }
-    serde_json::from_value(value).map_err(invalid)
+    // serde alone names a missing or unknown field but not one of the wrong type: the path does.
+    serde_path_to_error::deserialize(value).map_err(|e| invalid(e.to_string()))
 }
 
 /// Writes `value` as pretty JSON to `path` through a temporary file and a rename, so a reader
@@ -57,4 +64,47 @@ pub fn write_json_atomic<T: Serialize + ?Sized>(path: &Path, value: &T) -> Resul
     })? + "\n";
     fs::write(&tmp, text).map_err(|e| RecordError::io(&tmp, e))?;
     fs::rename(&tmp, path).map_err(|e| RecordError::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use crate::{parse_json, LstmOutcome, RecordError};
+
+    const OUTCOME: &str = r#"{"schema_version": 1, "language": "python", "data": ["h.csv"],
+        "settings": {"epochs": 2, "batch_size": 32, "lr": 0.0005, "weight_decay": 1e-5,
+                     "val_fraction": 0.2, "early_stopping": null},
+        "seed": 3, "train_samples": 80, "val_samples": 20, "epochs_run": 2,
+        "test_rmse_m": 0.03, "baseline_rmse_m": null, "wall_secs": 1.5}"#;
+
+    fn error(text: &str) -> String {
+        parse_json::<LstmOutcome>(Path::new("m.json"), text)
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn a_valid_outcome_parses() {
+        let o: LstmOutcome = parse_json(Path::new("m.json"), OUTCOME).unwrap();
+        assert_eq!((o.seed, o.settings.epochs, o.baseline_rmse_m), (3, 2, None));
+    }
+
+    #[test]
+    fn errors_name_the_file_and_the_field() {
+        let e = error(&OUTCOME.replace(r#""seed": 3, "#, ""));
+        assert!(
+            e.starts_with("m.json: ") && e.contains("missing field `seed`"),
+            "{e}"
+        );
+        let e = error(&OUTCOME.replace(r#""lr": 0.0005"#, r#""lr": "fast""#));
+        assert!(e.contains("settings.lr: invalid type: string"), "{e}");
+        let e = error(&OUTCOME.replace(r#""seed": 3"#, r#""seed": 3, "sed": 4"#));
+        assert!(e.contains("unknown field `sed`"), "{e}");
+        let e = parse_json::<LstmOutcome>(Path::new("m.json"), &OUTCOME.replace(": 1,", ": 2,"));
+        assert!(
+            matches!(e, Err(RecordError::Version { found: Some(2), .. })),
+            "{e:?}"
+        );
+    }
 }

@@ -29,8 +29,8 @@ pub use csv::{
     LOSSES_FILE_SUFFIX,
 };
 pub use error::RecordError;
-pub use json::{read_json, read_json_optional, write_json_atomic, JsonRecord};
-pub use lstm::{EpochLoss, LstmOutcome, LstmSettings};
+pub use json::{parse_json, read_json, read_json_optional, write_json_atomic, JsonRecord};
+pub use lstm::{losses_csv_path, lstm_outcome_path, EpochLoss, LstmOutcome, LstmSettings};
 pub use paper::{Choice, PaperPlan, StageRecord, StageStatus, StagesFile, TestPlan};
 pub use run::{
     optimum_segment, EventTotals, Metrics, RobotCounters, RobotSegment, RunStatus, RunSummary,

@@ -1,10 +1,26 @@
 //! What `train-lstm` (Rust and Python) writes beside a model: `<model>.json` ([`LstmOutcome`])
 //! and `<model>.losses.csv` ([`EpochLoss`] rows).
 
+use std::path::{Path, PathBuf};
+
 use serde::{Deserialize, Serialize};
 
 use crate::json::JsonRecord;
-use crate::AgentLanguage;
+use crate::{AgentLanguage, LOSSES_FILE_SUFFIX};
+
+/// Where `train-lstm` writes the [`LstmOutcome`] of `model`: its extension replaced by `json`
+/// (`lstm/robot_0.safetensors` → `lstm/robot_0.json`).
+pub fn lstm_outcome_path(model: &Path) -> PathBuf {
+    model.with_extension("json")
+}
+
+/// Where `train-lstm` writes the [`EpochLoss`] rows of `model` by default: [`LOSSES_FILE_SUFFIX`]
+/// appended (`lstm/robot_0.safetensors` → `lstm/robot_0.safetensors.losses.csv`).
+pub fn losses_csv_path(model: &Path) -> PathBuf {
+    let mut name = model.file_name().unwrap_or_default().to_os_string();
+    name.push(LOSSES_FILE_SUFFIX);
+    model.with_file_name(name)
+}
 
 /// The LSTM training hyper-parameters (the paper's: 50 epochs, batch 32, Adam 5e-4, L2 1e-5).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -78,4 +94,22 @@ pub struct EpochLoss {
     pub val_loss: Option<f64>,
     /// Validation RMSE in metres.
     pub val_rmse_m: Option<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::{Path, PathBuf};
+
+    #[test]
+    fn files_beside_a_model() {
+        let model = Path::new("lstm/robot_0.safetensors");
+        assert_eq!(
+            super::lstm_outcome_path(model),
+            PathBuf::from("lstm/robot_0.json")
+        );
+        assert_eq!(
+            super::losses_csv_path(model),
+            PathBuf::from("lstm/robot_0.safetensors.losses.csv")
+        );
+    }
 }

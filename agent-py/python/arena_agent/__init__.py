@@ -2,14 +2,16 @@
 
 Everything that is not a neural network is the Rust code the Rust agent runs, through the
 native module :mod:`arena_agent._native` (protocol: observations, commands, telemetry, keys;
-core: self-identification, state, reward, Cr, Boltzmann policy, replay buffer, history). Only
-the networks are PyTorch (:mod:`arena_agent.models`). See ``python -m arena_agent --help``.
+core: self-identification, state, reward, Cr, Boltzmann policy, replay buffer, history;
+records: the files it writes, checked by their Rust types). Only the networks are PyTorch
+(:mod:`arena_agent.models`). See ``python -m arena_agent --help``.
 """
 
 from arena_agent._native import (
     ACTIONS_RADPS,
     DEFAULT_KT_PERIOD_STEPS,
     DEFAULT_PREFIX,
+    EPOCH_LOSS_HEADER,
     FEATURE_LEN,
     FRONTAL_HALF_ANGLE_DEG,
     HISTORY_HEADER,
@@ -20,6 +22,7 @@ from arena_agent._native import (
     N_ACTIONS,
     OBSERVATION_MSG,
     PROTOCOL_VERSION,
+    SCHEMA_VERSION,
     STATE_LEN,
     TARGET_LEN,
     WINDOW_LEN,
@@ -48,12 +51,15 @@ from arena_agent._native import (
     frontal_min_m,
     k_t,
     load_windows,
+    losses_csv_path,
+    lstm_outcome_path,
     metric_distance,
     nearest_other,
     read_history,
     sample_action,
     validate_prefix,
     wrap_angle_rad,
+    write_lstm_outcome,
     zone_minima,
 )
 from arena_agent import keys
@@ -64,6 +70,7 @@ __all__ = [
     "ACTIONS_RADPS",
     "DEFAULT_KT_PERIOD_STEPS",
     "DEFAULT_PREFIX",
+    "EPOCH_LOSS_HEADER",
     "FEATURE_LEN",
     "FRONTAL_HALF_ANGLE_DEG",
     "HISTORY_HEADER",
@@ -74,6 +81,7 @@ __all__ = [
     "N_ACTIONS",
     "OBSERVATION_MSG",
     "PROTOCOL_VERSION",
+    "SCHEMA_VERSION",
     "STATE_LEN",
     "TARGET_LEN",
     "WINDOW_LEN",
@@ -103,11 +111,14 @@ __all__ = [
     "k_t",
     "keys",
     "load_windows",
+    "losses_csv_path",
+    "lstm_outcome_path",
     "metric_distance",
     "nearest_other",
     "read_history",
     "sample_action",
     "validate_prefix",
     "wrap_angle_rad",
+    "write_lstm_outcome",
     "zone_minima",
 ]

@@ -304,3 +304,26 @@ class HistoryWriter:
 
 def read_history(path: _Path) -> tuple[npt.NDArray[np.uint64], _F32, int]: ...
 def load_windows(paths: Sequence[_Path], len: int = 20) -> tuple[_F32, _F32, int]: ...
+
+# ------------------------------------------------------------------------------------ records
+
+SCHEMA_VERSION: int
+"""``arena_records::SCHEMA_VERSION``: every JSON record carries it as ``schema_version``."""
+EPOCH_LOSS_HEADER: str
+"""The header line of ``<model>.losses.csv`` (``arena_records::EpochLoss``), newline included."""
+
+def write_lstm_outcome(path: _Path, json_text: str) -> None:
+    """Parses ``json_text`` as an ``arena_records::LstmOutcome`` and writes it to ``path``
+    atomically (pretty JSON); ``ValueError`` naming the field if one is missing, unknown or of the
+    wrong type, or if ``schema_version`` is not :data:`SCHEMA_VERSION`."""
+
+def lstm_outcome_path(model: _Path) -> Path:
+    """``<model>.json``: the model's extension replaced by ``json``."""
+
+def losses_csv_path(model: _Path) -> Path:
+    """``<model>.losses.csv``: the default loss file of ``model``."""
+
+def epoch_loss_row(
+    epoch: int, train_loss: float, val_loss: float | None, val_rmse_m: float | None
+) -> str:
+    """One ``<model>.losses.csv`` row (``arena_records::EpochLoss``), newline included."""

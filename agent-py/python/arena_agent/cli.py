@@ -232,6 +232,7 @@ def cmd_train(argv: Sequence[str], prog: str) -> int:
         print("no validation split: no test RMSE")
     print(f"model: {a.out}")
     print(f"losses: {r.losses_csv}")
+    print(f"outcome: {r.outcome_json}")
     return 0
 
 

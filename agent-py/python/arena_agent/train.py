@@ -5,14 +5,21 @@ Same data (the history CSVs, windowed by the Rust core: 20 consecutive ticks, ne
 gap, next tick's positions as target), same split (the last ``round(n · val_fraction)`` windows
 validate), same statistics (fitted on the training split), same loss (MSE of standardised
 targets), optimiser (``torch.optim.Adam`` with L2 ``weight_decay``), dropout, per-epoch report,
-early stopping, model file and ``epoch,train_loss,val_loss,val_rmse_m`` loss CSV. The shuffling
-and dropout masks come from PyTorch's generator, so the weights differ from Rust's.
+early stopping and model file. The shuffling and dropout masks come from PyTorch's generator, so
+the weights differ from Rust's.
+
+Beside the model, the records of ``arena-records`` (written by the native module, which parses
+them into the Rust types first, so this file states values, never the format): ``<model>.json``
+(``LstmOutcome``, atomically, at the end) and ``<model>.losses.csv`` (``EpochLoss`` rows, one per
+epoch as it ends).
 """
 
 from __future__ import annotations
 
 import copy
+import json
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +28,16 @@ import numpy as np
 import torch
 from torch import nn
 
-from arena_agent._native import WINDOW_LEN, load_windows
+from arena_agent._native import (
+    EPOCH_LOSS_HEADER,
+    SCHEMA_VERSION,
+    WINDOW_LEN,
+    epoch_loss_row,
+    load_windows,
+    losses_csv_path,
+    lstm_outcome_path,
+    write_lstm_outcome,
+)
 from arena_agent.models import LstmPredictor
 
 
@@ -67,15 +83,11 @@ class TrainOutcome:
     final_val_rmse: float | None = None
     baseline_rmse_m: float | None = None
     losses_csv: Path | None = None
+    outcome_json: Path | None = None
 
 
 def _round_half_away(x: float) -> int:
     return int(math.floor(x + 0.5))
-
-
-def f32_str(x: float) -> str:
-    """``x`` as float32 in Rust's ``Display`` form (shortest round trip, no exponent)."""
-    return np.format_float_positional(np.float32(x), unique=True, trim="-")
 
 
 def baseline_rmse(inputs: np.ndarray, targets: np.ndarray, val_fraction: float) -> float | None:
@@ -183,23 +195,21 @@ def train_lstm(
     on_epoch: Callable[[EpochReport], None] = lambda _: None,
 ) -> TrainOutcome:
     """Reads the histories, trains a fresh predictor (seeded with ``config.seed``), writes the
-    loss CSV as it goes and the model at the end."""
+    loss CSV as it goes, then the model and ``<model>.json``."""
+    started = time.monotonic()
     inputs, targets, _torn = load_windows([str(p) for p in data], WINDOW_LEN)
     if len(inputs) == 0:
         raise ValueError(f"no complete {WINDOW_LEN}-tick window in {[str(p) for p in data]}")
-    losses_csv = losses_csv or out.with_name(out.name + ".losses.csv")
+    losses_csv = losses_csv or losses_csv_path(out)
     losses_csv.parent.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(config.seed)
     model = LstmPredictor()
     with open(losses_csv, "w", encoding="utf-8") as csv:
-        csv.write("epoch,train_loss,val_loss,val_rmse_m\n")
+        csv.write(EPOCH_LOSS_HEADER)
 
         def report(epoch: EpochReport) -> None:
-            opt = lambda v: "" if v is None else f32_str(v)  # noqa: E731
-            csv.write(
-                f"{epoch.epoch},{f32_str(epoch.train_loss)},{opt(epoch.val_loss)},"
-                f"{opt(epoch.val_rmse)}\n"
-            )
+            csv.write(epoch_loss_row(epoch.epoch, epoch.train_loss, epoch.val_loss,
+                                     epoch.val_rmse))
             csv.flush()
             on_epoch(epoch)
 
@@ -208,4 +218,26 @@ def train_lstm(
     model.save(out)
     outcome.baseline_rmse_m = baseline_rmse(inputs, targets, config.val_fraction)
     outcome.losses_csv = losses_csv
+    outcome.outcome_json = lstm_outcome_path(out)
+    record = {
+        "schema_version": SCHEMA_VERSION,
+        "language": "python",
+        "data": [str(p) for p in data],
+        "settings": {
+            "epochs": config.epochs,
+            "batch_size": config.batch_size,
+            "lr": config.lr,
+            "weight_decay": config.weight_decay,
+            "val_fraction": config.val_fraction,
+            "early_stopping": config.early_stopping,
+        },
+        "seed": config.seed,
+        "train_samples": outcome.n_train,
+        "val_samples": outcome.n_val,
+        "epochs_run": len(outcome.epochs),
+        "test_rmse_m": outcome.final_val_rmse,
+        "baseline_rmse_m": outcome.baseline_rmse_m,
+        "wall_secs": time.monotonic() - started,
+    }
+    write_lstm_outcome(outcome.outcome_json, json.dumps(record, allow_nan=False))
     return outcome
