@@ -6,10 +6,10 @@
 #
 # Idempotent and fast when already done: the packages are reinstalled only when
 # requirements.txt changed, the native module rebuilt only when its Rust sources (or those of
-# arena-protocol / arena-core / arena-records) changed. Needs python3 >= 3.11 (PYTHON=... to
-# choose another), a Rust toolchain, and PyPI through pip. First run: about 1.5 min and 5.5 GB
-# (torch's Linux wheel is the CUDA build and brings its nvidia-* packages), plus ~1 min to
-# compile.
+# arena-protocol / arena-core / arena-records) or the commit changed. Needs python3 >= 3.11
+# (PYTHON=... to choose another), a Rust toolchain, and PyPI through pip. First run: about
+# 1.5 min and 5.5 GB (torch's Linux wheel is the CUDA build and brings its nvidia-* packages),
+# plus ~1 min to compile.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
@@ -35,10 +35,15 @@ if [[ "$(cat "$req_stamp" 2>/dev/null || true)" != "$req_hash" ]]; then
     echo "$req_hash" >"$req_stamp"
 fi
 
-# Everything the native module is built from.
-mapfile -t sources < <(find agent-py/src protocol/src protocol/msg core/src records/src -type f | sort)
-native_hash="$(hash_of agent-py/Cargo.toml agent-py/Cargo.lock agent-py/pyproject.toml \
-    protocol/Cargo.toml core/Cargo.toml records/Cargo.toml "${sources[@]}")"
+# Everything the native module is built from, and the commit it reports (`GIT_COMMIT`).
+mapfile -t sources < <(find agent-py/src protocol/src protocol/msg core/src records/src \
+    build-info/src -type f | sort)
+native_hash="$({
+    hash_of agent-py/Cargo.toml agent-py/Cargo.lock agent-py/pyproject.toml agent-py/build.rs \
+        protocol/Cargo.toml core/Cargo.toml records/Cargo.toml build-info/Cargo.toml \
+        "${sources[@]}"
+    git -C "$root" rev-parse HEAD 2>/dev/null || true
+} | sha256sum | cut -d' ' -f1)"
 native_stamp="$venv/.arena-native.sha256"
 if [[ "$(cat "$native_stamp" 2>/dev/null || true)" != "$native_hash" ]] \
     || ! "$venv/bin/python" -c 'import arena_agent._native' 2>/dev/null; then

@@ -26,6 +26,12 @@ fn dataset_error(e: DatasetError) -> PyErr {
     }
 }
 
+/// A configuration as the JSON text of its Rust type (`agent.json`'s `hyperparameters` groups:
+/// the same keys the Rust agent writes, from the same `serde` derive).
+fn config_json(value: &impl serde::Serialize) -> PyResult<String> {
+    serde_json::to_string(value).map_err(value_error)
+}
+
 fn parse_metric(s: &str) -> PyResult<Metric> {
     s.parse().map_err(value_error)
 }
@@ -140,6 +146,10 @@ impl PyStateConfig {
     #[getter]
     fn order(&self) -> &'static str {
         self.inner.order.as_str()
+    }
+    /// The configuration as the JSON of the Rust `StateConfig`.
+    fn to_json(&self) -> PyResult<String> {
+        config_json(&self.inner)
     }
     fn __repr__(&self) -> String {
         format!("{:?}", self.inner)
@@ -293,6 +303,11 @@ impl PySelfIdentifier {
         self.inner.reset();
     }
 
+    /// Its configuration as the JSON of the Rust `IdentifyConfig`.
+    fn config_json(&self) -> PyResult<String> {
+        config_json(self.inner.config())
+    }
+
     /// Reports whether an earlier identification was right.
     fn record_truth(&mut self, was_correct: bool) {
         self.inner.record_truth(was_correct);
@@ -353,6 +368,11 @@ impl PyRewardConfig {
     fn reward_for_scan(&self, next_scan: &Bound<'_, PyAny>) -> PyResult<f64> {
         Ok(self.inner.reward_for_scan(&f32_vec(next_scan)?))
     }
+
+    /// The configuration as the JSON of the Rust `RewardConfig`.
+    fn to_json(&self) -> PyResult<String> {
+        config_json(&self.inner)
+    }
 }
 
 /// Metric, thresholds, values and weight k of the anticipation term Cr.
@@ -412,6 +432,11 @@ impl PyAnticipationConfig {
     /// k · Cr.
     fn weighted(&self, cr: f64) -> f64 {
         self.inner.weighted(cr)
+    }
+
+    /// The configuration as the JSON of the Rust `AnticipationConfig`.
+    fn to_json(&self) -> PyResult<String> {
+        config_json(&self.inner)
     }
 }
 
@@ -498,6 +523,11 @@ impl PyBoltzmannPolicy {
     /// k_t at decision `step`.
     fn k_t(&self, step: u64) -> f64 {
         self.inner.k_t(step)
+    }
+
+    /// The schedule as the JSON of the Rust `BoltzmannPolicy`.
+    fn to_json(&self) -> PyResult<String> {
+        config_json(&self.inner)
     }
 
     /// Draws the action for Q-values `q` (float32) at decision `step`.

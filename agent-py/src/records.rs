@@ -1,4 +1,5 @@
-//! `arena-records` for Python: the records `train-lstm` writes, declared once in Rust. Python
+//! `arena-records` for Python: the records the agent (`agent.json`) and `train-lstm` write,
+//! declared once in Rust. Python
 //! hands its values over as JSON text (or as numbers for a CSV row); parsing them into the Rust
 //! record type is what checks them, so a missing, unknown or mistyped field is an error naming
 //! it, never a file that only looks right.
@@ -6,8 +7,8 @@
 use std::path::PathBuf;
 
 use arena_records::{
-    losses_csv_path, lstm_outcome_path, parse_json, write_json_atomic, CsvRecord, EpochLoss,
-    JsonRecord, LstmOutcome, RecordError, SCHEMA_VERSION,
+    losses_csv_path, lstm_outcome_path, parse_json, write_json_atomic, AgentRecord, CsvRecord,
+    EpochLoss, JsonRecord, LstmOutcome, RecordError, SCHEMA_VERSION,
 };
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
@@ -29,6 +30,12 @@ fn write_record<T: JsonRecord>(path: PathBuf, json_text: &str) -> PyResult<()> {
 #[pyfunction]
 fn write_lstm_outcome(path: PathBuf, json_text: &str) -> PyResult<()> {
     write_record::<LstmOutcome>(path, json_text)
+}
+
+/// Writes `robot_<k>/agent.json`: `json_text` must be an `arena_records::AgentRecord`.
+#[pyfunction]
+fn write_agent_record(path: PathBuf, json_text: &str) -> PyResult<()> {
+    write_record::<AgentRecord>(path, json_text)
 }
 
 /// Where the outcome of `model` goes (`robot_0.safetensors` → `robot_0.json`).
@@ -65,8 +72,10 @@ fn epoch_loss_row(
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SCHEMA_VERSION", SCHEMA_VERSION)?;
+    m.add("GIT_COMMIT", env!("ARENA_GIT_COMMIT"))?;
     m.add("EPOCH_LOSS_HEADER", EpochLoss::header())?;
     m.add_function(wrap_pyfunction!(write_lstm_outcome, m)?)?;
+    m.add_function(wrap_pyfunction!(write_agent_record, m)?)?;
     m.add_function(wrap_pyfunction!(py_lstm_outcome_path, m)?)?;
     m.add_function(wrap_pyfunction!(py_losses_csv_path, m)?)?;
     m.add_function(wrap_pyfunction!(epoch_loss_row, m)?)?;

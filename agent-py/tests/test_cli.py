@@ -1,15 +1,23 @@
 """``python -m arena_agent`` takes exactly the options of ``arena-agent`` (so that ``arena run``
-can start either with the same flags), with the same defaults where they are printed."""
+can start either with the same flags), with the same defaults where they are printed, and for
+the same flags both describe themselves (``--agent-record``) with the same options and
+hyper-parameters."""
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
+import time
+from pathlib import Path
 
 import pytest
 
+from arena_agent import SCHEMA_VERSION
 from arena_agent.cli import make_policy, run_parser, train_parser
-from harness import PYTHON, binary
+from harness import PYTHON, ROOT, Proc, binary, free_port
+
+NN_FIXTURES = ROOT / "agent-rs" / "nn" / "tests" / "fixtures"
 
 
 def rust_options(*sub: str) -> set[str]:
@@ -82,3 +90,95 @@ def test_only_a_final_status_ends_the_link() -> None:
     for text in ('{"tick":3,"state":"waiting"}', '{"state":"running"}', '{"state":"paused"}',
                  '{"state":7}', "[1]", "not json", ""):
         assert not run_is_over(text.encode()), text
+
+
+# ------------------------------------------------------------------------ --agent-record
+
+
+def same_json(a: object, b: object, path: str = "") -> list[str]:
+    """Where two JSON values differ, in type (int vs float too) or value."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = [f"{path}.{k}: only in the first" for k in sorted(set(a) - set(b))]
+        out += [f"{path}.{k}: only in the second" for k in sorted(set(b) - set(a))]
+        for k in sorted(set(a) & set(b)):
+            out += same_json(a[k], b[k], f"{path}.{k}")
+        return out
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [d for i, (x, y) in enumerate(zip(a, b)) for d in same_json(x, y, f"{path}[{i}]")]
+    if type(a) is not type(b) or a != b:
+        return [f"{path}: {a!r} vs {b!r}"]
+    return []
+
+
+def agent_records(tmp_path: Path, *flags: object) -> dict[str, dict]:
+    """Starts both agents with `flags` (`{tmp}` is `tmp_path`) and `--agent-record`, no server
+    anywhere: each must have written its record while it still waits for the server (then it is
+    killed by PID)."""
+    flags = tuple(str(f).replace("{tmp}", str(tmp_path)) for f in flags)
+    port = free_port()
+    procs, records = {}, {}
+    for language, command in (
+        ("rust", [binary("arena-agent")]),
+        ("python", [PYTHON, "-m", "arena_agent", "run"]),
+    ):
+        record = tmp_path / language / "robot_1" / "agent.json"
+        args = [*command, "--robot", "1", *flags, "--connect",
+                f"tcp/127.0.0.1:{port}", "--wait-server-secs", "60", "--agent-record", record]
+        procs[language] = (Proc(language, args, tmp_path / f"{language}.log"), record)
+    try:
+        deadline = time.monotonic() + 60
+        for language, (proc, record) in procs.items():
+            while not record.is_file():
+                assert proc.popen.poll() is None, f"{language} exited:\n{proc.log_text()}"
+                assert time.monotonic() < deadline, f"no {record}:\n{proc.log_text()}"
+                time.sleep(0.05)
+            assert proc.popen.poll() is None, "the record comes before the wait for the server"
+            records[language] = json.loads(record.read_text())
+            assert records[language]["options"].pop("agent_record") == str(record)
+            assert records[language]["argv"][-len(flags) - 8:-6] == ["--robot", "1", *flags]
+    finally:
+        for proc, _ in procs.values():
+            proc.kill()
+    return records
+
+
+@pytest.mark.parametrize("flags", [
+    (),
+    ("--policy", "avoid", "--turn-radps", "0.5", "--speed-mps", "0.2"),
+    ("--policy", "dqn", "--seed", "7", "--warmup-steps", "100", "--k", "0.5",
+     "--pose-order", "received", "--target-sync-steps", "0", "--buffer-capacity", "500",
+     "--prefix", "arena_twin", "--record", "{tmp}/history.csv"),
+    ("--policy", "dqn", "--anticipation", "lstm", "--metric", "squared_euclidean",
+     "--model", NN_FIXTURES / "lstm_torch.safetensors",
+     "--load-model", NN_FIXTURES / "dqn_torch.safetensors"),
+], ids=["random-defaults", "avoid", "dqn", "dqn-lstm-loaded"])
+def test_agent_records_are_the_same_in_both_languages(tmp_path: Path, flags) -> None:
+    records = agent_records(tmp_path, *flags)
+    rust, python = records["rust"], records["python"]
+    assert same_json(rust["options"], python["options"]) == []
+    assert same_json(rust["hyperparameters"], python["hyperparameters"]) == []
+    assert (rust["language"], python["language"]) == ("rust", "python")
+    for r in (rust, python):
+        assert r["schema_version"] == SCHEMA_VERSION and r["robot"] == 1
+        assert r["version"] == "0.1.0"
+        assert re.fullmatch(r"[0-9a-f]{12}(\+dirty)?|unknown", r["commit"]), r["commit"]
+    # Every run option is there, with its value.
+    assert set(python["options"]) == {
+        o[2:].replace("-", "_") for o in python_options(run_parser("x"))} - {"agent_record"}
+    assert rust["options"]["robot"] == 1 and rust["options"]["connect"][0].startswith("tcp/")
+    hyper = rust["hyperparameters"]
+    if "dqn" not in flags:
+        assert hyper == {}
+        return
+    assert hyper["dqn"]["gamma"] == 0.9 and hyper["dqn"]["lr"] == 0.0075
+    assert hyper["dqn"]["layer_sizes"] == [11, 50, 50, 50, 3]
+    assert hyper["boltzmann"] == {"period_steps": 10_000}
+    assert hyper["reward"]["collision_threshold_m"] == 0.225
+    assert ("lstm" in hyper) == ("lstm" in flags)
+    if "lstm" in flags:
+        assert hyper["anticipation"]["metric"] == "squared_euclidean"
+        assert hyper["lstm"]["hidden"] == 50 and hyper["lstm"]["layers"] == 2
+    else:
+        assert hyper["warmup_steps"] == 100 and hyper["buffer_capacity"] == 500
+        assert hyper["dqn"]["target_sync_steps"] == 0 and hyper["dqn"]["anticipation_weight"] == 0.5
+        assert hyper["state"]["order"] == "received"

@@ -102,6 +102,18 @@ def test_arena_run_agents_mixed_one_command(tmp_path: Path) -> None:
     assert "arena_agent::link" in log_0, log_0
     for k in range(2):
         assert len((run / f"robot_{k}" / "history.csv").read_text().splitlines()) == 2001
+    # Each agent described itself in robot_<k>/agent.json: same settings in both languages,
+    # but for the robot and the seed `arena run` gives each.
+    records = [json.loads((run / f"robot_{k}" / "agent.json").read_text()) for k in range(2)]
+    assert [r["language"] for r in records] == ["rust", "python"]
+    assert [r["robot"] for r in records] == [0, 1]
+    for r in records:
+        assert r["options"]["record"] == str(run / f"robot_{r['robot']}" / "history.csv")
+        for key in ("robot", "seed", "record", "agent_record"):
+            r["options"].pop(key)
+        r["hyperparameters"]["dqn"].pop("seed")
+    assert records[0]["options"] == records[1]["options"]
+    assert records[0]["hyperparameters"] == records[1]["hyperparameters"]
 
 
 def test_arena_paper_quick_with_mixed_agents(tmp_path: Path) -> None:

@@ -7,6 +7,7 @@
 //! (anticipation with a full 20-step history) predict positions at t+1 → Cr_t → store
 //! (s_{t−1}, a_{t−1}, R_t, Cr_t, s_t) → one training step after the warm-up → act a_t.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
@@ -14,13 +15,16 @@ use arena_core::{
     build_state, AnticipationConfig, BoltzmannPolicy, HistoryRow, HistoryWriter, IdentifyConfig,
     Pose2, ReplayBuffer, RewardConfig, RollingHistory, SelfIdentifier, State, StateConfig,
 };
-use arena_nn::{Dqn, DqnConfig, DqnSample, LstmPredictor, Window, WINDOW};
+use arena_nn::{
+    Dqn, DqnConfig, DqnSample, LstmPredictor, Window, N_ACTIONS, N_FEATURES, N_OUTPUTS, STATE_DIM,
+    WINDOW,
+};
 use arena_protocol::msg::{Observation, Pose};
 use arena_protocol::telemetry::Telemetry;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::policy::{Action, Decision, Policy};
+use crate::policy::{Action, Decision, DecisionInputs, Policy};
 
 /// Mixed into the seed of the policy/replay RNG so that it is a different stream from the one
 /// that initialises the weights (which uses the seed itself).
@@ -92,8 +96,18 @@ pub struct Learner {
     recorder: Option<HistoryWriter>,
     rng: ChaCha8Rng,
     previous: Option<(State, usize)>,
+    last_probabilities: Vec<f64>,
     decisions: u64,
     last_tick: Option<u64>,
+}
+
+/// `value` as the JSON a record holds: through its text, so that an `f32` is the number it
+/// prints as (`0.9`), not its binary widening (`0.8999999761581421`).
+fn record_value(value: &impl serde::Serialize) -> serde_json::Value {
+    serde_json::to_string(value)
+        .ok()
+        .and_then(|text| serde_json::from_str(&text).ok())
+        .unwrap_or(serde_json::Value::Null)
 }
 
 fn pose2(p: &Pose) -> Pose2 {
@@ -150,6 +164,7 @@ impl Learner {
             lstm,
             config,
             previous: None,
+            last_probabilities: Vec::new(),
             decisions: 0,
             last_tick: None,
         })
@@ -222,6 +237,7 @@ impl Learner {
         let choice = self.boltzmann.choose(&q, self.decisions, &mut self.rng);
         self.decisions += 1;
         self.previous = Some((state, choice.action));
+        self.last_probabilities = choice.probabilities;
         telemetry.action = Some(choice.action);
         telemetry.q_values = q.iter().map(|&v| f64::from(v)).collect();
         telemetry.k_t = Some(choice.k_t);
@@ -242,6 +258,57 @@ impl Learner {
 impl Policy for Learner {
     fn decide(&mut self, obs: &Observation) -> Result<Decision> {
         Learner::decide(self, obs)
+    }
+
+    /// The settings in force (after loading: the DQN's width is the file's), grouped by the
+    /// component that uses them; each group is that component's configuration as serialised
+    /// by the shared crates, so the Python agent reports the same keys from the same types.
+    fn hyperparameters(&self) -> BTreeMap<String, serde_json::Value> {
+        let c = &self.config;
+        let dqn_config = self.dqn.config();
+        let mut dqn = record_value(dqn_config);
+        let h = dqn_config.hidden;
+        dqn["layer_sizes"] = serde_json::json!([STATE_DIM, h, h, h, N_ACTIONS]);
+        let actions: Vec<f64> = (0..N_ACTIONS)
+            .filter_map(|i| arena_core::action_angular_radps_with(i, c.turn_radps))
+            .collect();
+        let mut out = BTreeMap::from([
+            ("dqn".to_string(), dqn),
+            ("state".to_string(), record_value(&c.state)),
+            ("reward".to_string(), record_value(&c.reward)),
+            (
+                "identify".to_string(),
+                record_value(self.identifier.config()),
+            ),
+            ("boltzmann".to_string(), record_value(&self.boltzmann)),
+            ("warmup_steps".to_string(), c.warmup_steps.max(1).into()),
+            ("buffer_capacity".to_string(), self.replay.capacity().into()),
+            ("linear_mps".to_string(), c.linear_mps.into()),
+            ("turn_radps".to_string(), c.turn_radps.into()),
+            ("actions_radps".to_string(), actions.into()),
+        ]);
+        if let Some(lstm) = &self.lstm {
+            out.insert("anticipation".into(), record_value(&c.anticipation));
+            let l = lstm.config();
+            out.insert(
+                "lstm".into(),
+                serde_json::json!({
+                    "hidden": l.hidden,
+                    "layers": l.layers,
+                    "window": WINDOW,
+                    "features": N_FEATURES,
+                    "outputs": N_OUTPUTS,
+                }),
+            );
+        }
+        out
+    }
+
+    fn last_inputs(&self) -> Option<DecisionInputs> {
+        self.previous.map(|(state, _)| DecisionInputs {
+            state: state.to_vec(),
+            probabilities: self.last_probabilities.clone(),
+        })
     }
 
     fn finish(&mut self) -> Result<()> {

@@ -11,6 +11,7 @@ pub use arena_core as core;
 #[cfg(feature = "nn")]
 pub use arena_nn as nn;
 
+pub mod agent_record;
 #[cfg(feature = "nn")]
 pub mod learner;
 #[cfg(feature = "link")]
@@ -18,3 +19,4 @@ pub mod link;
 pub mod policy;
 #[cfg(feature = "nn")]
 pub mod train;
+pub mod twin;

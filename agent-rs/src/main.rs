@@ -1,9 +1,11 @@
 //! `arena-agent`: drive robot K of an arena with a policy, or train an LSTM predictor.
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
+use arena_agent::agent_record::{agent_record, write_agent_record};
 use arena_agent::learner::{Learner, LearnerConfig};
 use arena_agent::link::{self, LinkOptions};
 use arena_agent::policy::{Avoid, Policy, RandomTurns, Straight, PAPER_LINEAR_MPS};
@@ -31,9 +33,24 @@ struct Cli {
 enum Cmd {
     /// Train the LSTM predictor on recorded histories (`--record` files).
     TrainLstm(TrainArgs),
+    /// Decide recorded observations instead of a live arena's, printing one JSON line per tick
+    /// (see `arena_agent::twin`; for the tests that compare the Rust and the Python agent).
+    #[command(hide = true)]
+    Twin(Box<TwinArgs>),
 }
 
 #[derive(Args)]
+struct TwinArgs {
+    /// Observations of one robot, in tick order (`[u32 LE length][CDR]` records).
+    #[arg(long, value_name = "FILE")]
+    observations: PathBuf,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+/// The options of a run. Serialised (by their long names, underscores) into `agent.json`'s
+/// `options`, with the connection flags added by [`options`].
+#[derive(Args, serde::Serialize)]
 struct RunArgs {
     /// Robot index to drive.
     #[arg(long)]
@@ -88,7 +105,12 @@ struct RunArgs {
     /// Seconds to wait for the server before giving up.
     #[arg(long, default_value_t = 30.0)]
     wait_server_secs: f64,
+    /// Describe this agent (robot, version, commit, options, hyper-parameters) in this JSON
+    /// file when it starts, before it looks for the server.
+    #[arg(long, value_name = "FILE")]
+    agent_record: Option<PathBuf>,
     #[command(flatten)]
+    #[serde(skip)]
     connect: ConnectArgs,
 }
 
@@ -149,14 +171,75 @@ fn real_main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Some(Cmd::TrainLstm(args)) => train(args),
+        Some(Cmd::Twin(args)) => twin(*args),
         None => run(cli.run),
     }
+}
+
+/// Every option of `cli` by its long name (underscores) with the value used.
+fn options(cli: &RunArgs) -> Result<BTreeMap<String, serde_json::Value>> {
+    let serde_json::Value::Object(fields) = serde_json::to_value(cli)? else {
+        bail!("the options do not serialise to an object");
+    };
+    let mut options: BTreeMap<_, _> = fields.into_iter().collect();
+    let c = &cli.connect;
+    let connect = [
+        ("mode", c.mode.map(|m| m.as_str()).into()),
+        ("listen", c.listen.clone().into()),
+        ("connect", c.connect.clone().into()),
+        (
+            "zenoh_config",
+            c.zenoh_config
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .into(),
+        ),
+        ("cfg", c.cfg.clone().into()),
+        ("prefix", c.prefix.clone().into()),
+    ];
+    options.extend(connect.map(|(k, v)| (k.to_string(), v)));
+    Ok(options)
+}
+
+/// Writes `--agent-record`, if asked for.
+fn record_agent(cli: &RunArgs, robot: usize, policy: &dyn Policy) -> Result<()> {
+    if let Some(path) = &cli.agent_record {
+        let record = agent_record(robot, options(cli)?, policy.hyperparameters());
+        write_agent_record(path, &record)
+            .with_context(|| format!("--agent-record {}", path.display()))?;
+    }
+    Ok(())
 }
 
 fn run(cli: RunArgs) -> Result<()> {
     let Some(robot) = cli.robot else {
         bail!("--robot K is required (or use the train-lstm subcommand)");
     };
+    let mut policy = build_policy(&cli)?;
+    record_agent(&cli, robot, policy.as_ref())?;
+    let opts = LinkOptions {
+        robot,
+        connect: cli.connect,
+        wait_server: Duration::from_secs_f64(cli.wait_server_secs),
+    };
+    link::run(&opts, policy.as_mut())?;
+    Ok(())
+}
+
+fn twin(args: TwinArgs) -> Result<()> {
+    let cli = args.run;
+    let Some(robot) = cli.robot else {
+        bail!("--robot K is required");
+    };
+    let observations = arena_agent::twin::read_observations(&args.observations)?;
+    let mut policy = build_policy(&cli)?;
+    record_agent(&cli, robot, policy.as_ref())?;
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    arena_agent::twin::run(policy.as_mut(), &observations, &mut out)
+}
+
+/// Checks the options and builds the policy they ask for.
+fn build_policy(cli: &RunArgs) -> Result<Box<dyn Policy>> {
     if !(cli.wait_server_secs.is_finite() && cli.wait_server_secs > 0.0) {
         bail!("--wait-server-secs must be positive");
     }
@@ -171,7 +254,7 @@ fn run(cli: RunArgs) -> Result<()> {
         },
         other => bail!("unknown --anticipation {other:?}: expected none or lstm"),
     };
-    let mut policy: Box<dyn Policy> = match cli.policy.as_str() {
+    let policy: Box<dyn Policy> = match cli.policy.as_str() {
         "straight" => Box::new(Straight {
             linear_mps: cli.speed_mps,
         }),
@@ -209,13 +292,7 @@ fn run(cli: RunArgs) -> Result<()> {
     if cli.policy != "dqn" && (cli.record.is_some() || cli.model.is_some()) {
         bail!("--record and --model need --policy dqn");
     }
-    let opts = LinkOptions {
-        robot,
-        connect: cli.connect,
-        wait_server: Duration::from_secs_f64(cli.wait_server_secs),
-    };
-    link::run(&opts, policy.as_mut())?;
-    Ok(())
+    Ok(policy)
 }
 
 fn train(args: TrainArgs) -> Result<()> {

@@ -1,6 +1,8 @@
 //! Policies: a decision per observation. The DQN of the paper plugs in as one more
 //! implementation of [`Policy`].
 
+use std::collections::BTreeMap;
+
 use arena_protocol::msg::Observation;
 use arena_protocol::telemetry::Telemetry;
 use rand::{Rng, SeedableRng};
@@ -29,6 +31,15 @@ pub struct Decision {
     pub telemetry: Option<Telemetry>,
 }
 
+/// What a learning policy's last decision was computed from, beyond its telemetry.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DecisionInputs {
+    /// The DQN's state s_t.
+    pub state: Vec<f32>,
+    /// π(·|s_t), the Boltzmann probabilities the action was drawn from.
+    pub probabilities: Vec<f64>,
+}
+
 /// Chooses one action per observation. Called once per tick, in tick order.
 pub trait Policy {
     /// The decision for this observation. An error ends the agent (with its records kept).
@@ -37,6 +48,18 @@ pub trait Policy {
     /// Called once when the run ends: flush records, save models.
     fn finish(&mut self) -> anyhow::Result<()> {
         Ok(())
+    }
+
+    /// Every learner setting the policy uses, by name, with its value (`agent.json`'s
+    /// `hyperparameters`); empty for scripted policies.
+    fn hyperparameters(&self) -> BTreeMap<String, serde_json::Value> {
+        BTreeMap::new()
+    }
+
+    /// What the last decision was computed from (for `arena-agent twin`, which compares the
+    /// languages' agents tick by tick); `None` for scripted policies.
+    fn last_inputs(&self) -> Option<DecisionInputs> {
+        None
     }
 }
 

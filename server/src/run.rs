@@ -25,9 +25,9 @@ pub struct RunOptions {
     pub out_dir: Option<PathBuf>,
     /// How to start each robot's agent.
     pub agents: AgentLaunch,
-    /// Extra arguments for every agent (policy and its options). `--robot`, `--seed` and the
-    /// connection flags are added per robot; in each argument `{robot}` becomes the robot index
-    /// and `{run}` the run directory.
+    /// Extra arguments for every agent (policy and its options). `--robot`, `--seed`, the
+    /// connection flags and `--agent-record {run}/robot_{robot}/agent.json` are added per robot;
+    /// in each argument `{robot}` becomes the robot index and `{run}` the run directory.
     pub agent_args: Vec<String>,
     /// Draw a progress bar on the terminal.
     pub progress_bar: bool,
@@ -222,6 +222,8 @@ impl Agents {
                 .arg("--seed")
                 .arg(agent_seed(opts.config.sim.seed, robot).to_string())
                 .args(connect.to_cli_args())
+                .arg("--agent-record")
+                .arg(dir.join(format!("robot_{robot}")).join("agent.json"))
                 .args(opts.agent_args.iter().map(|a| {
                     a.replace("{robot}", &robot.to_string())
                         .replace("{run}", &dir.display().to_string())

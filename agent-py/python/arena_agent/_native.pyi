@@ -150,6 +150,8 @@ class StateConfig:
     def zone_half_angle_deg(self) -> float: ...
     @property
     def order(self) -> str: ...
+    def to_json(self) -> str:
+        """The configuration as the JSON of the Rust ``StateConfig``."""
 
 def build_state(
     config: StateConfig, linear_mps: float, scan: _Floats, poses: _Poses, self_index: int
@@ -195,6 +197,8 @@ class SelfIdentifier:
     def identify(self, odom: _Pose, scan: _Floats, poses: _Poses) -> Identification: ...
     def predict(self, odom: _Pose) -> _Pose | None: ...
     def reset(self) -> None: ...
+    def config_json(self) -> str:
+        """Its configuration as the JSON of the Rust ``IdentifyConfig``."""
     def record_truth(self, was_correct: bool) -> None: ...
     def stats(self) -> dict[str, int]: ...
 
@@ -212,6 +216,8 @@ class RewardConfig:
     ) -> None: ...
     def reward(self, frontal_min_m: float) -> float: ...
     def reward_for_scan(self, next_scan: _Floats) -> float: ...
+    def to_json(self) -> str:
+        """The configuration as the JSON of the Rust ``RewardConfig``."""
 
 @final
 class AnticipationConfig:
@@ -233,6 +239,8 @@ class AnticipationConfig:
     def cr(self, p1: tuple[float, float], p2: tuple[float, float]) -> float: ...
     def cr_from_prediction(self, prediction: _Floats) -> float: ...
     def weighted(self, cr: float) -> float: ...
+    def to_json(self) -> str:
+        """The configuration as the JSON of the Rust ``AnticipationConfig``."""
 
 def metric_distance(metric: str, p1: tuple[float, float], p2: tuple[float, float]) -> float: ...
 def k_t(step: int, period: int) -> float: ...
@@ -255,6 +263,8 @@ class BoltzmannPolicy:
     @property
     def period_steps(self) -> int: ...
     def k_t(self, step: int) -> float: ...
+    def to_json(self) -> str:
+        """The schedule as the JSON of the Rust ``BoltzmannPolicy``."""
     def choose(self, q: _Floats, step: int, rng: Rng) -> Choice: ...
 
 class ReplayBuffer:
@@ -316,6 +326,14 @@ def write_lstm_outcome(path: _Path, json_text: str) -> None:
     """Parses ``json_text`` as an ``arena_records::LstmOutcome`` and writes it to ``path``
     atomically (pretty JSON); ``ValueError`` naming the field if one is missing, unknown or of the
     wrong type, or if ``schema_version`` is not :data:`SCHEMA_VERSION`."""
+
+GIT_COMMIT: str
+"""The commit the native module was built from (``+dirty`` when tracked files differed), or
+``unknown``."""
+
+def write_agent_record(path: _Path, json_text: str) -> None:
+    """Parses ``json_text`` as an ``arena_records::AgentRecord`` and writes it to ``path``
+    atomically; ``ValueError`` naming the field if one is missing, unknown or mistyped."""
 
 def lstm_outcome_path(model: _Path) -> Path:
     """``<model>.json``: the model's extension replaced by ``json``."""

@@ -12,6 +12,7 @@ flags and datasets and models move freely between the two languages::
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import math
 import random
@@ -22,7 +23,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from arena_agent._native import LINEAR_MPS, METRICS, TURN_RADPS
+from arena_agent import __version__, twin
+from arena_agent._native import (
+    GIT_COMMIT,
+    LINEAR_MPS,
+    METRICS,
+    SCHEMA_VERSION,
+    TURN_RADPS,
+    write_agent_record,
+)
 from arena_agent.learner import Avoid, Learner, LearnerConfig, RandomTurns, Straight
 from arena_agent.link import LinkOptions, Policy, run
 from arena_agent.models import DqnConfig, set_threads
@@ -110,8 +119,45 @@ def run_parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument(
         "--wait-server-secs", type=float, default=30.0, help="seconds to wait for the server"
     )
+    p.add_argument(
+        "--agent-record",
+        type=Path,
+        metavar="FILE",
+        help="describe this agent (robot, version, commit, options, hyper-parameters) in this "
+        "JSON file when it starts, before it looks for the server",
+    )
     add_connect_args(p)
     return p
+
+
+def options(a: argparse.Namespace) -> dict[str, object]:
+    """Every option of the run parser by its long name (underscores) with the value used, as
+    the Rust agent serialises its ``RunArgs``."""
+    out: dict[str, object] = {}
+    for action in run_parser("x")._actions:
+        if action.option_strings and action.dest != "help":
+            value = getattr(a, action.dest)
+            out[action.dest] = str(value) if isinstance(value, Path) else value
+    return out
+
+
+def record_agent(a: argparse.Namespace, policy: Policy) -> None:
+    """Writes ``--agent-record`` (``arena_records::AgentRecord``, checked and written by the
+    native module), if asked for."""
+    if a.agent_record is None:
+        return
+    record = {
+        "schema_version": SCHEMA_VERSION,
+        "robot": a.robot,
+        "language": "python",
+        "version": __version__,
+        "commit": GIT_COMMIT,
+        "argv": list(sys.orig_argv),
+        "options": options(a),
+        "hyperparameters": policy.hyperparameters(),
+    }
+    a.agent_record.parent.mkdir(parents=True, exist_ok=True)
+    write_agent_record(a.agent_record, json.dumps(record, allow_nan=False))
 
 
 def train_parser(prog: str) -> argparse.ArgumentParser:
@@ -174,14 +220,18 @@ def make_policy(a: argparse.Namespace) -> Policy:
     return policy
 
 
-def cmd_run(argv: Sequence[str], prog: str) -> int:
-    a = run_parser(prog).parse_args(argv)
+def check_run_args(a: argparse.Namespace) -> None:
     if a.robot is None:
         raise SystemExit("error: --robot K is required (or use the train-lstm subcommand)")
     if not (math.isfinite(a.wait_server_secs) and a.wait_server_secs > 0):
         raise SystemExit("error: --wait-server-secs must be positive")
     if not (math.isfinite(a.turn_radps) and a.turn_radps >= 0):
         raise SystemExit("error: --turn-radps must be a finite rate >= 0")
+
+
+def cmd_run(argv: Sequence[str], prog: str) -> int:
+    a = run_parser(prog).parse_args(argv)
+    check_run_args(a)
     seed_everything(a.seed)
     connect = ConnectArgs(
         mode=a.mode,
@@ -192,7 +242,22 @@ def cmd_run(argv: Sequence[str], prog: str) -> int:
         prefix=a.prefix,
     )
     policy = make_policy(a)
+    record_agent(a, policy)
     run(LinkOptions(a.robot, connect, a.wait_server_secs), policy)
+    return 0
+
+
+def cmd_twin(argv: Sequence[str], prog: str) -> int:
+    """Hidden: decide recorded observations, one JSON line per tick (``arena_agent.twin``)."""
+    p = run_parser(prog)
+    p.add_argument("--observations", type=Path, required=True, metavar="FILE")
+    a = p.parse_args(argv)
+    check_run_args(a)
+    observations = twin.read_observations(a.observations)
+    seed_everything(a.seed)
+    policy = make_policy(a)
+    record_agent(a, policy)
+    twin.run(policy, observations, sys.stdout)
     return 0
 
 
@@ -251,6 +316,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if argv and argv[0] == "train-lstm":
         return cmd_train(argv[1:], f"{prog} train-lstm")
+    if argv and argv[0] == "twin":
+        return cmd_twin(argv[1:], f"{prog} twin")
     if argv and argv[0] == "run":
         argv = argv[1:]
     try:

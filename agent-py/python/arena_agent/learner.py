@@ -16,6 +16,8 @@ of the policy draws and replay batches, the same stream the Rust agent draws fro
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +27,11 @@ import torch
 
 from arena_agent._native import (
     DEFAULT_KT_PERIOD_STEPS,
+    FEATURE_LEN,
     LINEAR_MPS,
+    N_ACTIONS,
+    STATE_LEN,
+    TARGET_LEN,
     TURN_RADPS,
     WINDOW_LEN,
     AnticipationConfig,
@@ -117,6 +123,7 @@ class Learner:
         self.history = RollingHistory(WINDOW_LEN)
         self.rng = Rng(config.seed ^ POLICY_RNG_STREAM)
         self.previous: tuple[np.ndarray, int] | None = None
+        self.last_probabilities: list[float] = []
         self.decisions = 0
         self.last_tick: int | None = None
 
@@ -156,6 +163,7 @@ class Learner:
         choice = self.boltzmann.choose(q, self.decisions, self.rng)
         self.decisions += 1
         self.previous = (state, choice.action)
+        self.last_probabilities = choice.probabilities
         angular = action_angular_radps(choice.action, self.config.turn_radps)
         if angular is None:
             raise ValueError(f"action {choice.action} out of range")
@@ -169,6 +177,39 @@ class Learner:
                 **telemetry,
             ),
         )
+
+    def hyperparameters(self) -> dict[str, object]:
+        """The settings in force (after loading: the DQN's width is the file's), grouped by the
+        component that uses them, as ``Learner::hyperparameters`` reports them: the core's
+        groups are the JSON of their Rust types."""
+        c = self.config
+        h = self.dqn.config.hidden
+        dqn = {**dataclasses.asdict(self.dqn.config), "seed": c.seed,
+               "layer_sizes": [STATE_LEN, h, h, h, N_ACTIONS]}
+        out: dict[str, object] = {
+            "dqn": dqn,
+            "state": json.loads(self.state_config.to_json()),
+            "reward": json.loads(self.reward.to_json()),
+            "identify": json.loads(self.identifier.config_json()),
+            "boltzmann": json.loads(self.boltzmann.to_json()),
+            "warmup_steps": max(c.warmup_steps, 1),
+            "buffer_capacity": self.replay.capacity,
+            "linear_mps": c.linear_mps,
+            "turn_radps": c.turn_radps,
+            "actions_radps": [action_angular_radps(i, c.turn_radps) for i in range(N_ACTIONS)],
+        }
+        if self.lstm is not None:
+            out["anticipation"] = json.loads(self.anticipation.to_json())
+            out["lstm"] = {"hidden": self.lstm.lstm.hidden_size,
+                           "layers": self.lstm.lstm.num_layers, "window": WINDOW_LEN,
+                           "features": FEATURE_LEN, "outputs": TARGET_LEN}
+        return out
+
+    def last_inputs(self) -> tuple[np.ndarray, list[float]] | None:
+        """(s_t, π(·|s_t)) of the last decision, None before the first."""
+        if self.previous is None:
+            return None
+        return self.previous[0], self.last_probabilities
 
     def finish(self) -> None:
         if self.recorder is not None:
@@ -200,6 +241,12 @@ class Straight:
     def finish(self) -> None:
         pass
 
+    def hyperparameters(self) -> dict[str, object]:
+        return {}
+
+    def last_inputs(self) -> None:
+        return None
+
 
 class RandomTurns:
     """A uniformly random action of ``[-turn, 0, +turn]`` each tick, from the same seeded
@@ -218,6 +265,12 @@ class RandomTurns:
 
     def finish(self) -> None:
         pass
+
+    def hyperparameters(self) -> dict[str, object]:
+        return {}
+
+    def last_inputs(self) -> None:
+        return None
 
 
 class Avoid:
@@ -243,3 +296,9 @@ class Avoid:
 
     def finish(self) -> None:
         pass
+
+    def hyperparameters(self) -> dict[str, object]:
+        return {}
+
+    def last_inputs(self) -> None:
+        return None

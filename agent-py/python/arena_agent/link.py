@@ -23,6 +23,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
+import numpy as np
 import zenoh
 
 from arena_agent import keys
@@ -61,6 +62,16 @@ class Policy(Protocol):
 
     def finish(self) -> None:
         """Called once when the run ends: flush records, save models."""
+        ...
+
+    def hyperparameters(self) -> dict[str, object]:
+        """Every learner setting the policy uses, by name (``agent.json``'s
+        ``hyperparameters``); empty for scripted policies."""
+        ...
+
+    def last_inputs(self) -> tuple[np.ndarray, list[float]] | None:
+        """(s_t, π(·|s_t)) of the last decision, for ``python -m arena_agent twin``; None for
+        scripted policies."""
         ...
 
 
