@@ -1,7 +1,7 @@
 //! What every Arena agent shares, whatever its language: self-identification, the state vector,
-//! the reward, the anticipation term, the Boltzmann policy, the replay buffer and the history
-//! dataset. Pure: no neural network, no Zenoh, no protocol types (plain `f64`/`f32` slices and
-//! small structs in, values out); I/O only in [`dataset`].
+//! the reward, the anticipation term, the Boltzmann policy, the replay buffer, the history
+//! dataset and the derivation of every seed. Pure: no neural network, no Zenoh, no protocol
+//! types (plain `f64`/`f32` slices and small structs in, values out); I/O only in [`dataset`].
 //!
 //! # Frames and units
 //! Arena frame: the square `[0, side]²` (side 2.5 m), x right, y up, headings counter-clockwise
@@ -51,7 +51,8 @@
 //!
 //! # Determinism
 //! Nothing here reads a clock or an unseeded RNG: sampling functions take the caller's `Rng`, so
-//! a seeded [`rand_chacha::ChaCha8Rng`] reproduces every draw.
+//! a seeded [`rand_chacha::ChaCha8Rng`] reproduces every draw. Every seed that a user does not
+//! type comes from [`derive_seed`] (the tree of seeds is in [`seed`]).
 
 #![warn(missing_docs)]
 
@@ -64,6 +65,7 @@ pub mod policy;
 pub mod pose;
 pub mod replay;
 pub mod reward;
+pub mod seed;
 pub mod state;
 pub mod zones;
 
@@ -86,6 +88,7 @@ pub use policy::{
 pub use pose::{wrap_angle_rad, Pose2};
 pub use replay::{ReplayBuffer, Transition, ZeroCapacityError};
 pub use reward::RewardConfig;
+pub use seed::{derive_seed, splitmix64, ParseSeedPurposeError, SeedPurpose};
 pub use state::{
     build_state, nearest_other, state_poses, ParsePoseOrderError, PoseOrder, State, StateConfig,
     StateError, STATE_LEN,
