@@ -11,8 +11,9 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use arena_core::{
-    build_state, AnticipationConfig, BoltzmannPolicy, HistoryRow, HistoryWriter, IdentifyConfig,
-    Pose2, ReplayBuffer, RewardConfig, RollingHistory, SelfIdentifier, State, StateConfig,
+    build_state, derive_seed, AnticipationConfig, BoltzmannPolicy, HistoryRow, HistoryWriter,
+    IdentifyConfig, Pose2, ReplayBuffer, RewardConfig, RollingHistory, SeedPurpose, SelfIdentifier,
+    State, StateConfig,
 };
 use arena_nn::{Dqn, DqnConfig, DqnSample, LstmPredictor, Window, WINDOW};
 use arena_protocol::msg::{Observation, Pose};
@@ -22,14 +23,12 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::policy::{Action, Decision, Policy};
 
-/// Mixed into the seed of the policy/replay RNG so that it is a different stream from the one
-/// that initialises the weights (which uses the seed itself).
-const POLICY_RNG_STREAM: u64 = 0x9e37_79b9_7f4a_7c15;
-
 /// Everything a learning agent is configured with (the paper's values by default).
 #[derive(Clone, Debug)]
 pub struct LearnerConfig {
-    /// Seed of the weights, the policy's draws and the replay sampling.
+    /// The agent's seed. The initial weights and the policy's draws with the replay sampling
+    /// each get their own seed derived from it (`SeedPurpose::DqnWeights` and
+    /// `SeedPurpose::Policy`, see `arena_core::seed`), as in the Python agent.
     pub seed: u64,
     /// DQN hyper-parameters.
     pub dqn: DqnConfig,
@@ -104,7 +103,7 @@ impl Learner {
     /// Builds the agent: fresh or loaded DQN, optional LSTM, optional history recorder.
     pub fn new(config: LearnerConfig) -> Result<Learner> {
         let mut dqn_config = config.dqn;
-        dqn_config.seed = config.seed;
+        dqn_config.seed = derive_seed(config.seed, SeedPurpose::DqnWeights, 0);
         dqn_config.anticipation_weight = config.anticipation.k as f32;
         let dqn = match &config.load_model {
             Some(path) => Dqn::load(path, dqn_config)
@@ -144,7 +143,7 @@ impl Learner {
             replay: ReplayBuffer::new(config.buffer_capacity.max(1))
                 .map_err(|e| anyhow::anyhow!("{e}"))?,
             history: RollingHistory::new(WINDOW),
-            rng: ChaCha8Rng::seed_from_u64(config.seed ^ POLICY_RNG_STREAM),
+            rng: ChaCha8Rng::seed_from_u64(derive_seed(config.seed, SeedPurpose::Policy, 0)),
             recorder,
             dqn,
             lstm,

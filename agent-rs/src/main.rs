@@ -8,7 +8,7 @@ use arena_agent::learner::{Learner, LearnerConfig};
 use arena_agent::link::{self, LinkOptions};
 use arena_agent::policy::{Avoid, Policy, RandomTurns, Straight, PAPER_LINEAR_MPS};
 use arena_agent::train::{train_lstm, TrainLstmOptions};
-use arena_core::{Metric, PoseOrder};
+use arena_core::{derive_seed, Metric, PoseOrder, SeedPurpose};
 use arena_nn::TrainConfig;
 use arena_transport::ConnectArgs;
 use clap::{Args, Parser, Subcommand};
@@ -42,7 +42,8 @@ struct RunArgs {
     /// three turn rates) or `avoid` (a reactive baseline: turn towards the open side).
     #[arg(long, default_value = "random")]
     policy: String,
-    /// Seed of every random draw of the agent (weights, policy, replay sampling).
+    /// Seed of every random draw of the agent: the weights and the policy's draws with the
+    /// replay sampling each use a seed derived from it (arena_core::derive_seed).
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Forward speed in m/s.
@@ -121,7 +122,8 @@ struct TrainArgs {
     /// Stop after N epochs without validation improvement (off by default, as in the paper).
     #[arg(long, value_name = "N")]
     early_stopping: Option<usize>,
-    /// Seed of the initialisation, shuffling and dropout.
+    /// Seed of the training: the initialisation and the batch order with the dropout masks
+    /// each use a seed derived from it (arena_core::derive_seed).
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// No progress bar.
@@ -230,9 +232,9 @@ fn train(args: TrainArgs) -> Result<()> {
             weight_decay: args.weight_decay,
             val_fraction: args.val_fraction,
             early_stopping_patience: args.early_stopping,
-            seed: args.seed,
+            seed: derive_seed(args.seed, SeedPurpose::LstmBatches, 0),
         },
-        seed: args.seed,
+        seed: derive_seed(args.seed, SeedPurpose::LstmWeights, 0),
     };
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()

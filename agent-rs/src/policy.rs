@@ -1,6 +1,7 @@
 //! Policies: a decision per observation. The DQN of the paper plugs in as one more
 //! implementation of [`Policy`].
 
+use arena_core::{derive_seed, SeedPurpose};
 use arena_protocol::msg::Observation;
 use arena_protocol::telemetry::Telemetry;
 use rand::{Rng, SeedableRng};
@@ -59,7 +60,9 @@ impl Policy for Straight {
     }
 }
 
-/// A uniformly random action of the set `[−turn, 0, +turn]` each tick, from a seeded RNG.
+/// A uniformly random action of the set `[−turn, 0, +turn]` each tick, drawn from a
+/// `ChaCha8Rng` seeded with `derive_seed(seed, SeedPurpose::Policy, 0)` (as the Python
+/// `RandomTurns`).
 #[derive(Clone, Debug)]
 pub struct RandomTurns {
     linear_mps: f64,
@@ -79,7 +82,7 @@ impl RandomTurns {
         RandomTurns {
             linear_mps,
             turn_radps,
-            rng: ChaCha8Rng::seed_from_u64(seed),
+            rng: ChaCha8Rng::seed_from_u64(derive_seed(seed, SeedPurpose::Policy, 0)),
         }
     }
 }

@@ -18,9 +18,11 @@ pub struct TrainLstmOptions {
     pub out: PathBuf,
     /// Per-epoch `epoch,train_loss,val_loss,val_rmse_m` CSV; default: `<out>.losses.csv`.
     pub losses_csv: Option<PathBuf>,
-    /// Training hyper-parameters (paper defaults).
+    /// Training hyper-parameters (paper defaults); `train.seed` drives the batch order and the
+    /// dropout masks (`train-lstm` derives it from its `--seed`: `SeedPurpose::LstmBatches`).
     pub train: TrainConfig,
-    /// Seed of the weight initialisation.
+    /// Seed of the weight initialisation (`train-lstm` derives it from its `--seed`:
+    /// `SeedPurpose::LstmWeights`).
     pub seed: u64,
 }
 

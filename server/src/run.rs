@@ -10,6 +10,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{anyhow, bail, Context, Result};
+use arena_core::{derive_seed, SeedPurpose};
 use arena_transport::ConnectArgs;
 
 use crate::config::ServerConfig;
@@ -271,9 +272,10 @@ impl Agents {
     }
 }
 
-/// The seed of robot `robot`'s agent, derived from the run's seed.
+/// The seed of robot `robot`'s agent (its `--seed`), derived from the run's seed:
+/// `derive_seed(seed, SeedPurpose::Agent, robot)` (see `arena_core::seed`).
 pub fn agent_seed(seed: u64, robot: usize) -> u64 {
-    seed.wrapping_mul(1_000).wrapping_add(robot as u64 + 1)
+    derive_seed(seed, SeedPurpose::Agent, robot as u64)
 }
 
 /// Runs the experiment; returns when the server is done and the agents have exited.
