@@ -1,12 +1,13 @@
-//! `arena-core` for Python: self-identification, state, reward, Cr, Boltzmann policy, replay
-//! buffer, history. The same code the Rust agent runs (see agent-rs/src/learner.rs).
+//! `arena-core` for Python: seed derivation, self-identification, state, reward, Cr, Boltzmann
+//! policy, replay buffer, history. The same code the Rust agent runs (see
+//! agent-rs/src/learner.rs).
 
 use std::path::PathBuf;
 
 use arena_core::{
     AnticipationConfig, BoltzmannPolicy, DatasetError, HistoryRow, HistoryWriter, IdentifyConfig,
-    Method, Metric, PoseOrder, ReplayBuffer, RewardConfig, RollingHistory, SelfIdentifier,
-    StateConfig, Transition, FEATURE_LEN, STATE_LEN, TARGET_LEN,
+    Method, Metric, PoseOrder, ReplayBuffer, RewardConfig, RollingHistory, SeedPurpose,
+    SelfIdentifier, StateConfig, Transition, FEATURE_LEN, STATE_LEN, TARGET_LEN,
 };
 use numpy::{PyArray1, PyArray2, PyArray3};
 use pyo3::exceptions::{PyOSError, PyValueError};
@@ -64,6 +65,14 @@ impl PyRng {
         }
         Ok(self.inner.random_range(0..n))
     }
+}
+
+/// `arena_core::derive_seed`: the seed for `purpose` number `index` under `parent` (the one
+/// derivation of every Arena seed; `purpose` by its snake-case name, `ValueError` if unknown).
+#[pyfunction]
+fn derive_seed(parent: u64, purpose: &str, index: u64) -> PyResult<u64> {
+    let purpose: SeedPurpose = purpose.parse().map_err(value_error)?;
+    Ok(arena_core::derive_seed(parent, purpose, index))
 }
 
 // ------------------------------------------------------------------------------ zones, state
@@ -834,6 +843,13 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
         "METRICS",
         Metric::ALL.iter().map(|m| m.as_str()).collect::<Vec<_>>(),
     )?;
+    m.add(
+        "SEED_PURPOSES",
+        SeedPurpose::ALL
+            .iter()
+            .map(|p| p.as_str())
+            .collect::<Vec<_>>(),
+    )?;
     m.add_class::<PyRng>()?;
     m.add_class::<PyStateConfig>()?;
     m.add_class::<PyIdentification>()?;
@@ -846,6 +862,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyHistoryRow>()?;
     m.add_class::<PyRollingHistory>()?;
     m.add_class::<PyHistoryWriter>()?;
+    m.add_function(wrap_pyfunction!(derive_seed, m)?)?;
     m.add_function(wrap_pyfunction!(wrap_angle_rad, m)?)?;
     m.add_function(wrap_pyfunction!(zone_minima, m)?)?;
     m.add_function(wrap_pyfunction!(frontal_min_m, m)?)?;

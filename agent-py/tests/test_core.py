@@ -177,6 +177,25 @@ def test_sampling_is_seeded_and_respects_zeros() -> None:
     assert aa.action_angular_radps(3) is None and aa.N_ACTIONS == 3
 
 
+def test_derive_seed_is_the_core_function() -> None:
+    """The values pinned in `core/src/seed.rs` (`golden_values`), through the binding."""
+    assert aa.derive_seed(0, "agent", 0) == 0xC833_12CB_7BD8_1B65
+    assert aa.derive_seed(0, "agent", 1) == 0x1B25_59AB_C702_CD15
+    assert aa.derive_seed(42, "policy", 0) == 0xFCD3_D134_45AF_C5FD
+    assert aa.derive_seed(2**64 - 1, "lstm_batches", 0) == 0x0DB3_DE97_D188_8B77
+    assert aa.SEED_PURPOSES == [
+        "world", "agent", "lstm", "dqn_weights", "policy", "lstm_weights", "lstm_batches"
+    ]
+    seeds = {aa.derive_seed(7, p, i) for p in aa.SEED_PURPOSES for i in range(16)}
+    assert len(seeds) == 7 * 16
+    with pytest.raises(ValueError, match="unknown seed purpose"):
+        aa.derive_seed(0, "weights", 0)
+    with pytest.raises(OverflowError):
+        aa.derive_seed(-1, "agent", 0)
+    with pytest.raises(OverflowError):
+        aa.derive_seed(0, "agent", 2**64)
+
+
 def test_sampling_frequencies() -> None:
     probs = aa.boltzmann_probabilities([0.0, 1.0, 2.0], 1.0)
     rng = aa.Rng(42)
@@ -260,12 +279,13 @@ def test_identification_example() -> None:
 
 
 def test_same_draws_as_the_rust_agent(live_run, procs, tmp_path: Path) -> None:
-    """The Rust `RandomTurns` draws `random_range(0..3)` from `ChaCha8Rng::seed_from_u64(seed)`:
-    the binding's `Rng` gives the same actions, seen in the commands a real `arena-agent` sends."""
+    """The Rust `RandomTurns` draws `random_range(0..3)` from
+    `ChaCha8Rng::seed_from_u64(derive_seed(seed, Policy, 0))`: the binding's `derive_seed` and
+    `Rng` give the same actions, seen in the commands a real `arena-agent` sends."""
     ep = endpoint(free_port())
     agent = rust_agent(1, ep, tmp_path / "agent.log", "--policy", "random", "--seed", "11")
     procs.append(agent)
     replies = replay(agent, ep, 1, live_run.observations[:60])
-    rng = aa.Rng(11)
+    rng = aa.Rng(aa.derive_seed(11, "policy", 0))
     expected = [aa.ACTIONS_RADPS[rng.random_range(3)] for _ in replies]
     assert [r.cmd["twist"]["angular"]["z"] for r in replies] == expected

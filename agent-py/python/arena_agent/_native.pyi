@@ -118,6 +118,21 @@ HISTORY_HEADER: str
 FRONTAL_HALF_ANGLE_DEG: float
 METRICS: list[str]
 
+SEED_PURPOSES: list[str]
+"""Every seed purpose of :func:`derive_seed`, in the order of their tags."""
+
+_SeedPurpose = Literal[
+    "world", "agent", "lstm", "dqn_weights", "policy", "lstm_weights", "lstm_batches"
+]
+
+def derive_seed(parent: int, purpose: _SeedPurpose, index: int) -> int:
+    """``arena_core::derive_seed``: the seed for ``purpose`` number ``index`` under ``parent``
+    (the one derivation of every Arena seed, SplitMix64 over the three; see ``core/src/seed.rs``
+    for the tree: ``agent`` of a run seed and a robot, ``dqn_weights`` / ``policy`` of an
+    agent's seed, ``lstm_weights`` / ``lstm_batches`` of a ``train-lstm`` seed, ``world`` /
+    ``lstm`` of an experiment seed). ``parent`` and ``index`` are ``u64``; ``ValueError`` for an
+    unknown purpose, ``OverflowError`` for a negative or too large integer."""
+
 class Rng:
     """``ChaCha8Rng::seed_from_u64(seed)``: the Rust agent's draws, bit for bit."""
 

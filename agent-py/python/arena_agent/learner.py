@@ -9,9 +9,11 @@ observe → identify self → state s_t → reward R_t (of a_{t−1}, from this 
 (anticipation with a full 20-step history) predict positions at t+1 → Cr_t → store
 (s_{t−1}, a_{t−1}, R_t, Cr_t, s_t) → one training step after the warm-up → act a_t.
 
-Seeds, as in Rust: ``seed`` initialises the weights (through ``torch.manual_seed``; PyTorch's
-initial weights differ from candle's) and ``seed ^ POLICY_RNG_STREAM`` seeds the ``ChaCha8Rng``
-of the policy draws and replay batches, the same stream the Rust agent draws from.
+Seeds, as in Rust, all from the core's :func:`derive_seed` (never recomputed here):
+``derive_seed(seed, "dqn_weights", 0)`` initialises the weights (through ``torch.manual_seed``;
+PyTorch's initial weights differ from candle's) and ``derive_seed(seed, "policy", 0)`` seeds
+the ``ChaCha8Rng`` of the policy draws and replay batches, the same stream the Rust agent draws
+from.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from arena_agent._native import (
     StateConfig,
     action_angular_radps,
     build_state,
+    derive_seed,
     encode_telemetry,
     nearest_other,
     zone_minima,
@@ -50,17 +53,13 @@ from arena_agent.models import Dqn, DqnConfig, LstmPredictor
 
 log = logging.getLogger("arena_agent")
 
-POLICY_RNG_STREAM = 0x9E37_79B9_7F4A_7C15
-"""Mixed into the seed of the policy/replay RNG (as ``learner.rs``), so that it is a different
-stream from the one that initialises the weights."""
-
-
 @dataclass
 class LearnerConfig:
     """Everything a learning agent is configured with (the paper's values by default)."""
 
     seed: int = 0
-    """Seed of the weights, the policy's draws and the replay sampling."""
+    """The agent's seed: the weights and the policy's draws with the replay sampling each use a
+    seed derived from it (``derive_seed(seed, "dqn_weights" | "policy", 0)``)."""
     dqn: DqnConfig = field(default_factory=DqnConfig)
     """DQN hyper-parameters."""
     warmup_steps: int = 1000
@@ -98,7 +97,7 @@ class Learner:
         if config.load_model is not None:
             self.dqn = Dqn.load(config.load_model, dqn_config)
         else:
-            torch.manual_seed(config.seed)
+            torch.manual_seed(derive_seed(config.seed, "dqn_weights", 0))
             self.dqn = Dqn(dqn_config)
         self.lstm = LstmPredictor.load(config.model) if config.model is not None else None
         self.recorder: HistoryWriter | None = None
@@ -115,7 +114,7 @@ class Learner:
         self.anticipation = AnticipationConfig(metric=config.metric, k=config.k)
         self.replay = ReplayBuffer(max(config.buffer_capacity, 1))
         self.history = RollingHistory(WINDOW_LEN)
-        self.rng = Rng(config.seed ^ POLICY_RNG_STREAM)
+        self.rng = Rng(derive_seed(config.seed, "policy", 0))
         self.previous: tuple[np.ndarray, int] | None = None
         self.decisions = 0
         self.last_tick: int | None = None
@@ -202,13 +201,13 @@ class Straight:
 
 
 class RandomTurns:
-    """A uniformly random action of ``[-turn, 0, +turn]`` each tick, from the same seeded
-    ``ChaCha8Rng`` draws as the Rust ``RandomTurns``."""
+    """A uniformly random action of ``[-turn, 0, +turn]`` each tick, from the same
+    ``ChaCha8Rng`` draws as the Rust ``RandomTurns`` (seeded ``derive_seed(seed, "policy", 0)``)."""
 
     def __init__(self, linear_mps: float, seed: int, turn_radps: float = TURN_RADPS):
         self.linear_mps = linear_mps
         self.turn_radps = turn_radps
-        self.rng = Rng(seed)
+        self.rng = Rng(derive_seed(seed, "policy", 0))
 
     def decide(self, obs: Observation) -> Decision:
         index = self.rng.random_range(3)

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from arena_agent._native import WINDOW_LEN, load_windows
+from arena_agent._native import WINDOW_LEN, derive_seed, load_windows
 from arena_agent.models import LstmPredictor
 
 
@@ -42,7 +42,9 @@ class TrainConfig:
     early_stopping: int | None = None
     """Stop after N epochs without a lower validation loss and restore the best epoch's weights."""
     seed: int = 0
-    """Seed of the initialisation, the shuffling and the dropout masks."""
+    """Seed of the training: the initialisation (with the dropout masks, drawn after it from
+    PyTorch's global generator) uses ``derive_seed(seed, "lstm_weights", 0)``, the batch order
+    ``derive_seed(seed, "lstm_batches", 0)`` (as the Rust ``train-lstm``)."""
 
 
 @dataclass
@@ -138,7 +140,7 @@ def train(
     train_x, val_x = x[:n_train], x[n_train:]
     train_y, val_y = y[:n_train], y[n_train:]
     opt = optimizer(model, config)
-    generator = torch.Generator().manual_seed(config.seed)
+    generator = torch.Generator().manual_seed(derive_seed(config.seed, "lstm_batches", 0))
     outcome = TrainOutcome(samples=n, n_train=n_train, n_val=n_val)
     best: tuple[float, int, dict] | None = None
     for epoch in range(1, config.epochs + 1):
@@ -182,14 +184,14 @@ def train_lstm(
     losses_csv: Path | None = None,
     on_epoch: Callable[[EpochReport], None] = lambda _: None,
 ) -> TrainOutcome:
-    """Reads the histories, trains a fresh predictor (seeded with ``config.seed``), writes the
+    """Reads the histories, trains a fresh predictor (seeded from ``config.seed``), writes the
     loss CSV as it goes and the model at the end."""
     inputs, targets, _torn = load_windows([str(p) for p in data], WINDOW_LEN)
     if len(inputs) == 0:
         raise ValueError(f"no complete {WINDOW_LEN}-tick window in {[str(p) for p in data]}")
     losses_csv = losses_csv or out.with_name(out.name + ".losses.csv")
     losses_csv.parent.mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(config.seed)
+    torch.manual_seed(derive_seed(config.seed, "lstm_weights", 0))
     model = LstmPredictor()
     with open(losses_csv, "w", encoding="utf-8") as csv:
         csv.write("epoch,train_loss,val_loss,val_rmse_m\n")
