@@ -270,6 +270,49 @@ pub fn wait_for_token(session: &Session, key: &str, timeout: Duration) -> Result
     }
 }
 
+/// The endpoint that the listen endpoint `requested` of `session` became: `requested` itself
+/// when it names a port, else the locator Zenoh bound for it (`tcp/127.0.0.1:0` →
+/// `tcp/127.0.0.1:41234`, the port the kernel gave). Listening on port 0 and reading the port
+/// back leaves no moment where another process could take it, as picking a free port first
+/// would.
+pub fn bound_endpoint(session: &Session, requested: &str) -> Result<String> {
+    let locators = listening_locators(session);
+    pick_bound(requested, &locators).ok_or_else(|| {
+        anyhow!("cannot tell which of the session's locators {locators:?} {requested} became")
+    })
+}
+
+/// Where `session` listens (Zenoh's locators, ports resolved), e.g. `["tcp/127.0.0.1:7447"]`.
+pub fn listening_locators(session: &Session) -> Vec<String> {
+    session
+        .info()
+        .locators()
+        .wait()
+        .iter()
+        .map(|l| l.to_string())
+        .collect()
+}
+
+/// `(protocol, host, port)` of an endpoint or locator such as `tcp/127.0.0.1:7447?x#y`.
+fn split_endpoint(endpoint: &str) -> Option<(&str, &str, &str)> {
+    let (protocol, rest) = endpoint.split_once('/')?;
+    let address = rest.split(['?', '#']).next()?;
+    let (host, port) = address.rsplit_once(':')?;
+    Some((protocol, host, port))
+}
+
+/// [`bound_endpoint`] on a list of locators.
+fn pick_bound(requested: &str, locators: &[String]) -> Option<String> {
+    let (protocol, host, port) = split_endpoint(requested)?;
+    if port != "0" {
+        return Some(requested.to_string());
+    }
+    locators.iter().find_map(|locator| {
+        let (p, h, bound_port) = split_endpoint(locator)?;
+        (p == protocol && h == host && bound_port != "0").then(|| format!("{p}/{h}:{bound_port}"))
+    })
+}
+
 /// Reads a `.with_context` friendly error from a Zenoh result.
 pub fn zerr<T>(result: zenoh::Result<T>, what: &str) -> Result<T> {
     result
@@ -312,6 +355,59 @@ mod tests {
             .unwrap()
             .contains("127.0.0.1:7447"));
         assert!(!config.get_json("listen/endpoints").unwrap().contains("tcp"));
+    }
+
+    #[test]
+    fn the_bound_endpoint_is_the_locator_of_the_requested_host() {
+        let locators = [
+            "tcp/192.0.2.10:40001".to_string(),
+            "tcp/127.0.0.1:40002".to_string(),
+            "tcp/[::1]:40003?iface=lo".to_string(),
+        ];
+        let pick = |requested: &str| pick_bound(requested, &locators);
+        assert_eq!(
+            pick("tcp/127.0.0.1:0").as_deref(),
+            Some("tcp/127.0.0.1:40002")
+        );
+        assert_eq!(pick("tcp/[::1]:0").as_deref(), Some("tcp/[::1]:40003"));
+        assert_eq!(
+            pick("tcp/192.0.2.10:0#x").as_deref(),
+            Some("tcp/192.0.2.10:40001")
+        );
+        // A given port is kept as written.
+        assert_eq!(
+            pick("tcp/127.0.0.1:7447").as_deref(),
+            Some("tcp/127.0.0.1:7447")
+        );
+        assert_eq!(pick("tcp/127.0.0.2:0"), None);
+        assert_eq!(pick("udp/127.0.0.1:0"), None);
+        assert_eq!(pick("nonsense"), None);
+    }
+
+    #[test]
+    fn a_listener_on_port_0_reports_the_port_the_kernel_gave_it() {
+        let requested = "tcp/127.0.0.1:0";
+        let open = || ConnectArgs::loopback(Role::Server, requested).open(Role::Server);
+        let (a, b) = (open().unwrap(), open().unwrap());
+        let (ea, eb) = (
+            bound_endpoint(&a, requested).unwrap(),
+            bound_endpoint(&b, requested).unwrap(),
+        );
+        assert_ne!(ea, eb, "two listeners, two ports");
+        for endpoint in [&ea, &eb] {
+            let (_, host, port) = split_endpoint(endpoint).unwrap();
+            assert_eq!(host, "127.0.0.1");
+            let port: u16 = port.parse().unwrap();
+            assert_ne!(port, 0);
+            // Zenoh really listens there: a connection is accepted, and the port is taken.
+            std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
+            assert!(
+                std::net::TcpListener::bind(("127.0.0.1", port)).is_err(),
+                "{endpoint} is not bound"
+            );
+        }
+        let _ = a.close().wait();
+        let _ = b.close().wait();
     }
 
     #[test]
