@@ -18,29 +18,33 @@ use arena_protocol::keys;
 use arena_server::config::ServerConfig;
 use arena_server::net::{self, ServeOptions};
 use arena_server::observe;
-use arena_server::run::free_loopback_port;
+use arena_server::run::LOOPBACK_ANY_PORT;
 use arena_sim::World;
-use arena_transport::{declare_publisher, ConnectArgs, Role};
+use arena_transport::{bound_endpoint, declare_publisher, ConnectArgs, Role};
 use zenoh::Wait;
 
 const ROBOTS: usize = 2;
 
-fn endpoint(port: u16) -> String {
-    format!("tcp/127.0.0.1:{port}")
-}
-
 /// One full lockstep run of `ticks`; returns ticks per second as measured by the server.
 fn full_run(ticks: u64) -> f64 {
-    let port = free_loopback_port().unwrap();
     let mut config = ServerConfig::default();
     config.run.ticks = ticks;
     config.sim.robot_count = ROBOTS;
     let dir = tempfile::tempdir().unwrap();
+    let listening = net::listen(ServeOptions {
+        config,
+        connect: ConnectArgs::loopback(Role::Server, LOOPBACK_ANY_PORT),
+        out_dir: dir.path().join("run"),
+        progress: Arc::new(AtomicU64::new(0)),
+        cancel: Arc::new(AtomicBool::new(false)),
+    })
+    .unwrap();
+    let endpoint = listening.endpoint(LOOPBACK_ANY_PORT).unwrap();
     let agents: Vec<_> = (0..ROBOTS)
         .map(|robot| {
             let opts = LinkOptions {
                 robot,
-                connect: ConnectArgs::loopback(Role::Agent, &endpoint(port)),
+                connect: ConnectArgs::loopback(Role::Agent, &endpoint),
                 wait_server: Duration::from_secs(30),
             };
             std::thread::spawn(move || {
@@ -48,14 +52,7 @@ fn full_run(ticks: u64) -> f64 {
             })
         })
         .collect();
-    let outcome = net::serve(ServeOptions {
-        config,
-        connect: ConnectArgs::loopback(Role::Server, &endpoint(port)),
-        out_dir: dir.path().join("run"),
-        progress: Arc::new(AtomicU64::new(0)),
-        cancel: Arc::new(AtomicBool::new(false)),
-    })
-    .unwrap();
+    let outcome = listening.run().unwrap();
     for a in agents {
         a.join().unwrap();
     }
@@ -66,10 +63,10 @@ fn full_run(ticks: u64) -> f64 {
 /// The same exchange with nothing but Zenoh: publish one observation-sized message per robot,
 /// wait for one command-sized reply from each, repeat.
 fn bare_run(ticks: u64, obs_len: usize, cmd_len: usize) -> f64 {
-    let port = free_loopback_port().unwrap();
-    let server = ConnectArgs::loopback(Role::Server, &endpoint(port))
+    let server = ConnectArgs::loopback(Role::Server, LOOPBACK_ANY_PORT)
         .open(Role::Server)
         .unwrap();
+    let endpoint = bound_endpoint(&server, LOOPBACK_ANY_PORT).unwrap();
     let (tx, rx) = mpsc::channel::<usize>();
     let mut subs = Vec::new();
     for robot in 0..ROBOTS {
@@ -91,9 +88,10 @@ fn bare_run(ticks: u64, obs_len: usize, cmd_len: usize) -> f64 {
     let mut agents = Vec::new();
     for robot in 0..ROBOTS {
         let stop = stop.clone();
+        let endpoint = endpoint.clone();
         let (ready_tx, ready_rx) = mpsc::channel::<()>();
         agents.push(std::thread::spawn(move || {
-            let session = ConnectArgs::loopback(Role::Agent, &endpoint(port))
+            let session = ConnectArgs::loopback(Role::Agent, &endpoint)
                 .open(Role::Agent)
                 .unwrap();
             let reply = declare_publisher(&session, keys::cmd_vel("bare", robot)).unwrap();

@@ -20,7 +20,8 @@ use crate::net::{self, Outcome, ServeOptions};
 pub struct RunOptions {
     /// Server configuration (resolved).
     pub config: ServerConfig,
-    /// The server's connection flags; agents connect to its first listen endpoint.
+    /// The server's connection flags; agents connect to its first listen endpoint, with the
+    /// port it was given if it asks for port 0 (no `--listen`: [`LOOPBACK_ANY_PORT`]).
     pub connect: ConnectArgs,
     /// Run directory; `runs/<id>` when not given.
     pub out_dir: Option<PathBuf>,
@@ -176,11 +177,10 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
     (yoe + era * 400 + i64::from(m <= 2), m, d)
 }
 
-/// A free TCP port on 127.0.0.1, for a run that was given no `--listen`.
-pub fn free_loopback_port() -> Result<u16> {
-    let listener = std::net::TcpListener::bind("127.0.0.1:0").context("cannot bind 127.0.0.1:0")?;
-    Ok(listener.local_addr()?.port())
-}
+/// Where a run that was given no `--listen` listens: port 0 on loopback, so that the kernel
+/// picks a free port as Zenoh binds it (nothing can take it in between); the agents are then
+/// told the port it got ([`net::Listening::endpoint`]).
+pub const LOOPBACK_ANY_PORT: &str = "tcp/127.0.0.1:0";
 
 /// Finds `name` beside the running executable (`target/<profile>/`), as cargo lays binaries out.
 pub fn sibling_binary(name: &str) -> Result<PathBuf> {
@@ -281,10 +281,8 @@ pub fn agent_seed(seed: u64, robot: usize) -> u64 {
 /// Runs the experiment; returns when the server is done and the agents have exited.
 pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
     if opts.connect.listen.is_empty() {
-        let port = free_loopback_port()?;
-        opts.connect.listen = vec![format!("tcp/127.0.0.1:{port}")];
+        opts.connect.listen = vec![LOOPBACK_ANY_PORT.to_string()];
     }
-    let endpoint = opts.connect.listen[0].clone();
     let dir = opts
         .out_dir
         .clone()
@@ -299,9 +297,12 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
         cancel: cancel.clone(),
     };
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    // Bound before any agent starts, so that they are given the port the listener really got.
+    let listening = net::listen(serve_opts)?;
+    let endpoint = listening.endpoint(&opts.connect.listen[0])?;
     let server = std::thread::Builder::new()
         .name("arena-server".into())
-        .spawn(move || net::serve(serve_opts))?;
+        .spawn(move || listening.run())?;
     let mut agents = Agents::spawn(&opts, &dir, &endpoint)?;
 
     let total = opts.config.run.ticks;

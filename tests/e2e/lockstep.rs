@@ -89,6 +89,74 @@ fn arena_run_3000_ticks_is_complete_and_reproducible() {
 }
 
 #[test]
+fn arena_runs_started_at_once_each_listen_on_a_port_the_kernel_gave() {
+    // `arena run` without --listen binds tcp/127.0.0.1:0 and tells its agents the port it got:
+    // no port is chosen before it is bound, so runs started together cannot take each other's
+    // (as a free port picked, released and bound later could be).
+    let tmp = tempfile::tempdir().unwrap();
+    let dirs: Vec<_> = (0..4).map(|i| tmp.path().join(format!("run{i}"))).collect();
+    let mut runs: Vec<Proc> = dirs
+        .iter()
+        .enumerate()
+        .map(|(i, dir)| arena_run(dir, 300, 30 + i as u64))
+        .collect();
+    let mut ports = std::collections::BTreeSet::new();
+    for (run, dir) in runs.iter_mut().zip(&dirs) {
+        let status = run.wait(Duration::from_secs(180)).unwrap();
+        assert!(status.success(), "{} failed:\n{}", run.name, run.log_text());
+        assert_eq!(summary(dir).unwrap()["status"], "completed");
+        let endpoints = arena_tests::listening_endpoints(&run.log_text())
+            .unwrap_or_else(|| panic!("no `listening on` line:\n{}", run.log_text()));
+        assert_eq!(endpoints.len(), 1, "{endpoints:?}");
+        let port: u16 = endpoints[0]
+            .strip_prefix("tcp/127.0.0.1:")
+            .unwrap_or_else(|| panic!("not loopback: {endpoints:?}"))
+            .parse()
+            .unwrap();
+        assert_ne!(port, 0);
+        ports.insert(port);
+    }
+    assert_eq!(ports.len(), 4, "each run its own port: {ports:?}");
+}
+
+#[test]
+fn arena_run_on_a_taken_port_fails_before_starting_agents() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port();
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let mut run = Proc::start(
+        "arena run",
+        &bin("arena"),
+        &[
+            "run",
+            "--ticks",
+            "10",
+            "--quiet",
+            "--listen",
+            &format!("tcp/127.0.0.1:{port}"),
+            "--out",
+            &out.display().to_string(),
+        ]
+        .map(String::from),
+        &tmp.path().join("run.log"),
+    )
+    .unwrap();
+    let status = run.wait(Duration::from_secs(60)).unwrap();
+    let log = run.log_text();
+    assert!(!status.success(), "ran on a taken port:\n{log}");
+    assert!(
+        log.contains("cannot open Zenoh session") && log.contains(&format!("127.0.0.1:{port}")),
+        "the error does not name the endpoint:\n{log}"
+    );
+    assert!(
+        !out.join("agent_0.log").exists(),
+        "agents were started for a server that could not listen"
+    );
+    drop(taken);
+}
+
+#[test]
 fn print_config_shows_every_section_and_overrides() {
     let out = std::process::Command::new(bin("arena"))
         .args([

@@ -27,7 +27,8 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
-/// A free TCP port on 127.0.0.1 (bound then released; tests use a fresh one each).
+/// A free TCP port on 127.0.0.1 (bound then released; tests use a fresh one each). Another
+/// process may take it before it is used: prefer [`LOOPBACK_ANY_PORT`] for a server.
 pub fn free_port() -> u16 {
     let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind 127.0.0.1:0");
     listener.local_addr().expect("local addr").port()
@@ -123,7 +124,37 @@ impl Proc {
     pub fn log_text(&self) -> String {
         std::fs::read_to_string(&self.log).unwrap_or_default()
     }
+
+    /// The endpoints an `arena` server logged that it listens on (`listening on tcp/…`), waiting
+    /// at most `timeout` for the line: with `--listen tcp/127.0.0.1:0`, the port the kernel gave.
+    pub fn listening_endpoints(&mut self, timeout: Duration) -> Result<Vec<String>> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(endpoints) = listening_endpoints(&self.log_text()) {
+                return Ok(endpoints);
+            }
+            if !self.running() || Instant::now() >= deadline {
+                bail!(
+                    "{} logged no `listening on` line within {timeout:?}; log:\n{}",
+                    self.name,
+                    self.log_text()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
 }
+
+/// The endpoints of the first `listening on A, B` line of an `arena` log, if any.
+pub fn listening_endpoints(log: &str) -> Option<Vec<String>> {
+    let line = log.lines().find(|l| l.contains("listening on "))?;
+    let list = line.split("listening on ").nth(1)?;
+    Some(list.split(", ").map(|e| e.trim().to_string()).collect())
+}
+
+/// A loopback listen endpoint on port 0: the kernel picks a free port as Zenoh binds it (read
+/// it back with [`Proc::listening_endpoints`]), so no other test can take it in between.
+pub const LOOPBACK_ANY_PORT: &str = "tcp/127.0.0.1:0";
 
 impl Drop for Proc {
     fn drop(&mut self) {

@@ -68,7 +68,7 @@ struct Link {
     truth: Publisher<'static>,
     status: Publisher<'static>,
     events: Receiver<Event>,
-    _declared: Vec<Box<dyn std::any::Any>>,
+    _declared: Vec<Box<dyn std::any::Any + Send>>,
     session: Session,
 }
 
@@ -78,7 +78,7 @@ impl Link {
         let robot_count = config.sim.robot_count;
         let session = connect.open(Role::Server)?;
         let (tx, events) = mpsc::channel();
-        let mut declared: Vec<Box<dyn std::any::Any>> = Vec::new();
+        let mut declared: Vec<Box<dyn std::any::Any + Send>> = Vec::new();
 
         let obs = (0..robot_count)
             .map(|k| declare_publisher(&session, keys::obs(prefix, k)))
@@ -190,57 +190,97 @@ struct Server {
 /// Runs one experiment: creates the records, serves ticks until the configured count, a stop
 /// request or a fatal error, and returns the final summary. A fatal error (an agent that never
 /// comes back) still writes `summary.json` with `status = "failed"` before it is returned.
+/// [`listen`] then [`Listening::run`].
 pub fn serve(opts: ServeOptions) -> Result<Outcome> {
+    listen(opts)?.run()
+}
+
+/// A server whose session is open and listening, with every entity declared (agents may
+/// attach from now on), and whose first tick is not served yet.
+pub struct Listening {
+    server: Server,
+    out_dir: PathBuf,
+}
+
+/// Creates the records and opens the server's session: after it returns, the listen
+/// endpoints are bound (a port 0 has become a real port, see [`Listening::endpoint`]).
+pub fn listen(opts: ServeOptions) -> Result<Listening> {
     opts.config.validate()?;
     let world = World::new(opts.config.sim.clone()).context("cannot build the world")?;
     let records = Records::create(&opts.out_dir, &opts.config)?;
     let link = Link::open(&opts.config, &opts.connect)?;
     let robot_count = opts.config.sim.robot_count;
     let now = Instant::now();
-    let mut server = Server {
-        prefix: opts.connect.prefix.clone(),
-        config: opts.config,
-        world,
-        records,
-        link,
-        attached: vec![false; robot_count],
-        obs_bytes: vec![Vec::new(); robot_count],
-        commands: vec![None; robot_count],
-        telemetry: vec![None; robot_count],
-        paused: false,
-        stop_requested: false,
-        started: now,
-        last_status: now,
-        ticks_at_last_status: 0,
-        ticks_per_sec: 0.0,
-        opts_progress: opts.progress,
-        cancel: opts.cancel,
+    let listening = Listening {
+        server: Server {
+            prefix: opts.connect.prefix.clone(),
+            config: opts.config,
+            world,
+            records,
+            link,
+            attached: vec![false; robot_count],
+            obs_bytes: vec![Vec::new(); robot_count],
+            commands: vec![None; robot_count],
+            telemetry: vec![None; robot_count],
+            paused: false,
+            stop_requested: false,
+            started: now,
+            last_status: now,
+            ticks_at_last_status: 0,
+            ticks_per_sec: 0.0,
+            opts_progress: opts.progress,
+            cancel: opts.cancel,
+        },
+        out_dir: opts.out_dir,
     };
-    tracing::info!(
-        "serving {} robots, {} ticks, {} clock, records in {}",
-        robot_count,
-        server.config.run.ticks,
-        server.config.run.clock.as_str(),
-        opts.out_dir.display()
-    );
-    let result = match server.config.run.clock {
-        ClockMode::Lockstep => server.run_lockstep(),
-        ClockMode::Realtime => server.run_realtime(),
-    };
-    let wall_secs = server.started.elapsed().as_secs_f64();
-    let (status, error) = match &result {
-        Ok(()) if server.stop_requested => ("stopped", None),
-        Ok(()) => ("completed", None),
-        Err(e) => ("failed", Some(format!("{e:#}"))),
-    };
-    server.records.finish(status, error, wall_secs)?;
-    server.publish_status(status);
-    let summary = server.records.summary.clone();
-    let dir = server.records.dir().to_path_buf();
-    let Server { link, .. } = server;
-    drop(link.obs);
-    let _ = link.session.close().wait();
-    result.map(|()| Outcome { summary, dir })
+    let locators = arena_transport::listening_locators(&listening.server.link.session);
+    if !locators.is_empty() {
+        tracing::info!("listening on {}", locators.join(", "));
+    }
+    Ok(listening)
+}
+
+impl Listening {
+    /// The endpoint that the listen endpoint `requested` became: itself when it names a port,
+    /// else the one Zenoh bound (`tcp/127.0.0.1:0` → `tcp/127.0.0.1:41234`).
+    pub fn endpoint(&self, requested: &str) -> Result<String> {
+        arena_transport::bound_endpoint(&self.server.link.session, requested)
+    }
+
+    /// Serves the run to its end (see [`serve`]).
+    pub fn run(self) -> Result<Outcome> {
+        let Listening {
+            mut server,
+            out_dir,
+            ..
+        } = self;
+        let robot_count = server.robot_count();
+        tracing::info!(
+            "serving {} robots, {} ticks, {} clock, records in {}",
+            robot_count,
+            server.config.run.ticks,
+            server.config.run.clock.as_str(),
+            out_dir.display()
+        );
+        let result = match server.config.run.clock {
+            ClockMode::Lockstep => server.run_lockstep(),
+            ClockMode::Realtime => server.run_realtime(),
+        };
+        let wall_secs = server.started.elapsed().as_secs_f64();
+        let (status, error) = match &result {
+            Ok(()) if server.stop_requested => ("stopped", None),
+            Ok(()) => ("completed", None),
+            Err(e) => ("failed", Some(format!("{e:#}"))),
+        };
+        server.records.finish(status, error, wall_secs)?;
+        server.publish_status(status);
+        let summary = server.records.summary.clone();
+        let dir = server.records.dir().to_path_buf();
+        let Server { link, .. } = server;
+        drop(link.obs);
+        let _ = link.session.close().wait();
+        result.map(|()| Outcome { summary, dir })
+    }
 }
 
 impl Server {
