@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use arena_protocol::keys;
-use arena_tests::{bin, endpoint, free_port, summary, tick_rows, Proc};
+use arena_tests::{bin, summary, tick_rows, wait_until, Proc, LOOPBACK_ANY_PORT};
 use arena_transport::{ConnectArgs, Mode, Role};
 use zenoh::Wait;
 
@@ -18,7 +18,7 @@ fn credentials_cfg(user: &str, password: &str) -> Vec<String> {
 }
 
 fn secure_agent(
-    port: u16,
+    endpoint: &str,
     robot: usize,
     password: &str,
     wait_secs: u32,
@@ -34,7 +34,7 @@ fn secure_agent(
         "--mode",
         "client",
         "--connect",
-        &endpoint(port),
+        endpoint,
         "--wait-server-secs",
         &wait_secs.to_string(),
     ]
@@ -52,9 +52,9 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
     let tmp = tempfile::tempdir().unwrap();
     let credentials = tmp.path().join("users.txt");
     std::fs::write(&credentials, "robot_0:zero-secret\nrobot_1:one-secret\n").unwrap();
-    let port = free_port();
     let out = tmp.path().join("run");
-    let mut server = Proc::start(
+    // Zenoh's router logs why it refuses a handshake at debug level, in this module.
+    let mut server = Proc::start_logging(
         "secure server",
         &bin("arena"),
         &[
@@ -62,7 +62,7 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
             "--secure",
             &credentials.display().to_string(),
             "--listen",
-            &endpoint(port),
+            LOOPBACK_ANY_PORT,
             "--ticks",
             "400",
             "--seed",
@@ -72,29 +72,26 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
         ]
         .map(String::from),
         &tmp.path().join("server.log"),
+        "info,zenoh=warn,zenoh_transport::unicast::establishment::accept=debug",
     )
     .unwrap();
+    // It listens on a port the kernel gave it (none chosen here, so none another test can take).
+    let endpoint = server
+        .listening_endpoints(Duration::from_secs(30))
+        .unwrap()
+        .remove(0);
 
-    // A wrong password never gets a session: the agent gives up after its bounded wait.
-    let mut impostor = secure_agent(port, 1, "guess", 3, &tmp.path().join("impostor.log"));
-    let status = impostor.wait(Duration::from_secs(30)).unwrap();
-    assert!(
-        !status.success(),
-        "an agent with a wrong password ran:\n{}",
-        impostor.log_text()
-    );
-
-    // A rogue node with robot 0's credentials: it may read robot 0's observations and write
-    // robot 0's commands, but neither robot 1's keys nor the ground truth.
-    let rogue = ConnectArgs {
+    // The router is up once robot 0's credentials get a session: a client's open fails at once
+    // while its router is not up, so retry, bounded (10 s).
+    let with_password = |user: &str, password: &str| ConnectArgs {
         mode: Some(Mode::Client),
-        connect: vec![endpoint(port)],
-        cfg: credentials_cfg("robot_0", "zero-secret"),
+        connect: vec![endpoint.clone()],
+        cfg: credentials_cfg(user, password),
         prefix: keys::DEFAULT_PREFIX.into(),
         ..ConnectArgs::default()
     };
-    // A client's open fails at once while the router is not up: retry, bounded (5 s).
-    let session = (0..50)
+    let rogue = with_password("robot_0", "zero-secret");
+    let session = (0..100)
         .find_map(|_| {
             let opened = rogue.open(Role::Agent).ok();
             if opened.is_none() {
@@ -102,7 +99,55 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
             }
             opened
         })
-        .expect("robot 0's credentials refused for 5 s");
+        .unwrap_or_else(|| {
+            panic!(
+                "robot 0's credentials refused for 10 s:\n{}",
+                server.log_text()
+            )
+        });
+
+    // With the router known to be up, a wrong password is refused by the authentication: the
+    // open fails and the router says it was the password (Zenoh's usrpwd extension rejects the
+    // handshake's OpenSyn), not that nobody answered.
+    const REFUSED: &str = "UsrPwd extension - Recv OpenSyn. Invalid password.";
+    let refusals = |server: &Proc| server.log_text().matches(REFUSED).count();
+    let wrong = with_password("robot_1", "guess").open(Role::Agent);
+    assert!(
+        wrong.is_err(),
+        "a wrong password opened a session with the router"
+    );
+    wait_until(
+        Duration::from_secs(5),
+        "the router to log the refusal",
+        || refusals(&server) >= 1,
+    )
+    .unwrap_or_else(|e| panic!("{e}; router log:\n{}", server.log_text()));
+    let refused_so_far = refusals(&server);
+
+    // An agent with that wrong password gives up after its bounded wait, each attempt closed
+    // by the router in response to its OpenSyn (the handshake message carrying the password).
+    let mut impostor = secure_agent(&endpoint, 1, "guess", 3, &tmp.path().join("impostor.log"));
+    let status = impostor.wait(Duration::from_secs(30)).unwrap();
+    assert!(
+        !status.success(),
+        "an agent with a wrong password ran:\n{}",
+        impostor.log_text()
+    );
+    assert!(
+        impostor
+            .log_text()
+            .contains("Received a close message (reason GENERIC) in response to an OpenSyn"),
+        "the impostor failed for another reason than its password:\n{}",
+        impostor.log_text()
+    );
+    assert!(
+        refusals(&server) > refused_so_far,
+        "the router did not refuse the impostor's password:\n{}",
+        server.log_text()
+    );
+
+    // A rogue node with robot 0's credentials: it may read robot 0's observations and write
+    // robot 0's commands, but neither robot 1's keys nor the ground truth.
     let counter = |key: String| {
         let count = Arc::new(AtomicU64::new(0));
         let seen = count.clone();
@@ -138,8 +183,20 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
     };
 
     let mut agents = [
-        secure_agent(port, 0, "zero-secret", 30, &tmp.path().join("agent_0.log")),
-        secure_agent(port, 1, "one-secret", 30, &tmp.path().join("agent_1.log")),
+        secure_agent(
+            &endpoint,
+            0,
+            "zero-secret",
+            30,
+            &tmp.path().join("agent_0.log"),
+        ),
+        secure_agent(
+            &endpoint,
+            1,
+            "one-secret",
+            30,
+            &tmp.path().join("agent_1.log"),
+        ),
     ];
     let status = server.wait(Duration::from_secs(120)).unwrap();
     stop.store(true, Ordering::Relaxed);

@@ -48,8 +48,19 @@ pub struct Proc {
 }
 
 impl Proc {
-    /// Starts `program args`, with stdout and stderr going to `log`.
+    /// Starts `program args`, with stdout and stderr going to `log` (`RUST_LOG=info,zenoh=warn`).
     pub fn start(name: &str, program: &Path, args: &[String], log: &Path) -> Result<Proc> {
+        Proc::start_logging(name, program, args, log, "info,zenoh=warn")
+    }
+
+    /// [`Proc::start`] with another `RUST_LOG` filter, e.g. to see a debug message of Zenoh.
+    pub fn start_logging(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log: &Path,
+        rust_log: &str,
+    ) -> Result<Proc> {
         let file =
             std::fs::File::create(log).with_context(|| format!("create {}", log.display()))?;
         let child = Command::new(program)
@@ -57,7 +68,7 @@ impl Proc {
             .stdin(Stdio::null())
             .stdout(file.try_clone()?)
             .stderr(file)
-            .env("RUST_LOG", "info,zenoh=warn")
+            .env("RUST_LOG", rust_log)
             .spawn()
             .with_context(|| format!("start {}", program.display()))?;
         Ok(Proc {
