@@ -59,8 +59,9 @@ pub struct ConnectArgs {
     /// Zenoh mode.
     #[arg(long, value_enum)]
     pub mode: Option<Mode>,
-    /// Endpoint to listen on (repeatable), e.g. `tcp/127.0.0.1:7447`.
-    /// Default: the server listens on tcp/127.0.0.1:7447, an agent listens nowhere.
+    /// Endpoint to listen on (repeatable), e.g. `tcp/127.0.0.1:7447`; port 0 lets the kernel
+    /// pick a free one (the server logs `listening on …`). Default: `arena serve` listens on
+    /// tcp/127.0.0.1:7447, `arena run` on tcp/127.0.0.1:0, an agent nowhere.
     #[arg(long = "listen", value_name = "ENDPOINT")]
     pub listen: Vec<String>,
     /// Endpoint to connect to (repeatable). Default: an agent connects to tcp/127.0.0.1:7447.
