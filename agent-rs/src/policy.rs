@@ -3,6 +3,7 @@
 
 use std::collections::BTreeMap;
 
+use arena_core::{derive_seed, SeedPurpose};
 use arena_protocol::msg::Observation;
 use arena_protocol::telemetry::Telemetry;
 use rand::{Rng, SeedableRng};
@@ -82,7 +83,9 @@ impl Policy for Straight {
     }
 }
 
-/// A uniformly random action of the set `[−turn, 0, +turn]` each tick, from a seeded RNG.
+/// A uniformly random action of the set `[−turn, 0, +turn]` each tick, drawn from a
+/// `ChaCha8Rng` seeded with `derive_seed(seed, SeedPurpose::Policy, 0)` (as the Python
+/// `RandomTurns`).
 #[derive(Clone, Debug)]
 pub struct RandomTurns {
     linear_mps: f64,
@@ -102,7 +105,7 @@ impl RandomTurns {
         RandomTurns {
             linear_mps,
             turn_radps,
-            rng: ChaCha8Rng::seed_from_u64(seed),
+            rng: ChaCha8Rng::seed_from_u64(derive_seed(seed, SeedPurpose::Policy, 0)),
         }
     }
 }

@@ -27,7 +27,8 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
-/// A free TCP port on 127.0.0.1 (bound then released; tests use a fresh one each).
+/// A free TCP port on 127.0.0.1 (bound then released; tests use a fresh one each). Another
+/// process may take it before it is used: prefer [`LOOPBACK_ANY_PORT`] for a server.
 pub fn free_port() -> u16 {
     let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind 127.0.0.1:0");
     listener.local_addr().expect("local addr").port()
@@ -47,8 +48,19 @@ pub struct Proc {
 }
 
 impl Proc {
-    /// Starts `program args`, with stdout and stderr going to `log`.
+    /// Starts `program args`, with stdout and stderr going to `log` (`RUST_LOG=info,zenoh=warn`).
     pub fn start(name: &str, program: &Path, args: &[String], log: &Path) -> Result<Proc> {
+        Proc::start_logging(name, program, args, log, "info,zenoh=warn")
+    }
+
+    /// [`Proc::start`] with another `RUST_LOG` filter, e.g. to see a debug message of Zenoh.
+    pub fn start_logging(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log: &Path,
+        rust_log: &str,
+    ) -> Result<Proc> {
         let file =
             std::fs::File::create(log).with_context(|| format!("create {}", log.display()))?;
         let child = Command::new(program)
@@ -56,7 +68,7 @@ impl Proc {
             .stdin(Stdio::null())
             .stdout(file.try_clone()?)
             .stderr(file)
-            .env("RUST_LOG", "info,zenoh=warn")
+            .env("RUST_LOG", rust_log)
             .spawn()
             .with_context(|| format!("start {}", program.display()))?;
         Ok(Proc {
@@ -123,7 +135,37 @@ impl Proc {
     pub fn log_text(&self) -> String {
         std::fs::read_to_string(&self.log).unwrap_or_default()
     }
+
+    /// The endpoints an `arena` server logged that it listens on (`listening on tcp/…`), waiting
+    /// at most `timeout` for the line: with `--listen tcp/127.0.0.1:0`, the port the kernel gave.
+    pub fn listening_endpoints(&mut self, timeout: Duration) -> Result<Vec<String>> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(endpoints) = listening_endpoints(&self.log_text()) {
+                return Ok(endpoints);
+            }
+            if !self.running() || Instant::now() >= deadline {
+                bail!(
+                    "{} logged no `listening on` line within {timeout:?}; log:\n{}",
+                    self.name,
+                    self.log_text()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
 }
+
+/// The endpoints of the first `listening on A, B` line of an `arena` log, if any.
+pub fn listening_endpoints(log: &str) -> Option<Vec<String>> {
+    let line = log.lines().find(|l| l.contains("listening on "))?;
+    let list = line.split("listening on ").nth(1)?;
+    Some(list.split(", ").map(|e| e.trim().to_string()).collect())
+}
+
+/// A loopback listen endpoint on port 0: the kernel picks a free port as Zenoh binds it (read
+/// it back with [`Proc::listening_endpoints`]), so no other test can take it in between.
+pub const LOOPBACK_ANY_PORT: &str = "tcp/127.0.0.1:0";
 
 impl Drop for Proc {
     fn drop(&mut self) {

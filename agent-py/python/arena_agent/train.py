@@ -32,6 +32,7 @@ from arena_agent._native import (
     EPOCH_LOSS_HEADER,
     SCHEMA_VERSION,
     WINDOW_LEN,
+    derive_seed,
     epoch_loss_row,
     load_windows,
     losses_csv_path,
@@ -58,7 +59,9 @@ class TrainConfig:
     early_stopping: int | None = None
     """Stop after N epochs without a lower validation loss and restore the best epoch's weights."""
     seed: int = 0
-    """Seed of the initialisation, the shuffling and the dropout masks."""
+    """Seed of the training: the initialisation (with the dropout masks, drawn after it from
+    PyTorch's global generator) uses ``derive_seed(seed, "lstm_weights", 0)``, the batch order
+    ``derive_seed(seed, "lstm_batches", 0)`` (as the Rust ``train-lstm``)."""
 
 
 @dataclass
@@ -150,7 +153,7 @@ def train(
     train_x, val_x = x[:n_train], x[n_train:]
     train_y, val_y = y[:n_train], y[n_train:]
     opt = optimizer(model, config)
-    generator = torch.Generator().manual_seed(config.seed)
+    generator = torch.Generator().manual_seed(derive_seed(config.seed, "lstm_batches", 0))
     outcome = TrainOutcome(samples=n, n_train=n_train, n_val=n_val)
     best: tuple[float, int, dict] | None = None
     for epoch in range(1, config.epochs + 1):
@@ -194,7 +197,7 @@ def train_lstm(
     losses_csv: Path | None = None,
     on_epoch: Callable[[EpochReport], None] = lambda _: None,
 ) -> TrainOutcome:
-    """Reads the histories, trains a fresh predictor (seeded with ``config.seed``), writes the
+    """Reads the histories, trains a fresh predictor (seeded from ``config.seed``), writes the
     loss CSV as it goes, then the model and ``<model>.json``."""
     started = time.monotonic()
     inputs, targets, _torn = load_windows([str(p) for p in data], WINDOW_LEN)
@@ -202,7 +205,7 @@ def train_lstm(
         raise ValueError(f"no complete {WINDOW_LEN}-tick window in {[str(p) for p in data]}")
     losses_csv = losses_csv or losses_csv_path(out)
     losses_csv.parent.mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(config.seed)
+    torch.manual_seed(derive_seed(config.seed, "lstm_weights", 0))
     model = LstmPredictor()
     with open(losses_csv, "w", encoding="utf-8") as csv:
         csv.write(EPOCH_LOSS_HEADER)

@@ -42,8 +42,8 @@ pub(super) struct Link {
     pub(super) status: Publisher<'static>,
     /// Everything the callbacks forward, in arrival order.
     pub(super) events: Receiver<Event>,
-    _declared: Vec<Box<dyn std::any::Any>>,
-    session: Session,
+    _declared: Vec<Box<dyn std::any::Any + Send>>,
+    pub(super) session: Session,
 }
 
 impl Link {
@@ -53,7 +53,7 @@ impl Link {
         let robot_count = config.sim.robot_count;
         let session = connect.open(Role::Server)?;
         let (tx, events) = mpsc::channel();
-        let mut declared: Vec<Box<dyn std::any::Any>> = Vec::new();
+        let mut declared: Vec<Box<dyn std::any::Any + Send>> = Vec::new();
 
         let obs = (0..robot_count)
             .map(|k| declare_publisher(&session, keys::obs(prefix, k)))

@@ -29,4 +29,4 @@ mod tick;
 mod truth;
 
 pub use command::{check_command, Reject};
-pub use serve::{serve, Outcome, ServeOptions};
+pub use serve::{listen, serve, Listening, Outcome, ServeOptions};

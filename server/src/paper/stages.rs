@@ -10,6 +10,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
+use arena_core::{derive_seed, SeedPurpose};
 use arena_records::{LstmOutcome, PaperPlan, RunStatus, RunSummary, LOSSES_FILE_SUFFIX};
 use arena_transport::ConnectArgs;
 
@@ -19,8 +20,9 @@ use crate::run::{self, AgentLaunch, RunOptions};
 
 /// How this module derives its seeds, as recorded in `paper.json`'s choices.
 pub const SEEDS_CHOICE: &str =
-    "world seed = 10·seed + test number; agent k's seed derived from it (run::agent_seed); \
-     LSTM of robot k: 10·seed + k";
+    "every seed from arena_core::derive_seed(parent, purpose, index): world seed of test n = \
+     derive_seed(seed, World, n); agent k's = derive_seed(world seed, Agent, k) \
+     (run::agent_seed); robot k's train-lstm = derive_seed(seed, Lstm, k)";
 
 /// One stage of the protocol.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
@@ -99,7 +101,7 @@ impl Paper {
         }
         let plan_test = &self.plan.tests[test];
         let mut config = self.config.clone();
-        config.sim.seed = seed * 10 + test as u64 + 1;
+        config.sim.seed = derive_seed(seed, SeedPurpose::World, test as u64 + 1);
         config.run.ticks = self.plan.ticks;
         config.run.segment_ticks = self.plan.segment_ticks;
         config.run.window_start_tick = self.plan.window_start_tick;
@@ -187,7 +189,7 @@ impl Paper {
                 "--val-fraction",
                 &lstm.val_fraction.to_string(),
                 "--seed",
-                &(seed * 10 + robot as u64).to_string(),
+                &derive_seed(seed, SeedPurpose::Lstm, robot as u64).to_string(),
             ])
             .arg("--quiet");
         if let Some(patience) = lstm.early_stopping {
