@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use arena_records::{
-    read_csv, read_json, write_json_atomic, CsvRecord, EpochLoss, JsonRecord, LstmOutcome,
-    PaperPlan, RunSummary, SegmentRow, StagesFile, TelemetryRow, TickRow,
+    read_csv, read_json, write_json_atomic, AgentRecord, CsvRecord, EpochLoss, JsonRecord,
+    LstmOutcome, PaperPlan, RunSummary, SegmentRow, StagesFile, TelemetryRow, TickRow,
 };
 
 /// Reads `path` as `T`, writes it again beside it and compares the bytes.
@@ -83,6 +83,17 @@ pub fn every_record_round_trips(out: &Path) {
                 metrics.optimum_segment,
                 arena_records::optimum_segment(&metrics.segments).map(|i| i as u64)
             );
+            for robot in 0..robots {
+                let agent: AgentRecord =
+                    json_round_trip(&run.join(format!("robot_{robot}/agent.json")));
+                assert_eq!(agent.robot, robot);
+                assert_eq!(agent.options["policy"], "dqn");
+                assert_eq!(agent.options["turn_radps"], plan.turn_radps);
+                assert!(
+                    !agent.hyperparameters.is_empty(),
+                    "a learner lists its settings"
+                );
+            }
         }
         for robot in 0..2 {
             let model = seed_dir.join(format!("lstm/robot_{robot}.safetensors"));
