@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import struct
 import subprocess
 import sys
 import tempfile
@@ -38,6 +37,7 @@ from harness import (  # noqa: E402
     endpoint,
     free_port,
     python_agent,
+    record_observations,
     rust_agent,
     serve,
 )
@@ -56,39 +56,12 @@ from arena_agent._native import (  # noqa: E402
     build_state,
     nearest_other,
 )
-from arena_agent.learner import Learner, LearnerConfig, RandomTurns  # noqa: E402
-from arena_agent.link import Link  # noqa: E402
+from arena_agent.learner import Learner, LearnerConfig  # noqa: E402
 from arena_agent.models import Dqn, DqnConfig, LstmPredictor, set_threads  # noqa: E402
-from arena_agent.transport import ConnectArgs, Role  # noqa: E402
+from arena_agent.twin import write_observations  # noqa: E402
 
 LSTM = ROOT / "agent-rs" / "nn" / "tests" / "fixtures" / "lstm_torch.safetensors"
 SKIP = 100  # ticks left out of the medians (allocation, first bootstrap, warm-up)
-
-
-def record(d: Path, ticks: int) -> list[bytes]:
-    """The observations robot 1 receives in a live run (robot 0: Rust, random)."""
-    ep = endpoint(free_port())
-    procs = [serve(ep, d / "rec", ticks, 1, d / "rec.log"),
-             rust_agent(0, ep, d / "rec0.log", "--policy", "random", "--seed", "1")]
-    try:
-        policy, out, last = RandomTurns(0.25, 2), [], None
-        with Link(1, ConnectArgs.loopback(Role.AGENT, ep), 20) as link:
-            while True:
-                item = link.recv(30)
-                if item is None:
-                    raise TimeoutError("no observation within 30 s")
-                if not isinstance(item, bytes):
-                    break
-                obs = Observation.decode(item)
-                if last is not None and last[0] == obs.tick:
-                    link.resend(last[1])
-                    continue
-                out.append(item)
-                last = (obs.tick, link.send(obs, policy.decide(obs).action))
-        return out
-    finally:
-        for p in procs:
-            p.kill()
 
 
 def us(start: float) -> float:
@@ -150,7 +123,7 @@ def python_compute(observations: list[bytes]) -> dict[str, float]:
 
 def rust_compute(d: Path, observations: list[bytes]) -> dict[str, float]:
     obs_file = d / "observations.bin"
-    obs_file.write_bytes(b"".join(struct.pack("<I", len(o)) + o for o in observations))
+    write_observations(obs_file, observations)
     manifest = HERE / "rust" / "Cargo.toml"
     subprocess.run(["cargo", "build", "--release", "--quiet", "--manifest-path", manifest],
                    check=True, env={**__import__("os").environ, "CARGO_TARGET_DIR": str(TARGET)})
@@ -186,7 +159,7 @@ def main() -> None:
     set_threads(1)
     with tempfile.TemporaryDirectory(prefix="arena-bench-") as tmp:
         d = Path(tmp)
-        observations = record(d, a.record_ticks)
+        observations = record_observations(d, a.record_ticks)
         py = python_compute(observations)
         rs = rust_compute(d, observations)
         print(f"per-tick compute on the same {len(observations)} observations "

@@ -487,6 +487,8 @@ pub struct PyChoice {
     #[pyo3(get)]
     probabilities: Vec<f64>,
     #[pyo3(get)]
+    draw: f64,
+    #[pyo3(get)]
     k_t: f64,
 }
 
@@ -540,6 +542,7 @@ impl PyBoltzmannPolicy {
         Ok(PyChoice {
             action: c.action,
             probabilities: c.probabilities,
+            draw: c.draw,
             k_t: c.k_t,
         })
     }

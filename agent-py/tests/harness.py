@@ -112,6 +112,40 @@ def serve(ep: str, out: Path, ticks: int, seed: int, log: Path, *extra: object) 
     return Proc("arena serve", args, log)
 
 
+def record_observations(d: Path, ticks: int, seed: int = 1) -> list[bytes]:
+    """The observations robot 1 receives in a live lockstep run (real ``arena serve`` with world
+    seed ``seed``; robot 0: a Rust agent, random; robot 1: ``RandomTurns`` in this process),
+    CDR bytes in tick order. Lockstep and seeded: the same bytes every time."""
+    from arena_agent import Observation
+    from arena_agent.learner import RandomTurns
+    from arena_agent.link import Link
+
+    ep = endpoint(free_port())
+    procs = [serve(ep, d / "rec", ticks, seed, d / "rec.log"),
+             rust_agent(0, ep, d / "rec0.log", "--policy", "random", "--seed", "1")]
+    try:
+        policy, out, last = RandomTurns(0.25, 2), [], None
+        with Link(1, ConnectArgs.loopback(Role.AGENT, ep), 20) as link:
+            while True:
+                item = link.recv(30)
+                if item is None:
+                    raise TimeoutError("no observation within 30 s")
+                if not isinstance(item, bytes):
+                    break
+                obs = Observation.decode(item)
+                if last is not None and last[0] == obs.tick:
+                    link.resend(last[1])
+                    continue
+                out.append(item)
+                last = (obs.tick, link.send(obs, policy.decide(obs).action))
+        for p in procs:
+            assert p.wait(30) == 0, f"{p.name} failed:\n{p.log_text()}"
+        return out
+    finally:
+        for p in procs:
+            p.kill()
+
+
 def read_csv(path: Path) -> list[dict[str, str]]:
     lines = path.read_text().splitlines()
     header = lines[0].split(",")

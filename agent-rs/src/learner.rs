@@ -97,6 +97,7 @@ pub struct Learner {
     rng: ChaCha8Rng,
     previous: Option<(State, usize)>,
     last_probabilities: Vec<f64>,
+    last_draw: f64,
     decisions: u64,
     last_tick: Option<u64>,
 }
@@ -165,6 +166,7 @@ impl Learner {
             config,
             previous: None,
             last_probabilities: Vec::new(),
+            last_draw: 0.0,
             decisions: 0,
             last_tick: None,
         })
@@ -238,6 +240,7 @@ impl Learner {
         self.decisions += 1;
         self.previous = Some((state, choice.action));
         self.last_probabilities = choice.probabilities;
+        self.last_draw = choice.draw;
         telemetry.action = Some(choice.action);
         telemetry.q_values = q.iter().map(|&v| f64::from(v)).collect();
         telemetry.k_t = Some(choice.k_t);
@@ -308,6 +311,7 @@ impl Policy for Learner {
         self.previous.map(|(state, _)| DecisionInputs {
             state: state.to_vec(),
             probabilities: self.last_probabilities.clone(),
+            draw: self.last_draw,
         })
     }
 

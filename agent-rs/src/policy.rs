@@ -38,6 +38,8 @@ pub struct DecisionInputs {
     pub state: Vec<f32>,
     /// π(·|s_t), the Boltzmann probabilities the action was drawn from.
     pub probabilities: Vec<f64>,
+    /// The uniform draw that picked the action from them.
+    pub draw: f64,
 }
 
 /// Chooses one action per observation. Called once per tick, in tick order.

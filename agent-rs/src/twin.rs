@@ -5,9 +5,10 @@
 //! The observation file holds one robot's observations in tick order, each as
 //! `[u32 little-endian length][CDR bytes]` (what `agent-py/tests/harness.py` records from a
 //! live `arena serve`). Each output line is an object: `tick`, `linear_mps`, `angular_radps`
-//! (the command), `telemetry` (what the agent would publish, or `null`), `state` and
-//! `probabilities` (the DQN's state s_t and π(·|s_t), or `null` for a scripted policy). Floats
-//! are printed exactly (an `f32` as the `f64` of the same value).
+//! (the command), `telemetry` (what the agent would publish, or `null`), `state`,
+//! `probabilities` and `draw` (the DQN's state s_t, π(·|s_t) and the uniform draw that picked
+//! the action, or `null` for a scripted policy). Floats are printed exactly (an `f32` as the
+//! `f64` of the same value).
 
 use std::io::Write;
 use std::path::Path;
@@ -57,6 +58,7 @@ pub fn run(
             "telemetry": decision.telemetry,
             "state": inputs.as_ref().map(|i| &i.state),
             "probabilities": inputs.as_ref().map(|i| &i.probabilities),
+            "draw": inputs.as_ref().map(|i| i.draw),
         });
         serde_json::to_writer(&mut *out, &line)?;
         out.write_all(b"\n")?;

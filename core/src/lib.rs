@@ -80,8 +80,8 @@ pub use identify::{
 };
 pub use policy::{
     action_angular_radps, action_angular_radps_with, boltzmann_probabilities, k_t, sample_action,
-    BoltzmannPolicy, Choice, ACTIONS_RADPS, DEFAULT_KT_PERIOD_STEPS, LINEAR_MPS, N_ACTIONS,
-    TURN_RADPS,
+    sample_action_with_draw, BoltzmannPolicy, Choice, ACTIONS_RADPS, DEFAULT_KT_PERIOD_STEPS,
+    LINEAR_MPS, N_ACTIONS, TURN_RADPS,
 };
 pub use pose::{wrap_angle_rad, Pose2};
 pub use replay::{ReplayBuffer, Transition, ZeroCapacityError};

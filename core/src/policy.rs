@@ -85,6 +85,15 @@ pub fn boltzmann_probabilities(q: &[f32], k_t: f64) -> Vec<f64> {
 /// # Panics
 /// If `probs` is empty.
 pub fn sample_action(probs: &[f64], rng: &mut impl Rng) -> usize {
+    sample_action_with_draw(probs, rng).0
+}
+
+/// [`sample_action`], also returning the draw `u` it compared with the cumulative sums (uniform
+/// in `[0, Σ probs)`): the action is the first whose cumulative sum exceeds `u`.
+///
+/// # Panics
+/// If `probs` is empty.
+pub fn sample_action_with_draw(probs: &[f64], rng: &mut impl Rng) -> (usize, f64) {
     assert!(!probs.is_empty(), "sample_action needs at least one action");
     let weight = |p: f64| if p > 0.0 { p } else { 0.0 };
     let total: f64 = probs.iter().copied().map(weight).sum();
@@ -97,12 +106,12 @@ pub fn sample_action(probs: &[f64], rng: &mut impl Rng) -> usize {
             cumulative += p;
             last_positive = i;
             if u < cumulative {
-                return i;
+                return (i, u);
             }
         }
     }
     // Rounding left u ≥ the sum (or every weight was 0): the last action with any mass.
-    last_positive
+    (last_positive, u)
 }
 
 /// One decision of a [`BoltzmannPolicy`].
@@ -112,6 +121,8 @@ pub struct Choice {
     pub action: usize,
     /// π(·|s) it was drawn from.
     pub probabilities: Vec<f64>,
+    /// The uniform draw that picked the action (see [`sample_action_with_draw`]).
+    pub draw: f64,
     /// The k_t used.
     pub k_t: f64,
 }
@@ -145,10 +156,11 @@ impl BoltzmannPolicy {
     pub fn choose(&self, q: &[f32], step: u64, rng: &mut impl Rng) -> Choice {
         let k_t = self.k_t(step);
         let probabilities = boltzmann_probabilities(q, k_t);
-        let action = sample_action(&probabilities, rng);
+        let (action, draw) = sample_action_with_draw(&probabilities, rng);
         Choice {
             action,
             probabilities,
+            draw,
             k_t,
         }
     }
@@ -250,6 +262,13 @@ mod tests {
         assert!(draw(3).iter().all(|&a| a != 1));
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         assert_eq!(sample_action(&[0.0, 0.0, 1.0, 0.0], &mut rng), 2);
+        // The draw picked the first action whose cumulative sum exceeds it.
+        let probs = [0.2, 0.5, 0.3];
+        for _ in 0..100 {
+            let (a, u) = sample_action_with_draw(&probs, &mut rng);
+            let below: f64 = probs[..a].iter().sum();
+            assert!(below <= u && u < below + probs[a], "{a} {u}");
+        }
         assert_eq!(sample_action(&[0.0, 0.0], &mut rng), 0);
     }
 

@@ -255,6 +255,9 @@ class Choice:
     @property
     def probabilities(self) -> list[float]: ...
     @property
+    def draw(self) -> float:
+        """The uniform draw in [0, Σ probabilities) that picked the action."""
+    @property
     def k_t(self) -> float: ...
 
 @final

@@ -124,6 +124,7 @@ class Learner:
         self.rng = Rng(config.seed ^ POLICY_RNG_STREAM)
         self.previous: tuple[np.ndarray, int] | None = None
         self.last_probabilities: list[float] = []
+        self.last_draw = 0.0
         self.decisions = 0
         self.last_tick: int | None = None
 
@@ -164,6 +165,7 @@ class Learner:
         self.decisions += 1
         self.previous = (state, choice.action)
         self.last_probabilities = choice.probabilities
+        self.last_draw = choice.draw
         angular = action_angular_radps(choice.action, self.config.turn_radps)
         if angular is None:
             raise ValueError(f"action {choice.action} out of range")
@@ -205,11 +207,12 @@ class Learner:
                            "features": FEATURE_LEN, "outputs": TARGET_LEN}
         return out
 
-    def last_inputs(self) -> tuple[np.ndarray, list[float]] | None:
-        """(s_t, π(·|s_t)) of the last decision, None before the first."""
+    def last_inputs(self) -> tuple[np.ndarray, list[float], float] | None:
+        """(s_t, π(·|s_t), the draw that picked the action) of the last decision, None before
+        the first."""
         if self.previous is None:
             return None
-        return self.previous[0], self.last_probabilities
+        return self.previous[0], self.last_probabilities, self.last_draw
 
     def finish(self) -> None:
         if self.recorder is not None:

@@ -69,9 +69,9 @@ class Policy(Protocol):
         ``hyperparameters``); empty for scripted policies."""
         ...
 
-    def last_inputs(self) -> tuple[np.ndarray, list[float]] | None:
-        """(s_t, π(·|s_t)) of the last decision, for ``python -m arena_agent twin``; None for
-        scripted policies."""
+    def last_inputs(self) -> tuple[np.ndarray, list[float], float] | None:
+        """(s_t, π(·|s_t), the draw that picked the action) of the last decision, for
+        ``python -m arena_agent twin``; None for scripted policies."""
         ...
 
 

@@ -4,8 +4,9 @@ of the two languages can be compared on the same inputs (``tests/test_twins.py``
 
 The observation file holds one robot's observations in tick order, each as
 ``[u32 little-endian length][CDR bytes]``. Each line: ``tick``, ``linear_mps``, ``angular_radps``
-(the command), ``telemetry`` (what the agent would publish, or null), ``state`` and
-``probabilities`` (the DQN's s_t and π(·|s_t), or null for a scripted policy); floats exact.
+(the command), ``telemetry`` (what the agent would publish, or null), ``state``,
+``probabilities`` and ``draw`` (the DQN's s_t, π(·|s_t) and the uniform draw that picked the
+action, or null for a scripted policy); floats exact.
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ def run(policy: Policy, observations: Iterable[bytes], out: TextIO) -> None:
             "telemetry": None if decision.telemetry is None else json.loads(decision.telemetry),
             "state": None if inputs is None else [float(x) for x in inputs[0]],
             "probabilities": None if inputs is None else [float(p) for p in inputs[1]],
+            "draw": None if inputs is None else float(inputs[2]),
         }
         out.write(json.dumps(line) + "\n")
     out.flush()
