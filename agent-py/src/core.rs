@@ -496,6 +496,8 @@ pub struct PyChoice {
     #[pyo3(get)]
     probabilities: Vec<f64>,
     #[pyo3(get)]
+    draw: f64,
+    #[pyo3(get)]
     k_t: f64,
 }
 
@@ -549,6 +551,7 @@ impl PyBoltzmannPolicy {
         Ok(PyChoice {
             action: c.action,
             probabilities: c.probabilities,
+            draw: c.draw,
             k_t: c.k_t,
         })
     }
