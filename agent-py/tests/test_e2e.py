@@ -126,10 +126,11 @@ def test_arena_paper_quick_with_mixed_agents(tmp_path: Path) -> None:
         capture_output=True, text=True, timeout=900, check=False,
     )
     assert out.returncode == 0, out.stderr
-    stages = json.loads((out_dir / "stages.json").read_text())
+    stages = json.loads((out_dir / "stages.json").read_text())["stages"]
     assert [s["status"] for s in stages] == ["done"] * 6, stages
     lstm = json.loads((out_dir / "seed_0" / "lstm" / "robot_1.json").read_text())
-    assert lstm["test_rmse_m"] is not None and lstm["samples"] > 0, lstm
+    assert lstm["language"] == "python", lstm
+    assert lstm["test_rmse_m"] is not None and lstm["train_samples"] > 0, lstm
     assert (out_dir / "report.md").is_file()
 
 
