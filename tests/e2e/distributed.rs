@@ -8,6 +8,7 @@ use std::process::Command;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
+use arena_records::RunStatus;
 use arena_tests::{bin, summary, tick_rows, Proc};
 
 const SERVER_ADDR: &str = "10.213.0.1";
@@ -166,9 +167,9 @@ fn run_across(hosts: &TwoHosts, dir: &Path, mode: &str, agent_mode: &str) {
         );
     }
     let s = summary(&out).unwrap();
-    assert_eq!(s["status"], "completed");
-    assert_eq!(s["ticks_completed"], 300);
-    assert_eq!(s["rejected_total"], 0);
+    assert_eq!(s.status, RunStatus::Completed);
+    assert_eq!(s.ticks_completed, 300);
+    assert_eq!(s.rejected_total, 0);
     let rows = tick_rows(&out).unwrap();
     let expected: Vec<(u64, usize)> = (0..300).flat_map(|t| [(t, 0), (t, 1)]).collect();
     assert_eq!(rows, expected, "every tick of every robot, in order");

@@ -6,6 +6,7 @@ use std::time::Duration;
 use arena_protocol::cdr::CdrMessage;
 use arena_protocol::keys::{self, ControlOp, DEFAULT_PREFIX};
 use arena_protocol::msg::{Header, Time, Twist, TwistStamped, Vector3};
+use arena_records::RunStatus;
 use arena_tests::{bin, free_port, summary, test_session, tick_rows, wait_until, Proc};
 use zenoh::Wait;
 
@@ -102,16 +103,16 @@ fn garbage_nan_and_wrong_stamps_are_counted_and_change_nothing() {
         assert!(agent.wait(Duration::from_secs(20)).unwrap().success());
     }
     let s = summary(&out).unwrap();
-    assert_eq!(s["status"], "completed");
+    assert_eq!(s.status, RunStatus::Completed);
     for k in 0..2 {
-        let r = &s["robots"][k];
-        assert_eq!(r["rejected_undecodable"], INJECTED_PER_KIND, "{s}");
-        assert_eq!(r["rejected_non_finite"], INJECTED_PER_KIND, "{s}");
-        assert_eq!(r["rejected_wrong_stamp"], INJECTED_PER_KIND, "{s}");
-        assert_eq!(r["rejected_out_of_range"], INJECTED_PER_KIND, "{s}");
+        let r = &s.robots[k];
+        assert_eq!(r.rejected_undecodable, INJECTED_PER_KIND, "{s:?}");
+        assert_eq!(r.rejected_non_finite, INJECTED_PER_KIND, "{s:?}");
+        assert_eq!(r.rejected_wrong_stamp, INJECTED_PER_KIND, "{s:?}");
+        assert_eq!(r.rejected_out_of_range, INJECTED_PER_KIND, "{s:?}");
     }
-    assert_eq!(s["rejected_unknown_robot"], INJECTED_PER_KIND);
-    assert_eq!(s["rejected_total"], 8 * INJECTED_PER_KIND);
+    assert_eq!(s.rejected_unknown_robot, INJECTED_PER_KIND);
+    assert_eq!(s.rejected_total, 8 * INJECTED_PER_KIND);
     let reference = std::fs::read(tmp.path().join("reference/run/ticks.csv")).unwrap();
     let injected = std::fs::read(out.join("ticks.csv")).unwrap();
     assert!(reference == injected, "injected garbage changed the run");
@@ -187,9 +188,9 @@ fn killed_agent_is_waited_for_and_no_tick_is_missing() {
     assert!(agent0.wait(Duration::from_secs(20)).unwrap().success());
     assert!(agent1b.wait(Duration::from_secs(20)).unwrap().success());
     let s = summary(&out).unwrap();
-    assert_eq!(s["status"], "completed");
-    assert_eq!(s["robots"][1]["joins"], 2, "{s}");
-    assert_eq!(s["robots"][1]["leaves"], 1, "{s}");
+    assert_eq!(s.status, RunStatus::Completed);
+    assert_eq!(s.robots[1].joins, 2, "{s:?}");
+    assert_eq!(s.robots[1].leaves, 1, "{s:?}");
     let rows = tick_rows(&out).unwrap();
     let expected: Vec<(u64, usize)> = (0..ticks).flat_map(|t| [(t, 0), (t, 1)]).collect();
     assert_eq!(rows, expected, "a tick is missing or repeated");
@@ -210,8 +211,8 @@ fn missing_agent_fails_the_run_with_a_clear_error_and_keeps_records() {
         "the error must name the robot:\n{log}"
     );
     let s = summary(&out).unwrap();
-    assert_eq!(s["status"], "failed");
-    assert!(s["error"].as_str().unwrap().contains("[1]"));
+    assert_eq!(s.status, RunStatus::Failed);
+    assert!(s.error.as_deref().unwrap().contains("[1]"));
     assert!(
         agent0.wait(Duration::from_secs(20)).unwrap().success(),
         "{}",
@@ -274,12 +275,7 @@ fn stop_query_ends_the_run_cleanly_and_a_killed_server_leaves_readable_records()
     ];
     let session = test_session(port_stop).unwrap();
     wait_until(Duration::from_secs(30), "both runs past tick 500", || {
-        let done = |d: &std::path::Path| {
-            summary(d)
-                .ok()
-                .and_then(|s| s["ticks_completed"].as_u64())
-                .unwrap_or(0)
-        };
+        let done = |d: &std::path::Path| summary(d).map(|s| s.ticks_completed).unwrap_or(0);
         done(&out_stop) >= 500 && done(&out_kill) >= 500
     })
     .unwrap();
@@ -294,8 +290,8 @@ fn stop_query_ends_the_run_cleanly_and_a_killed_server_leaves_readable_records()
         stopped.log_text()
     );
     let s = summary(&out_stop).unwrap();
-    assert_eq!(s["status"], "stopped");
-    let ticks = s["ticks_completed"].as_u64().unwrap();
+    assert_eq!(s.status, RunStatus::Stopped);
+    let ticks = s.ticks_completed;
     assert_eq!(
         tick_rows(&out_stop).unwrap().len() as u64,
         2 * ticks,
@@ -303,7 +299,7 @@ fn stop_query_ends_the_run_cleanly_and_a_killed_server_leaves_readable_records()
     );
     // The killed server's records end on whole rows and its summary says it was still running.
     let k = summary(&out_kill).unwrap();
-    assert_eq!(k["status"], "running");
+    assert_eq!(k.status, RunStatus::Running);
     let text = std::fs::read_to_string(out_kill.join("ticks.csv")).unwrap();
     assert!(text.ends_with('\n'));
     let rows = tick_rows(&out_kill).unwrap();
@@ -345,12 +341,12 @@ fn realtime_mode_ticks_on_the_wall_clock() {
     server.expect_success(Duration::from_secs(90));
     agent.expect_success(Duration::from_secs(30));
     let s = summary(&out).unwrap();
-    assert_eq!(s["status"], "completed");
-    assert_eq!(s["clock"], "realtime");
-    assert_eq!(s["ticks_completed"], TICKS);
+    assert_eq!(s.status, RunStatus::Completed);
+    assert_eq!(s.clock, "realtime");
+    assert_eq!(s.ticks_completed, TICKS);
     // Tick n is decided no earlier than n + 1 periods after the run started.
     let nominal_secs = TICKS as f64 / RATE_HZ as f64;
-    let wall_secs = s["wall_secs"].as_f64().unwrap();
+    let wall_secs = s.wall_secs;
     assert!(
         wall_secs >= nominal_secs - 1e-3,
         "ticks ran faster than the wall clock: {wall_secs} s for {nominal_secs} s of ticks"
@@ -359,7 +355,7 @@ fn realtime_mode_ticks_on_the_wall_clock() {
         wall_secs < nominal_secs + 60.0,
         "ticks stopped following the wall clock: {wall_secs} s for {nominal_secs} s of ticks"
     );
-    let missed = |k: usize| s["robots"][k]["missed_deadlines"].as_u64().unwrap();
+    let missed = |k: usize| s.robots[k].missed_deadlines;
     assert_eq!(
         missed(1),
         TICKS,
@@ -370,7 +366,7 @@ fn realtime_mode_ticks_on_the_wall_clock() {
         "agent 0 attached and answered some of its 100 ms deadlines:\n{}",
         agent.log_text()
     );
-    let late_ticks = s["late_ticks"].as_u64().unwrap();
+    let late_ticks = s.late_ticks;
     assert!(
         late_ticks < TICKS,
         "the first tick cannot be late: {late_ticks}"
@@ -390,14 +386,11 @@ fn realtime_overruns_are_counted_as_late_ticks_and_the_run_goes_on() {
         start_server(port, &out, TICKS, 3, &["--realtime", "--rate", "1000000"]).unwrap();
     server.expect_success(Duration::from_secs(60));
     let s = summary(&out).unwrap();
-    assert_eq!(s["status"], "completed");
-    assert_eq!(s["ticks_completed"], TICKS);
-    assert_eq!(s["late_ticks"], TICKS - 1, "every tick but the first");
+    assert_eq!(s.status, RunStatus::Completed);
+    assert_eq!(s.ticks_completed, TICKS);
+    assert_eq!(s.late_ticks, TICKS - 1, "every tick but the first");
     for k in 0..2 {
-        assert_eq!(
-            s["robots"][k]["missed_deadlines"], TICKS,
-            "no agents: robot {k}"
-        );
+        assert_eq!(s.robots[k].missed_deadlines, TICKS, "no agents: robot {k}");
     }
     assert_eq!(
         tick_rows(&out).unwrap().len() as u64,

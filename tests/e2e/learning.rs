@@ -4,6 +4,7 @@
 use std::path::Path;
 use std::time::Duration;
 
+use arena_records::RunStatus;
 use arena_tests::{bin, summary, Proc};
 
 fn arena(args: &[&str], log: &Path) -> Proc {
@@ -26,13 +27,13 @@ fn dqn_run(out: &Path, extra: &[&str]) -> Proc {
 
 fn check_learning_run(dir: &Path, anticipating: bool) {
     let s = summary(dir).unwrap();
-    assert_eq!(s["status"], "completed", "{s}");
-    assert_eq!(s["ticks_completed"], 3000);
-    assert_eq!(s["telemetry_rejected"], 0, "{s}");
+    assert_eq!(s.status, RunStatus::Completed, "{s:?}");
+    assert_eq!(s.ticks_completed, 3000);
+    assert_eq!(s.telemetry_rejected, 0, "{s:?}");
     for k in 0..2 {
         // Poses are noiseless by default: self-identification must be perfect.
-        assert_eq!(s["self_identification"][k]["scored"], 3000, "{s}");
-        assert_eq!(s["self_identification"][k]["correct"], 3000, "{s}");
+        assert_eq!(s.self_identification[k].scored, 3000, "{s:?}");
+        assert_eq!(s.self_identification[k].correct, 3000, "{s:?}");
     }
     let telemetry = std::fs::read_to_string(dir.join("telemetry.csv")).unwrap();
     let rows: Vec<Vec<&str>> = telemetry

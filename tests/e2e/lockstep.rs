@@ -2,6 +2,7 @@
 
 use std::time::Duration;
 
+use arena_records::RunStatus;
 use arena_tests::{bin, summary, tick_rows, Proc};
 
 fn arena_run(out: &std::path::Path, ticks: u64, seed: u64) -> Proc {
@@ -45,27 +46,22 @@ fn arena_run_3000_ticks_is_complete_and_reproducible() {
         assert!(status.success(), "{} failed:\n{}", run.name, run.log_text());
     }
     let s = summary(&dirs[0]).unwrap();
-    assert_eq!(s["status"], "completed");
-    assert_eq!(s["ticks_completed"], 3000);
-    assert_eq!(s["rejected_total"], 0);
-    assert!(s["ticks_per_sec"].as_f64().unwrap() > 0.0);
+    assert_eq!(s.status, RunStatus::Completed);
+    assert_eq!(s.ticks_completed, 3000);
+    assert_eq!(s.rejected_total, 0);
+    assert!(s.ticks_per_sec > 0.0);
     let rows = tick_rows(&dirs[0]).unwrap();
     let expected: Vec<(u64, usize)> = (0..3000).flat_map(|t| [(t, 0), (t, 1)]).collect();
     assert_eq!(rows, expected, "every tick of every robot, in order");
-    let metrics = &s["metrics"];
+    let metrics = s.metrics.as_ref().unwrap();
+    assert_eq!(metrics.segments.len(), 1, "3000 ticks: one partial segment");
+    assert_eq!(metrics.segments[0].end_tick, 3000);
     assert_eq!(
-        metrics["segments"].as_array().unwrap().len(),
-        1,
-        "3000 ticks: one partial segment"
-    );
-    assert_eq!(metrics["segments"][0]["end_tick"], 3000);
-    assert_eq!(
-        metrics["window"]["collisions"],
-        serde_json::Value::Null,
+        metrics.window.collisions, None,
         "the run ends before tick 40 000"
     );
     assert_eq!(
-        metrics["segments"][0]["collisions"], s["events"]["reflex_triggers_robot"],
+        metrics.segments[0].collisions, s.events.reflex_triggers_robot,
         "segment collisions are the robot-caused reflex triggers"
     );
     for file in [
@@ -83,9 +79,8 @@ fn arena_run_3000_ticks_is_complete_and_reproducible() {
     assert!(a == b, "same seed must give byte-identical ticks.csv");
     assert!(a != c, "another seed must give another run");
     // The robots moved, and the reflex fired at some point in 3000 s of driving.
-    let triggers = s["events"]["reflex_triggers_robot"].as_u64().unwrap()
-        + s["events"]["reflex_triggers_wall"].as_u64().unwrap();
-    assert!(triggers > 0, "no reflex trigger in 3000 ticks: {s}");
+    let triggers = s.events.reflex_triggers_robot + s.events.reflex_triggers_wall;
+    assert!(triggers > 0, "no reflex trigger in 3000 ticks: {s:?}");
 }
 
 #[test]
@@ -104,7 +99,7 @@ fn arena_runs_started_at_once_each_listen_on_a_port_the_kernel_gave() {
     for (run, dir) in runs.iter_mut().zip(&dirs) {
         let status = run.wait(Duration::from_secs(180)).unwrap();
         assert!(status.success(), "{} failed:\n{}", run.name, run.log_text());
-        assert_eq!(summary(dir).unwrap()["status"], "completed");
+        assert_eq!(summary(dir).unwrap().status, RunStatus::Completed);
         let endpoints = arena_tests::listening_endpoints(&run.log_text())
             .unwrap_or_else(|| panic!("no `listening on` line:\n{}", run.log_text()));
         assert_eq!(endpoints.len(), 1, "{endpoints:?}");

@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use arena_records::{PaperPlan, StageStatus, StagesFile};
+use arena_records::{PaperPlan, RunStatus, StageStatus, StagesFile};
 use arena_tests::{bin, Proc};
 
 fn paper(out: &std::path::Path, tag: &str) -> Proc {
@@ -61,10 +61,10 @@ fn paper_quick_runs_every_stage_once_and_writes_the_report() {
     );
     for test in ["test1", "test2", "test3", "test4"] {
         let summary = arena_tests::summary(&out.join("seed_0").join(test)).unwrap();
-        assert_eq!(summary["status"], "completed");
-        assert_eq!(summary["ticks_completed"], 3000);
+        assert_eq!(summary.status, RunStatus::Completed);
+        assert_eq!(summary.ticks_completed, 3000);
         assert_eq!(
-            summary["metrics"]["segments"].as_array().unwrap().len(),
+            summary.metrics.as_ref().unwrap().segments.len(),
             10,
             "ten segments at any length"
         );

@@ -7,6 +7,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use arena_protocol::keys;
+use arena_records::RunStatus;
 use arena_tests::{bin, summary, tick_rows, wait_until, Proc, LOOPBACK_ANY_PORT};
 use arena_transport::{ConnectArgs, Mode, Role};
 use zenoh::Wait;
@@ -207,17 +208,20 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
         agent.expect_success(Duration::from_secs(30));
     }
     let s = summary(&out).unwrap();
-    assert_eq!(s["status"], "completed");
-    assert_eq!(s["ticks_completed"], 400);
+    assert_eq!(s.status, RunStatus::Completed);
+    assert_eq!(s.ticks_completed, 400);
     let rows = tick_rows(&out).unwrap();
     assert_eq!(rows.len(), 800, "every tick of every robot");
     // The rogue's garbage reached the server on robot 0's key only.
-    let rejected = |robot: usize| s["robots"][robot]["rejected_undecodable"].as_u64().unwrap();
-    assert!(rejected(0) > 0, "robot 0's key is robot 0's to write: {s}");
+    let rejected = |robot: usize| s.robots[robot].rejected_undecodable;
+    assert!(
+        rejected(0) > 0,
+        "robot 0's key is robot 0's to write: {s:?}"
+    );
     assert_eq!(
         rejected(1),
         0,
-        "robot 1's key was written by robot 0's credentials: {s}"
+        "robot 1's key was written by robot 0's credentials: {s:?}"
     );
     assert!(
         own_obs.load(Ordering::Relaxed) > 0,

@@ -189,11 +189,10 @@ pub fn wait_until(
     bail!("timed out after {timeout:?} waiting for {what}")
 }
 
-/// Reads a run's `summary.json`.
-pub fn summary(dir: &Path) -> Result<serde_json::Value> {
-    let text = std::fs::read_to_string(dir.join("summary.json"))
-        .with_context(|| format!("read {}/summary.json", dir.display()))?;
-    Ok(serde_json::from_str(&text)?)
+/// Reads a run's `summary.json` as its record type (the error names the file and, for a bad
+/// record, the field).
+pub fn summary(dir: &Path) -> Result<arena_records::RunSummary> {
+    Ok(arena_records::read_json(&dir.join("summary.json"))?)
 }
 
 /// The (tick, robot) pairs of a run's `ticks.csv`, in file order.
