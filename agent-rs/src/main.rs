@@ -10,7 +10,7 @@ use arena_agent::learner::{Learner, LearnerConfig};
 use arena_agent::link::{self, LinkOptions};
 use arena_agent::policy::{Avoid, Policy, RandomTurns, Straight, PAPER_LINEAR_MPS};
 use arena_agent::train::{train_lstm, TrainLstmOptions};
-use arena_core::{derive_seed, Metric, PoseOrder, SeedPurpose};
+use arena_core::{Metric, PoseOrder};
 use arena_nn::TrainConfig;
 use arena_transport::ConnectArgs;
 use clap::{Args, Parser, Subcommand};
@@ -309,9 +309,9 @@ fn train(args: TrainArgs) -> Result<()> {
             weight_decay: args.weight_decay,
             val_fraction: args.val_fraction,
             early_stopping_patience: args.early_stopping,
-            seed: derive_seed(args.seed, SeedPurpose::LstmBatches, 0),
+            seed: 0,
         },
-        seed: derive_seed(args.seed, SeedPurpose::LstmWeights, 0),
+        seed: args.seed,
     };
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()

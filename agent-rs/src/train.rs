@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use arena_core::{read_history_report, windows, WINDOW_LEN};
+use arena_core::{derive_seed, read_history_report, windows, SeedPurpose, WINDOW_LEN};
 use arena_nn::{EpochReport, LstmConfig, LstmPredictor, TrainConfig, TrainReport, Window};
 use arena_records::{
     losses_csv_path, lstm_outcome_path, write_json_atomic, AgentLanguage, CsvRecord, EpochLoss,
@@ -27,11 +27,11 @@ pub struct TrainLstmOptions {
     pub out: PathBuf,
     /// Per-epoch `epoch,train_loss,val_loss,val_rmse_m` CSV; default: `<out>.losses.csv`.
     pub losses_csv: Option<PathBuf>,
-    /// Training hyper-parameters (paper defaults); `train.seed` drives the batch order and the
-    /// dropout masks (`train-lstm` derives it from its `--seed`: `SeedPurpose::LstmBatches`).
+    /// Training hyper-parameters (paper defaults); `train.seed` is ignored: the batch order and
+    /// the dropout masks are seeded with `derive_seed(seed, LstmBatches, 0)`.
     pub train: TrainConfig,
-    /// Seed of the weight initialisation (`train-lstm` derives it from its `--seed`:
-    /// `SeedPurpose::LstmWeights`).
+    /// The `--seed`, recorded in the outcome: the weight initialisation is seeded with
+    /// `derive_seed(seed, LstmWeights, 0)`, the batches with `derive_seed(seed, LstmBatches, 0)`.
     pub seed: u64,
 }
 
@@ -133,11 +133,15 @@ pub fn train_lstm(
         .with_context(|| format!("cannot create {}", losses_csv.display()))?;
     csv.write_all(EpochLoss::header().as_bytes())?;
     let mut model = LstmPredictor::new(LstmConfig {
-        seed: opts.seed,
+        seed: derive_seed(opts.seed, SeedPurpose::LstmWeights, 0),
         ..LstmConfig::default()
     })?;
     let mut write_error = None;
-    let report = model.train(&inputs, &targets, &opts.train, |epoch| {
+    let train = TrainConfig {
+        seed: derive_seed(opts.seed, SeedPurpose::LstmBatches, 0),
+        ..opts.train.clone()
+    };
+    let report = model.train(&inputs, &targets, &train, |epoch| {
         let mut row = Vec::new();
         epoch_loss(epoch).write_csv(&mut row);
         if let Err(e) = csv.write_all(&row).and_then(|()| csv.flush()) {

@@ -185,7 +185,9 @@ class Learner:
         groups are the JSON of their Rust types."""
         c = self.config
         h = self.dqn.config.hidden
-        dqn = {**dataclasses.asdict(self.dqn.config), "seed": c.seed,
+        # The seed the weights were initialised with, as the Rust DQN config holds it.
+        dqn = {**dataclasses.asdict(self.dqn.config),
+               "seed": derive_seed(c.seed, "dqn_weights", 0),
                "layer_sizes": [STATE_LEN, h, h, h, N_ACTIONS]}
         out: dict[str, object] = {
             "dqn": dqn,
