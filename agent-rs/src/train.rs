@@ -139,7 +139,7 @@ pub fn train_lstm(
     let mut write_error = None;
     let train = TrainConfig {
         seed: derive_seed(opts.seed, SeedPurpose::LstmBatches, 0),
-        ..opts.train.clone()
+        ..opts.train
     };
     let report = model.train(&inputs, &targets, &train, |epoch| {
         let mut row = Vec::new();
