@@ -307,6 +307,39 @@ pub struct TelemetryRow {
     pub self_correct: Option<bool>,
 }
 
+impl TelemetryRow {
+    /// Appends the row of (`robot`, `telemetry`, `self_correct`) without building a
+    /// [`TelemetryRow`]: the writer's hot path, the very bytes of [`CsvRecord::write_csv`].
+    pub fn write_borrowed(
+        out: &mut Vec<u8>,
+        robot: usize,
+        t: &Telemetry,
+        self_correct: Option<bool>,
+    ) {
+        let _ = write!(out, "{},{},", t.tick, robot);
+        opt(out, &t.reward);
+        out.push(b',');
+        opt(out, &t.cr);
+        out.push(b',');
+        opt(out, &t.action);
+        out.push(b',');
+        list(out, &t.q_values);
+        out.push(b',');
+        opt(out, &t.k_t);
+        out.push(b',');
+        opt(out, &t.loss);
+        out.push(b',');
+        opt(out, &t.self_index);
+        out.push(b',');
+        opt(out, &self_correct);
+        out.push(b',');
+        if let Some(p) = &t.prediction {
+            list(out, p);
+        }
+        out.push(b'\n');
+    }
+}
+
 impl CsvRecord for TelemetryRow {
     const COLUMNS: &'static [&'static str] = &[
         "tick",
@@ -323,28 +356,7 @@ impl CsvRecord for TelemetryRow {
     ];
 
     fn write_csv(&self, out: &mut Vec<u8>) {
-        let t = &self.telemetry;
-        let _ = write!(out, "{},{},", t.tick, self.robot);
-        opt(out, &t.reward);
-        out.push(b',');
-        opt(out, &t.cr);
-        out.push(b',');
-        opt(out, &t.action);
-        out.push(b',');
-        list(out, &t.q_values);
-        out.push(b',');
-        opt(out, &t.k_t);
-        out.push(b',');
-        opt(out, &t.loss);
-        out.push(b',');
-        opt(out, &t.self_index);
-        out.push(b',');
-        opt(out, &self.self_correct);
-        out.push(b',');
-        if let Some(p) = &t.prediction {
-            list(out, p);
-        }
-        out.push(b'\n');
+        TelemetryRow::write_borrowed(out, self.robot, &self.telemetry, self.self_correct);
     }
 
     fn parse(c: &Cells<'_>) -> Result<Self, CellError> {

@@ -151,12 +151,7 @@ impl Records {
         for (robot, entry) in telemetry.iter().enumerate() {
             agent_rewards.push(entry.as_ref().and_then(|(t, _)| t.reward));
             if let Some((t, correct)) = entry {
-                TelemetryRow {
-                    robot,
-                    telemetry: t.clone(),
-                    self_correct: *correct,
-                }
-                .write_csv(&mut self.telemetry_pending);
+                TelemetryRow::write_borrowed(&mut self.telemetry_pending, robot, t, *correct);
                 if let Some(correct) = correct {
                     let score = &mut self.summary.self_identification[robot];
                     score.scored += 1;
