@@ -67,8 +67,7 @@ pub fn write_report(dir: &Path) -> Result<ReportOutput> {
     let figures = draw_figures(dir, &figures_dir, &mut report, &summaries)?;
 
     let markdown = dir.join("report.md");
-    let raw = records::read_paper_raw(dir)?;
-    fs::write(&markdown, markdown::render(&report, dir, raw.as_ref()))
+    fs::write(&markdown, markdown::render(&report, dir))
         .with_context(|| format!("cannot write {}", markdown.display()))?;
     let json = dir.join("report.json");
     fs::write(&json, serde_json::to_string_pretty(&report)? + "\n")

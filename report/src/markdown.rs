@@ -103,8 +103,8 @@ fn ttest_cell(t: &Option<TTest>) -> String {
     }
 }
 
-/// Renders the report of `dir`; `raw` is `paper.json` as written.
-pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String {
+/// Renders the report of `dir`.
+pub fn render(r: &Report, dir: &Path) -> String {
     let mut md = String::new();
     let w = &mut md;
     let robots = r.robots;
@@ -289,9 +289,11 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
              the seeds where both runs completed. Mean change: the mean over seeds of each seed's \
              relative change (seeds where {base} had no collision are left out of it); ratio of \
              means: mean(test) / mean({base}) − 1. The verdict uses a two-sided **paired t-test** \
-             on the per-seed differences (the seeds pair the tests: same spawn poses, lidar noise \
-             and agent seeds), at α = {ALPHA}: *reproduced* means a significant reduction, the \
-             direction the paper reports. Welch's t-test (unpaired) is given for reference.\n"
+             on the per-seed differences, at α = {ALPHA}: *reproduced* means a significant \
+             reduction, the direction the paper reports. The pairing is by seed index only: each \
+             test's world seed is derived from the seed and the test number, so the runs of one \
+             seed share no spawn poses, lidar noise or agent seeds, and the pairing removes no \
+             variance. Welch's t-test (unpaired) is given beside it.\n"
         );
         let _ = writeln!(
             w,
@@ -486,22 +488,16 @@ pub fn render(r: &Report, dir: &Path, raw: Option<&serde_json::Value>) -> String
         }
         let _ = writeln!(w);
     }
-    match raw {
-        Some(raw) => {
-            let mut shown = raw.clone();
-            if let Some(obj) = shown.as_object_mut() {
-                obj.remove("choices");
-            }
-            let _ = writeln!(
-                w,
-                "`paper.json` (the open choices are listed below):\n\n```json\n{}\n```\n",
-                serde_json::to_string_pretty(&shown).unwrap_or_default()
-            );
-        }
-        None => {
-            let _ = writeln!(w, "`paper.json` is missing.\n");
-        }
+    // The plan as `paper.json` holds it (keys sorted, as a JSON object's), choices apart.
+    let mut shown = serde_json::to_value(&r.config).unwrap_or_default();
+    if let Some(obj) = shown.as_object_mut() {
+        obj.remove("choices");
     }
+    let _ = writeln!(
+        w,
+        "`paper.json` (the open choices are listed below):\n\n```json\n{}\n```\n",
+        serde_json::to_string_pretty(&shown).unwrap_or_default()
+    );
     let _ = writeln!(
         w,
         "Each run's resolved configuration is in its `config.toml` (`seed_<s>/<test>/config.toml`).\n"

@@ -44,17 +44,6 @@ pub fn read_paper(dir: &Path) -> Result<PaperPlan> {
     Ok(read_json(&dir.join("paper.json"))?)
 }
 
-/// `DIR/paper.json` as raw JSON, for printing the configuration.
-pub fn read_paper_raw(dir: &Path) -> Result<Option<serde_json::Value>> {
-    let path = dir.join("paper.json");
-    match read_optional(&path)? {
-        None => Ok(None),
-        Some(text) => serde_json::from_str(&text)
-            .map(Some)
-            .with_context(|| format!("{} is not valid JSON", path.display())),
-    }
-}
-
 /// `DIR/stages.json`, if present.
 pub fn read_stages(dir: &Path) -> Result<Option<Vec<StageRecord>>> {
     Ok(read_json_optional::<StagesFile>(&dir.join("stages.json"))?.map(|f| f.stages))

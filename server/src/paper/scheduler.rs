@@ -66,9 +66,10 @@ impl StageLog {
             .map_err(|_| anyhow!("stage list poisoned"))?;
         stages.retain(|r| !(r.seed == record.seed && r.stage == record.stage));
         stages.push(record);
-        let file = StagesFile::new(stages.clone());
-        *stages = file.stages.clone();
-        Ok(write_json_atomic(&self.path, &file)?)
+        let file = StagesFile::new(std::mem::take(&mut *stages));
+        let written = write_json_atomic(&self.path, &file);
+        *stages = file.stages;
+        Ok(written?)
     }
 
     /// Every record so far, sorted by (seed, stage).
