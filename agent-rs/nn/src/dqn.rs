@@ -8,11 +8,12 @@ use candle_nn::Optimizer;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::adam::{Adam, AdamConfig};
+use crate::adam::AdamConfig;
+use crate::adam_candle::Adam;
 use crate::error::{NnError, Result};
 use crate::fast::{Dense, Mlp};
 use crate::init::uniform;
-use crate::io::{self, TensorFile};
+use crate::io::{self, NamedTensor, TensorFile};
 
 /// Size of the state vector (docs/design.md §6.3).
 pub const STATE_DIM: usize = 11;
@@ -225,7 +226,7 @@ impl Dqn {
         self.online = copy_mlp(&self.vars)?;
         self.steps += 1;
         let sync = self.config.target_sync_steps;
-        if sync > 0 && self.steps % sync == 0 {
+        if sync > 0 && self.steps.is_multiple_of(sync) {
             self.sync_target();
         }
         Ok(loss_value)
@@ -247,11 +248,19 @@ impl Dqn {
 
     /// The online network's tensors under PyTorch's names (`net.0.weight`, `net.0.bias`, …,
     /// `net.6.bias`), weights `[out, in]`.
-    pub fn named_tensors(&self) -> Vec<(String, Tensor)> {
+    pub fn named_tensors(&self) -> Vec<NamedTensor> {
         let mut out = Vec::with_capacity(8);
-        for (name, pair) in LAYER_NAMES.iter().zip(self.vars.chunks_exact(2)) {
-            out.push((format!("{name}.weight"), pair[0].as_tensor().clone()));
-            out.push((format!("{name}.bias"), pair[1].as_tensor().clone()));
+        for (name, layer) in LAYER_NAMES.iter().zip(&self.online.layers) {
+            out.push(NamedTensor::new(
+                format!("{name}.weight"),
+                &[layer.n_out, layer.n_in],
+                layer.w.clone(),
+            ));
+            out.push(NamedTensor::new(
+                format!("{name}.bias"),
+                &[layer.n_out],
+                layer.b.clone(),
+            ));
         }
         out
     }
@@ -259,7 +268,7 @@ impl Dqn {
     /// Writes the online network to a safetensors file with PyTorch's names (see
     /// [`Dqn::named_tensors`]). The target network and the optimiser state are not saved.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
-        io::write(path.as_ref(), self.named_tensors(), "arena-dqn")
+        io::write(path.as_ref(), &self.named_tensors(), "arena-dqn")
     }
 
     /// Reads a network written by [`Dqn::save`] or by PyTorch under the same names; the hidden
@@ -278,8 +287,10 @@ impl Dqn {
         validate(&config)?;
         let mut tensors = Vec::with_capacity(8);
         for (name, (n_in, n_out)) in LAYER_NAMES.iter().zip(layer_dims(config.hidden)) {
-            tensors.push(file.get(&format!("{name}.weight"), &[n_out, n_in])?);
-            tensors.push(file.get(&format!("{name}.bias"), &[n_out])?);
+            let w = file.get(&format!("{name}.weight"), &[n_out, n_in])?;
+            let b = file.get(&format!("{name}.bias"), &[n_out])?;
+            tensors.push(Tensor::from_vec(w, (n_out, n_in), &Device::Cpu)?);
+            tensors.push(Tensor::from_vec(b, n_out, &Device::Cpu)?);
         }
         Self::from_tensors(config, tensors)
     }

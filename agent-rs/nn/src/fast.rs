@@ -121,29 +121,22 @@ pub(crate) struct LstmLayer {
 }
 
 impl LstmLayer {
-    /// Copies PyTorch-layout tensors (`w_ih` `[4H, n_in]`, `w_hh` `[4H, H]`, biases `[4H]`).
-    pub(crate) fn from_tensors(
-        w_ih: &Tensor,
-        w_hh: &Tensor,
-        b_ih: &Tensor,
-        b_hh: &Tensor,
-    ) -> Result<Self> {
-        let (g4, n_in) = w_ih.dims2()?;
-        let hidden = g4 / 4;
-        let wi = w_ih.flatten_all()?.to_vec1::<f32>()?;
-        let wh = w_hh.flatten_all()?.to_vec1::<f32>()?;
-        let mut w = Vec::with_capacity(g4 * (n_in + hidden));
-        for (ri, rh) in wi.chunks_exact(n_in).zip(wh.chunks_exact(hidden)) {
+    /// From PyTorch-layout weights (`w_ih` `[4H, n_in]`, `w_hh` `[4H, H]`, biases `[4H]`).
+    pub(crate) fn from_parts(
+        w_ih: &[f32],
+        w_hh: &[f32],
+        b_ih: &[f32],
+        b_hh: &[f32],
+        n_in: usize,
+        hidden: usize,
+    ) -> Self {
+        let mut w = Vec::with_capacity(4 * hidden * (n_in + hidden));
+        for (ri, rh) in w_ih.chunks_exact(n_in).zip(w_hh.chunks_exact(hidden)) {
             w.extend_from_slice(ri);
             w.extend_from_slice(rh);
         }
-        let b = b_ih
-            .to_vec1::<f32>()?
-            .iter()
-            .zip(b_hh.to_vec1::<f32>()?)
-            .map(|(a, b)| a + b)
-            .collect();
-        Ok(Self { w, b, n_in, hidden })
+        let b = b_ih.iter().zip(b_hh).map(|(a, b)| a + b).collect();
+        Self { w, b, n_in, hidden }
     }
 
     /// Runs the layer over `steps` inputs (`xs` is `steps × n_in`, row-major) from a zero state and

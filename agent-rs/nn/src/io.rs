@@ -1,31 +1,74 @@
-//! Reading and writing safetensors model files.
+//! Reading and writing safetensors model files (f32 tensors under PyTorch's names).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use candle_core::{DType, Device, Tensor};
+use safetensors::tensor::{Dtype, TensorView};
+use safetensors::SafeTensors;
 
 use crate::error::{NnError, Result};
 
-/// The tensors of one safetensors file, by name.
+/// One tensor of a model: its name in the file (PyTorch's), its shape and its values, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NamedTensor {
+    /// The name, e.g. `lstm.weight_ih_l0`.
+    pub name: String,
+    /// The dimensions, outermost first.
+    pub shape: Vec<usize>,
+    /// The values, row-major (`shape.iter().product()` of them).
+    pub values: Vec<f32>,
+}
+
+impl NamedTensor {
+    /// A tensor; `values` must hold `shape.iter().product()` elements.
+    pub fn new(name: impl Into<String>, shape: &[usize], values: Vec<f32>) -> Self {
+        debug_assert_eq!(shape.iter().product::<usize>(), values.len());
+        Self {
+            name: name.into(),
+            shape: shape.to_vec(),
+            values,
+        }
+    }
+}
+
+/// The tensors of one safetensors file, by name, as f32.
 pub(crate) struct TensorFile {
     path: PathBuf,
-    tensors: HashMap<String, Tensor>,
+    tensors: HashMap<String, (Vec<usize>, Vec<f32>)>,
 }
 
 impl TensorFile {
-    /// Reads and parses a whole file.
+    /// Reads and parses a whole file; every float tensor (f16, bf16, f32, f64) is converted to
+    /// f32, tensors of other types are kept as unusable (`get` refuses them).
     pub(crate) fn read(path: &Path) -> Result<Self> {
         let bytes = std::fs::read(path).map_err(|source| NnError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        let tensors = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(|e| {
-            NnError::BadModelFile {
-                path: path.to_path_buf(),
-                message: format!("not a readable safetensors file: {e}"),
+        let bad = |message: String| NnError::BadModelFile {
+            path: path.to_path_buf(),
+            message,
+        };
+        let file = SafeTensors::deserialize(&bytes)
+            .map_err(|e| bad(format!("not a readable safetensors file: {e}")))?;
+        let mut tensors = HashMap::new();
+        for (name, view) in file.tensors() {
+            let values = to_f32(&view).ok_or_else(|| {
+                bad(format!(
+                    "tensor `{name}` has dtype {:?}, expected a float",
+                    view.dtype()
+                ))
+            });
+            match values {
+                Ok(v) => {
+                    tensors.insert(name, (view.shape().to_vec(), v));
+                }
+                // Non-float tensors are only an error if a model asks for them.
+                Err(_) => {
+                    tensors.insert(name, (view.shape().to_vec(), Vec::new()));
+                }
             }
-        })?;
+        }
         Ok(Self {
             path: path.to_path_buf(),
             tensors,
@@ -39,44 +82,79 @@ impl TensorFile {
         }
     }
 
-    /// The tensor `name` as f32 (converted from any float type), which must have `shape`.
-    pub(crate) fn get(&self, name: &str, shape: &[usize]) -> Result<Tensor> {
-        let t = self
+    /// The values of tensor `name`, which must be a float tensor of shape `shape`.
+    pub(crate) fn get(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
+        let (dims, values) = self
             .tensors
             .get(name)
             .ok_or_else(|| self.bad(format!("no tensor named `{name}`")))?;
-        if t.dims() != shape {
+        if dims != shape {
             return Err(self.bad(format!(
-                "tensor `{name}` has shape {:?}, expected {shape:?}",
-                t.dims()
+                "tensor `{name}` has shape {dims:?}, expected {shape:?}"
             )));
         }
-        if !t.dtype().is_float() {
-            return Err(self.bad(format!(
-                "tensor `{name}` has dtype {:?}, expected a float",
-                t.dtype()
-            )));
+        if values.len() != shape.iter().product::<usize>() {
+            return Err(self.bad(format!("tensor `{name}` is not a float tensor")));
         }
-        Ok(t.to_dtype(DType::F32)?.contiguous()?)
+        Ok(values.clone())
     }
 
     /// The shape of tensor `name`.
     pub(crate) fn dims(&self, name: &str) -> Result<Vec<usize>> {
         self.tensors
             .get(name)
-            .map(|t| t.dims().to_vec())
+            .map(|(d, _)| d.clone())
             .ok_or_else(|| self.bad(format!("no tensor named `{name}`")))
     }
 }
 
-/// Writes `tensors` to `path` with `{"format": kind}` as metadata.
-pub(crate) fn write(path: &Path, tensors: Vec<(String, Tensor)>, kind: &str) -> Result<()> {
+/// The little-endian values of a float tensor as f32; None for other types.
+fn to_f32(view: &TensorView<'_>) -> Option<Vec<f32>> {
+    let data = view.data();
+    let v = match view.dtype() {
+        Dtype::F32 => data
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect(),
+        Dtype::F64 => data
+            .chunks_exact(8)
+            .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")) as f32)
+            .collect(),
+        Dtype::F16 => data
+            .chunks_exact(2)
+            .map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32())
+            .collect(),
+        Dtype::BF16 => data
+            .chunks_exact(2)
+            .map(|b| half::bf16::from_le_bytes([b[0], b[1]]).to_f32())
+            .collect(),
+        _ => return None,
+    };
+    Some(v)
+}
+
+/// Writes `tensors` (f32) to `path` with `{"format": kind}` as metadata.
+pub(crate) fn write(path: &Path, tensors: &[NamedTensor], kind: &str) -> Result<()> {
+    let bad = |message: String| NnError::BadModelFile {
+        path: path.to_path_buf(),
+        message,
+    };
+    let bytes: Vec<Vec<u8>> = tensors
+        .iter()
+        .map(|t| t.values.iter().flat_map(|v| v.to_le_bytes()).collect())
+        .collect();
+    let views = tensors
+        .iter()
+        .zip(&bytes)
+        .map(|(t, b)| {
+            TensorView::new(Dtype::F32, t.shape.clone(), b)
+                .map(|v| (t.name.clone(), v))
+                .map_err(|e| bad(format!("tensor `{}`: {e}", t.name)))
+        })
+        .collect::<Result<Vec<_>>>()?;
     let metadata = HashMap::from([("format".to_string(), kind.to_string())]);
-    let bytes =
-        safetensors::serialize(tensors, Some(metadata)).map_err(|e| NnError::BadModelFile {
-            path: path.to_path_buf(),
-            message: format!("cannot serialise: {e}"),
-        })?;
+    let bytes = safetensors::serialize(views, Some(metadata))
+        .map_err(|e| bad(format!("cannot serialise: {e}")))?;
     std::fs::write(path, bytes).map_err(|source| NnError::Io {
         path: path.to_path_buf(),
         source,

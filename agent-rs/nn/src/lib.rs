@@ -8,20 +8,24 @@
 #![warn(missing_docs)]
 
 pub mod adam;
+#[doc(hidden)]
+pub mod adam_candle;
 pub mod dqn;
 pub mod error;
 mod fast;
 mod init;
 mod io;
 pub mod lstm;
-mod lstm_cell;
+mod lstm_kernels;
 pub mod lstm_train;
 pub mod norm;
+pub mod simd;
 pub mod threads;
 
 pub use adam::{Adam, AdamConfig};
 pub use dqn::{Dqn, DqnConfig, DqnLoss, DqnSample, N_ACTIONS, STATE_DIM};
 pub use error::{NnError, Result};
+pub use io::NamedTensor;
 pub use lstm::{LstmConfig, LstmPredictor, Window, WINDOW};
 pub use lstm_train::{EpochReport, TrainConfig, TrainReport};
 pub use norm::{Normalization, N_FEATURES, N_OUTPUTS};

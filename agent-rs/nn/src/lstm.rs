@@ -3,16 +3,16 @@
 
 use std::path::Path;
 
-use candle_core::{DType, Device, Tensor, Var};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{NnError, Result};
 use crate::fast::{Dense, LstmLayer, LstmNet};
 use crate::init::uniform;
-use crate::io::{self, TensorFile};
-use crate::lstm_cell::{CellOutput, CellState, GateActivation};
+use crate::io::{self, NamedTensor, TensorFile};
+use crate::lstm_kernels::{Shape, Workspace};
 use crate::norm::{Normalization, N_FEATURES, N_OUTPUTS};
+use crate::simd::Isa;
 
 /// Time steps per input window.
 pub const WINDOW: usize = 20;
@@ -46,15 +46,6 @@ impl Default for LstmConfig {
     }
 }
 
-/// The parameters of one LSTM layer, PyTorch's layout.
-#[derive(Debug)]
-pub(crate) struct LayerVars {
-    pub(crate) w_ih: Var,
-    pub(crate) w_hh: Var,
-    pub(crate) b_ih: Var,
-    pub(crate) b_hh: Var,
-}
-
 /// PyTorch's `nn.LSTM(8, hidden, num_layers, batch_first=True, dropout)` under the attribute
 /// `lstm`, plus `nn.Linear(hidden, 4)` under `head` applied to the last step's hidden state, plus
 /// the [`Normalization`] statistics.
@@ -65,19 +56,22 @@ pub(crate) struct LayerVars {
 /// `norm.target_mean`, `norm.target_std` `[4]`. The network's output is the standardised target;
 /// [`LstmPredictor::predict`] returns positions in metres.
 ///
-/// Training runs through candle's autograd (see [`crate::TrainConfig`]): the matmuls are candle
-/// ops, the cell's element-wise part three fused custom ops with hand-written backward passes
-/// (`lstm_cell.rs`, about 2× faster than plain candle ops here). [`LstmPredictor::predict`] uses
-/// a hand-written f32 forward pass over weights copied out of candle after every update; both
-/// match PyTorch within 1e-6 (tests/pytorch_parity.rs).
-#[derive(Debug)]
+/// The parameters live in one flat vector in the file's order. Training (see
+/// [`crate::TrainConfig`]) runs a fused forward/backward pass written for this network
+/// (`lstm_kernels.rs`: batch in SIMD lanes, gates packed, runtime choice of AVX-512, AVX2 or a
+/// portable path, [`LstmPredictor::set_isa`]); [`LstmPredictor::predict`] a hand-written forward
+/// pass of one window. Both match PyTorch within 1e-5 (tests/pytorch_parity.rs).
+#[derive(Debug, Clone)]
 pub struct LstmPredictor {
     pub(crate) config: LstmConfig,
-    pub(crate) layers: Vec<LayerVars>,
-    pub(crate) head_w: Var,
-    pub(crate) head_b: Var,
+    pub(crate) shape: Shape,
+    /// Every parameter, in the file's order ([`Shape`]).
+    pub(crate) params: Vec<f32>,
     pub(crate) norm: Normalization,
     pub(crate) fast: LstmNet,
+    pub(crate) isa: Isa,
+    /// The training buffers of the last [`LstmPredictor::train_batch`] (kept between calls).
+    pub(crate) work: Option<Workspace>,
 }
 
 impl LstmPredictor {
@@ -87,80 +81,32 @@ impl LstmPredictor {
     /// `ChaCha8Rng::seed_from_u64(config.seed)`).
     pub fn new(config: LstmConfig) -> Result<Self> {
         validate(&config)?;
-        let h = config.hidden;
+        let shape = shape_of(&config);
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-        let bound = 1.0 / (h as f32).sqrt();
-        let dev = Device::Cpu;
-        let mut tensors = Vec::new();
-        for l in 0..config.layers {
-            let n_in = if l == 0 { N_FEATURES } else { h };
-            tensors.push(Tensor::from_vec(
-                uniform(&mut rng, 4 * h * n_in, bound),
-                (4 * h, n_in),
-                &dev,
-            )?);
-            tensors.push(Tensor::from_vec(
-                uniform(&mut rng, 4 * h * h, bound),
-                (4 * h, h),
-                &dev,
-            )?);
-            tensors.push(Tensor::from_vec(
-                uniform(&mut rng, 4 * h, bound),
-                4 * h,
-                &dev,
-            )?);
-            tensors.push(Tensor::from_vec(
-                uniform(&mut rng, 4 * h, bound),
-                4 * h,
-                &dev,
-            )?);
-        }
-        tensors.push(Tensor::from_vec(
-            uniform(&mut rng, N_OUTPUTS * h, bound),
-            (N_OUTPUTS, h),
-            &dev,
-        )?);
-        tensors.push(Tensor::from_vec(
-            uniform(&mut rng, N_OUTPUTS, bound),
-            N_OUTPUTS,
-            &dev,
-        )?);
-        Self::from_tensors(config, tensors, Normalization::default())
+        let bound = 1.0 / (config.hidden as f32).sqrt();
+        // Drawn tensor after tensor in file order: one draw per parameter, in order.
+        let params = uniform(&mut rng, shape.len(), bound);
+        Self::from_params(config, params, Normalization::default())
     }
 
-    /// `tensors`: per layer `w_ih, w_hh, b_ih, b_hh`, then `head.weight, head.bias`.
-    fn from_tensors(config: LstmConfig, tensors: Vec<Tensor>, norm: Normalization) -> Result<Self> {
-        crate::threads::ensure_single_threaded();
-        let mut vars = tensors
-            .iter()
-            .map(Var::from_tensor)
-            .collect::<candle_core::Result<Vec<_>>>()?;
-        let head_b = vars
-            .pop()
-            .ok_or_else(|| NnError::InvalidArgument("no tensors".into()))?;
-        let head_w = vars
-            .pop()
-            .ok_or_else(|| NnError::InvalidArgument("no tensors".into()))?;
-        let mut layers = Vec::with_capacity(config.layers);
-        let mut it = vars.into_iter();
-        while let (Some(w_ih), Some(w_hh), Some(b_ih), Some(b_hh)) =
-            (it.next(), it.next(), it.next(), it.next())
-        {
-            layers.push(LayerVars {
-                w_ih,
-                w_hh,
-                b_ih,
-                b_hh,
-            });
+    fn from_params(config: LstmConfig, params: Vec<f32>, norm: Normalization) -> Result<Self> {
+        let shape = shape_of(&config);
+        if params.len() != shape.len() {
+            return Err(NnError::InvalidArgument(format!(
+                "{} parameters for a network of {}",
+                params.len(),
+                shape.len()
+            )));
         }
-        let fast = copy_net(&layers, &head_w, &head_b)?;
+        let fast = inference_net(&shape, &params);
         Ok(Self {
             config,
-            layers,
-            head_w,
-            head_b,
+            shape,
+            params,
             norm,
             fast,
+            isa: Isa::detect(),
+            work: None,
         })
     }
 
@@ -193,6 +139,19 @@ impl LstmPredictor {
         Ok(())
     }
 
+    /// The instruction-set path training runs on ([`Isa::detect`] by default).
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
+    /// Trains on `isa` from now on, or on the fastest available path below it if this CPU
+    /// cannot run it; returns the path chosen. (For tests and benchmarks: every path gives the
+    /// same results up to rounding.)
+    pub fn set_isa(&mut self, isa: Isa) -> Isa {
+        self.isa = isa.best_from();
+        self.isa
+    }
+
     /// Predicts (x1, y1, x2, y2) at t + 1, in metres, from the raw (unstandardised) window ending
     /// at t. Eval mode: no dropout.
     pub fn predict(&self, window: &Window) -> [f32; N_OUTPUTS] {
@@ -205,134 +164,41 @@ impl LstmPredictor {
         self.norm.unstandardize_target(&z)
     }
 
-    /// All trainable variables, in file order.
-    pub(crate) fn vars(&self) -> Vec<Var> {
-        let mut v = Vec::with_capacity(4 * self.layers.len() + 2);
-        for l in &self.layers {
-            v.extend([
-                l.w_ih.clone(),
-                l.w_hh.clone(),
-                l.b_ih.clone(),
-                l.b_hh.clone(),
-            ]);
-        }
-        v.push(self.head_w.clone());
-        v.push(self.head_b.clone());
-        v
-    }
-
-    /// Refreshes the inference copy of the weights (after they changed in candle).
-    pub(crate) fn refresh_fast(&mut self) -> Result<()> {
-        self.fast = copy_net(&self.layers, &self.head_w, &self.head_b)?;
-        Ok(())
-    }
-
-    /// The candle forward pass: `x` `[B, T, 8]` standardised → `[B, 4]` standardised. With `rng`,
-    /// training mode: dropout masks on the outputs of every layer but the last, drawn from `rng`.
-    pub(crate) fn forward_t(&self, x: &Tensor, mut rng: Option<&mut ChaCha8Rng>) -> Result<Tensor> {
-        let (b, steps, _) = x.dims3()?;
-        if steps == 0 {
-            return Err(NnError::InvalidArgument("empty sequence".into()));
-        }
-        let h = self.config.hidden;
-        let n_layers = self.layers.len();
-        let dev = x.device();
-        // Per-step inputs [B, n_in]; `x` needs no gradient, so narrowing it costs nothing in
-        // the backward pass.
-        let mut inputs = (0..steps)
-            .map(|s| x.narrow(1, s, 1)?.squeeze(1)?.contiguous())
-            .collect::<candle_core::Result<Vec<_>>>()?;
-        let zeros = Tensor::zeros((b, h), DType::F32, dev)?;
-        for (l, layer) in self.layers.iter().enumerate() {
-            let bias = (layer.b_ih.as_tensor() + layer.b_hh.as_tensor())?;
-            let w_ih_t = layer.w_ih.as_tensor().t()?;
-            let w_hh_t = layer.w_hh.as_tensor().t()?;
-            let mut outs = Vec::with_capacity(steps);
-            let mut h_t: Option<Tensor> = None;
-            let mut c_t = zeros.clone();
-            for x_s in &inputs {
-                let mut pre = x_s.matmul(&w_ih_t)?;
-                if let Some(hp) = &h_t {
-                    pre = (pre + hp.matmul(&w_hh_t)?)?;
-                }
-                let a = pre.apply_op2(&bias, GateActivation)?;
-                let c = a.apply_op2(&c_t, CellState)?;
-                let hn = a.apply_op2(&c, CellOutput)?;
-                if l + 1 < n_layers {
-                    outs.push(hn.clone());
-                }
-                h_t = Some(hn);
-                c_t = c;
-            }
-            let p = self.config.dropout;
-            if l + 1 < n_layers {
-                if let (Some(rng), true) = (rng.as_deref_mut(), p > 0.0) {
-                    // PyTorch's dropout between layers: keep with probability 1 − p, scale 1/(1 − p).
-                    let scale = 1.0 / (1.0 - p);
-                    for o in &mut outs {
-                        let mask: Vec<f32> = (0..b * h)
-                            .map(|_| if rng.random::<f32>() < p { 0.0 } else { scale })
-                            .collect();
-                        *o = (&*o * Tensor::from_vec(mask, (b, h), dev)?)?;
-                    }
-                }
-                inputs = outs;
-            } else {
-                inputs = vec![h_t.unwrap_or_else(|| zeros.clone())];
-            }
-        }
-        let last = &inputs[0];
-        Ok(last
-            .matmul(&self.head_w.as_tensor().t()?)?
-            .broadcast_add(self.head_b.as_tensor())?)
-    }
-
-    /// The network's output (standardised) for a batch of raw windows, in eval mode, through
-    /// candle (used for validation; equal to [`LstmPredictor::predict`] up to rounding).
-    pub(crate) fn forward_batch(&self, windows: &[Window]) -> Result<Vec<[f32; N_OUTPUTS]>> {
-        let mut xs = Vec::with_capacity(windows.len() * WINDOW * N_FEATURES);
-        for w in windows {
-            for row in w {
-                xs.extend_from_slice(&self.norm.standardize_input(row));
-            }
-        }
-        let x = Tensor::from_vec(xs, (windows.len(), WINDOW, N_FEATURES), &Device::Cpu)?;
-        let out = self
-            .forward_t(&x, None)?
-            .to_dtype(DType::F32)?
-            .to_vec2::<f32>()?;
-        Ok(out
-            .into_iter()
-            .map(|r| std::array::from_fn(|j| r[j]))
-            .collect())
+    /// Refreshes the inference copy of the weights (after they changed).
+    pub(crate) fn refresh_fast(&mut self) {
+        self.fast = inference_net(&self.shape, &self.params);
     }
 
     /// The tensors under PyTorch's names plus the `norm.*` statistics (see the type's docs).
-    pub fn named_tensors(&self) -> Result<Vec<(String, Tensor)>> {
-        let dev = Device::Cpu;
-        let mut out = Vec::new();
-        for (k, l) in self.layers.iter().enumerate() {
-            out.push((format!("lstm.weight_ih_l{k}"), l.w_ih.as_tensor().clone()));
-            out.push((format!("lstm.weight_hh_l{k}"), l.w_hh.as_tensor().clone()));
-            out.push((format!("lstm.bias_ih_l{k}"), l.b_ih.as_tensor().clone()));
-            out.push((format!("lstm.bias_hh_l{k}"), l.b_hh.as_tensor().clone()));
-        }
-        out.push(("head.weight".into(), self.head_w.as_tensor().clone()));
-        out.push(("head.bias".into(), self.head_b.as_tensor().clone()));
+    pub fn named_tensors(&self) -> Vec<NamedTensor> {
+        let mut out = tensors_of(&self.shape, &self.params, "");
         let n = &self.norm;
-        out.push(("norm.input_mean".into(), Tensor::new(&n.input_mean, &dev)?));
-        out.push(("norm.input_std".into(), Tensor::new(&n.input_std, &dev)?));
-        out.push((
-            "norm.target_mean".into(),
-            Tensor::new(&n.target_mean, &dev)?,
+        out.push(NamedTensor::new(
+            "norm.input_mean",
+            &[N_FEATURES],
+            n.input_mean.to_vec(),
         ));
-        out.push(("norm.target_std".into(), Tensor::new(&n.target_std, &dev)?));
-        Ok(out)
+        out.push(NamedTensor::new(
+            "norm.input_std",
+            &[N_FEATURES],
+            n.input_std.to_vec(),
+        ));
+        out.push(NamedTensor::new(
+            "norm.target_mean",
+            &[N_OUTPUTS],
+            n.target_mean.to_vec(),
+        ));
+        out.push(NamedTensor::new(
+            "norm.target_std",
+            &[N_OUTPUTS],
+            n.target_std.to_vec(),
+        ));
+        out
     }
 
     /// Writes the model and its statistics to a safetensors file.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
-        io::write(path.as_ref(), self.named_tensors()?, "arena-lstm")
+        io::write(path.as_ref(), &self.named_tensors(), "arena-lstm")
     }
 
     /// Reads a model written by [`LstmPredictor::save`] or by PyTorch under the same names. The
@@ -360,25 +226,17 @@ impl LstmPredictor {
             layers: n_layers,
             ..LstmConfig::default()
         };
-        let mut tensors = Vec::new();
-        for k in 0..n_layers {
-            let n_in = if k == 0 { N_FEATURES } else { h };
-            tensors.push(file.get(&format!("lstm.weight_ih_l{k}"), &[4 * h, n_in])?);
-            tensors.push(file.get(&format!("lstm.weight_hh_l{k}"), &[4 * h, h])?);
-            tensors.push(file.get(&format!("lstm.bias_ih_l{k}"), &[4 * h])?);
-            tensors.push(file.get(&format!("lstm.bias_hh_l{k}"), &[4 * h])?);
+        let shape = shape_of(&config);
+        let mut params = Vec::with_capacity(shape.len());
+        for t in tensors_of(&shape, &vec![0.0; shape.len()], "") {
+            params.extend(file.get(&t.name, &t.shape)?);
         }
-        tensors.push(file.get("head.weight", &[N_OUTPUTS, h])?);
-        tensors.push(file.get("head.bias", &[N_OUTPUTS])?);
-        let vec = |name: &str, n: usize| -> Result<Vec<f32>> {
-            Ok(file.get(name, &[n])?.to_vec1::<f32>()?)
-        };
         let arr8 = |name: &str| -> Result<[f32; N_FEATURES]> {
-            let v = vec(name, N_FEATURES)?;
+            let v = file.get(name, &[N_FEATURES])?;
             Ok(std::array::from_fn(|j| v[j]))
         };
         let arr4 = |name: &str| -> Result<[f32; N_OUTPUTS]> {
-            let v = vec(name, N_OUTPUTS)?;
+            let v = file.get(name, &[N_OUTPUTS])?;
             Ok(std::array::from_fn(|j| v[j]))
         };
         let norm = Normalization {
@@ -388,8 +246,49 @@ impl LstmPredictor {
             target_std: arr4("norm.target_std")?,
         };
         norm.validate().map_err(bad)?;
-        Self::from_tensors(config, tensors, norm)
+        Self::from_params(config, params, norm)
     }
+}
+
+/// The kernels' [`Shape`] of a configuration.
+fn shape_of(config: &LstmConfig) -> Shape {
+    Shape {
+        n_in: N_FEATURES,
+        hidden: config.hidden,
+        layers: config.layers,
+        n_out: N_OUTPUTS,
+    }
+}
+
+/// The network's tensors (no statistics) under PyTorch's names, `prefix` before each name.
+pub(crate) fn tensors_of(shape: &Shape, params: &[f32], prefix: &str) -> Vec<NamedTensor> {
+    let (h, g4) = (shape.hidden, 4 * shape.hidden);
+    let mut out = Vec::with_capacity(4 * shape.layers + 2);
+    for l in 0..shape.layers {
+        let k = shape.layer_in(l);
+        let [w_ih, w_hh, b_ih, b_hh] = shape.layer_tensors(l);
+        let t = |name: String, dims: &[usize], at: usize| {
+            let n: usize = dims.iter().product();
+            NamedTensor::new(format!("{prefix}{name}"), dims, params[at..at + n].to_vec())
+        };
+        out.push(t(format!("lstm.weight_ih_l{l}"), &[g4, k], w_ih));
+        out.push(t(format!("lstm.weight_hh_l{l}"), &[g4, h], w_hh));
+        out.push(t(format!("lstm.bias_ih_l{l}"), &[g4], b_ih));
+        out.push(t(format!("lstm.bias_hh_l{l}"), &[g4], b_hh));
+    }
+    let o = shape.head_offset();
+    let n_w = shape.n_out * h;
+    out.push(NamedTensor::new(
+        format!("{prefix}head.weight"),
+        &[shape.n_out, h],
+        params[o..o + n_w].to_vec(),
+    ));
+    out.push(NamedTensor::new(
+        format!("{prefix}head.bias"),
+        &[shape.n_out],
+        params[o + n_w..o + n_w + shape.n_out].to_vec(),
+    ));
+    out
 }
 
 fn validate(config: &LstmConfig) -> Result<()> {
@@ -407,20 +306,32 @@ fn validate(config: &LstmConfig) -> Result<()> {
     Ok(())
 }
 
-fn copy_net(layers: &[LayerVars], head_w: &Var, head_b: &Var) -> Result<LstmNet> {
-    let layers = layers
-        .iter()
+/// The inference copy of the weights.
+fn inference_net(shape: &Shape, params: &[f32]) -> LstmNet {
+    let (h, g4) = (shape.hidden, 4 * shape.hidden);
+    let layers = (0..shape.layers)
         .map(|l| {
-            LstmLayer::from_tensors(
-                l.w_ih.as_tensor(),
-                l.w_hh.as_tensor(),
-                l.b_ih.as_tensor(),
-                l.b_hh.as_tensor(),
+            let k = shape.layer_in(l);
+            let [w_ih, w_hh, b_ih, b_hh] = shape.layer_tensors(l);
+            LstmLayer::from_parts(
+                &params[w_ih..w_ih + g4 * k],
+                &params[w_hh..w_hh + g4 * h],
+                &params[b_ih..b_ih + g4],
+                &params[b_hh..b_hh + g4],
+                k,
+                h,
             )
         })
-        .collect::<Result<Vec<_>>>()?;
-    Ok(LstmNet {
+        .collect();
+    let o = shape.head_offset();
+    let n_w = shape.n_out * h;
+    LstmNet {
         layers,
-        head: Dense::from_tensors(head_w.as_tensor(), head_b.as_tensor())?,
-    })
+        head: Dense {
+            w: params[o..o + n_w].to_vec(),
+            b: params[o + n_w..o + n_w + shape.n_out].to_vec(),
+            n_in: h,
+            n_out: shape.n_out,
+        },
+    }
 }

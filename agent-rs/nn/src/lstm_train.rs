@@ -1,15 +1,16 @@
 //! Offline training of the [`LstmPredictor`].
 
-use candle_core::{Device, Tensor};
-use candle_nn::Optimizer;
 use rand::seq::SliceRandom;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::adam::{Adam, AdamConfig};
 use crate::error::{NnError, Result};
-use crate::lstm::{LstmPredictor, Window, WINDOW};
-use crate::norm::{Normalization, N_FEATURES, N_OUTPUTS};
+use crate::io::NamedTensor;
+use crate::lstm::{tensors_of, LstmPredictor, Window, WINDOW};
+use crate::lstm_kernels::{Packed, Step, Workspace};
+use crate::norm::{Normalization, N_OUTPUTS};
+use crate::simd;
 
 /// Training hyper-parameters; the defaults are the paper's.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -120,18 +121,22 @@ impl LstmPredictor {
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
         let mut order: Vec<usize> = (0..n_train).collect();
         let mut reports = Vec::with_capacity(config.epochs);
-        let mut best: Option<(f32, usize, Vec<Tensor>)> = None;
+        let mut best: Option<(f32, usize, Vec<f32>)> = None;
+        let mut work = Workspace::new(self.shape, config.batch_size, WINDOW);
+        let (mut bw, mut by) = (Vec::new(), Vec::new());
         let mut stopped_early = false;
         for epoch in 1..=config.epochs {
             order.shuffle(&mut rng);
             let mut loss_sum = 0f64;
             for batch in order.chunks(config.batch_size) {
-                let bw: Vec<Window> = batch.iter().map(|&i| train_w[i]).collect();
-                let by: Vec<[f32; N_OUTPUTS]> = batch.iter().map(|&i| train_y[i]).collect();
-                let loss = self.step(&mut opt, &bw, &by, Some(&mut rng))?;
+                bw.clear();
+                by.clear();
+                bw.extend(batch.iter().map(|&i| train_w[i]));
+                by.extend(batch.iter().map(|&i| train_y[i]));
+                let loss = self.step(&mut work, &mut opt, &bw, &by, Dropout::Rng(&mut rng))?;
                 loss_sum += loss as f64 * batch.len() as f64;
             }
-            self.refresh_fast()?;
+            self.refresh_fast();
             let (val_loss, val_rmse) = match self.evaluate(val_w, val_y)? {
                 Some((l, r)) => (Some(l), Some(r)),
                 None => (None, None),
@@ -147,12 +152,7 @@ impl LstmPredictor {
             if let (Some(patience), Some(vl)) = (config.early_stopping_patience, val_loss) {
                 let improved = best.as_ref().is_none_or(|(b, _, _)| vl < *b);
                 if improved {
-                    let snapshot = self
-                        .vars()
-                        .iter()
-                        .map(|v| v.as_tensor().copy())
-                        .collect::<candle_core::Result<_>>()?;
-                    best = Some((vl, epoch, snapshot));
+                    best = Some((vl, epoch, self.params.clone()));
                 } else if best.as_ref().is_some_and(|(_, e, _)| epoch - e >= patience) {
                     stopped_early = true;
                     break;
@@ -162,10 +162,8 @@ impl LstmPredictor {
         let mut final_epoch = reports.last().map_or(0, |r| r.epoch);
         if let Some((_, epoch, snapshot)) = best {
             if epoch != final_epoch {
-                for (v, t) in self.vars().iter().zip(&snapshot) {
-                    v.set(t)?;
-                }
-                self.refresh_fast()?;
+                self.params = snapshot;
+                self.refresh_fast();
                 final_epoch = epoch;
             }
         }
@@ -184,19 +182,20 @@ impl LstmPredictor {
     /// decay (for driving [`LstmPredictor::train_batch`] yourself).
     pub fn optimizer(&self, config: &TrainConfig) -> Result<Adam> {
         Ok(Adam::new(
-            self.vars(),
+            self.params.len(),
             AdamConfig {
                 lr: config.lr,
                 weight_decay: config.weight_decay,
                 ..AdamConfig::default()
             },
-        )?)
+        ))
     }
 
     /// One gradient step on one batch of raw windows and targets with the current
     /// [`Normalization`] (not refitted): MSE of standardised targets, then `opt.step`. With
-    /// `dropout_rng`, training mode (dropout masks drawn from it); without, no dropout. Returns
-    /// the loss before the step.
+    /// `dropout_rng`, training mode (dropout masks drawn from it: for each layer but the last,
+    /// step, window and unit in that order, `rng.random::<f32>() < p` drops); without, no
+    /// dropout. Returns the loss before the step.
     pub fn train_batch(
         &mut self,
         opt: &mut Adam,
@@ -204,43 +203,203 @@ impl LstmPredictor {
         targets: &[[f32; N_OUTPUTS]],
         dropout_rng: Option<&mut ChaCha8Rng>,
     ) -> Result<f32> {
-        let loss = self.step(opt, windows, targets, dropout_rng)?;
-        self.refresh_fast()?;
-        Ok(loss)
+        let dropout = match dropout_rng {
+            Some(rng) => Dropout::Rng(rng),
+            None => Dropout::Off,
+        };
+        self.train_batch_with(opt, windows, targets, dropout)
+    }
+
+    /// [`LstmPredictor::train_batch`] with given dropout multipliers (0 or 1/(1 − p)), one per
+    /// layer but the last, step, window and unit, in that order — for comparing with another
+    /// implementation on the same masks.
+    pub fn train_batch_with_masks(
+        &mut self,
+        opt: &mut Adam,
+        windows: &[Window],
+        targets: &[[f32; N_OUTPUTS]],
+        masks: &[f32],
+    ) -> Result<f32> {
+        self.train_batch_with(opt, windows, targets, Dropout::Masks(masks))
+    }
+
+    /// The loss and the gradient of every tensor (PyTorch's names, no statistics) on one batch,
+    /// without a step; `masks` as for [`LstmPredictor::train_batch_with_masks`], or None for no
+    /// dropout.
+    pub fn gradients(
+        &mut self,
+        windows: &[Window],
+        targets: &[[f32; N_OUTPUTS]],
+        masks: Option<&[f32]>,
+    ) -> Result<(f32, Vec<NamedTensor>)> {
+        let mut work = Workspace::new(self.shape, windows.len(), WINDOW);
+        let dropout = masks.map_or(Dropout::Off, Dropout::Masks);
+        let loss = self.forward_backward(&mut work, windows, targets, dropout)?;
+        Ok((loss, tensors_of(&self.shape, &work.grads, "")))
+    }
+
+    fn train_batch_with(
+        &mut self,
+        opt: &mut Adam,
+        windows: &[Window],
+        targets: &[[f32; N_OUTPUTS]],
+        dropout: Dropout<'_>,
+    ) -> Result<f32> {
+        let mut work = match self.work.take() {
+            Some(w) if w.lanes() >= windows.len() && w.lanes() < windows.len() + 32 => w,
+            _ => Workspace::new(self.shape, windows.len(), WINDOW),
+        };
+        let loss = self.step(&mut work, opt, windows, targets, dropout);
+        self.work = Some(work);
+        self.refresh_fast();
+        loss
     }
 
     /// [`LstmPredictor::train_batch`] without refreshing the inference weights.
     fn step(
         &mut self,
+        work: &mut Workspace,
         opt: &mut Adam,
         windows: &[Window],
         targets: &[[f32; N_OUTPUTS]],
-        dropout_rng: Option<&mut ChaCha8Rng>,
+        dropout: Dropout<'_>,
+    ) -> Result<f32> {
+        let loss = self.forward_backward(work, windows, targets, dropout)?;
+        if opt.len() != self.params.len() {
+            return Err(NnError::InvalidArgument(format!(
+                "optimiser for {} parameters, model has {}",
+                opt.len(),
+                self.params.len()
+            )));
+        }
+        opt.step(&mut self.params, &work.grads);
+        Ok(loss)
+    }
+
+    /// The loss of one batch and its gradients into `work.grads`.
+    fn forward_backward(
+        &self,
+        work: &mut Workspace,
+        windows: &[Window],
+        targets: &[[f32; N_OUTPUTS]],
+        dropout: Dropout<'_>,
     ) -> Result<f32> {
         let b = windows.len();
-        if b == 0 || targets.len() != b {
+        if b == 0 || targets.len() != b || b > work.lanes() {
             return Err(NnError::InvalidArgument(format!(
                 "batch of {b} windows and {} targets",
                 targets.len()
             )));
         }
-        let mut bx = Vec::with_capacity(b * WINDOW * N_FEATURES);
-        for w in windows {
-            for r in w {
-                bx.extend_from_slice(&self.norm.standardize_input(r));
+        self.fill_inputs(work, windows);
+        let lanes = work.lanes();
+        for (i, y) in targets.iter().enumerate() {
+            for (o, v) in self.norm.standardize_target(y).into_iter().enumerate() {
+                work.dy[o * lanes + i] = v;
             }
         }
-        let by: Vec<f32> = targets
-            .iter()
-            .flat_map(|y| self.norm.standardize_target(y))
-            .collect();
-        let x = Tensor::from_vec(bx, (b, WINDOW, N_FEATURES), &Device::Cpu)?;
-        let y = Tensor::from_vec(by, (b, N_OUTPUTS), &Device::Cpu)?;
-        let out = self.forward_t(&x, dropout_rng)?;
-        let loss = (out - y)?.sqr()?.mean_all()?;
-        let value = loss.to_scalar::<f32>()?;
-        opt.backward_step(&loss)?;
-        Ok(value)
+        self.fill_masks(work, b, dropout)?;
+        let packed = Packed::new(self.shape, &self.params);
+        let loss = simd::run(
+            self.isa,
+            Step {
+                packed: &packed,
+                ws: work,
+                batch: b,
+                backward: true,
+            },
+        );
+        Ok(loss as f32)
+    }
+
+    /// The standardised windows into the workspace's inputs, padding lanes zero.
+    fn fill_inputs(&self, work: &mut Workspace, windows: &[Window]) {
+        for (b, w) in windows.iter().enumerate() {
+            for (t, row) in w.iter().enumerate() {
+                for (k, x) in self.norm.standardize_input(row).into_iter().enumerate() {
+                    work.set_input(t, k, b, x);
+                }
+            }
+        }
+        work.clear_lanes_from(windows.len());
+    }
+
+    /// The dropout multipliers of every layer but the last (or none).
+    fn fill_masks(&self, work: &mut Workspace, batch: usize, dropout: Dropout<'_>) -> Result<()> {
+        let (p, layers, h, steps) = (
+            self.config.dropout,
+            self.config.layers,
+            self.config.hidden,
+            work.steps(),
+        );
+        work.clear_masks();
+        let mut given = match dropout {
+            Dropout::Off => return Ok(()),
+            Dropout::Rng(_) if p <= 0.0 => return Ok(()),
+            Dropout::Masks(m) => {
+                let want = (layers - 1) * steps * batch * h;
+                if m.len() != want {
+                    return Err(NnError::InvalidArgument(format!(
+                        "{} dropout multipliers, expected {want}",
+                        m.len()
+                    )));
+                }
+                Some(m.iter())
+            }
+            Dropout::Rng(_) => None,
+        };
+        let mut rng = match dropout {
+            Dropout::Rng(r) => Some(r),
+            _ => None,
+        };
+        let scale = 1.0 / (1.0 - p);
+        let lanes = work.lanes();
+        for l in 0..layers.saturating_sub(1) {
+            let mask = work.mask_mut(l);
+            mask.fill(0.0);
+            for t in 0..steps {
+                for b in 0..batch {
+                    for j in 0..h {
+                        let m = match (&mut given, &mut rng) {
+                            (Some(it), _) => *it.next().expect("length checked"),
+                            (None, Some(r)) => {
+                                if r.random::<f32>() < p {
+                                    0.0
+                                } else {
+                                    scale
+                                }
+                            }
+                            (None, None) => unreachable!("no dropout returns early"),
+                        };
+                        mask[(t * h + j) * lanes + b] = m;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The network's output (standardised) for a batch of raw windows, in eval mode, through the
+    /// training kernels (used for validation; equal to [`LstmPredictor::predict`] up to rounding).
+    pub(crate) fn forward_batch(&self, windows: &[Window]) -> Result<Vec<[f32; N_OUTPUTS]>> {
+        let packed = Packed::new(self.shape, &self.params);
+        let mut work = Workspace::new(self.shape, windows.len().min(EVAL_LANES), WINDOW);
+        let mut out = Vec::with_capacity(windows.len());
+        for chunk in windows.chunks(work.lanes()) {
+            self.fill_inputs(&mut work, chunk);
+            simd::run(
+                self.isa,
+                Step {
+                    packed: &packed,
+                    ws: &mut work,
+                    batch: chunk.len(),
+                    backward: false,
+                },
+            );
+            let lanes = work.lanes();
+            out.extend((0..chunk.len()).map(|b| std::array::from_fn(|o| work.out[o * lanes + b])));
+        }
+        Ok(out)
     }
 
     /// `(standardised MSE, RMSE in metres)` on a data set in eval mode, None if it is empty.
@@ -260,8 +419,8 @@ impl LstmPredictor {
             )));
         }
         let (mut se_std, mut se_m) = (0f64, 0f64);
-        for (w, y) in windows.chunks(512).zip(targets.chunks(512)) {
-            for (z, y) in self.forward_batch(w)?.iter().zip(y) {
+        for (z, y) in self.forward_batch(windows)?.iter().zip(targets) {
+            {
                 let ys = self.norm.standardize_target(y);
                 let p = self.norm.unstandardize_target(z);
                 for j in 0..N_OUTPUTS {
@@ -276,4 +435,17 @@ impl LstmPredictor {
             (se_m / count).sqrt() as f32,
         )))
     }
+}
+
+/// Lanes of the evaluation batches.
+const EVAL_LANES: usize = 64;
+
+/// Where a training step's dropout masks come from.
+enum Dropout<'a> {
+    /// No dropout (eval-mode forward pass).
+    Off,
+    /// Drawn from the generator.
+    Rng(&'a mut ChaCha8Rng),
+    /// Given (layer, step, window, unit order).
+    Masks(&'a [f32]),
 }

@@ -2,8 +2,6 @@
 //! `pytorch_parity.rs`).
 
 use arena_nn::{Adam, AdamConfig};
-use candle_core::{Device, Tensor, Var};
-use candle_nn::Optimizer;
 
 /// PyTorch's `torch.optim.Adam` update with L2 weight decay, written out in f64.
 fn reference(p0: &[f64], grads: &[Vec<f64>], lr: f64, wd: f64) -> Vec<Vec<f64>> {
@@ -27,27 +25,22 @@ fn reference(p0: &[f64], grads: &[Vec<f64>], lr: f64, wd: f64) -> Vec<Vec<f64>> 
     out
 }
 
-/// Runs our Adam on `loss = Σ p·g_k` (so that ∂loss/∂p = g_k) and returns θ after each step.
+/// Runs our Adam with the gradients `g_k` and returns θ after each step.
 fn ours(p0: &[f64], grads: &[Vec<f64>], lr: f64, wd: f64) -> Vec<Vec<f64>> {
-    let p0: Vec<f32> = p0.iter().map(|&x| x as f32).collect();
-    let var = Var::from_slice(&p0, p0.len(), &Device::Cpu).unwrap();
+    let mut p: Vec<f32> = p0.iter().map(|&x| x as f32).collect();
     let mut opt = Adam::new(
-        vec![var.clone()],
+        p.len(),
         AdamConfig {
             lr,
             weight_decay: wd,
             ..AdamConfig::default()
         },
-    )
-    .unwrap();
+    );
     grads
         .iter()
         .map(|g| {
             let g: Vec<f32> = g.iter().map(|&x| x as f32).collect();
-            let g = Tensor::new(g.as_slice(), &Device::Cpu).unwrap();
-            let loss = (var.as_tensor() * g).unwrap().sum_all().unwrap();
-            opt.backward_step(&loss).unwrap();
-            let p = var.as_tensor().to_vec1::<f32>().unwrap();
+            opt.step(&mut p, &g);
             p.iter().map(|&x| x as f64).collect()
         })
         .collect()
@@ -106,17 +99,15 @@ fn weight_decay_is_l2_not_decoupled() {
 }
 
 #[test]
-fn variables_without_gradient_are_untouched() {
-    let used = Var::new(&[1f32, 2.0], &Device::Cpu).unwrap();
-    let unused = Var::new(&[3f32, 4.0], &Device::Cpu).unwrap();
-    let mut opt = Adam::new(vec![used.clone(), unused.clone()], AdamConfig::default()).unwrap();
-    let loss = used.as_tensor().sum_all().unwrap();
-    opt.backward_step(&loss).unwrap();
-    assert_eq!(unused.as_tensor().to_vec1::<f32>().unwrap(), vec![3.0, 4.0]);
-    assert_ne!(used.as_tensor().to_vec1::<f32>().unwrap(), vec![1.0, 2.0]);
+fn steps_count_and_the_learning_rate_can_change() {
+    let mut opt = Adam::new(2, AdamConfig::default());
+    let mut p = [1f32, 2.0];
+    opt.step(&mut p, &[1.0, 1.0]);
     assert_eq!(opt.steps(), 1);
     opt.set_learning_rate(0.5);
-    assert_eq!(opt.learning_rate(), 0.5);
+    assert_eq!(opt.config().lr, 0.5);
+    opt.reset();
+    assert_eq!(opt.steps(), 0);
 }
 
 #[test]

@@ -29,7 +29,7 @@ fn argmax(q: &[f32; N_ACTIONS]) -> usize {
 fn init_has_pytorch_names_shapes_and_bounds() {
     let dqn = Dqn::new(DqnConfig::default()).unwrap();
     let t = dqn.named_tensors();
-    let names: Vec<&str> = t.iter().map(|(n, _)| n.as_str()).collect();
+    let names: Vec<&str> = t.iter().map(|t| t.name.as_str()).collect();
     assert_eq!(
         names,
         [
@@ -43,7 +43,7 @@ fn init_has_pytorch_names_shapes_and_bounds() {
             "net.6.bias"
         ]
     );
-    let shapes: Vec<Vec<usize>> = t.iter().map(|(_, x)| x.dims().to_vec()).collect();
+    let shapes: Vec<Vec<usize>> = t.iter().map(|x| x.shape.clone()).collect();
     assert_eq!(
         shapes,
         [
@@ -57,14 +57,15 @@ fn init_has_pytorch_names_shapes_and_bounds() {
             vec![3]
         ]
     );
-    for (name, x) in &t {
+    for x in &t {
+        let name = &x.name;
         let fan_in = if name.starts_with("net.0") {
             11.0
         } else {
             50.0f32
         };
         let bound = 1.0 / fan_in.sqrt();
-        let v = x.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let v = &x.values;
         assert!(
             v.iter().all(|w| w.abs() <= bound),
             "{name} outside ±{bound}"
@@ -339,18 +340,12 @@ fn save_then_load_gives_identical_outputs() {
         );
         assert_eq!(loaded.target_q_values(&s), loaded.q_values(&s));
     }
-    for ((na, a), (nb, b)) in dqn
+    for (a, b) in dqn
         .named_tensors()
         .iter()
         .zip(loaded.named_tensors().iter())
     {
-        assert_eq!(na, nb);
-        let (a, b) = (a.flatten_all().unwrap(), b.flatten_all().unwrap());
-        assert_eq!(
-            a.to_vec1::<f32>().unwrap(),
-            b.to_vec1::<f32>().unwrap(),
-            "{na}"
-        );
+        assert_eq!(a, b);
     }
 }
 

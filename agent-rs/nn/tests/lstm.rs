@@ -96,7 +96,7 @@ fn learns_circles_well_below_constant_velocity() {
     assert!(last.train_loss < 0.2 * first.train_loss);
     assert_eq!(last.val_rmse, report.final_val_rmse);
 
-    // The fast inference path agrees with the candle path used for validation.
+    // The inference path agrees with the training kernels' forward pass used for validation.
     let (val_w, val_y) = (&windows[n_train..], &targets[n_train..]);
     let mut se = 0f64;
     for (w, y) in val_w.iter().zip(val_y) {
@@ -194,12 +194,7 @@ fn save_then_load_gives_identical_outputs() {
             loaded.predict(w).map(f32::to_bits)
         );
     }
-    let names: Vec<String> = loaded
-        .named_tensors()
-        .unwrap()
-        .into_iter()
-        .map(|(n, _)| n)
-        .collect();
+    let names: Vec<String> = loaded.named_tensors().into_iter().map(|t| t.name).collect();
     assert_eq!(
         names,
         [
@@ -226,9 +221,8 @@ fn default_shapes_are_pytorchs() {
     let model = LstmPredictor::new(LstmConfig::default()).unwrap();
     let shapes: Vec<(String, Vec<usize>)> = model
         .named_tensors()
-        .unwrap()
         .into_iter()
-        .map(|(n, t)| (n, t.dims().to_vec()))
+        .map(|t| (t.name, t.shape))
         .collect();
     let want: Vec<(&str, Vec<usize>)> = vec![
         ("lstm.weight_ih_l0", vec![200, 8]),
@@ -250,9 +244,8 @@ fn default_shapes_are_pytorchs() {
         assert_eq!((n.as_str(), s), (*wn, ws));
     }
     let bound = 1.0 / 50f32.sqrt();
-    for (n, t) in model.named_tensors().unwrap().iter().take(10) {
-        let v = t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
-        assert!(v.iter().all(|x| x.abs() <= bound), "{n}");
+    for t in model.named_tensors().iter().take(10) {
+        assert!(t.values.iter().all(|x| x.abs() <= bound), "{}", t.name);
     }
 }
 

@@ -6,8 +6,6 @@ use arena_nn::{
     Adam, AdamConfig, Dqn, DqnConfig, DqnSample, LstmPredictor, TrainConfig, Window, N_OUTPUTS,
     STATE_DIM, WINDOW,
 };
-use candle_core::{Device, Tensor, Var};
-use candle_nn::Optimizer;
 use serde_json::Value;
 
 const TOL: f32 = 1e-5;
@@ -63,16 +61,15 @@ fn assert_close(what: &str, got: &[f32], want: &[f32], tol: f32) {
 fn adam_l2_matches_pytorch() {
     let e = &expected()["adam"];
     let p0 = floats(&e["param0"]);
-    let var = Var::from_slice(&p0, p0.len(), &Device::Cpu).unwrap();
+    let mut p = p0.clone();
     let mut opt = Adam::new(
-        vec![var.clone()],
+        p.len(),
         AdamConfig {
             lr: e["lr"].as_f64().unwrap(),
             weight_decay: e["weight_decay"].as_f64().unwrap(),
             ..AdamConfig::default()
         },
-    )
-    .unwrap();
+    );
     for (k, (g, want)) in e["grads"]
         .as_array()
         .unwrap()
@@ -80,11 +77,8 @@ fn adam_l2_matches_pytorch() {
         .zip(e["params"].as_array().unwrap())
         .enumerate()
     {
-        let g = Tensor::new(floats(g).as_slice(), &Device::Cpu).unwrap();
-        let loss = (var.as_tensor() * g).unwrap().sum_all().unwrap();
-        opt.backward_step(&loss).unwrap();
-        let got = var.as_tensor().to_vec1::<f32>().unwrap();
-        assert_close(&format!("adam step {}", k + 1), &got, &floats(want), 1e-6);
+        opt.step(&mut p, &floats(g));
+        assert_close(&format!("adam step {}", k + 1), &p, &floats(want), 1e-6);
     }
 }
 
