@@ -108,6 +108,15 @@ fn main() {
             }),
         );
     }
+    if selected("lstm_eval") {
+        report(
+            "LSTM eval forward (batch 32)",
+            15000.0,
+            time(21, 20, || {
+                black_box(lstm.evaluate(&windows, &targets).expect("eval"));
+            }),
+        );
+    }
     // One `train_batch` = forward with dropout, backward, Adam step, weight copy for inference.
     let mut opt = lstm.optimizer(&TrainConfig::default()).expect("optimizer");
     let mut dropout_rng = ChaCha8Rng::seed_from_u64(3);

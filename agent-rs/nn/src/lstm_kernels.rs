@@ -81,8 +81,6 @@ struct PackedLayer {
     n_in: usize,
     /// `[4H][K + H]`: row g is `[W_ih[g] | W_hh[g]]`.
     wz: Vec<f32>,
-    /// `[K + H][4H]`: the transpose of `wz`.
-    wzt: Vec<f32>,
     /// `b_ih + b_hh`, `[4H]`.
     bias: Vec<f32>,
 }
@@ -94,8 +92,6 @@ pub(crate) struct Packed {
     layers: Vec<PackedLayer>,
     /// `[n_out][H]`.
     head_w: Vec<f32>,
-    /// `[H][n_out]`.
-    head_wt: Vec<f32>,
     /// `[n_out]`.
     head_b: Vec<f32>,
 }
@@ -108,47 +104,26 @@ impl Packed {
         let layers = (0..shape.layers)
             .map(|l| {
                 let k = shape.layer_in(l);
-                let kz = k + h;
                 let [w_ih, w_hh, b_ih, b_hh] = shape.layer_tensors(l);
-                let mut wz = vec![0f32; g4 * kz];
-                let mut wzt = vec![0f32; kz * g4];
+                let mut wz = Vec::with_capacity(g4 * (k + h));
                 for g in 0..g4 {
-                    for c in 0..kz {
-                        let w = if c < k {
-                            params[w_ih + g * k + c]
-                        } else {
-                            params[w_hh + g * h + (c - k)]
-                        };
-                        wz[g * kz + c] = w;
-                        wzt[c * g4 + g] = w;
-                    }
+                    wz.extend_from_slice(&params[w_ih + g * k..w_ih + (g + 1) * k]);
+                    wz.extend_from_slice(&params[w_hh + g * h..w_hh + (g + 1) * h]);
                 }
-                let bias = (0..g4)
-                    .map(|g| params[b_ih + g] + params[b_hh + g])
+                let bias = params[b_ih..b_ih + g4]
+                    .iter()
+                    .zip(&params[b_hh..b_hh + g4])
+                    .map(|(a, b)| a + b)
                     .collect();
-                PackedLayer {
-                    n_in: k,
-                    wz,
-                    wzt,
-                    bias,
-                }
+                PackedLayer { n_in: k, wz, bias }
             })
             .collect();
         let o = shape.head_offset();
-        let head_w = params[o..o + shape.n_out * h].to_vec();
-        let mut head_wt = vec![0f32; h * shape.n_out];
-        for r in 0..shape.n_out {
-            for j in 0..h {
-                head_wt[j * shape.n_out + r] = head_w[r * h + j];
-            }
-        }
-        let head_b = params[o + shape.n_out * h..shape.len()].to_vec();
         Self {
             shape,
             layers,
-            head_w,
-            head_wt,
-            head_b,
+            head_w: params[o..o + shape.n_out * h].to_vec(),
+            head_b: params[o + shape.n_out * h..shape.len()].to_vec(),
         }
     }
 }
@@ -192,7 +167,9 @@ pub(crate) struct Workspace {
     dz: Vec<f32>,
     /// `[T][H][lanes]`: the gradient by the layer's output coming from the layer above.
     below: Vec<f32>,
-    /// `[4H][K + H]`: one layer's weight gradient.
+    /// `[lanes][K + H rounded up to 16]`: `z_t` transposed.
+    zt: Vec<f32>,
+    /// `[4H][K + H rounded up to 16]`: one layer's weight gradient.
     dwz: Vec<f32>,
     /// The gradient of every parameter (flat, [`Shape`]'s order).
     pub(crate) grads: Vec<f32>,
@@ -232,7 +209,8 @@ impl Workspace {
             dc: vec![0.0; h * lanes],
             dz: vec![0.0; (kmax + h) * lanes],
             below: vec![0.0; steps * h * lanes],
-            dwz: vec![0.0; g4 * (kmax + h)],
+            zt: vec![0.0; lanes * (kmax + h).next_multiple_of(16)],
+            dwz: vec![0.0; g4 * (kmax + h).next_multiple_of(16)],
             grads: vec![0.0; shape.len()],
         }
     }
@@ -269,13 +247,11 @@ impl Workspace {
     pub(crate) fn mask_mut(&mut self, l: usize) -> &mut Vec<f32> {
         let n = self.steps * self.shape.hidden * self.lanes;
         let m = &mut self.layers[l].mask;
-        if m.len() != n {
-            *m = vec![0.0; n];
-        }
+        m.resize(n, 0.0);
         m
     }
 
-    /// Forgets the dropout masks (eval mode).
+    /// Forgets the dropout masks (eval mode; the memory is kept for the next masks).
     pub(crate) fn clear_masks(&mut self) {
         for l in &mut self.layers {
             l.mask.clear();
@@ -326,70 +302,99 @@ enum Init<'a> {
     Bias(&'a [f32]),
 }
 
-/// `out[r][lane] = init_r + Σ_{k < kdim} w[r·ldw + k] · v[k][lane]` for `rows` rows and every
-/// lane of `lanes` (row strides `lanes`): the weights broadcast, the lanes in vectors, blocks of
-/// rows sharing each load of `v`.
+/// A matrix read element by element: `(r, k)` at `data[r·row + k·col]`.
+#[derive(Clone, Copy)]
+struct Strided<'a> {
+    data: &'a [f32],
+    row: usize,
+    col: usize,
+}
+
+/// A matrix of rows of `lanes` floats: `data[r·stride ..][.. lanes]` is row r.
+#[derive(Clone, Copy)]
+struct Rows<'a> {
+    data: &'a [f32],
+    stride: usize,
+}
+
+/// `out[r·ldo + lane] = init_r + Σ_{k < kdim} w[r·w.row + k·w.col] · v[k·ldv + lane]` for `rows`
+/// rows and every lane of `lanes`: the weights broadcast, the lanes in vectors, blocks of rows
+/// sharing each load of `v`. `w` is read through strides, so `W` and `Wᵀ` are the same buffer.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn gemm<S: Simd>(
     s: S,
-    w: &[f32],
-    ldw: usize,
+    w: Strided<'_>,
     rows: usize,
     kdim: usize,
-    v: &[f32],
-    lanes: usize,
+    v: Rows<'_>,
     out: &mut [f32],
+    ldo: usize,
+    lanes: usize,
     init: Init<'_>,
 ) {
-    assert!(kdim <= ldw || rows <= 1);
-    assert!(rows == 0 || w.len() >= (rows - 1) * ldw + kdim);
-    assert!(v.len() >= kdim * lanes && out.len() >= rows * lanes);
+    if rows == 0 {
+        return;
+    }
+    assert!(kdim > 0 && w.data.len() > (rows - 1) * w.row + (kdim - 1) * w.col);
+    assert!(lanes.is_multiple_of(CHUNK) && lanes <= ldo && lanes <= v.stride);
+    assert!(kdim == 0 || v.data.len() >= (kdim - 1) * v.stride + lanes);
+    assert!(out.len() >= (rows - 1) * ldo + lanes);
     if let Init::Bias(b) = init {
         assert!(b.len() >= rows);
     }
-    let wide = S::WIDE;
+    let args = GemmArgs {
+        w: w.data.as_ptr(),
+        wrow: w.row,
+        wcol: w.col,
+        kdim,
+        v: v.data.as_ptr(),
+        ldv: v.stride,
+        out: out.as_mut_ptr(),
+        ldo,
+        lanes,
+    };
     let mut r = 0;
     while r < rows {
         let left = rows - r;
         // SAFETY: the asserts above bound every index the blocks touch.
         unsafe {
-            if wide && left >= 4 {
-                gemm_block::<S, 4>(s, w, ldw, r, kdim, v, lanes, out, init);
-                r += 4;
+            if S::WIDE && left >= 6 {
+                gemm_block::<S, 6>(s, &args, r, init);
+                r += 6;
             } else if left >= 2 {
-                gemm_block::<S, 2>(s, w, ldw, r, kdim, v, lanes, out, init);
+                gemm_block::<S, 2>(s, &args, r, init);
                 r += 2;
             } else {
-                gemm_block::<S, 1>(s, w, ldw, r, kdim, v, lanes, out, init);
+                gemm_block::<S, 1>(s, &args, r, init);
                 r += 1;
             }
         }
     }
 }
 
+/// The raw operands of [`gemm`].
+struct GemmArgs {
+    w: *const f32,
+    wrow: usize,
+    wcol: usize,
+    kdim: usize,
+    v: *const f32,
+    ldv: usize,
+    out: *mut f32,
+    ldo: usize,
+    lanes: usize,
+}
+
 /// `R` rows of [`gemm`] from row `r0`, every chunk of lanes.
 ///
 /// # Safety
-/// Rows `r0..r0 + R` and columns `0..kdim` of `w`, rows `0..kdim` of `v` and rows
-/// `r0..r0 + R` of `out` (all `lanes` wide) must be in bounds.
+/// The rows `r0..r0 + R` of `w` and `out` and the rows `0..kdim` of `v` must be in bounds.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-unsafe fn gemm_block<S: Simd, const R: usize>(
-    s: S,
-    w: &[f32],
-    ldw: usize,
-    r0: usize,
-    kdim: usize,
-    v: &[f32],
-    lanes: usize,
-    out: &mut [f32],
-    init: Init<'_>,
-) {
-    let wp = w.as_ptr().add(r0 * ldw);
-    let vp = v.as_ptr();
-    let op = out.as_mut_ptr().add(r0 * lanes);
-    for c in (0..lanes).step_by(CHUNK) {
+unsafe fn gemm_block<S: Simd, const R: usize>(s: S, a: &GemmArgs, r0: usize, init: Init<'_>) {
+    let wp = a.w.add(r0 * a.wrow);
+    let op = a.out.add(r0 * a.ldo);
+    for c in (0..a.lanes).step_by(CHUNK) {
         let mut acc0 = [s.splat(0.0); R];
         let mut acc1 = [s.splat(0.0); R];
         if let Init::Bias(b) = init {
@@ -398,59 +403,56 @@ unsafe fn gemm_block<S: Simd, const R: usize>(
                 acc1[r] = acc0[r];
             }
         }
-        for k in 0..kdim {
-            let v0 = s.load(vp.add(k * lanes + c));
-            let v1 = s.load(vp.add(k * lanes + c + 16));
+        let mut vp = a.v.add(c);
+        for k in 0..a.kdim {
+            let v0 = s.load(vp);
+            let v1 = s.load(vp.add(16));
+            vp = vp.add(a.ldv);
             for r in 0..R {
-                let wr = s.splat(*wp.add(r * ldw + k));
+                let wr = s.splat(*wp.add(r * a.wrow + k * a.wcol));
                 acc0[r] = s.fma(wr, v0, acc0[r]);
                 acc1[r] = s.fma(wr, v1, acc1[r]);
             }
         }
         for r in 0..R {
-            s.store(op.add(r * lanes + c), acc0[r]);
-            s.store(op.add(r * lanes + c + 16), acc1[r]);
+            s.store(op.add(r * a.ldo + c), acc0[r]);
+            s.store(op.add(r * a.ldo + c + 16), acc1[r]);
         }
     }
 }
 
-/// `out[g·ldo + k] = Σ_{t < steps} Σ_lane p[t·pstride + g·lanes + lane] · q[t·qstride + k·lanes + lane]`
-/// for `grows × qrows` outputs: the weight gradients, sums over steps and lanes in one vector per
-/// output, added up across lanes at the end ([`Simd::sum`]).
+/// `out[g·ldo + k] = Σ_{i < n} p[g·ldp + i] · q[k·ldq + i]` for `grows × qrows` outputs: the
+/// weight gradients, each row a contiguous run over steps and lanes, summed in one vector per
+/// output and added up across lanes at the end ([`Simd::sum`]).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn gemm_nt<S: Simd>(
     s: S,
-    p: &[f32],
-    pstride: usize,
+    p: Rows<'_>,
     grows: usize,
-    q: &[f32],
-    qstride: usize,
+    q: Rows<'_>,
     qrows: usize,
-    steps: usize,
-    lanes: usize,
+    n: usize,
     out: &mut [f32],
     ldo: usize,
 ) {
-    if steps == 0 {
-        out.iter_mut().for_each(|x| *x = 0.0);
+    if grows == 0 || qrows == 0 {
         return;
     }
-    assert!(grows * lanes <= pstride || steps == 1);
-    assert!(p.len() >= (steps - 1) * pstride + grows * lanes);
-    assert!(q.len() >= (steps - 1) * qstride + qrows * lanes);
-    assert!(grows == 0 || out.len() >= (grows - 1) * ldo + qrows);
+    assert!(n.is_multiple_of(16) && n <= p.stride && n <= q.stride && qrows <= ldo);
+    assert!(p.data.len() >= (grows - 1) * p.stride + n);
+    assert!(q.data.len() >= (qrows - 1) * q.stride + n);
+    assert!(out.len() >= (grows - 1) * ldo + qrows);
     let args = NtArgs {
-        p: p.as_ptr(),
-        pstride,
-        q: q.as_ptr(),
-        qstride,
-        steps,
-        lanes,
+        p: p.data.as_ptr(),
+        ldp: p.stride,
+        q: q.data.as_ptr(),
+        ldq: q.stride,
+        n,
         out: out.as_mut_ptr(),
         ldo,
     };
-    let (gb, kb) = if S::WIDE { (4, 3) } else { (2, 2) };
+    let (gb, kb) = if S::WIDE { (4, 6) } else { (2, 2) };
     let mut g = 0;
     while g < grows {
         let g_full = grows - g >= gb;
@@ -460,17 +462,14 @@ fn gemm_nt<S: Simd>(
             // SAFETY: the asserts above bound every index the blocks read and write.
             unsafe {
                 match (S::WIDE, g_full, k_full) {
-                    (true, true, true) => nt_block::<S, 4, 3>(s, &args, g, k),
+                    (true, true, true) => nt_block::<S, 4, 6>(s, &args, g, k),
                     (true, true, false) => nt_block::<S, 4, 1>(s, &args, g, k),
                     (false, true, true) => nt_block::<S, 2, 2>(s, &args, g, k),
                     (false, true, false) => nt_block::<S, 2, 1>(s, &args, g, k),
                     (_, false, _) => nt_block::<S, 1, 1>(s, &args, g, k),
                 }
             }
-            k += match (g_full, k_full) {
-                (true, true) => kb,
-                _ => 1,
-            };
+            k += if g_full && k_full { kb } else { 1 };
         }
         g += if g_full { gb } else { 1 };
     }
@@ -479,11 +478,10 @@ fn gemm_nt<S: Simd>(
 /// The raw operands of [`gemm_nt`].
 struct NtArgs {
     p: *const f32,
-    pstride: usize,
+    ldp: usize,
     q: *const f32,
-    qstride: usize,
-    steps: usize,
-    lanes: usize,
+    ldq: usize,
+    n: usize,
     out: *mut f32,
     ldo: usize,
 }
@@ -500,19 +498,17 @@ unsafe fn nt_block<S: Simd, const G: usize, const K: usize>(
     k0: usize,
 ) {
     let mut acc = [[s.splat(0.0); K]; G];
-    for t in 0..a.steps {
-        let pt = a.p.add(t * a.pstride + g0 * a.lanes);
-        let qt = a.q.add(t * a.qstride + k0 * a.lanes);
-        for c in (0..a.lanes).step_by(16) {
-            let mut pv = [s.splat(0.0); G];
+    let pp = a.p.add(g0 * a.ldp);
+    let qp = a.q.add(k0 * a.ldq);
+    for i in (0..a.n).step_by(16) {
+        let mut pv = [s.splat(0.0); G];
+        for g in 0..G {
+            pv[g] = s.load(pp.add(g * a.ldp + i));
+        }
+        for k in 0..K {
+            let qv = s.load(qp.add(k * a.ldq + i));
             for g in 0..G {
-                pv[g] = s.load(pt.add(g * a.lanes + c));
-            }
-            for k in 0..K {
-                let qv = s.load(qt.add(k * a.lanes + c));
-                for g in 0..G {
-                    acc[g][k] = s.fma(pv[g], qv, acc[g][k]);
-                }
+                acc[g][k] = s.fma(pv[g], qv, acc[g][k]);
             }
         }
     }
@@ -520,6 +516,132 @@ unsafe fn nt_block<S: Simd, const G: usize, const K: usize>(
         for k in 0..K {
             *a.out.add((g0 + g) * a.ldo + k0 + k) = s.sum(acc[g][k]);
         }
+    }
+}
+
+/// `c[g·ldc + j] += Σ_{b < lanes} p[g·ldp + b] · qt[b·ldc + j]` for `grows` rows and the
+/// `kvecs · 16` columns `j` (`qt` is `[lanes][ldc]`, the transpose of the other operand, padded
+/// with zero columns): the weight gradient of one step, accumulated step after step while its
+/// operands are still in the cache. Scalars of `p` broadcast, columns in vectors.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn gemm_outer<S: Simd>(
+    s: S,
+    p: Rows<'_>,
+    grows: usize,
+    qt: &[f32],
+    kvecs: usize,
+    lanes: usize,
+    c: &mut [f32],
+    ldc: usize,
+) {
+    if grows == 0 || kvecs == 0 {
+        return;
+    }
+    assert!(kvecs * 16 <= ldc && lanes <= p.stride);
+    assert!(p.data.len() >= (grows - 1) * p.stride + lanes);
+    assert!(qt.len() >= lanes * ldc && c.len() >= grows * ldc);
+    let args = OuterArgs {
+        p: p.data.as_ptr(),
+        ldp: p.stride,
+        qt: qt.as_ptr(),
+        lanes,
+        c: c.as_mut_ptr(),
+        ldc,
+    };
+    let (gb, kb) = if S::WIDE { (6, 4) } else { (2, 2) };
+    let mut g = 0;
+    while g < grows {
+        let gr = if grows - g >= gb {
+            gb
+        } else if grows - g >= 2 {
+            2
+        } else {
+            1
+        };
+        let mut kv = 0;
+        while kv < kvecs {
+            let kr = if kvecs - kv >= kb { kb } else { 1 };
+            // SAFETY: the asserts above bound every index the blocks read and write.
+            unsafe {
+                match (gr, kr) {
+                    (6, 4) => outer_block::<S, 6, 4>(s, &args, g, kv),
+                    (6, _) => outer_block::<S, 6, 1>(s, &args, g, kv),
+                    (2, 4) => outer_block::<S, 2, 4>(s, &args, g, kv),
+                    (2, 2) => outer_block::<S, 2, 2>(s, &args, g, kv),
+                    (2, _) => outer_block::<S, 2, 1>(s, &args, g, kv),
+                    (_, 4) => outer_block::<S, 1, 4>(s, &args, g, kv),
+                    (_, 2) => outer_block::<S, 1, 2>(s, &args, g, kv),
+                    _ => outer_block::<S, 1, 1>(s, &args, g, kv),
+                }
+            }
+            kv += kr;
+        }
+        g += gr;
+    }
+}
+
+/// The raw operands of [`gemm_outer`].
+struct OuterArgs {
+    p: *const f32,
+    ldp: usize,
+    qt: *const f32,
+    lanes: usize,
+    c: *mut f32,
+    ldc: usize,
+}
+
+/// A block of `G` rows × `K` column vectors of [`gemm_outer`] at `(g0, kv0)`.
+///
+/// # Safety
+/// The block's rows of `p`, the columns of `qt` and the block of `c` must be in bounds.
+#[inline(always)]
+unsafe fn outer_block<S: Simd, const G: usize, const K: usize>(
+    s: S,
+    a: &OuterArgs,
+    g0: usize,
+    kv0: usize,
+) {
+    let cp = a.c.add(g0 * a.ldc + kv0 * 16);
+    let mut acc = [[s.splat(0.0); K]; G];
+    for g in 0..G {
+        for k in 0..K {
+            acc[g][k] = s.load(cp.add(g * a.ldc + k * 16));
+        }
+    }
+    let pp = a.p.add(g0 * a.ldp);
+    let mut qp = a.qt.add(kv0 * 16);
+    for b in 0..a.lanes {
+        let mut qv = [s.splat(0.0); K];
+        for k in 0..K {
+            qv[k] = s.load(qp.add(k * 16));
+        }
+        qp = qp.add(a.ldc);
+        for g in 0..G {
+            let pb = s.splat(*pp.add(g * a.ldp + b));
+            for k in 0..K {
+                acc[g][k] = s.fma(pb, qv[k], acc[g][k]);
+            }
+        }
+    }
+    for g in 0..G {
+        for k in 0..K {
+            s.store(cp.add(g * a.ldc + k * 16), acc[g][k]);
+        }
+    }
+}
+
+/// `qt[b·ldq + k] = z[k·ldz + b]` for `k < rows`, `b < lanes`; columns `rows..ldq` zero.
+#[inline(always)]
+fn transpose_into(z: &[f32], ldz: usize, rows: usize, lanes: usize, qt: &mut [f32], ldq: usize) {
+    assert!(rows <= ldq && qt.len() >= lanes * ldq);
+    assert!(rows == 0 || z.len() >= (rows - 1) * ldz + lanes);
+    for (b, row) in qt.chunks_exact_mut(ldq).take(lanes).enumerate() {
+        for (k, dst) in row[..rows].iter_mut().enumerate() {
+            // SAFETY: k < rows and b < lanes (asserted bounds).
+            *dst = unsafe { *z.get_unchecked(k * ldz + b) };
+        }
+        row[rows..].fill(0.0);
     }
 }
 
@@ -537,35 +659,35 @@ fn forward<S: Simd>(s: S, packed: &Packed, ws: &mut Workspace) {
             let (lower, upper) = ws.layers.split_at_mut(l);
             let (prev, cur) = (&lower[l - 1], &mut upper[0]);
             for t in 0..steps {
-                let src = &prev.h[t * hl..(t + 1) * hl];
-                let dst = &mut cur.z[t * kz * lanes..t * kz * lanes + hl];
-                if prev.mask.is_empty() {
-                    dst.copy_from_slice(src);
-                } else {
-                    mul_into(s, dst, src, &prev.mask[t * hl..(t + 1) * hl]);
+                for j in 0..h {
+                    let src = &prev.h[t * hl + j * lanes..][..lanes];
+                    let dst = &mut cur.z[(t * kz + j) * lanes..][..lanes];
+                    if prev.mask.is_empty() {
+                        dst.copy_from_slice(src);
+                    } else {
+                        mul_into(s, dst, src, &prev.mask[t * hl + j * lanes..][..lanes]);
+                    }
                 }
             }
         }
         let lw = &mut ws.layers[l];
         for t in 0..steps {
             if t > 0 {
-                let (zs, hs) = (&mut lw.z, &lw.h);
-                zs[(t * kz + k) * lanes..(t + 1) * kz * lanes]
-                    .copy_from_slice(&hs[(t - 1) * hl..t * hl]);
+                lw.z[(t * kz + k) * lanes..(t + 1) * kz * lanes]
+                    .copy_from_slice(&lw.h[(t - 1) * hl..t * hl]);
             }
             let kdim = if t == 0 { k } else { kz };
             let a = &mut lw.a[t * g4 * lanes..(t + 1) * g4 * lanes];
-            gemm(
-                s,
-                &pl.wz,
-                kz,
-                g4,
-                kdim,
-                &lw.z[t * kz * lanes..(t + 1) * kz * lanes],
-                lanes,
-                a,
-                Init::Bias(&pl.bias),
-            );
+            let z_t = Rows {
+                data: &lw.z[t * kz * lanes..(t + 1) * kz * lanes],
+                stride: lanes,
+            };
+            let wz = Strided {
+                data: &pl.wz,
+                row: kz,
+                col: 1,
+            };
+            gemm(s, wz, g4, kdim, z_t, a, lanes, lanes, Init::Bias(&pl.bias));
             let (c_prev, c_rest) = lw.c.split_at_mut(t * hl);
             let c_prev = if t == 0 {
                 None
@@ -574,8 +696,7 @@ fn forward<S: Simd>(s: S, packed: &Packed, ws: &mut Workspace) {
             };
             cell_forward(
                 s,
-                h,
-                lanes,
+                hl,
                 a,
                 c_prev,
                 &mut c_rest[..hl],
@@ -585,15 +706,24 @@ fn forward<S: Simd>(s: S, packed: &Packed, ws: &mut Workspace) {
         }
     }
     let last = &ws.layers[shape.layers - 1];
+    let h_last = Rows {
+        data: &last.h[(steps - 1) * hl..steps * hl],
+        stride: lanes,
+    };
+    let head_w = Strided {
+        data: &packed.head_w,
+        row: h,
+        col: 1,
+    };
     gemm(
         s,
-        &packed.head_w,
-        h,
+        head_w,
         shape.n_out,
         h,
-        &last.h[(steps - 1) * hl..steps * hl],
-        lanes,
+        h_last,
         &mut ws.out,
+        lanes,
+        lanes,
         Init::Bias(&packed.head_b),
     );
 }
@@ -611,20 +741,17 @@ fn mul_into<S: Simd>(s: S, dst: &mut [f32], a: &[f32], b: &[f32]) {
     }
 }
 
-/// The gates' activations in place (σ, σ, tanh, σ), then c, tanh c and h.
+/// The gates' activations in place (σ, σ, tanh, σ), then c, tanh c and h; `hl` = H · lanes.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn cell_forward<S: Simd>(
     s: S,
-    h: usize,
-    lanes: usize,
+    hl: usize,
     a: &mut [f32],
     c_prev: Option<&[f32]>,
     c: &mut [f32],
     tc: &mut [f32],
     hs: &mut [f32],
 ) {
-    let hl = h * lanes;
     assert!(a.len() >= 4 * hl && c.len() >= hl && tc.len() >= hl && hs.len() >= hl);
     assert!(c_prev.is_none_or(|p| p.len() >= hl));
     let ap = a.as_mut_ptr();
@@ -684,51 +811,58 @@ fn backprop<S: Simd>(s: S, packed: &Packed, ws: &mut Workspace) {
     // The head: dW = dy · h_lastᵀ, db = Σ dy, dh_last = Wᵀ · dy.
     let ho = shape.head_offset();
     let last = &ws.layers[shape.layers - 1];
-    let h_last = &last.h[(steps - 1) * hl..steps * hl];
+    let h_last = Rows {
+        data: &last.h[(steps - 1) * hl..steps * hl],
+        stride: lanes,
+    };
+    let dy = Rows {
+        data: &ws.dy,
+        stride: lanes,
+    };
+    let grads = &mut ws.grads;
     gemm_nt(
         s,
-        &ws.dy,
-        0,
+        dy,
         n_out,
         h_last,
-        0,
         h,
-        1,
         lanes,
-        &mut ws.grads[ho..ho + n_out * h],
+        &mut grads[ho..ho + n_out * h],
         h,
     );
     for o in 0..n_out {
-        ws.grads[ho + n_out * h + o] = lane_sum(s, &ws.dy[o * lanes..(o + 1) * lanes], 1, 0, lanes);
+        grads[ho + n_out * h + o] = lane_sum(s, &ws.dy[o * lanes..], 1, lanes, lanes);
     }
     // The gradient by the last layer's output at the last step, the only one the head reads.
-    let below_last = &mut ws.below[(steps - 1) * hl..steps * hl];
+    ws.below[..(steps - 1) * hl].fill(0.0);
+    let head_wt = Strided {
+        data: &packed.head_w,
+        row: 1,
+        col: h,
+    };
     gemm(
         s,
-        &packed.head_wt,
-        n_out,
+        head_wt,
         h,
         n_out,
-        &ws.dy,
+        dy,
+        &mut ws.below[(steps - 1) * hl..steps * hl],
         lanes,
-        below_last,
+        lanes,
         Init::Zero,
     );
-    if shape.layers > 0 {
-        ws.below[..(steps - 1) * hl].fill(0.0);
-    }
     for l in (0..shape.layers).rev() {
         let pl = &packed.layers[l];
         let (k, kz) = (pl.n_in, pl.n_in + h);
+        let kzp = kz.next_multiple_of(16);
         ws.dc[..hl].fill(0.0);
+        ws.dwz[..g4 * kzp].fill(0.0);
         for t in (0..steps).rev() {
             // dh = from above + through the recurrence (W_hhᵀ · dpre_{t+1}).
-            {
-                let dh = &mut ws.dh[..hl];
-                dh.copy_from_slice(&ws.below[t * hl..(t + 1) * hl]);
-                if t + 1 < steps {
-                    add_into(s, dh, &ws.dz[k * lanes..kz * lanes]);
-                }
+            let dh = &mut ws.dh[..hl];
+            dh.copy_from_slice(&ws.below[t * hl..(t + 1) * hl]);
+            if t + 1 < steps {
+                add_into(s, dh, &ws.dz[k * lanes..kz * lanes]);
             }
             let lw = &mut ws.layers[l];
             let c_prev = if t == 0 {
@@ -740,6 +874,7 @@ fn backprop<S: Simd>(s: S, packed: &Packed, ws: &mut Workspace) {
                 s,
                 h,
                 lanes,
+                lanes,
                 &lw.a[t * g4 * lanes..(t + 1) * g4 * lanes],
                 c_prev,
                 &lw.tc[t * hl..(t + 1) * hl],
@@ -747,7 +882,6 @@ fn backprop<S: Simd>(s: S, packed: &Packed, ws: &mut Workspace) {
                 &mut ws.dc[..hl],
                 &mut lw.dpre[t * g4 * lanes..(t + 1) * g4 * lanes],
             );
-            let dpre_t = &lw.dpre[t * g4 * lanes..(t + 1) * g4 * lanes];
             // dz = W_zᵀ · dpre_t: the h rows for step t − 1, the x rows for the layer below.
             let need_x = l > 0;
             let need_h = t > 0;
@@ -757,19 +891,30 @@ fn backprop<S: Simd>(s: S, packed: &Packed, ws: &mut Workspace) {
                 (false, true) => (k, kz),
                 (false, false) => (0, 0),
             };
-            if r1 > r0 {
-                gemm(
-                    s,
-                    &pl.wzt[r0 * g4..],
-                    g4,
-                    r1 - r0,
-                    g4,
-                    dpre_t,
-                    lanes,
-                    &mut ws.dz[r0 * lanes..r1 * lanes],
-                    Init::Zero,
-                );
-            }
+            let dpre_t = Rows {
+                data: &lw.dpre[t * g4 * lanes..(t + 1) * g4 * lanes],
+                stride: lanes,
+            };
+            // W_zᵀ row c = W_z column c.
+            let wzt = Strided {
+                data: &pl.wz[r0..],
+                row: 1,
+                col: kz,
+            };
+            gemm(
+                s,
+                wzt,
+                r1 - r0,
+                g4,
+                dpre_t,
+                &mut ws.dz[r0 * lanes..],
+                lanes,
+                lanes,
+                Init::Zero,
+            );
+            // dW_z += dpre_t · z_tᵀ (step 0's h rows are zero).
+            transpose_into(&lw.z[t * kz * lanes..], lanes, kz, lanes, &mut ws.zt, kzp);
+            gemm_outer(s, dpre_t, g4, &ws.zt, kzp / 16, lanes, &mut ws.dwz, kzp);
             if need_x {
                 // The gradient by the lower layer's output: dx through this layer's input mask.
                 let mask = &ws.layers[l - 1].mask;
@@ -781,36 +926,24 @@ fn backprop<S: Simd>(s: S, packed: &Packed, ws: &mut Workspace) {
                 }
             }
         }
-        // The weights: dW_z = Σ_t dpre_t · z_tᵀ; the biases: Σ_t Σ_lanes dpre_t.
+        // The weights (summed above), the biases: Σ_t Σ_lanes dpre_t.
         let lw = &ws.layers[l];
-        let dwz = &mut ws.dwz[..g4 * kz];
-        gemm_nt(
-            s,
-            &lw.dpre,
-            g4 * lanes,
-            g4,
-            &lw.z,
-            kz * lanes,
-            kz,
-            steps,
-            lanes,
-            dwz,
-            kz,
-        );
+        let dwz = &ws.dwz[..g4 * kzp];
         let [w_ih, w_hh, b_ih, b_hh] = shape.layer_tensors(l);
+        let grads = &mut ws.grads;
         for g in 0..g4 {
-            ws.grads[w_ih + g * k..w_ih + (g + 1) * k].copy_from_slice(&dwz[g * kz..g * kz + k]);
-            ws.grads[w_hh + g * h..w_hh + (g + 1) * h]
-                .copy_from_slice(&dwz[g * kz + k..(g + 1) * kz]);
+            grads[w_ih + g * k..w_ih + (g + 1) * k].copy_from_slice(&dwz[g * kzp..g * kzp + k]);
+            grads[w_hh + g * h..w_hh + (g + 1) * h]
+                .copy_from_slice(&dwz[g * kzp + k..g * kzp + kz]);
             let db = lane_sum(s, &lw.dpre[g * lanes..], steps, g4 * lanes, lanes);
-            ws.grads[b_ih + g] = db;
-            ws.grads[b_hh + g] = db;
+            grads[b_ih + g] = db;
+            grads[b_hh + g] = db;
         }
     }
 }
 
-/// `Σ_{t < steps} Σ_{lane < lanes} x[t·stride + lane]`, in a fixed order (`lanes` a multiple of
-/// 16).
+/// `Σ_{t < steps} Σ_{lane < lanes} x[t·stride + lane]`, in a fixed order (`lanes` a multiple
+/// of 16).
 #[inline(always)]
 fn lane_sum<S: Simd>(s: S, x: &[f32], steps: usize, stride: usize, lanes: usize) -> f32 {
     assert!(lanes.is_multiple_of(16) && steps > 0 && x.len() >= (steps - 1) * stride + lanes);
@@ -838,13 +971,15 @@ fn add_into<S: Simd>(s: S, dst: &mut [f32], src: &[f32]) {
 }
 
 /// One step of the cell's backward pass: from dh (this step's) and dc (from step t + 1, replaced
-/// by the gradient for step t − 1), the gradient by the four pre-activations.
+/// by the gradient for step t − 1), the gradient by the four pre-activations into `dpre`
+/// (row g at `g · ldd`).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn cell_backward<S: Simd>(
     s: S,
     h: usize,
     lanes: usize,
+    ldd: usize,
     a: &[f32],
     c_prev: Option<&[f32]>,
     tc: &[f32],
@@ -853,37 +988,210 @@ fn cell_backward<S: Simd>(
     dpre: &mut [f32],
 ) {
     let hl = h * lanes;
-    assert!(a.len() >= 4 * hl && dpre.len() >= 4 * hl);
+    assert!(a.len() >= 4 * hl && lanes.is_multiple_of(16) && lanes <= ldd);
+    assert!(dpre.len() >= (4 * h - 1) * ldd + lanes);
     assert!(tc.len() >= hl && dh.len() >= hl && dc.len() >= hl);
     assert!(c_prev.is_none_or(|p| p.len() >= hl));
     let one = s.splat(1.0);
     let ap = a.as_ptr();
     let dp = dpre.as_mut_ptr();
-    for n in (0..hl).step_by(16) {
-        // SAFETY: n + 16 ≤ hl and every buffer holds the rows asserted above.
-        unsafe {
-            let i = s.load(ap.add(n));
-            let f = s.load(ap.add(hl + n));
-            let g = s.load(ap.add(2 * hl + n));
-            let o = s.load(ap.add(3 * hl + n));
-            let t = s.load(tc.as_ptr().add(n));
-            let dhv = s.load(dh.as_ptr().add(n));
-            let d_o = s.mul(dhv, t);
-            let dcv = s.add(
-                s.load(dc.as_ptr().add(n)),
-                s.mul(s.mul(dhv, o), s.sub(one, s.mul(t, t))),
-            );
-            let di = s.mul(dcv, g);
-            let dg = s.mul(dcv, i);
-            let df = match c_prev {
-                Some(p) => s.mul(dcv, s.load(p.as_ptr().add(n))),
-                None => s.splat(0.0),
-            };
-            s.store(dc.as_mut_ptr().add(n), s.mul(dcv, f));
-            s.store(dp.add(n), s.mul(di, s.mul(i, s.sub(one, i))));
-            s.store(dp.add(hl + n), s.mul(df, s.mul(f, s.sub(one, f))));
-            s.store(dp.add(2 * hl + n), s.mul(dg, s.sub(one, s.mul(g, g))));
-            s.store(dp.add(3 * hl + n), s.mul(d_o, s.mul(o, s.sub(one, o))));
+    for j in 0..h {
+        for c in (0..lanes).step_by(16) {
+            let n = j * lanes + c;
+            // SAFETY: n + 16 ≤ hl, row 3H + j of dpre is in bounds (asserted).
+            unsafe {
+                let i = s.load(ap.add(n));
+                let f = s.load(ap.add(hl + n));
+                let g = s.load(ap.add(2 * hl + n));
+                let o = s.load(ap.add(3 * hl + n));
+                let t = s.load(tc.as_ptr().add(n));
+                let dhv = s.load(dh.as_ptr().add(n));
+                let d_o = s.mul(dhv, t);
+                let dcv = s.add(
+                    s.load(dc.as_ptr().add(n)),
+                    s.mul(s.mul(dhv, o), s.sub(one, s.mul(t, t))),
+                );
+                let di = s.mul(dcv, g);
+                let dg = s.mul(dcv, i);
+                let df = match c_prev {
+                    Some(p) => s.mul(dcv, s.load(p.as_ptr().add(n))),
+                    None => s.splat(0.0),
+                };
+                s.store(dc.as_mut_ptr().add(n), s.mul(dcv, f));
+                let row = |g: usize| dp.add(g * ldd + c);
+                s.store(row(j), s.mul(di, s.mul(i, s.sub(one, i))));
+                s.store(row(h + j), s.mul(df, s.mul(f, s.sub(one, f))));
+                s.store(row(2 * h + j), s.mul(dg, s.sub(one, s.mul(g, g))));
+                s.store(row(3 * h + j), s.mul(d_o, s.mul(o, s.sub(one, o))));
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    use super::*;
+    use crate::simd::{run, Isa};
+    use std::time::Instant;
+
+    #[test]
+    #[ignore]
+    fn print_part_timings() {
+        let shape = Shape {
+            n_in: 8,
+            hidden: 50,
+            layers: 2,
+            n_out: 4,
+        };
+        let params: Vec<f32> = (0..shape.len())
+            .map(|i| ((i * 37 % 101) as f32 / 101.0 - 0.5) * 0.2)
+            .collect();
+        let mut ws = Workspace::new(shape, 32, 20);
+        for t in 0..20 {
+            for k in 0..8 {
+                for b in 0..32 {
+                    ws.set_input(t, k, b, ((t + k + b) % 7) as f32 / 7.0);
+                }
+            }
+        }
+        let time = |name: &str, f: &mut dyn FnMut()| {
+            for _ in 0..20 {
+                f();
+            }
+            let mut v: Vec<f64> = (0..31)
+                .map(|_| {
+                    let s = Instant::now();
+                    for _ in 0..20 {
+                        f();
+                    }
+                    s.elapsed().as_secs_f64() * 1e6 / 20.0
+                })
+                .collect();
+            v.sort_by(f64::total_cmp);
+            eprintln!("{name:<20} {:>9.1} µs", v[15]);
+        };
+        time("pack", &mut || {
+            std::hint::black_box(Packed::new(shape, &params));
+        });
+        let packed = Packed::new(shape, &params);
+        struct G<'a> {
+            w: &'a [f32],
+            v: &'a [f32],
+            out: &'a mut [f32],
+            nt: bool,
+            rows: usize,
+            kdim: usize,
+        }
+        impl Kernel for G<'_> {
+            type Output = ();
+            #[inline(always)]
+            fn run_with<S: Simd>(self, s: S) {
+                if self.nt {
+                    gemm_nt(
+                        s,
+                        Rows {
+                            data: self.w,
+                            stride: 640,
+                        },
+                        200,
+                        Rows {
+                            data: self.v,
+                            stride: 640,
+                        },
+                        self.kdim,
+                        640,
+                        self.out,
+                        self.kdim,
+                    );
+                } else {
+                    gemm(
+                        s,
+                        Strided {
+                            data: self.w,
+                            row: self.kdim,
+                            col: 1,
+                        },
+                        self.rows,
+                        self.kdim,
+                        Rows {
+                            data: self.v,
+                            stride: 32,
+                        },
+                        self.out,
+                        32,
+                        32,
+                        Init::Zero,
+                    );
+                }
+            }
+        }
+        let w = vec![0.5f32; 200 * 200 * 20];
+        let v = vec![0.25f32; 200 * 640];
+        let mut out = vec![0f32; 200 * 200];
+        for isa in [Isa::Avx512, Isa::Avx2] {
+            time(&format!("{isa:?} gemm 200x100"), &mut || {
+                run(
+                    isa,
+                    G {
+                        w: &w,
+                        v: &v,
+                        out: &mut out,
+                        nt: false,
+                        rows: 200,
+                        kdim: 100,
+                    },
+                )
+            });
+            time(&format!("{isa:?} gemm 100x200"), &mut || {
+                run(
+                    isa,
+                    G {
+                        w: &w,
+                        v: &v,
+                        out: &mut out,
+                        nt: false,
+                        rows: 100,
+                        kdim: 200,
+                    },
+                )
+            });
+            time(&format!("{isa:?} nt 200x100x20"), &mut || {
+                run(
+                    isa,
+                    G {
+                        w: &w,
+                        v: &v,
+                        out: &mut out,
+                        nt: true,
+                        rows: 200,
+                        kdim: 100,
+                    },
+                )
+            });
+        }
+        for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable] {
+            time(&format!("{isa:?} forward"), &mut || {
+                run(
+                    isa,
+                    Step {
+                        packed: &packed,
+                        ws: &mut ws,
+                        batch: 32,
+                        backward: false,
+                    },
+                );
+            });
+            time(&format!("{isa:?} fwd+bwd"), &mut || {
+                run(
+                    isa,
+                    Step {
+                        packed: &packed,
+                        ws: &mut ws,
+                        batch: 32,
+                        backward: true,
+                    },
+                );
+            });
         }
     }
 }

@@ -193,9 +193,11 @@ impl LstmPredictor {
 
     /// One gradient step on one batch of raw windows and targets with the current
     /// [`Normalization`] (not refitted): MSE of standardised targets, then `opt.step`. With
-    /// `dropout_rng`, training mode (dropout masks drawn from it: for each layer but the last,
-    /// step, window and unit in that order, `rng.random::<f32>() < p` drops); without, no
-    /// dropout. Returns the loss before the step.
+    /// `dropout_rng`, training mode: one `u64` drawn from it seeds a SplitMix64; for every layer
+    /// but the last, step and unit (in that order) its next outputs, cut in four 16-bit uniforms
+    /// u each, decide for the windows four by four (u < round(p·2¹⁶) drops; p = 0.3 drops with
+    /// probability 19 661 / 65 536 = 0.300 003); without, no dropout. Returns the loss before the
+    /// step.
     pub fn train_batch(
         &mut self,
         opt: &mut Adam,
@@ -211,8 +213,8 @@ impl LstmPredictor {
     }
 
     /// [`LstmPredictor::train_batch`] with given dropout multipliers (0 or 1/(1 − p)), one per
-    /// layer but the last, step, window and unit, in that order — for comparing with another
-    /// implementation on the same masks.
+    /// layer but the last, step, unit and window, in that order (`[layer][t][unit][window]`) —
+    /// for comparing with another implementation on the same masks.
     pub fn train_batch_with_masks(
         &mut self,
         opt: &mut Adam,
@@ -332,46 +334,49 @@ impl LstmPredictor {
             self.config.hidden,
             work.steps(),
         );
-        work.clear_masks();
-        let mut given = match dropout {
-            Dropout::Off => return Ok(()),
-            Dropout::Rng(_) if p <= 0.0 => return Ok(()),
+        let n_masked = layers.saturating_sub(1);
+        let per_layer = steps * batch * h;
+        let lanes = work.lanes();
+        match dropout {
+            Dropout::Off => work.clear_masks(),
+            Dropout::Rng(_) if p <= 0.0 || n_masked == 0 => work.clear_masks(),
             Dropout::Masks(m) => {
-                let want = (layers - 1) * steps * batch * h;
-                if m.len() != want {
+                if m.len() != n_masked * per_layer {
                     return Err(NnError::InvalidArgument(format!(
-                        "{} dropout multipliers, expected {want}",
-                        m.len()
+                        "{} dropout multipliers, expected {}",
+                        m.len(),
+                        n_masked * per_layer
                     )));
                 }
-                Some(m.iter())
+                for l in 0..n_masked {
+                    let mask = work.mask_mut(l);
+                    let src = &m[l * per_layer..(l + 1) * per_layer];
+                    for (row, from) in src.chunks_exact(batch).enumerate() {
+                        // Row (t, j): the windows' multipliers, then zeros on the padding lanes.
+                        let dst = &mut mask[row * lanes..(row + 1) * lanes];
+                        dst[..batch].copy_from_slice(from);
+                        dst[batch..].fill(0.0);
+                    }
+                }
             }
-            Dropout::Rng(_) => None,
-        };
-        let mut rng = match dropout {
-            Dropout::Rng(r) => Some(r),
-            _ => None,
-        };
-        let scale = 1.0 / (1.0 - p);
-        let lanes = work.lanes();
-        for l in 0..layers.saturating_sub(1) {
-            let mask = work.mask_mut(l);
-            mask.fill(0.0);
-            for t in 0..steps {
-                for b in 0..batch {
-                    for j in 0..h {
-                        let m = match (&mut given, &mut rng) {
-                            (Some(it), _) => *it.next().expect("length checked"),
-                            (None, Some(r)) => {
-                                if r.random::<f32>() < p {
-                                    0.0
-                                } else {
-                                    scale
-                                }
+            Dropout::Rng(rng) => {
+                // One u64 of the batch stream seeds a SplitMix64 whose outputs give four 16-bit
+                // uniforms each: a unit drops when its uniform is below round(p·2¹⁶).
+                let mut bits = SplitMix64(rng.random::<u64>());
+                let threshold = (p as f64 * 65_536.0).round() as u64;
+                let scale = 1.0 / (1.0 - p);
+                for l in 0..n_masked {
+                    let mask = work.mask_mut(l);
+                    for row in mask.chunks_exact_mut(lanes) {
+                        for four in row[..batch].chunks_mut(4) {
+                            let word = bits.next();
+                            for (q, m) in four.iter_mut().enumerate() {
+                                // Branch-free: the decisions are random, a branch would mispredict.
+                                let u = (word >> (16 * q)) & 0xFFFF;
+                                *m = (u >= threshold) as u32 as f32 * scale;
                             }
-                            (None, None) => unreachable!("no dropout returns early"),
-                        };
-                        mask[(t * h + j) * lanes + b] = m;
+                        }
+                        row[batch..].fill(0.0);
                     }
                 }
             }
@@ -437,6 +442,20 @@ impl LstmPredictor {
     }
 }
 
+/// SplitMix64 (Steele, Lea & Flood 2014; Vigna's reference `splitmix64.c`): the dropout masks'
+/// bit generator, 16 decisions per 4 outputs, seeded per batch from the ChaCha8 stream.
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+}
+
 /// Lanes of the evaluation batches.
 const EVAL_LANES: usize = 64;
 
@@ -446,6 +465,119 @@ enum Dropout<'a> {
     Off,
     /// Drawn from the generator.
     Rng(&'a mut ChaCha8Rng),
-    /// Given (layer, step, window, unit order).
+    /// Given (layer, step, unit, window order).
     Masks(&'a [f32]),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn splitmix64_is_the_reference_generator() {
+        // The first outputs for seed 1234567 of the reference C code (Vigna's splitmix64.c).
+        let mut g = SplitMix64(1_234_567);
+        assert_eq!(g.next(), 6_457_827_717_110_365_317);
+        assert_eq!(g.next(), 3_203_168_211_198_807_973);
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    use super::*;
+    use crate::lstm::LstmConfig;
+    use std::time::Instant;
+
+    #[test]
+    #[ignore]
+    fn print_phase_timings() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let windows: Vec<Window> = (0..32)
+            .map(|_| std::array::from_fn(|_| std::array::from_fn(|_| rng.random::<f32>())))
+            .collect();
+        let targets: Vec<[f32; 4]> = windows
+            .iter()
+            .map(|w| [w[19][2], w[19][3], w[19][5], w[19][6]])
+            .collect();
+        let mut model = LstmPredictor::new(LstmConfig::default()).unwrap();
+        let mut opt = model.optimizer(&TrainConfig::default()).unwrap();
+        let mut work = Workspace::new(model.shape, 32, WINDOW);
+        let mut drng = ChaCha8Rng::seed_from_u64(3);
+        let mut t = [0f64; 6];
+        let n = 200;
+        for rep in 0..n + 20 {
+            let c0 = Instant::now();
+            model.fill_inputs(&mut work, &windows);
+            let c1 = Instant::now();
+            model
+                .fill_masks(&mut work, 32, Dropout::Rng(&mut drng))
+                .unwrap();
+            let c2 = Instant::now();
+            let packed = Packed::new(model.shape, &model.params);
+            let c3 = Instant::now();
+            let lanes = work.lanes();
+            for (i, y) in targets.iter().enumerate() {
+                for (o, v) in model.norm.standardize_target(y).into_iter().enumerate() {
+                    work.dy[o * lanes + i] = v;
+                }
+            }
+            simd::run(
+                model.isa,
+                Step {
+                    packed: &packed,
+                    ws: &mut work,
+                    batch: 32,
+                    backward: true,
+                },
+            );
+            let c4 = Instant::now();
+            opt.step(&mut model.params, &work.grads);
+            let c5 = Instant::now();
+            model.refresh_fast();
+            let c6 = Instant::now();
+            if rep >= 20 {
+                for (k, (a, b)) in [(c0, c1), (c1, c2), (c2, c3), (c3, c4), (c4, c5), (c5, c6)]
+                    .iter()
+                    .enumerate()
+                {
+                    t[k] += (*b - *a).as_secs_f64() * 1e6 / n as f64;
+                }
+            }
+        }
+        let given = vec![1.0f32; 32000];
+        let c = Instant::now();
+        for _ in 0..100 {
+            model
+                .fill_masks(&mut work, 32, Dropout::Masks(&given))
+                .unwrap();
+        }
+        eprintln!(
+            "given masks: {:.1} µs",
+            c.elapsed().as_secs_f64() * 1e6 / 100.0
+        );
+        let c = Instant::now();
+        for _ in 0..100 {
+            model
+                .fill_masks(&mut work, 32, Dropout::Rng(&mut drng))
+                .unwrap();
+        }
+        eprintln!(
+            "rng masks: {:.1} µs",
+            c.elapsed().as_secs_f64() * 1e6 / 100.0
+        );
+        let c = Instant::now();
+        let mut g = SplitMix64(1);
+        let mut acc = 0u64;
+        for _ in 0..800000 {
+            acc ^= g.next();
+        }
+        eprintln!(
+            "8k splitmix: {:.1} µs {acc}",
+            c.elapsed().as_secs_f64() * 1e6 / 100.0
+        );
+        eprintln!(
+            "inputs {:.1} masks {:.1} pack {:.1} step {:.1} adam {:.1} refresh {:.1} µs (means)",
+            t[0], t[1], t[2], t[3], t[4], t[5]
+        );
+    }
 }
