@@ -1,4 +1,4 @@
-//! Hand-written f32 kernels for single-sample inference.
+//! Hand-written f32 kernels for the DQN's single-sample inference.
 //!
 //! candle spends a few microseconds per op, which dominates a forward pass of one 11-vector or one
 //! 20-step window; these loops run the same arithmetic on weights copied out of candle after every
@@ -27,19 +27,6 @@ pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
         tail += x * y;
     }
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
-}
-
-/// The logistic function.
-#[inline]
-pub(crate) fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
-}
-
-/// The hyperbolic tangent as `1 − 2 / (e^{2x} + 1)`: one `exp` (several times cheaper than
-/// libm's `tanhf`), exact limits ±1, absolute error ≲ 1e-7.
-#[inline]
-pub(crate) fn tanh(x: f32) -> f32 {
-    1.0 - 2.0 / ((2.0 * x).exp() + 1.0)
 }
 
 /// A dense layer `y = W x + b` with `W` row-major `[n_out, n_in]` (PyTorch's layout).
@@ -110,86 +97,6 @@ impl Mlp {
     }
 }
 
-/// One LSTM layer with `[W_ih | W_hh]` fused row by row, so each gate is one dot product with
-/// `[x_t ; h_{t−1}]`, and `b_ih + b_hh` pre-added. Gate order i, f, g, o (PyTorch's).
-#[derive(Debug, Clone, PartialEq)]
-pub(crate) struct LstmLayer {
-    w: Vec<f32>,
-    b: Vec<f32>,
-    n_in: usize,
-    hidden: usize,
-}
-
-impl LstmLayer {
-    /// From PyTorch-layout weights (`w_ih` `[4H, n_in]`, `w_hh` `[4H, H]`, biases `[4H]`).
-    pub(crate) fn from_parts(
-        w_ih: &[f32],
-        w_hh: &[f32],
-        b_ih: &[f32],
-        b_hh: &[f32],
-        n_in: usize,
-        hidden: usize,
-    ) -> Self {
-        let mut w = Vec::with_capacity(4 * hidden * (n_in + hidden));
-        for (ri, rh) in w_ih.chunks_exact(n_in).zip(w_hh.chunks_exact(hidden)) {
-            w.extend_from_slice(ri);
-            w.extend_from_slice(rh);
-        }
-        let b = b_ih.iter().zip(b_hh).map(|(a, b)| a + b).collect();
-        Self { w, b, n_in, hidden }
-    }
-
-    /// Runs the layer over `steps` inputs (`xs` is `steps × n_in`, row-major) from a zero state and
-    /// writes the hidden states (`steps × H`) into `out`.
-    fn run(&self, xs: &[f32], steps: usize, out: &mut [f32]) {
-        let (n_in, h_dim) = (self.n_in, self.hidden);
-        let mut z = vec![0f32; n_in + h_dim];
-        let mut c = vec![0f32; h_dim];
-        let mut gates = vec![0f32; 4 * h_dim];
-        for t in 0..steps {
-            z[..n_in].copy_from_slice(&xs[t * n_in..(t + 1) * n_in]);
-            for ((g, row), b) in gates
-                .iter_mut()
-                .zip(self.w.chunks_exact(n_in + h_dim))
-                .zip(&self.b)
-            {
-                *g = dot(row, &z) + b;
-            }
-            let h_out = &mut out[t * h_dim..(t + 1) * h_dim];
-            for j in 0..h_dim {
-                let i = sigmoid(gates[j]);
-                let f = sigmoid(gates[h_dim + j]);
-                let g = tanh(gates[2 * h_dim + j]);
-                let o = sigmoid(gates[3 * h_dim + j]);
-                c[j] = f * c[j] + i * g;
-                h_out[j] = o * tanh(c[j]);
-            }
-            z[n_in..].copy_from_slice(h_out);
-        }
-    }
-}
-
-/// A stacked LSTM followed by a linear head on the last step's hidden state.
-#[derive(Debug, Clone, PartialEq)]
-pub(crate) struct LstmNet {
-    pub(crate) layers: Vec<LstmLayer>,
-    pub(crate) head: Dense,
-}
-
-impl LstmNet {
-    /// The forward pass of one sequence (`xs` is `steps × n_in`), in eval mode (no dropout).
-    pub(crate) fn forward(&self, xs: &[f32], steps: usize, out: &mut [f32]) {
-        let mut input = xs.to_vec();
-        for layer in &self.layers {
-            let mut hs = vec![0f32; steps * layer.hidden];
-            layer.run(&input, steps, &mut hs);
-            input = hs;
-        }
-        let h = self.head.n_in;
-        self.head.forward(&input[(steps - 1) * h..steps * h], out);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -202,18 +109,6 @@ mod tests {
             let naive: f64 = a.iter().zip(&b).map(|(x, y)| (x * y) as f64).sum();
             assert!((dot(&a, &b) as f64 - naive).abs() < 1e-5, "n {n}");
         }
-    }
-
-    #[test]
-    fn tanh_and_sigmoid_are_accurate() {
-        for i in -2000..=2000 {
-            let x = i as f32 / 100.0;
-            assert!((tanh(x) - x.tanh()).abs() < 2e-7, "tanh({x})");
-            let s = 1.0 / (1.0 + (-(x as f64)).exp());
-            assert!((sigmoid(x) as f64 - s).abs() < 2e-7, "sigmoid({x})");
-        }
-        assert_eq!((tanh(100.0), tanh(-100.0)), (1.0, -1.0));
-        assert_eq!((sigmoid(200.0), sigmoid(-200.0)), (1.0, 0.0));
     }
 
     #[test]

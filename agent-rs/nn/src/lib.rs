@@ -16,6 +16,7 @@ mod fast;
 mod init;
 mod io;
 pub mod lstm;
+mod lstm_infer;
 mod lstm_kernels;
 pub mod lstm_train;
 pub mod norm;

@@ -7,9 +7,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{NnError, Result};
-use crate::fast::{Dense, LstmLayer, LstmNet};
 use crate::init::uniform;
 use crate::io::{self, NamedTensor, TensorFile};
+use crate::lstm_infer::InferNet;
 use crate::lstm_kernels::{Shape, Workspace};
 use crate::norm::{Normalization, N_FEATURES, N_OUTPUTS};
 use crate::simd::Isa;
@@ -68,7 +68,7 @@ pub struct LstmPredictor {
     /// Every parameter, in the file's order ([`Shape`]).
     pub(crate) params: Vec<f32>,
     pub(crate) norm: Normalization,
-    pub(crate) fast: LstmNet,
+    pub(crate) fast: InferNet,
     pub(crate) isa: Isa,
     /// The training buffers of the last [`LstmPredictor::train_batch`] (kept between calls).
     pub(crate) work: Option<Workspace>,
@@ -98,14 +98,15 @@ impl LstmPredictor {
                 shape.len()
             )));
         }
-        let fast = inference_net(&shape, &params);
+        let isa = Isa::detect();
+        let fast = InferNet::new(&shape, &params, isa);
         Ok(Self {
             config,
             shape,
             params,
             norm,
             fast,
-            isa: Isa::detect(),
+            isa,
             work: None,
         })
     }
@@ -139,16 +140,17 @@ impl LstmPredictor {
         Ok(())
     }
 
-    /// The instruction-set path training runs on ([`Isa::detect`] by default).
+    /// The instruction-set path training and inference run on ([`Isa::detect`] by default).
     pub fn isa(&self) -> Isa {
         self.isa
     }
 
-    /// Trains on `isa` from now on, or on the fastest available path below it if this CPU
+    /// Trains and predicts on `isa` from now on, or on the fastest available path below it if this CPU
     /// cannot run it; returns the path chosen. (For tests and benchmarks: every path gives the
     /// same results up to rounding.)
     pub fn set_isa(&mut self, isa: Isa) -> Isa {
         self.isa = isa.best_from();
+        self.refresh_fast();
         self.isa
     }
 
@@ -166,7 +168,7 @@ impl LstmPredictor {
 
     /// Refreshes the inference copy of the weights (after they changed).
     pub(crate) fn refresh_fast(&mut self) {
-        self.fast = inference_net(&self.shape, &self.params);
+        self.fast = InferNet::new(&self.shape, &self.params, self.isa);
     }
 
     /// The tensors under PyTorch's names plus the `norm.*` statistics (see the type's docs).
@@ -304,34 +306,4 @@ fn validate(config: &LstmConfig) -> Result<()> {
         )));
     }
     Ok(())
-}
-
-/// The inference copy of the weights.
-fn inference_net(shape: &Shape, params: &[f32]) -> LstmNet {
-    let (h, g4) = (shape.hidden, 4 * shape.hidden);
-    let layers = (0..shape.layers)
-        .map(|l| {
-            let k = shape.layer_in(l);
-            let [w_ih, w_hh, b_ih, b_hh] = shape.layer_tensors(l);
-            LstmLayer::from_parts(
-                &params[w_ih..w_ih + g4 * k],
-                &params[w_hh..w_hh + g4 * h],
-                &params[b_ih..b_ih + g4],
-                &params[b_hh..b_hh + g4],
-                k,
-                h,
-            )
-        })
-        .collect();
-    let o = shape.head_offset();
-    let n_w = shape.n_out * h;
-    LstmNet {
-        layers,
-        head: Dense {
-            w: params[o..o + n_w].to_vec(),
-            b: params[o + n_w..o + n_w + shape.n_out].to_vec(),
-            n_in: h,
-            n_out: shape.n_out,
-        },
-    }
 }
