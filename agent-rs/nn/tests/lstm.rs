@@ -336,3 +336,80 @@ fn bad_inputs_and_files_are_errors() {
         Err(NnError::BadModelFile { .. })
     ));
 }
+
+/// Every instruction-set path this CPU has — among them the portable one, which runs on any CPU —
+/// trains to the same weights and predictions as the portable path, up to rounding (the FMA
+/// paths round `a·b + c` once, the portable path twice), over 30 steps with dropout and over
+/// every batch width (a full batch, and 20 windows: padding lanes).
+#[test]
+fn every_instruction_set_path_agrees_with_the_portable_fallback() {
+    use arena_nn::simd::Isa;
+    use rand::SeedableRng;
+    let (windows, targets) = dataset(&circles(140));
+    let run = |isa: Isa| {
+        let mut model = LstmPredictor::new(LstmConfig {
+            seed: 3,
+            ..LstmConfig::default()
+        })
+        .unwrap();
+        assert_eq!(model.set_isa(isa), isa, "{isa:?} is available");
+        let config = quick_config();
+        let mut opt = model.optimizer(&config).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut losses = Vec::new();
+        for step in 0..30 {
+            let n = if step % 3 == 2 { 20 } else { 32 };
+            let at = (step * 7) % (windows.len() - n);
+            losses.push(
+                model
+                    .train_batch(
+                        &mut opt,
+                        &windows[at..at + n],
+                        &targets[at..at + n],
+                        Some(&mut rng),
+                    )
+                    .unwrap(),
+            );
+        }
+        let params: Vec<f32> = model
+            .named_tensors()
+            .into_iter()
+            .flat_map(|t| t.values)
+            .collect();
+        let predictions: Vec<f32> = windows
+            .iter()
+            .step_by(9)
+            .flat_map(|w| model.predict(w))
+            .collect();
+        (losses, params, predictions)
+    };
+    let (l0, p0, y0) = run(Isa::Portable);
+    let max_delta = |a: &[f32], b: &[f32]| {
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0f32, f32::max)
+    };
+    let mut checked = 0;
+    for isa in Isa::ALL
+        .into_iter()
+        .filter(|i| i.is_available() && *i != Isa::Portable)
+    {
+        let (l, p, y) = run(isa);
+        let (dl, dp, dy) = (max_delta(&l, &l0), max_delta(&p, &p0), max_delta(&y, &y0));
+        eprintln!("{isa:?} vs portable: losses {dl:e}, weights {dp:e}, predictions {dy:e}");
+        // Weights: Adam normalises every update, so rounding differences in a gradient near zero
+        // show up at the scale of lr (5e-4 here) rather than of the gradient; 1e-4 allows for
+        // that and still catches any wrong term (which moves weights by ~lr every step).
+        assert!(
+            dl < 1e-5 && dp < 1e-4 && dy < 1e-4,
+            "{isa:?}: {dl:e} {dp:e} {dy:e}"
+        );
+        checked += 1;
+    }
+    // On this project's machines (x86-64 with AVX-512) both fast paths are compared.
+    if cfg!(target_arch = "x86_64") && Isa::Avx2.is_available() {
+        assert!(checked >= 1);
+    }
+}
