@@ -912,9 +912,11 @@ fn backprop<S: Simd>(s: S, packed: &Packed, ws: &mut Workspace) {
                 lanes,
                 Init::Zero,
             );
-            // dW_z += dpre_t · z_tᵀ (step 0's h rows are zero).
-            transpose_into(&lw.z[t * kz * lanes..], lanes, kz, lanes, &mut ws.zt, kzp);
-            gemm_outer(s, dpre_t, g4, &ws.zt, kzp / 16, lanes, &mut ws.dwz, kzp);
+            // dW_z += dpre_t · z_tᵀ; at step 0 the h rows of z are zero: only the x columns.
+            let cols = if t == 0 { k } else { kz };
+            transpose_into(&lw.z[t * kz * lanes..], lanes, cols, lanes, &mut ws.zt, kzp);
+            let kvecs = cols.div_ceil(16);
+            gemm_outer(s, dpre_t, g4, &ws.zt, kvecs, lanes, &mut ws.dwz, kzp);
             if need_x {
                 // The gradient by the lower layer's output: dx through this layer's input mask.
                 let mask = &ws.layers[l - 1].mask;
