@@ -7,8 +7,8 @@ Q-values, action probabilities and losses equal within float tolerances.
 
 **Tolerances, and why.** Everything but the networks is the same Rust code in both (state,
 reward, Cr from a prediction, the Boltzmann draw, the replay batches, the RNG streams): those
-must be equal bit for bit, every tick. The networks are f32 in two libraries (candle's autograd
-and Adam plus a hand-written forward pass; PyTorch's), which round differently, and training
+must be equal bit for bit, every tick. The networks are f32 in two libraries (arena-nn's
+hand-written kernels; PyTorch's), which round differently, and training
 carries the differences from tick to tick: Q-values must agree within ``Q_ATOL`` (absolute; |Q|
 stays below ~2 here), π(·|s) within ``P_ATOL``, each training step's loss within ``LOSS_RTOL``
 (relative), LSTM predictions within ``PREDICTION_ATOL`` (the networks' documented 1e-5). Over

@@ -154,8 +154,6 @@ struct TrainArgs {
 }
 
 fn main() {
-    // Before any thread starts: candle's matmul must stay single-threaded (see arena_nn::threads).
-    arena_nn::ensure_single_threaded();
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
     tracing_subscriber::fmt()

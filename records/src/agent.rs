@@ -10,7 +10,7 @@ use crate::json::JsonRecord;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum AgentLanguage {
-    /// `arena-agent` (candle networks).
+    /// `arena-agent` (arena-nn networks).
     Rust,
     /// `python -m arena_agent` (PyTorch networks).
     Python,

@@ -11,7 +11,7 @@ observe → identify self → state s_t → reward R_t (of a_{t−1}, from this 
 
 Seeds, as in Rust, all from the core's :func:`derive_seed` (never recomputed here):
 ``derive_seed(seed, "dqn_weights", 0)`` initialises the weights (through ``torch.manual_seed``;
-PyTorch's initial weights differ from candle's) and ``derive_seed(seed, "policy", 0)`` seeds
+PyTorch's initial weights differ from arena-nn's) and ``derive_seed(seed, "policy", 0)`` seeds
 the ``ChaCha8Rng`` of the policy draws and replay batches, the same stream the Rust agent draws
 from.
 """

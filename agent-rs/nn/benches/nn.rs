@@ -45,11 +45,7 @@ fn report(name: &str, target_us: f64, (median, min): (f64, f64)) {
 }
 
 fn main() {
-    arena_nn::ensure_single_threaded();
-    println!(
-        "candle matmul threads: {}",
-        arena_nn::threads::candle_threads()
-    );
+    println!("SIMD path: {}", arena_nn::simd::Isa::detect().name());
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut state = || -> [f32; STATE_DIM] { std::array::from_fn(|_| rng.random::<f32>()) };
     let batch: Vec<DqnSample> = (0..32)

@@ -3,17 +3,16 @@
 
 use std::path::Path;
 
-use candle_core::{Device, Tensor, Var};
-use candle_nn::Optimizer;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::adam::AdamConfig;
-use crate::adam_candle::Adam;
+use crate::adam::{Adam, AdamConfig};
+use crate::dqn_kernels::{Shape, TrainStep, Workspace};
 use crate::error::{NnError, Result};
-use crate::fast::{Dense, Mlp};
+use crate::fast::Mlp;
 use crate::init::uniform;
 use crate::io::{self, NamedTensor, TensorFile};
+use crate::simd::Isa;
 
 /// Size of the state vector (docs/design.md §6.3).
 pub const STATE_DIM: usize = 11;
@@ -90,17 +89,29 @@ const LAYER_NAMES: [&str; 4] = ["net.0", "net.2", "net.4", "net.6"];
 
 /// The Q-network with its target network and Adam optimiser.
 ///
-/// Training runs through candle's autograd (single-threaded, see [`crate::threads`]); acting and
-/// the Bellman targets use a hand-written f32 forward pass over weights copied out of candle after
-/// every update, so [`Dqn::q_values`] costs about a microsecond.
+/// The parameters live in one flat vector in PyTorch's order (`net.0.weight` `[hidden, 11]`,
+/// `net.0.bias`, `net.2.weight`, …, `net.6.bias`), the target network's in another. A training
+/// step is one hand-written pass (`dqn_kernels.rs`: batch in SIMD lanes, runtime choice of
+/// AVX-512, AVX2 or a portable path, [`Dqn::set_isa`]) computing the Bellman targets, the loss
+/// and the gradient of every parameter, then a flat [`Adam`] step. Acting uses a hand-written
+/// single-sample forward pass over an inference copy of the weights refreshed after every update,
+/// so [`Dqn::q_values`] costs about a microsecond. Training matches PyTorch within 1e-5
+/// (tests/pytorch_parity.rs).
 #[derive(Debug)]
 pub struct Dqn {
     config: DqnConfig,
-    /// `[w0, b0, w1, b1, w2, b2, w3, b3]`, weights `[out, in]`.
-    vars: Vec<Var>,
+    shape: Shape,
+    /// The online network's parameters ([`Shape`]'s order).
+    params: Vec<f32>,
+    /// The target network's parameters (unused when `target_sync_steps` is 0).
+    target_params: Vec<f32>,
     opt: Adam,
+    /// Inference copies of `params` and `target_params`.
     online: Mlp,
     target: Mlp,
+    isa: Isa,
+    /// The training buffers, kept between steps.
+    work: Workspace,
     steps: u64,
 }
 
@@ -111,39 +122,46 @@ impl Dqn {
     pub fn new(config: DqnConfig) -> Result<Self> {
         validate(&config)?;
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-        let mut tensors = Vec::with_capacity(8);
+        let mut params = Vec::with_capacity(
+            Shape {
+                hidden: config.hidden,
+            }
+            .len(),
+        );
         for (n_in, n_out) in layer_dims(config.hidden) {
             let bound = 1.0 / (n_in as f32).sqrt();
-            let w = uniform(&mut rng, n_out * n_in, bound);
-            let b = uniform(&mut rng, n_out, bound);
-            tensors.push(Tensor::from_vec(w, (n_out, n_in), &Device::Cpu)?);
-            tensors.push(Tensor::from_vec(b, n_out, &Device::Cpu)?);
+            params.extend(uniform(&mut rng, n_out * n_in, bound));
+            params.extend(uniform(&mut rng, n_out, bound));
         }
-        Self::from_tensors(config, tensors)
+        Ok(Self::from_params(config, params))
     }
 
-    fn from_tensors(config: DqnConfig, tensors: Vec<Tensor>) -> Result<Self> {
-        crate::threads::ensure_single_threaded();
-        let vars = tensors
-            .iter()
-            .map(Var::from_tensor)
-            .collect::<candle_core::Result<Vec<_>>>()?;
+    /// A network with these parameters (of `Shape { hidden: config.hidden }.len()` values).
+    fn from_params(config: DqnConfig, params: Vec<f32>) -> Self {
+        let shape = Shape {
+            hidden: config.hidden,
+        };
+        debug_assert_eq!(params.len(), shape.len());
+        let online = Mlp::from_flat(&layer_dims(config.hidden), &params);
         let opt = Adam::new(
-            vars.clone(),
+            params.len(),
             AdamConfig {
                 lr: config.lr,
                 ..AdamConfig::default()
             },
-        )?;
-        let online = copy_mlp(&vars)?;
-        Ok(Self {
+        );
+        Self {
             config,
+            shape,
+            target_params: params.clone(),
+            params,
+            opt,
             target: online.clone(),
             online,
-            vars,
-            opt,
+            isa: Isa::detect(),
+            work: Workspace::new(shape),
             steps: 0,
-        })
+        }
     }
 
     /// The configuration.
@@ -154,6 +172,19 @@ impl Dqn {
     /// Number of [`Dqn::train_step`]s done since creation or loading.
     pub fn train_steps(&self) -> u64 {
         self.steps
+    }
+
+    /// The instruction-set path training runs on ([`Isa::detect`] by default).
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
+    /// Trains on `isa` from now on, or on the fastest available path below it if this CPU
+    /// cannot run it; returns the path chosen. (For tests and benchmarks: every path gives the
+    /// same results up to rounding.)
+    pub fn set_isa(&mut self, isa: Isa) -> Isa {
+        self.isa = isa.best_from();
+        self.isa
     }
 
     /// Q(s, ·) of the online network.
@@ -178,88 +209,62 @@ impl Dqn {
 
     /// Copies the online network into the target network now.
     pub fn sync_target(&mut self) {
-        self.target = self.online.clone();
+        self.target_params.copy_from_slice(&self.params);
+        self.target.copy_from_flat(&self.target_params);
     }
 
     /// One gradient step on `batch`: target y = r + k·Cr + γ·max_a Q_target(s′, a) (no gradient
     /// through y), loss on Q(s, a_taken) only, averaged over the batch, Adam step. Syncs the target
     /// network after every `target_sync_steps`-th step. Returns the loss before the step.
     pub fn train_step(&mut self, batch: &[DqnSample]) -> Result<f32> {
-        let n = batch.len();
-        if n == 0 {
+        if batch.is_empty() {
             return Err(NnError::InvalidArgument("empty DQN batch".into()));
         }
-        let (gamma, k) = (self.config.gamma, self.config.anticipation_weight);
-        let mut states = Vec::with_capacity(n * STATE_DIM);
-        let mut actions = Vec::with_capacity(n);
-        let mut targets = Vec::with_capacity(n);
-        for s in batch {
-            if s.action >= N_ACTIONS {
-                return Err(NnError::InvalidArgument(format!(
-                    "action {} out of range 0..{N_ACTIONS}",
-                    s.action
-                )));
-            }
-            states.extend_from_slice(&s.state);
-            actions.push(s.action as u32);
-            let q_next = self.target_q_values(&s.next_state);
-            let max_next = q_next.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            targets.push(s.reward + k * s.cr + gamma * max_next);
+        if let Some(s) = batch.iter().find(|s| s.action >= N_ACTIONS) {
+            return Err(NnError::InvalidArgument(format!(
+                "action {} out of range 0..{N_ACTIONS}",
+                s.action
+            )));
         }
-        let dev = Device::Cpu;
-        let x = Tensor::from_vec(states, (n, STATE_DIM), &dev)?;
-        let a = Tensor::from_vec(actions, (n, 1), &dev)?;
-        let y = Tensor::from_vec(targets, n, &dev)?;
-        let q = self.forward(&x)?;
-        let q_taken = q.gather(&a, 1)?.squeeze(1)?;
-        let diff = (q_taken - y)?;
-        let loss = match self.config.loss {
-            DqnLoss::Mse => diff.sqr()?.mean_all()?,
-            DqnLoss::Huber => {
-                let abs = diff.abs()?;
-                let quad = abs.minimum(1f64)?;
-                ((quad.sqr()? * 0.5)? + (abs - quad)?)?.mean_all()?
-            }
-        };
-        let loss_value = loss.to_scalar::<f32>()?;
-        self.opt.backward_step(&loss)?;
-        self.online = copy_mlp(&self.vars)?;
-        self.steps += 1;
         let sync = self.config.target_sync_steps;
+        let loss = TrainStep {
+            shape: self.shape,
+            online: &self.params,
+            target: if sync == 0 {
+                &self.params
+            } else {
+                &self.target_params
+            },
+            batch,
+            gamma: self.config.gamma,
+            k: self.config.anticipation_weight,
+            loss: self.config.loss,
+            ws: &mut self.work,
+        }
+        .run(self.isa);
+        self.opt.step(&mut self.params, &self.work.grads);
+        self.online.copy_from_flat(&self.params);
+        self.steps += 1;
         if sync > 0 && self.steps.is_multiple_of(sync) {
             self.sync_target();
         }
-        Ok(loss_value)
-    }
-
-    /// The candle forward pass of a batch `[n, 11]` → `[n, 3]`.
-    fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let mut h = x.clone();
-        for (i, pair) in self.vars.chunks_exact(2).enumerate() {
-            h = h
-                .matmul(&pair[0].as_tensor().t()?)?
-                .broadcast_add(pair[1].as_tensor())?;
-            if i < 3 {
-                h = h.relu()?;
-            }
-        }
-        Ok(h)
+        Ok(loss)
     }
 
     /// The online network's tensors under PyTorch's names (`net.0.weight`, `net.0.bias`, …,
     /// `net.6.bias`), weights `[out, in]`.
     pub fn named_tensors(&self) -> Vec<NamedTensor> {
         let mut out = Vec::with_capacity(8);
-        for (name, layer) in LAYER_NAMES.iter().zip(&self.online.layers) {
+        for (name, ly) in LAYER_NAMES.iter().zip(self.shape.layers()) {
             out.push(NamedTensor::new(
                 format!("{name}.weight"),
-                &[layer.n_out, layer.n_in],
-                layer.w.clone(),
+                &[ly.n_out, ly.n_in],
+                self.params[ly.w..ly.b].to_vec(),
             ));
             out.push(NamedTensor::new(
                 format!("{name}.bias"),
-                &[layer.n_out],
-                layer.b.clone(),
+                &[ly.n_out],
+                self.params[ly.b..ly.b + ly.n_out].to_vec(),
             ));
         }
         out
@@ -285,14 +290,17 @@ impl Dqn {
         }
         config.hidden = dims[0];
         validate(&config)?;
-        let mut tensors = Vec::with_capacity(8);
+        let mut params = Vec::with_capacity(
+            Shape {
+                hidden: config.hidden,
+            }
+            .len(),
+        );
         for (name, (n_in, n_out)) in LAYER_NAMES.iter().zip(layer_dims(config.hidden)) {
-            let w = file.get(&format!("{name}.weight"), &[n_out, n_in])?;
-            let b = file.get(&format!("{name}.bias"), &[n_out])?;
-            tensors.push(Tensor::from_vec(w, (n_out, n_in), &Device::Cpu)?);
-            tensors.push(Tensor::from_vec(b, n_out, &Device::Cpu)?);
+            params.extend(file.get(&format!("{name}.weight"), &[n_out, n_in])?);
+            params.extend(file.get(&format!("{name}.bias"), &[n_out])?);
         }
-        Self::from_tensors(config, tensors)
+        Ok(Self::from_params(config, params))
     }
 }
 
@@ -313,12 +321,4 @@ fn layer_dims(hidden: usize) -> [(usize, usize); 4] {
         (hidden, hidden),
         (hidden, N_ACTIONS),
     ]
-}
-
-fn copy_mlp(vars: &[Var]) -> Result<Mlp> {
-    let layers = vars
-        .chunks_exact(2)
-        .map(|p| Dense::from_tensors(p[0].as_tensor(), p[1].as_tensor()))
-        .collect::<Result<Vec<_>>>()?;
-    Ok(Mlp { layers })
 }

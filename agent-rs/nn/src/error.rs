@@ -5,9 +5,6 @@ use std::path::PathBuf;
 /// Everything that can go wrong in `arena-nn`.
 #[derive(Debug, thiserror::Error)]
 pub enum NnError {
-    /// An error raised by candle (tensor shapes, autograd, safetensors parsing, …).
-    #[error("candle: {0}")]
-    Candle(#[from] candle_core::Error),
     /// A model file could not be read or written.
     #[error("{path}: {source}")]
     Io {

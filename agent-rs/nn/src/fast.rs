@@ -1,12 +1,9 @@
 //! Hand-written f32 kernels for single-sample inference.
 //!
-//! candle spends a few microseconds per op, which dominates a forward pass of one 11-vector or one
-//! 20-step window; these loops run the same arithmetic on weights copied out of candle after every
-//! update. Every reduction has a fixed order, so results are deterministic.
-
-use candle_core::Tensor;
-
-use crate::error::Result;
+//! A forward pass of one 11-vector or one 20-step window is too small for the batched training
+//! kernels (16 lanes per vector); these loops run it directly on an inference copy of the
+//! weights, refreshed from the flat parameters after every update. Every reduction has a fixed
+//! order, so results are deterministic.
 
 /// The dot product of two equally long slices, with eight independent accumulators (so that the
 /// compiler can vectorise it) added up in a fixed order.
@@ -52,17 +49,6 @@ pub(crate) struct Dense {
 }
 
 impl Dense {
-    /// Copies a weight `[n_out, n_in]` and a bias `[n_out]` out of candle.
-    pub(crate) fn from_tensors(w: &Tensor, b: &Tensor) -> Result<Self> {
-        let (n_out, n_in) = w.dims2()?;
-        Ok(Self {
-            w: w.flatten_all()?.to_vec1::<f32>()?,
-            b: b.to_vec1::<f32>()?,
-            n_in,
-            n_out,
-        })
-    }
-
     /// `out = W x + b`.
     #[inline]
     pub(crate) fn forward(&self, x: &[f32], out: &mut [f32]) {
@@ -82,7 +68,48 @@ pub(crate) struct Mlp {
     pub(crate) layers: Vec<Dense>,
 }
 
+/// Activations up to this width live on the stack in [`Mlp::forward`].
+const STACK_WIDTH: usize = 128;
+
 impl Mlp {
+    /// The layers `dims[l] = (n_in, n_out)` with their parameters one after the other in
+    /// `params`, each layer's weight `[n_out, n_in]` (row-major) then its bias (PyTorch's order of
+    /// `nn.Sequential` parameters).
+    ///
+    /// # Panics
+    /// If `params` does not hold exactly that many values.
+    pub(crate) fn from_flat(dims: &[(usize, usize)], params: &[f32]) -> Self {
+        let mut mlp = Self {
+            layers: dims
+                .iter()
+                .map(|&(n_in, n_out)| Dense {
+                    w: vec![0.0; n_out * n_in],
+                    b: vec![0.0; n_out],
+                    n_in,
+                    n_out,
+                })
+                .collect(),
+        };
+        mlp.copy_from_flat(params);
+        mlp
+    }
+
+    /// Copies new parameter values (same layout as [`Mlp::from_flat`]) into the layers, without
+    /// allocating.
+    ///
+    /// # Panics
+    /// If `params` does not hold exactly the network's parameter count.
+    pub(crate) fn copy_from_flat(&mut self, params: &[f32]) {
+        let mut at = 0;
+        for l in &mut self.layers {
+            let (nw, nb) = (l.w.len(), l.b.len());
+            l.w.copy_from_slice(&params[at..at + nw]);
+            l.b.copy_from_slice(&params[at + nw..at + nw + nb]);
+            at += nw + nb;
+        }
+        assert_eq!(at, params.len(), "Mlp: parameter count");
+    }
+
     /// The forward pass of one input; `out.len()` must be the last layer's width.
     pub(crate) fn forward(&self, x: &[f32], out: &mut [f32]) {
         let width = self
@@ -92,8 +119,23 @@ impl Mlp {
             .max()
             .unwrap_or(0)
             .max(x.len());
-        let mut a = vec![0f32; width];
-        let mut b = vec![0f32; width];
+        if width <= STACK_WIDTH {
+            let (mut a, mut b) = ([0f32; STACK_WIDTH], [0f32; STACK_WIDTH]);
+            self.forward_in(x, out, &mut a, &mut b);
+        } else {
+            let (mut a, mut b) = (vec![0f32; width], vec![0f32; width]);
+            self.forward_in(x, out, &mut a, &mut b);
+        }
+    }
+
+    /// [`Mlp::forward`] with two scratch buffers of at least the widest layer's width.
+    fn forward_in<'s>(
+        &self,
+        x: &[f32],
+        out: &mut [f32],
+        mut a: &'s mut [f32],
+        mut b: &'s mut [f32],
+    ) {
         a[..x.len()].copy_from_slice(x);
         let mut n = x.len();
         let last = self.layers.len() - 1;

@@ -1,6 +1,7 @@
 //! The Q-network: initialisation, Bellman targets and losses, learning a small deterministic
 //! task, target-network syncing, save/load and determinism.
 
+use arena_nn::simd::Isa;
 use arena_nn::{Dqn, DqnConfig, DqnLoss, DqnSample, NnError, N_ACTIONS, STATE_DIM};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -310,6 +311,59 @@ fn same_seed_same_training_bit_for_bit() {
         (losses, dqn.q_values(&probe).map(f32::to_bits))
     };
     assert_eq!(run(), run());
+}
+
+/// Every weight's bits after `steps` train steps on batches of varying sizes (1 to 64: full and
+/// partly filled 16-lane vectors), from `seed`, on `isa`.
+fn weights_after_training(seed: u64, loss: DqnLoss, isa: Isa, steps: usize) -> Vec<Vec<f32>> {
+    let mut dqn = Dqn::new(DqnConfig {
+        seed,
+        loss,
+        target_sync_steps: 7,
+        ..DqnConfig::default()
+    })
+    .unwrap();
+    dqn.set_isa(isa);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed + 100);
+    let sizes = [32, 1, 5, 16, 17, 33, 48, 64];
+    for i in 0..steps {
+        dqn.train_step(&random_batch(&mut rng, sizes[i % sizes.len()]))
+            .unwrap();
+    }
+    dqn.named_tensors().into_iter().map(|t| t.values).collect()
+}
+
+#[test]
+fn same_seed_gives_bit_identical_weights_after_training() {
+    for loss in [DqnLoss::Mse, DqnLoss::Huber] {
+        let isa = Isa::detect();
+        let a = weights_after_training(5, loss, isa, 40);
+        let b = weights_after_training(5, loss, isa, 40);
+        let bits =
+            |w: &[Vec<f32>]| -> Vec<u32> { w.iter().flatten().map(|x| x.to_bits()).collect() };
+        assert_eq!(bits(&a), bits(&b), "{loss:?}");
+        let c = weights_after_training(6, loss, isa, 40);
+        assert_ne!(bits(&a), bits(&c), "{loss:?}: another seed");
+    }
+}
+
+#[test]
+fn every_instruction_set_path_trains_alike() {
+    let reference = weights_after_training(9, DqnLoss::Mse, Isa::Portable, 20);
+    for isa in Isa::ALL.into_iter().filter(|i| i.is_available()) {
+        let got = weights_after_training(9, DqnLoss::Mse, isa, 20);
+        let worst = got
+            .iter()
+            .flatten()
+            .zip(reference.iter().flatten())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0f32, f32::max);
+        eprintln!(
+            "{}: max |Δw| vs portable after 20 steps {worst:e}",
+            isa.name()
+        );
+        assert!(worst < 1e-4, "{}: {worst:e}", isa.name());
+    }
 }
 
 #[test]

@@ -32,7 +32,6 @@ fn us(start: Instant) -> f64 {
 }
 
 fn main() {
-    arena_nn::ensure_single_threaded();
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 3 {
         eprintln!("usage: agent-tick-bench OBS_FILE LSTM_MODEL [WARMUP_TICKS]");
