@@ -2,9 +2,10 @@
 
 use std::path::PathBuf;
 
+use arena_nn::simd::Isa;
 use arena_nn::{
-    Adam, AdamConfig, Dqn, DqnConfig, DqnSample, LstmPredictor, TrainConfig, Window, N_OUTPUTS,
-    STATE_DIM, WINDOW,
+    Adam, AdamConfig, Dqn, DqnConfig, DqnSample, LstmPredictor, NamedTensor, TrainConfig, Window,
+    N_OUTPUTS, STATE_DIM, WINDOW,
 };
 use serde_json::Value;
 
@@ -156,4 +157,170 @@ fn lstm_train_steps_match_pytorch() {
         &floats(&e["predictions_after"]),
         TOL,
     );
+}
+
+/// The `lstm_masked` case of make_fixtures.py: the dropout masks PyTorch used (one set per Adam
+/// step, multipliers in Rust's `[t][unit][window]` order), decoded from their hex keep bits.
+fn masked_case_masks(e: &Value) -> Vec<Vec<f32>> {
+    let scale = e["scale"].as_f64().unwrap() as f32;
+    e["masks_hex"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|h| {
+            h.as_str()
+                .unwrap()
+                .chars()
+                .flat_map(|c| {
+                    let d = c.to_digit(16).expect("hex digit");
+                    (0..4).rev().map(move |k| ((d >> k) & 1) as f32 * scale)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn targets4(v: &Value) -> Vec<[f32; N_OUTPUTS]> {
+    floats(v)
+        .chunks_exact(N_OUTPUTS)
+        .map(|c| c.try_into().unwrap())
+        .collect()
+}
+
+/// The float32 tensor `name` of lstm_masked_torch.safetensors.
+fn torch_result(file: &safetensors::SafeTensors<'_>, name: &str, shape: &[usize]) -> Vec<f32> {
+    let t = file.tensor(name).unwrap_or_else(|e| panic!("{name}: {e}"));
+    assert_eq!(t.dtype(), safetensors::Dtype::F32, "{name}");
+    assert_eq!(t.shape(), shape, "{name}: shape");
+    t.data()
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+        .collect()
+}
+
+/// Every instruction-set path this CPU can run.
+fn isas() -> Vec<Isa> {
+    Isa::ALL.into_iter().filter(|i| i.is_available()).collect()
+}
+
+/// Compares every network tensor (not the `norm.*` statistics) with `prefix.<name>` of the
+/// PyTorch results; returns the largest difference.
+fn compare_tensors(
+    what: &str,
+    file: &safetensors::SafeTensors<'_>,
+    prefix: &str,
+    got: &[NamedTensor],
+) -> f32 {
+    let mut worst = 0f32;
+    let mut n = 0;
+    for t in got.iter().filter(|t| !t.name.starts_with("norm.")) {
+        let want = torch_result(file, &format!("{prefix}.{}", t.name), &t.shape);
+        assert_close(&format!("{what} {}", t.name), &t.values, &want, TOL);
+        worst = t
+            .values
+            .iter()
+            .zip(&want)
+            .map(|(g, w)| (g - w).abs())
+            .fold(worst, f32::max);
+        n += 1;
+    }
+    assert_eq!(
+        n, 10,
+        "{what}: 10 tensors (2 layers × 4, head weight and bias)"
+    );
+    worst
+}
+
+#[test]
+fn lstm_masked_gradients_match_pytorch() {
+    let root = expected();
+    let e = &root["lstm_masked"];
+    let bytes = std::fs::read(fixture("lstm_masked_torch.safetensors")).unwrap();
+    let file = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let (w, y, masks) = (
+        windows(&e["windows"]),
+        targets4(&e["targets"]),
+        masked_case_masks(e),
+    );
+    assert_eq!(w.len(), 8);
+    assert_eq!(masks[0].len(), WINDOW * 50 * w.len());
+    let want_loss = floats(&e["losses"])[0];
+    for isa in isas() {
+        let mut model = LstmPredictor::load(fixture("lstm_torch.safetensors")).unwrap();
+        assert_eq!(model.set_isa(isa), isa);
+        let (loss, grads) = model.gradients(&w, &y, Some(&masks[0])).unwrap();
+        let name = isa.name();
+        assert_close(&format!("{name} masked loss"), &[loss], &[want_loss], TOL);
+        let worst = compare_tensors(&format!("{name} gradient"), &file, "grad", &grads);
+        eprintln!("{name}: gradients with dropout masks, max delta over all tensors {worst:e}");
+    }
+    // The masks matter: without them the gradients are far from PyTorch's masked ones.
+    let mut model = LstmPredictor::load(fixture("lstm_torch.safetensors")).unwrap();
+    let (_, grads) = model.gradients(&w, &y, None).unwrap();
+    let off = max_delta(&file, "grad", &grads);
+    eprintln!("without the masks the gradients differ by up to {off:e}");
+    assert!(
+        off > 100.0 * TOL,
+        "the fixture's masks change the gradients by only {off:e}"
+    );
+}
+
+/// The largest difference between the network tensors and `prefix.<name>` of the results.
+fn max_delta(file: &safetensors::SafeTensors<'_>, prefix: &str, got: &[NamedTensor]) -> f32 {
+    got.iter()
+        .filter(|t| !t.name.starts_with("norm."))
+        .flat_map(|t| {
+            let want = torch_result(file, &format!("{prefix}.{}", t.name), &t.shape);
+            t.values
+                .iter()
+                .zip(want)
+                .map(|(g, w)| (g - w).abs())
+                .collect::<Vec<_>>()
+        })
+        .fold(0f32, f32::max)
+}
+
+#[test]
+fn lstm_masked_adam_steps_match_pytorch() {
+    let root = expected();
+    let e = &root["lstm_masked"];
+    let bytes = std::fs::read(fixture("lstm_masked_torch.safetensors")).unwrap();
+    let file = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let (w, y, masks) = (
+        windows(&e["windows"]),
+        targets4(&e["targets"]),
+        masked_case_masks(e),
+    );
+    let want_losses = floats(&e["losses"]);
+    let steps = e["adam"]["steps"].as_u64().unwrap() as usize;
+    assert!(steps >= 10 && masks.len() == steps && want_losses.len() == steps);
+    let config = TrainConfig::default();
+    assert_eq!(config.lr, e["adam"]["lr"].as_f64().unwrap());
+    assert_eq!(
+        config.weight_decay,
+        e["adam"]["weight_decay"].as_f64().unwrap()
+    );
+    for isa in isas() {
+        let mut model = LstmPredictor::load(fixture("lstm_torch.safetensors")).unwrap();
+        assert_eq!(model.set_isa(isa), isa);
+        let mut opt = model.optimizer(&config).unwrap();
+        let losses: Vec<f32> = masks
+            .iter()
+            .map(|m| model.train_batch_with_masks(&mut opt, &w, &y, m).unwrap())
+            .collect();
+        let name = isa.name();
+        assert_close(&format!("{name} masked losses"), &losses, &want_losses, TOL);
+        let worst = compare_tensors(
+            &format!("{name} after {steps} steps"),
+            &file,
+            "after",
+            &model.named_tensors(),
+        );
+        eprintln!("{name}: weights after {steps} masked Adam steps, max delta {worst:e}");
+    }
+    // The steps moved the weights far more than the tolerance.
+    let start = LstmPredictor::load(fixture("lstm_torch.safetensors")).unwrap();
+    let moved = max_delta(&file, "after", &start.named_tensors());
+    eprintln!("the weights moved by up to {moved:e} in {steps} steps");
+    assert!(moved > 100.0 * TOL, "the weights moved by only {moved:e}");
 }
