@@ -3,7 +3,8 @@ started as real processes with the same flags (their hidden ``twin`` subcommand)
 recorded observation stream (what robot 1 received in a live ``arena serve`` run) from the same
 DQN weights file (PyTorch's initial weights for seed 7, PyTorch names) and the same seeds, and
 must print, every tick, the same command, state, reward, Cr, k_t and self-identification, and
-Q-values, action probabilities and losses equal within float tolerances.
+Q-values, action probabilities and losses equal within float tolerances (until a ReLU
+discontinuity, below).
 
 **Tolerances, and why.** Everything but the networks is the same Rust code in both (state,
 reward, Cr from a prediction, the Boltzmann draw, the replay batches, the RNG streams): those
@@ -19,14 +20,17 @@ test prints its own): the tolerances leave a margin of 40× or more.
 What breaks this is not drift but a discontinuity: ReLU's derivative. When a hidden unit's
 pre-activation for a sample of a training batch lies within rounding of 0, one library
 back-propagates through the unit and the other does not, the two steps differ by O(lr), and
-training amplifies it (with the default ``--target-sync-steps 1000`` on this stream the
-networks part at tick 923, |ΔQ| 2.3e-6 → 5.0e-5 in one step and 5.7e-2 by tick 1 000, right
-after a batch with a pre-activation 3.1e-7 from 0, the closest of any step; the actions still
-agree until tick 1 120). A tolerance exceeded by such a jump is reported as one. Such an event
-is a property of one (stream, seed) pair, not of the code: when the agents' seeds came to be
-derived by ``derive_seed``, the anticipation test's seed 8 met one at tick 921 (|ΔQ| 1.6e-5 →
-1.6e-4 in one step), so it uses seed 9 (seeds 9 and 10 agree over all 1 200 ticks). A change of
-any stream may move such a point into the window again; the failure message then says so.
+training amplifies it. Such an event is a property of one (stream, seed, library) triple, not of
+the code, so the test does not dodge it by choosing seeds: the Python twin reports, every train
+step, the smallest |pre-activation| of a hidden unit over the batch (``relu_margin``), and a
+parting is accepted as a discontinuity only if that tick's step had one within ``RELU_EVIDENCE``
+times the largest |ΔQ| met before (the drift bounds how far the two libraries' pre-activations
+are apart); the comparison of the networks then stops there, after at least ``MIN_TRAINED``
+agreeing train steps. Anything else — a jump without such a pre-activation — fails with both
+sides' numbers. Measured (the tests print theirs): the plain DQN stream parts at tick 218 after a
+step with a pre-activation 8.2e-8 from 0 (largest |ΔQ| before 3.6e-7, 119 steps); with LSTM
+anticipation the twins agree over all 1 200 ticks (|ΔQ| ≤ 3.5e-6, |Δπ| ≤ 5.9e-7, relative loss
+difference ≤ 1.9e-6, |Δprediction| ≤ 1.2e-7 m).
 
 Both draw from the same RNG stream, so each tick's uniform draw is the same number (checked);
 an action may then differ only if that draw fell between the two languages' positions of a
@@ -65,6 +69,12 @@ P_ATOL = 1e-5
 LOSS_RTOL = 1e-4
 PREDICTION_ATOL = 1e-5
 SYNC = 200  # target syncs at ticks 300, 500, ... (5 of them)
+RELU_EVIDENCE = 10.0
+"""A parting is a ReLU discontinuity when its tick's train step had a pre-activation within
+this many times the largest |ΔQ| met so far of 0 (the networks' drift bounds the pre-activations'
+difference to about that order)."""
+MIN_TRAINED = 100
+"""Train steps that must agree before a parting (else the test says nothing)."""
 
 
 @pytest.fixture(scope="module")
@@ -114,12 +124,19 @@ class Agreement:
     """Closest approach of a draw to a boundary between two actions' cumulative probabilities."""
     boundary_tick: int = -1
     actions: list[int] = field(default_factory=lambda: [0, 0, 0])
+    parted_tick: int | None = None
+    """Where the networks parted at a ReLU discontinuity (None: they agreed to the end)."""
+    parted_margin: float = 0.0
+    """The smallest |pre-activation| of the train step of ``parted_tick``."""
 
     def __str__(self) -> str:
         return (f"{self.ticks} ticks ({self.trained} trained), actions {self.actions}: "
                 f"max |dQ| {self.q:.2e}, max |dp| {self.p:.2e}, max rel dloss "
                 f"{self.loss_rel:.2e}, max |dprediction| {self.prediction:.2e} m; closest draw "
-                f"to a boundary {self.boundary:.2e} (tick {self.boundary_tick})")
+                f"to a boundary {self.boundary:.2e} (tick {self.boundary_tick})"
+                + ("" if self.parted_tick is None else
+                   f"; parted at tick {self.parted_tick} after a train step with a ReLU "
+                   f"pre-activation {self.parted_margin:.1e} from 0"))
 
 
 def boundary_report(tick: int, r: dict, p: dict) -> str:
@@ -150,6 +167,9 @@ def cr_report(tick: int, r: dict, p: dict, metric: str) -> str:
 
 
 def compare_learners(rust: list[dict], python: list[dict], metric: str) -> Agreement:
+    """Compares tick by tick until the end, or until the networks part at a ReLU discontinuity
+    (then ``parted_tick`` says where and the rest is not compared: from there the two learners
+    legitimately train different networks)."""
     a = Agreement()
     for r, p in zip(rust, python, strict=True):
         t = r["tick"]
@@ -176,11 +196,19 @@ def compare_learners(rust: list[dict], python: list[dict], metric: str) -> Agree
             rel = abs(rt["loss"] - pt["loss"]) / max(abs(rt["loss"]), 1e-12)
             a.trained += 1
         if dq > Q_ATOL or dprob > P_ATOL or rel > LOSS_RTOL:
+            # A ReLU discontinuity: this tick's train step (whose weights gave these Q-values: a
+            # learner trains, then evaluates Q(s_t)) had a hidden pre-activation within the
+            # networks' drift of 0.
+            margin = p.get("relu_margin")
+            if margin is not None and margin <= RELU_EVIDENCE * max(a.q, 1e-7):
+                a.parted_tick, a.parted_margin = t, margin
+                break
             pytest.fail(
                 f"tick {t}: the networks part: |dQ| {dq:.2e} (tolerance {Q_ATOL}, largest "
                 f"before {a.q:.2e}), |dp| {dprob:.2e} ({P_ATOL}; {a.p:.2e}), relative dloss "
                 f"{rel:.2e} ({LOSS_RTOL}; {a.loss_rel:.2e}); Q Rust {rt['q_values']}, Python "
-                f"{pt['q_values']}. Either a real difference between the learners or a ReLU "
+                f"{pt['q_values']}; smallest |ReLU pre-activation| of this tick's train step: "
+                f"{margin}. Either a real difference between the learners or a ReLU "
                 "pre-activation within rounding of 0 in a training batch (see the module's "
                 "documentation: then the first excess is small and the one before tiny)")
         a.q, a.p, a.loss_rel = max(a.q, dq), max(a.p, dprob), max(a.loss_rel, rel)
@@ -200,7 +228,9 @@ def test_dqn_twins_agree_over_warmup_and_training(stream: Path, initial_dqn: Pat
     rust, python, rs, ps = twins(stream, "--policy", "dqn", "--seed", "7", "--warmup-steps",
                                  WARMUP, "--target-sync-steps", SYNC, "--load-model", initial_dqn)
     a = compare_learners(rust, python, "euclidean")
-    assert a.trained == TICKS - WARMUP  # a transition per tick after the first, then a step each
+    if a.parted_tick is None:
+        assert a.trained == TICKS - WARMUP  # a transition per tick after the first, a step each
+    assert a.trained >= MIN_TRAINED, a
     assert min(a.actions) > 0, a
     print(f"DQN twins (Rust {rs:.1f} s, Python {ps:.1f} s): {a}")
 
@@ -212,6 +242,7 @@ def test_dqn_twins_agree_with_lstm_anticipation(stream: Path, initial_dqn: Path)
         SYNC, "--load-model", initial_dqn, "--anticipation", "lstm", "--model", LSTM,
         "--metric", metric, "--k", "0.5")
     a = compare_learners(rust, python, metric)
+    assert a.trained >= MIN_TRAINED, a
     with_cr = [r["telemetry"]["cr"] for r in rust if "cr" in r["telemetry"]]
     assert len(with_cr) == TICKS - (aa.WINDOW_LEN - 1)
     assert len(set(with_cr)) > 1, "Cr must vary for its comparison to mean anything"

@@ -195,6 +195,11 @@ class Dqn:
         # fused: the same algorithm in one kernel per step (~30 % faster here than the loop).
         self.opt = torch.optim.Adam(self.online.parameters(), lr=config.lr, fused=True)
         self.steps = 0
+        self.track_relu_margin = False
+        """When set (the twin tests), each train step also records ``relu_margin``."""
+        self.relu_margin: float | None = None
+        """The smallest |pre-activation| of a hidden unit over the last train step's batch: where
+        it is within rounding of 0, two libraries may disagree on ReLU's derivative."""
 
     @staticmethod
     def load(path: str | Path, config: DqnConfig) -> Dqn:
@@ -218,6 +223,15 @@ class Dqn:
     def q_values(self, state: np.ndarray) -> np.ndarray:
         """Q(s, ·) of the online network, float32 ``[3]``."""
         return self.online(torch.from_numpy(state)).numpy()
+
+    @torch.no_grad()
+    def _relu_margin(self, s: torch.Tensor) -> float:
+        margin, h = float("inf"), s
+        for layer in self.online.net:
+            if isinstance(layer, nn.ReLU):
+                margin = min(margin, float(h.abs().min()))
+            h = layer(h)
+        return margin
 
     def sync_target(self) -> None:
         """Copies the online network into the target network now."""
@@ -246,6 +260,8 @@ class Dqn:
                 + c.anticipation_weight * torch.from_numpy(crs)
                 + c.gamma * max_next
             )
+        if self.track_relu_margin:
+            self.relu_margin = self._relu_margin(s)
         q = self.online(s).gather(1, a.unsqueeze(1)).squeeze(1)
         if c.loss == "mse":
             loss = nn.functional.mse_loss(q, y)

@@ -6,7 +6,9 @@ The observation file holds one robot's observations in tick order, each as
 ``[u32 little-endian length][CDR bytes]``. Each line: ``tick``, ``linear_mps``, ``angular_radps``
 (the command), ``telemetry`` (what the agent would publish, or null), ``state``,
 ``probabilities`` and ``draw`` (the DQN's s_t, π(·|s_t) and the uniform draw that picked the
-action, or null for a scripted policy); floats exact.
+action, or null for a scripted policy); floats exact. The Python twin adds ``relu_margin``: the
+smallest |pre-activation| of a hidden unit in this tick's training batch (null without a train
+step), the evidence for a ReLU discontinuity when the two languages' networks part.
 """
 
 from __future__ import annotations
@@ -43,7 +45,12 @@ def read_observations(path: Path) -> list[bytes]:
 
 def run(policy: Policy, observations: Iterable[bytes], out: TextIO) -> None:
     """Lets ``policy`` decide every observation in order, one line per tick, then finishes it."""
+    dqn = getattr(policy, "dqn", None)
+    if dqn is not None:
+        dqn.track_relu_margin = True
     for raw in observations:
+        if dqn is not None:
+            dqn.relu_margin = None
         obs = Observation.decode(raw)
         decision = policy.decide(obs)
         inputs = policy.last_inputs()
@@ -56,6 +63,8 @@ def run(policy: Policy, observations: Iterable[bytes], out: TextIO) -> None:
             "probabilities": None if inputs is None else [float(p) for p in inputs[1]],
             "draw": None if inputs is None else float(inputs[2]),
         }
+        if dqn is not None:
+            line["relu_margin"] = dqn.relu_margin
         out.write(json.dumps(line) + "\n")
     out.flush()
     policy.finish()
