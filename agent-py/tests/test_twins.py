@@ -13,9 +13,9 @@ hand-written kernels; PyTorch's), which round differently, and training
 carries the differences from tick to tick: Q-values must agree within ``Q_ATOL`` (absolute; |Q|
 stays below ~2 here), π(·|s) within ``P_ATOL``, each training step's loss within ``LOSS_RTOL``
 (relative), LSTM predictions within ``PREDICTION_ATOL`` (the networks' documented 1e-5). Over
-1 200 ticks (1 100 training steps, 5 target syncs) the largest differences measured are |ΔQ|
-2.4e-6, |Δπ| 5.9e-7, a relative loss difference of 1.5e-6 and |Δprediction| 1.2e-7 m (each
-test prints its own): the tolerances leave a margin of 40× or more.
+1 200 ticks (1 100 training steps, 5 target syncs, the anticipation test) the largest differences
+measured are |ΔQ| 3.5e-6, |Δπ| 5.9e-7, a relative loss difference of 1.9e-6 and |Δprediction|
+1.2e-7 m (each test prints its own): the tolerances leave a margin of about 17× or more.
 
 What breaks this is not drift but a discontinuity: ReLU's derivative. When a hidden unit's
 pre-activation for a sample of a training batch lies within rounding of 0, one library
