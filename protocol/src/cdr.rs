@@ -1060,7 +1060,7 @@ mod tests {
         b.extend(2u32.to_le_bytes());
         b.extend(len.to_le_bytes());
         b.extend(body);
-        while (b.len() - 4) % 8 != 0 {
+        while !(b.len() - 4).is_multiple_of(8) {
             b.push(0);
         }
         b.extend([0; 48]);

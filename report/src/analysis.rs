@@ -277,9 +277,9 @@ pub fn segment_label(start: u64, end: u64) -> String {
 pub fn tick_label(t: u64) -> String {
     if t == 0 {
         "0".into()
-    } else if t % 1000 == 0 {
+    } else if t.is_multiple_of(1000) {
         format!("{}k", t / 1000)
-    } else if t >= 1000 && t % 100 == 0 {
+    } else if t >= 1000 && t.is_multiple_of(100) {
         format!("{:.1}k", t as f64 / 1000.0)
     } else {
         t.to_string()

@@ -167,7 +167,11 @@ fn write_run(dir: &Path, seed: u64, run: &Run) {
                 };
                 let m = &mut row.telemetry;
                 m.tick = t;
-                m.reward = (t > 0).then_some(if (t + k as u64) % 7 == 0 { -1.0 } else { 1.0 });
+                m.reward = (t > 0).then_some(if (t + k as u64).is_multiple_of(7) {
+                    -1.0
+                } else {
+                    1.0
+                });
                 m.cr = Some(0.2);
                 m.action = Some(1);
                 m.q_values = vec![0.1, 0.2, 0.3];

@@ -154,7 +154,7 @@ impl SimConfig {
                 format!("must be in 30..=60, got {}", self.physics_hz),
             ));
         }
-        if self.lidar_hz == 0 || self.physics_hz % self.lidar_hz != 0 {
+        if self.lidar_hz == 0 || !self.physics_hz.is_multiple_of(self.lidar_hz) {
             return Err(invalid(
                 "lidar_hz",
                 format!(

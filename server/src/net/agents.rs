@@ -31,7 +31,7 @@ impl Server {
                 }
                 let rejected = counters.rejected();
                 // Log the first few and then every thousandth, so garbage cannot flood the log.
-                if rejected <= 5 || rejected % 1000 == 0 {
+                if rejected <= 5 || rejected.is_multiple_of(1000) {
                     tracing::warn!("robot {robot}: command rejected ({reject}); {rejected} so far");
                 }
             }

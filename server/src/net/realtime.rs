@@ -23,7 +23,7 @@ impl Server {
                 let late_ticks = self.clock.late_ticks();
                 self.records.summary.late_ticks = late_ticks;
                 // The first few and then every thousandth, so a slow machine cannot flood the log.
-                if late_ticks <= 5 || late_ticks % 1000 == 0 {
+                if late_ticks <= 5 || late_ticks.is_multiple_of(1000) {
                     tracing::warn!(
                         "tick {} is late: it began {:.1} ms past its deadline; {late_ticks} so far",
                         self.world.tick(),

@@ -64,7 +64,7 @@ impl Server {
                 .set_startup_secs(self.started.elapsed().as_secs_f64());
         }
         self.opts_progress.store(completed, Ordering::Relaxed);
-        if completed % self.config.run.flush_every_ticks == 0 {
+        if completed.is_multiple_of(self.config.run.flush_every_ticks) {
             self.records.flush(self.started.elapsed().as_secs_f64())?;
         }
         Ok(())
