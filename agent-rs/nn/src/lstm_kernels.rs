@@ -148,6 +148,17 @@ struct LayerWork {
     mask: Vec<f32>,
 }
 
+impl LayerWork {
+    /// The hidden state at the last step, `[H][lanes]` (`hl` = H · lanes): what the layer above
+    /// or the head reads.
+    fn last_hidden(&self, hl: usize, steps: usize, lanes: usize) -> Rows<'_> {
+        Rows {
+            data: &self.h[(steps - 1) * hl..steps * hl],
+            stride: lanes,
+        }
+    }
+}
+
 /// Preallocated buffers for batches of up to `lanes` windows of `steps` steps.
 #[derive(Debug, Clone)]
 pub(crate) struct Workspace {
@@ -705,11 +716,7 @@ fn forward<S: Simd>(s: S, packed: &Packed, ws: &mut Workspace) {
             );
         }
     }
-    let last = &ws.layers[shape.layers - 1];
-    let h_last = Rows {
-        data: &last.h[(steps - 1) * hl..steps * hl],
-        stride: lanes,
-    };
+    let h_last = ws.layers[shape.layers - 1].last_hidden(hl, steps, lanes);
     let head_w = Strided {
         data: &packed.head_w,
         row: h,
@@ -810,11 +817,7 @@ fn backprop<S: Simd>(s: S, packed: &Packed, ws: &mut Workspace) {
     let n_out = shape.n_out;
     // The head: dW = dy · h_lastᵀ, db = Σ dy, dh_last = Wᵀ · dy.
     let ho = shape.head_offset();
-    let last = &ws.layers[shape.layers - 1];
-    let h_last = Rows {
-        data: &last.h[(steps - 1) * hl..steps * hl],
-        stride: lanes,
-    };
+    let h_last = ws.layers[shape.layers - 1].last_hidden(hl, steps, lanes);
     let dy = Rows {
         data: &ws.dy,
         stride: lanes,
@@ -1026,174 +1029,6 @@ fn cell_backward<S: Simd>(
                 s.store(row(2 * h + j), s.mul(dg, s.sub(one, s.mul(g, g))));
                 s.store(row(3 * h + j), s.mul(d_o, s.mul(o, s.sub(one, o))));
             }
-        }
-    }
-}
-
-#[cfg(test)]
-mod timing {
-    use super::*;
-    use crate::simd::{run, Isa};
-    use std::time::Instant;
-
-    #[test]
-    #[ignore]
-    fn print_part_timings() {
-        let shape = Shape {
-            n_in: 8,
-            hidden: 50,
-            layers: 2,
-            n_out: 4,
-        };
-        let params: Vec<f32> = (0..shape.len())
-            .map(|i| ((i * 37 % 101) as f32 / 101.0 - 0.5) * 0.2)
-            .collect();
-        let mut ws = Workspace::new(shape, 32, 20);
-        for t in 0..20 {
-            for k in 0..8 {
-                for b in 0..32 {
-                    ws.set_input(t, k, b, ((t + k + b) % 7) as f32 / 7.0);
-                }
-            }
-        }
-        let time = |name: &str, f: &mut dyn FnMut()| {
-            for _ in 0..20 {
-                f();
-            }
-            let mut v: Vec<f64> = (0..31)
-                .map(|_| {
-                    let s = Instant::now();
-                    for _ in 0..20 {
-                        f();
-                    }
-                    s.elapsed().as_secs_f64() * 1e6 / 20.0
-                })
-                .collect();
-            v.sort_by(f64::total_cmp);
-            eprintln!("{name:<20} {:>9.1} µs", v[15]);
-        };
-        time("pack", &mut || {
-            std::hint::black_box(Packed::new(shape, &params));
-        });
-        let packed = Packed::new(shape, &params);
-        struct G<'a> {
-            w: &'a [f32],
-            v: &'a [f32],
-            out: &'a mut [f32],
-            nt: bool,
-            rows: usize,
-            kdim: usize,
-        }
-        impl Kernel for G<'_> {
-            type Output = ();
-            #[inline(always)]
-            fn run_with<S: Simd>(self, s: S) {
-                if self.nt {
-                    gemm_nt(
-                        s,
-                        Rows {
-                            data: self.w,
-                            stride: 640,
-                        },
-                        200,
-                        Rows {
-                            data: self.v,
-                            stride: 640,
-                        },
-                        self.kdim,
-                        640,
-                        self.out,
-                        self.kdim,
-                    );
-                } else {
-                    gemm(
-                        s,
-                        Strided {
-                            data: self.w,
-                            row: self.kdim,
-                            col: 1,
-                        },
-                        self.rows,
-                        self.kdim,
-                        Rows {
-                            data: self.v,
-                            stride: 32,
-                        },
-                        self.out,
-                        32,
-                        32,
-                        Init::Zero,
-                    );
-                }
-            }
-        }
-        let w = vec![0.5f32; 200 * 200 * 20];
-        let v = vec![0.25f32; 200 * 640];
-        let mut out = vec![0f32; 200 * 200];
-        for isa in [Isa::Avx512, Isa::Avx2] {
-            time(&format!("{isa:?} gemm 200x100"), &mut || {
-                run(
-                    isa,
-                    G {
-                        w: &w,
-                        v: &v,
-                        out: &mut out,
-                        nt: false,
-                        rows: 200,
-                        kdim: 100,
-                    },
-                )
-            });
-            time(&format!("{isa:?} gemm 100x200"), &mut || {
-                run(
-                    isa,
-                    G {
-                        w: &w,
-                        v: &v,
-                        out: &mut out,
-                        nt: false,
-                        rows: 100,
-                        kdim: 200,
-                    },
-                )
-            });
-            time(&format!("{isa:?} nt 200x100x20"), &mut || {
-                run(
-                    isa,
-                    G {
-                        w: &w,
-                        v: &v,
-                        out: &mut out,
-                        nt: true,
-                        rows: 200,
-                        kdim: 100,
-                    },
-                )
-            });
-        }
-        for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable] {
-            time(&format!("{isa:?} forward"), &mut || {
-                run(
-                    isa,
-                    Step {
-                        packed: &packed,
-                        ws: &mut ws,
-                        batch: 32,
-                        backward: false,
-                    },
-                );
-            });
-            time(&format!("{isa:?} fwd+bwd"), &mut || {
-                run(
-                    isa,
-                    Step {
-                        packed: &packed,
-                        ws: &mut ws,
-                        batch: 32,
-                        backward: true,
-                    },
-                );
-            });
         }
     }
 }

@@ -1,7 +1,7 @@
 //! Sixteen f32 lanes at a time, on the best instruction set this CPU has, chosen at run time.
 //!
 //! The training and inference kernels (`lstm_kernels.rs`, [`crate::adam`]) are written once,
-//! generic over [`Simd`], and compiled three times: for AVX-512 (one `__m512` per [`V16`]), for
+//! generic over `Simd`, and compiled three times: for AVX-512 (one `__m512` per 16 lanes), for
 //! AVX2 with FMA (two `__m256`) and portably (`[f32; 16]` loops, which the compiler vectorises
 //! for the baseline SSE2). [`Isa::detect`] picks the first the CPU supports; [`Isa::Portable`]
 //! runs anywhere and a test compares it with the fast paths. Every path computes the same
@@ -87,7 +87,7 @@ impl Isa {
     }
 }
 
-/// A computation written once for every [`Simd`] path; [`run`] compiles and calls it for one.
+/// A computation written once for every `Simd` path; [`run`] compiles and calls it for one.
 ///
 /// `run_with` must be `#[inline(always)]`, and so must every generic function it calls with
 /// `S`: they are then compiled inside the `#[target_feature]` function of the path (pulp's
