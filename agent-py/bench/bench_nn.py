@@ -174,8 +174,9 @@ def rust_round(d: Path, steps: dict[str, int], warmup: int, seed: int) -> dict:
         "--dqn-steps", steps["dqn_train"], "--infer-steps", steps["lstm_infer"],
         "--warmup", warmup, "--seed", seed,
     ]
+    # arena-nn starts no thread: the Rust side is single-threaded by construction.
     out = subprocess.run([str(a) for a in args], capture_output=True, text=True, check=True,
-                         timeout=1200, env={**os.environ, "RAYON_NUM_THREADS": "1"})
+                         timeout=1200)
     return json.loads(out.stdout)
 
 
