@@ -5,7 +5,8 @@
 //!
 //! ```text
 //! experiment seed s (arena paper --seeds)
-//! ├── World, test n      → run seed of test n   (= the world's seed, `sim.seed`)
+//! ├── World, draws d     → run seed of the tests with draws d (`arena paper`: tests 1–3 d = 1,
+//! │                        test 4 d = 4; = the world's seed, `sim.seed`)
 //! │   └── Agent, robot k → seed of robot k's agent process (`arena run` passes it as --seed)
 //! │       ├── DqnWeights, 0 → the DQN's initial weights
 //! │       └── Policy, 0     → the policy's draws and the replay batches (`dqn`, `random`)

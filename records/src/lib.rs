@@ -39,4 +39,4 @@ pub use run::{
 
 /// Version of every record's schema. Bump it when a field is added, removed, renamed or changes
 /// meaning; readers refuse records of another version.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;

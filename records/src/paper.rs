@@ -18,22 +18,30 @@ pub struct TestPlan {
     pub anticipation: bool,
     /// Distance of the anticipation term (`manhattan`, `squared_euclidean`, …).
     pub metric: Option<String>,
+    /// The test's draws: the runs of one seed whose tests have the same `draws` share every
+    /// random number (world seed `derive_seed(seed, World, draws)`: spawn poses, the world's
+    /// noise stream, and through it the agents' seeds — initial weights, exploration and replay
+    /// streams). Common random numbers make a comparison between such tests paired for real.
+    pub draws: u32,
 }
 
 impl TestPlan {
     /// The paper's four tests: DQN; then with anticipation, Manhattan, then squared Euclidean
-    /// twice.
+    /// twice. Tests 1–3 share their draws (a paired design: each anticipation test against the
+    /// baseline on the same spawn poses, noise and agent streams); test 4, the paper's second
+    /// run of test 3's configuration, is a replicate with draws of its own.
     pub fn paper_tests() -> Vec<TestPlan> {
-        let test = |n: u32, metric: Option<&str>| TestPlan {
+        let test = |n: u32, metric: Option<&str>, draws: u32| TestPlan {
             name: format!("test{n}"),
             anticipation: metric.is_some(),
             metric: metric.map(str::to_string),
+            draws,
         };
         vec![
-            test(1, None),
-            test(2, Some("manhattan")),
-            test(3, Some("squared_euclidean")),
-            test(4, Some("squared_euclidean")),
+            test(1, None, 1),
+            test(2, Some("manhattan"), 1),
+            test(3, Some("squared_euclidean"), 1),
+            test(4, Some("squared_euclidean"), 4),
         ]
     }
 }

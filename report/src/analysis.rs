@@ -167,6 +167,10 @@ pub struct Comparison {
     pub test: String,
     /// The baseline test.
     pub baseline: String,
+    /// Whether the test has the baseline's draws (`TestPlan::draws`): then the runs of a seed
+    /// share their spawn poses, the world's noise and the agents' seeds (common random numbers)
+    /// and the pairing by seed is real; else it is by seed index only.
+    pub common_draws: bool,
     /// Seeds where both runs are complete.
     pub seeds: Vec<u64>,
     /// Baseline window collisions per seed.
@@ -411,6 +415,7 @@ pub fn compare(baseline: &TestReport, test: &TestReport) -> Comparison {
     Comparison {
         test: test.spec.name.clone(),
         baseline: baseline.spec.name.clone(),
+        common_draws: baseline.spec.draws == test.spec.draws,
         seeds,
         welch: stats::welch_t_test(&a, &b),
         baseline_collisions: a,

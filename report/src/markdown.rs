@@ -290,10 +290,9 @@ pub fn render(r: &Report, dir: &Path) -> String {
              relative change (seeds where {base} had no collision are left out of it); ratio of \
              means: mean(test) / mean({base}) − 1. The verdict uses a two-sided **paired t-test** \
              on the per-seed differences, at α = {ALPHA}: *reproduced* means a significant \
-             reduction, the direction the paper reports. The pairing is by seed index only: each \
-             test's world seed is derived from the seed and the test number, so the runs of one \
-             seed share no spawn poses, lidar noise or agent seeds, and the pairing removes no \
-             variance. Welch's t-test (unpaired) is given beside it.\n"
+             reduction, the direction the paper reports. {design} Welch's t-test (unpaired) is \
+             given beside it.\n",
+            design = pairing_design(base, &r.comparisons),
         );
         let _ = writeln!(
             w,
@@ -615,4 +614,48 @@ pub fn render(r: &Report, dir: &Path) -> String {
         let _ = writeln!(w);
     }
     md
+}
+
+/// What the pairing of the comparisons is, from the tests' draws (`TestPlan::draws`).
+fn pairing_design(base: &str, comparisons: &[crate::analysis::Comparison]) -> String {
+    let list = |common: bool| -> Vec<&str> {
+        comparisons
+            .iter()
+            .filter(|c| c.common_draws == common)
+            .map(|c| c.test.as_str())
+            .collect()
+    };
+    let (paired, by_index) = (list(true), list(false));
+    // "Test test4", "Tests test2 and test3", "Tests test2, test3 and test4".
+    let names = |tests: &[&str]| -> String {
+        match tests {
+            [one] => format!("Test {one}"),
+            [rest @ .., last] => format!("Tests {} and {last}", rest.join(", ")),
+            [] => String::new(),
+        }
+    };
+    let mut out = String::new();
+    if !paired.is_empty() {
+        out += &format!(
+            "{} {} {base}'s draws: the runs of one seed have the same world seed, so the same \
+             spawn poses and lidar noise stream and the same agent seeds (initial weights, \
+             exploration and replay streams) — common random numbers, and the pairing removes \
+             the variance they share.",
+            names(&paired),
+            if paired.len() == 1 { "has" } else { "have" },
+        );
+    }
+    if !by_index.is_empty() {
+        if !out.is_empty() {
+            out.push(' ');
+        }
+        out += &format!(
+            "{} {} draws of {} own (a replicate), so against {base} the pairing is by seed \
+             index only and removes no variance.",
+            names(&by_index),
+            if by_index.len() == 1 { "has" } else { "have" },
+            if by_index.len() == 1 { "its" } else { "their" },
+        );
+    }
+    out
 }

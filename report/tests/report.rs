@@ -623,7 +623,8 @@ fn a_record_of_another_schema_version_is_refused() {
     let good = s.clone();
     s.schema_version = 999;
     write_json_atomic(&summary, &s).unwrap();
-    assert_refused(&dir, &summary, &["schema_version 999", "schema_version 1"]);
+    let expected = format!("schema_version {SCHEMA_VERSION}");
+    assert_refused(&dir, &summary, &["schema_version 999", &expected]);
     write_json_atomic(&summary, &good).unwrap();
 
     // The other records of the directory, one at a time.

@@ -70,14 +70,51 @@ fn paper_quick_runs_every_stage_once_and_writes_the_report() {
         );
     }
     let plan: PaperPlan = arena_records::read_json(&out.join("paper.json")).unwrap();
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(plan.quick);
     assert!(plan.choices.len() >= 10, "the open choices are listed");
+    // The design is what the plan says: tests with the same draws (1-3) share every random
+    // number of the seed — the world seed (spawn poses, noise) and each agent's seed (initial
+    // weights, exploration and replay streams) — and test 4, a replicate, has its own.
+    let world = |test: &str| {
+        arena_tests::summary(&out.join("seed_0").join(test))
+            .unwrap()
+            .seed
+    };
+    let agent_seed = |test: &str, robot: usize| {
+        let path = out.join(format!("seed_0/{test}/robot_{robot}/agent.json"));
+        let record: arena_records::AgentRecord = arena_records::read_json(&path).unwrap();
+        record.options["seed"].clone()
+    };
+    for spec in &plan.tests {
+        let shares = spec.draws == plan.tests[0].draws;
+        assert_eq!(world(&spec.name) == world("test1"), shares, "{}", spec.name);
+        for robot in 0..2 {
+            assert_eq!(
+                agent_seed(&spec.name, robot) == agent_seed("test1", robot),
+                shares,
+                "{} robot {robot}",
+                spec.name
+            );
+        }
+    }
+    assert_eq!(
+        plan.tests.iter().map(|t| t.draws).collect::<Vec<_>>(),
+        [1, 1, 1, 4]
+    );
+    assert!(
+        report.contains("Tests test2 and test3 have test1's draws"),
+        "{report}"
+    );
+    assert!(
+        report.contains("Test test4 has draws of its own"),
+        "{report}"
+    );
     // Tests 3 and 4 repeat one configuration with different draws: they must differ.
     let t3 = std::fs::read(out.join("seed_0/test3/ticks.csv")).unwrap();
     let t4 = std::fs::read(out.join("seed_0/test4/ticks.csv")).unwrap();
     assert!(t3 != t4, "test 4 must not replay test 3");
 
-    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
         report.contains("NOT the paper"),
         "a quick report says so:\n{report}"

@@ -20,8 +20,9 @@ use crate::run::{self, AgentLaunch, RunOptions};
 
 /// How this module derives its seeds, as recorded in `paper.json`'s choices.
 pub const SEEDS_CHOICE: &str =
-    "every seed from arena_core::derive_seed(parent, purpose, index): world seed of test n = \
-     derive_seed(seed, World, n); agent k's = derive_seed(world seed, Agent, k) \
+    "every seed from arena_core::derive_seed(parent, purpose, index): world seed of a test = \
+     derive_seed(seed, World, draws) (tests 1-3: draws 1, common random numbers; test 4: 4, a \
+     replicate); agent k's = derive_seed(world seed, Agent, k) \
      (run::agent_seed); robot k's train-lstm = derive_seed(seed, Lstm, k)";
 
 /// One stage of the protocol.
@@ -101,7 +102,7 @@ impl Paper {
         }
         let plan_test = &self.plan.tests[test];
         let mut config = self.config.clone();
-        config.sim.seed = derive_seed(seed, SeedPurpose::World, test as u64 + 1);
+        config.sim.seed = derive_seed(seed, SeedPurpose::World, u64::from(plan_test.draws));
         config.run.ticks = self.plan.ticks;
         config.run.segment_ticks = self.plan.segment_ticks;
         config.run.window_start_tick = self.plan.window_start_tick;
