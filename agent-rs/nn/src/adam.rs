@@ -54,6 +54,7 @@ pub struct Adam {
     t: u64,
     m: Vec<f32>,
     v: Vec<f32>,
+    isa: Isa,
 }
 
 impl Adam {
@@ -64,7 +65,15 @@ impl Adam {
             t: 0,
             m: vec![0.0; n_params],
             v: vec![0.0; n_params],
+            isa: Isa::detect(),
         }
+    }
+
+    /// Updates on `isa` from now on (or the fastest available path below it); returns the path
+    /// chosen. The models set their own path here.
+    pub fn set_isa(&mut self, isa: Isa) -> Isa {
+        self.isa = isa.best_from();
+        self.isa
     }
 
     /// The number of steps taken so far (the `t` of the bias corrections).
@@ -110,26 +119,17 @@ impl Adam {
         let c = &self.config;
         let t = self.t as i32;
         // Scalars as PyTorch computes them (Python floats), then used in f32 kernels.
-        let step_size = (c.lr / (1.0 - c.beta1.powi(t))) as f32;
-        let bc2_sqrt = (1.0 - c.beta2.powi(t)).sqrt() as f32;
-        let (wd, w1, b2, w2, eps) = (
-            c.weight_decay as f32,
-            (1.0 - c.beta1) as f32,
-            c.beta2 as f32,
-            (1.0 - c.beta2) as f32,
-            c.eps as f32,
-        );
         let scalars = Scalars {
-            step_size,
-            bc2_sqrt,
-            wd,
-            w1,
-            b2,
-            w2,
-            eps,
+            step_size: (c.lr / (1.0 - c.beta1.powi(t))) as f32,
+            bc2_sqrt: (1.0 - c.beta2.powi(t)).sqrt() as f32,
+            wd: c.weight_decay as f32,
+            w1: (1.0 - c.beta1) as f32,
+            b2: c.beta2 as f32,
+            w2: (1.0 - c.beta2) as f32,
+            eps: c.eps as f32,
         };
         simd::run(
-            Isa::detect(),
+            self.isa,
             Update {
                 scalars,
                 params,
@@ -153,7 +153,8 @@ struct Scalars {
     eps: f32,
 }
 
-/// The update of every parameter, 16 at a time (the tail one by one, same operations).
+/// The update of every parameter, 16 at a time; the last incomplete group goes through a
+/// zero-padded copy, so every parameter sees the same operations.
 struct Update<'a> {
     scalars: Scalars,
     params: &'a mut [f32],
@@ -167,58 +168,75 @@ impl Kernel for Update<'_> {
 
     #[inline(always)]
     fn run_with<S: Simd>(self, s: S) {
-        let Scalars {
-            step_size,
-            bc2_sqrt,
-            wd,
-            w1,
-            b2,
-            w2,
-            eps,
-        } = self.scalars;
         let n = self.params.len();
         assert!(self.grads.len() == n && self.m.len() == n && self.v.len() == n);
         let full = n - n % 16;
-        let (vwd, vw1, vb2, vw2) = (s.splat(wd), s.splat(w1), s.splat(b2), s.splat(w2));
-        let (vbc, veps, vstep) = (s.splat(bc2_sqrt), s.splat(eps), s.splat(-step_size));
         for i in (0..full).step_by(16) {
             // SAFETY: i + 16 ≤ n, the length of all four slices (asserted).
             unsafe {
-                let pp = self.params.as_mut_ptr().add(i);
-                let p = s.load(pp);
-                let mut g = s.load(self.grads.as_ptr().add(i));
-                if wd != 0.0 {
-                    g = s.fma(vwd, p, g);
-                }
-                let m0 = s.load(self.m.as_ptr().add(i));
-                let m = s.flush_tiny(s.fma(vw1, s.sub(g, m0), m0));
-                let v0 = s.load(self.v.as_ptr().add(i));
-                let v = s.flush_tiny(s.fma(vw2, s.mul(g, g), s.mul(v0, vb2)));
-                s.store(self.m.as_mut_ptr().add(i), m);
-                s.store(self.v.as_mut_ptr().add(i), v);
-                let denom = s.add(s.div(s.sqrt(v), vbc), veps);
-                s.store(pp, s.fma(vstep, s.div(m, denom), p));
+                update16(
+                    s,
+                    &self.scalars,
+                    self.params.as_mut_ptr().add(i),
+                    self.grads.as_ptr().add(i),
+                    self.m.as_mut_ptr().add(i),
+                    self.v.as_mut_ptr().add(i),
+                );
             }
         }
-        for i in full..n {
-            let p = self.params[i];
-            let g = if wd != 0.0 {
-                wd * p + self.grads[i]
-            } else {
-                self.grads[i]
+        if full < n {
+            let tail = n - full;
+            let mut buf = [[0f32; 16]; 4];
+            buf[0][..tail].copy_from_slice(&self.params[full..]);
+            buf[1][..tail].copy_from_slice(&self.grads[full..]);
+            buf[2][..tail].copy_from_slice(&self.m[full..]);
+            buf[3][..tail].copy_from_slice(&self.v[full..]);
+            let [p, g, m, v] = &mut buf;
+            // SAFETY: four arrays of 16 floats.
+            unsafe {
+                update16(
+                    s,
+                    &self.scalars,
+                    p.as_mut_ptr(),
+                    g.as_ptr(),
+                    m.as_mut_ptr(),
+                    v.as_mut_ptr(),
+                )
             };
-            let mut m = w1 * (g - self.m[i]) + self.m[i];
-            let mut v = w2 * (g * g) + self.v[i] * b2;
-            if m.abs() < f32::MIN_POSITIVE {
-                m = 0.0;
-            }
-            if v < f32::MIN_POSITIVE {
-                v = 0.0;
-            }
-            self.m[i] = m;
-            self.v[i] = v;
-            self.params[i] = -step_size * (m / (v.sqrt() / bc2_sqrt + eps)) + p;
+            self.params[full..].copy_from_slice(&p[..tail]);
+            self.m[full..].copy_from_slice(&m[..tail]);
+            self.v[full..].copy_from_slice(&v[..tail]);
         }
+    }
+}
+
+/// The update of 16 parameters in place (`p`, `m`, `v`) from their gradients `g`.
+///
+/// # Safety
+/// Each pointer must address 16 floats.
+#[inline(always)]
+unsafe fn update16<S: Simd>(
+    s: S,
+    c: &Scalars,
+    p: *mut f32,
+    g: *const f32,
+    m: *mut f32,
+    v: *mut f32,
+) {
+    unsafe {
+        let theta = s.load(p);
+        let mut grad = s.load(g);
+        if c.wd != 0.0 {
+            grad = s.fma(s.splat(c.wd), theta, grad);
+        }
+        let m0 = s.load(m);
+        let m1 = s.flush_tiny(s.fma(s.splat(c.w1), s.sub(grad, m0), m0));
+        let v0 = s.load(v);
+        let v1 = s.flush_tiny(s.fma(s.splat(c.w2), s.mul(grad, grad), s.mul(v0, s.splat(c.b2))));
+        s.store(m, m1);
+        s.store(v, v1);
+        let denom = s.add(s.div(s.sqrt(v1), s.splat(c.bc2_sqrt)), s.splat(c.eps));
+        s.store(p, s.fma(s.splat(-c.step_size), s.div(m1, denom), theta));
     }
 }
 

@@ -183,7 +183,7 @@ impl Dqn {
     /// cannot run it; returns the path chosen. (For tests and benchmarks: every path gives the
     /// same results up to rounding.)
     pub fn set_isa(&mut self, isa: Isa) -> Isa {
-        self.isa = isa.best_from();
+        self.isa = self.opt.set_isa(isa);
         self.isa
     }
 

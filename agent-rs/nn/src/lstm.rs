@@ -175,26 +175,14 @@ impl LstmPredictor {
     pub fn named_tensors(&self) -> Vec<NamedTensor> {
         let mut out = tensors_of(&self.shape, &self.params, "");
         let n = &self.norm;
-        out.push(NamedTensor::new(
-            "norm.input_mean",
-            &[N_FEATURES],
-            n.input_mean.to_vec(),
-        ));
-        out.push(NamedTensor::new(
-            "norm.input_std",
-            &[N_FEATURES],
-            n.input_std.to_vec(),
-        ));
-        out.push(NamedTensor::new(
-            "norm.target_mean",
-            &[N_OUTPUTS],
-            n.target_mean.to_vec(),
-        ));
-        out.push(NamedTensor::new(
-            "norm.target_std",
-            &[N_OUTPUTS],
-            n.target_std.to_vec(),
-        ));
+        for (name, values) in [
+            ("norm.input_mean", &n.input_mean[..]),
+            ("norm.input_std", &n.input_std[..]),
+            ("norm.target_mean", &n.target_mean[..]),
+            ("norm.target_std", &n.target_std[..]),
+        ] {
+            out.push(NamedTensor::new(name, &[values.len()], values.to_vec()));
+        }
         out
     }
 

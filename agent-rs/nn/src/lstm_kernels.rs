@@ -7,9 +7,9 @@
 //! carry zero targets' gradients, so they change nothing). Per layer and step the input and the
 //! previous hidden state are one vector `z = [x_t; h_{t−1}]` and the four gates one matrix
 //! product `W_z · z` with `W_z = [W_ih | W_hh]` (gates packed, rows i, f, g, o as PyTorch's);
-//! the backward pass multiplies by `W_zᵀ`, transposed once per optimiser step ([`Packed`]).
-//! The weight gradients are one product per layer over all steps and lanes
-//! (`dW_z = Σ_t dpre_t · z_tᵀ`), summed in a fixed order: the same inputs give the same bits.
+//! the backward pass multiplies by `W_zᵀ`, reading `W_z` by columns. The weight gradients
+//! (`dW_z = Σ_t dpre_t · z_tᵀ`, and the head's) are accumulated step by step as outer products
+//! while their operands are in cache, in a fixed order: the same inputs give the same bits.
 
 // Register blocks are indexed by row and column: index loops read better than iterator chains.
 #![allow(clippy::needless_range_loop)]
@@ -432,104 +432,6 @@ unsafe fn gemm_block<S: Simd, const R: usize>(s: S, a: &GemmArgs, r0: usize, ini
     }
 }
 
-/// `out[g·ldo + k] = Σ_{i < n} p[g·ldp + i] · q[k·ldq + i]` for `grows × qrows` outputs: the
-/// weight gradients, each row a contiguous run over steps and lanes, summed in one vector per
-/// output and added up across lanes at the end ([`Simd::sum`]).
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn gemm_nt<S: Simd>(
-    s: S,
-    p: Rows<'_>,
-    grows: usize,
-    q: Rows<'_>,
-    qrows: usize,
-    n: usize,
-    out: &mut [f32],
-    ldo: usize,
-) {
-    if grows == 0 || qrows == 0 {
-        return;
-    }
-    assert!(n.is_multiple_of(16) && n <= p.stride && n <= q.stride && qrows <= ldo);
-    assert!(p.data.len() >= (grows - 1) * p.stride + n);
-    assert!(q.data.len() >= (qrows - 1) * q.stride + n);
-    assert!(out.len() >= (grows - 1) * ldo + qrows);
-    let args = NtArgs {
-        p: p.data.as_ptr(),
-        ldp: p.stride,
-        q: q.data.as_ptr(),
-        ldq: q.stride,
-        n,
-        out: out.as_mut_ptr(),
-        ldo,
-    };
-    let (gb, kb) = if S::WIDE { (4, 6) } else { (2, 2) };
-    let mut g = 0;
-    while g < grows {
-        let g_full = grows - g >= gb;
-        let mut k = 0;
-        while k < qrows {
-            let k_full = qrows - k >= kb;
-            // SAFETY: the asserts above bound every index the blocks read and write.
-            unsafe {
-                match (S::WIDE, g_full, k_full) {
-                    (true, true, true) => nt_block::<S, 4, 6>(s, &args, g, k),
-                    (true, true, false) => nt_block::<S, 4, 1>(s, &args, g, k),
-                    (false, true, true) => nt_block::<S, 2, 2>(s, &args, g, k),
-                    (false, true, false) => nt_block::<S, 2, 1>(s, &args, g, k),
-                    (_, false, _) => nt_block::<S, 1, 1>(s, &args, g, k),
-                }
-            }
-            k += if g_full && k_full { kb } else { 1 };
-        }
-        g += if g_full { gb } else { 1 };
-    }
-}
-
-/// The raw operands of [`gemm_nt`].
-struct NtArgs {
-    p: *const f32,
-    ldp: usize,
-    q: *const f32,
-    ldq: usize,
-    n: usize,
-    out: *mut f32,
-    ldo: usize,
-}
-
-/// A `G × K` block of [`gemm_nt`] at `(g0, k0)`.
-///
-/// # Safety
-/// The block's rows of `p`, `q` and `out` must be in bounds.
-#[inline(always)]
-unsafe fn nt_block<S: Simd, const G: usize, const K: usize>(
-    s: S,
-    a: &NtArgs,
-    g0: usize,
-    k0: usize,
-) {
-    let mut acc = [[s.splat(0.0); K]; G];
-    let pp = a.p.add(g0 * a.ldp);
-    let qp = a.q.add(k0 * a.ldq);
-    for i in (0..a.n).step_by(16) {
-        let mut pv = [s.splat(0.0); G];
-        for g in 0..G {
-            pv[g] = s.load(pp.add(g * a.ldp + i));
-        }
-        for k in 0..K {
-            let qv = s.load(qp.add(k * a.ldq + i));
-            for g in 0..G {
-                acc[g][k] = s.fma(pv[g], qv, acc[g][k]);
-            }
-        }
-    }
-    for g in 0..G {
-        for k in 0..K {
-            *a.out.add((g0 + g) * a.ldo + k0 + k) = s.sum(acc[g][k]);
-        }
-    }
-}
-
 /// `c[g·ldc + j] += Σ_{b < lanes} p[g·ldp + b] · qt[b·ldc + j]` for `grows` rows and the
 /// `kvecs · 16` columns `j` (`qt` is `[lanes][ldc]`, the transpose of the other operand, padded
 /// with zero columns): the weight gradient of one step, accumulated step after step while its
@@ -822,17 +724,16 @@ fn backprop<S: Simd>(s: S, packed: &Packed, ws: &mut Workspace) {
         data: &ws.dy,
         stride: lanes,
     };
+    // dW_head = dy · h_lastᵀ by the same outer products as the layers' weights.
+    let hp = h.next_multiple_of(16);
+    transpose_into(h_last.data, lanes, h, lanes, &mut ws.zt, hp);
+    let dwh = &mut ws.dwz[..n_out * hp];
+    dwh.fill(0.0);
+    gemm_outer(s, dy, n_out, &ws.zt, hp / 16, lanes, dwh, hp);
     let grads = &mut ws.grads;
-    gemm_nt(
-        s,
-        dy,
-        n_out,
-        h_last,
-        h,
-        lanes,
-        &mut grads[ho..ho + n_out * h],
-        h,
-    );
+    for o in 0..n_out {
+        grads[ho + o * h..ho + (o + 1) * h].copy_from_slice(&dwh[o * hp..o * hp + h]);
+    }
     for o in 0..n_out {
         grads[ho + n_out * h + o] = lane_sum(s, &ws.dy[o * lanes..], 1, lanes, lanes);
     }

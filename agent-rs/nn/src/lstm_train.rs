@@ -179,16 +179,19 @@ impl LstmPredictor {
     }
 
     /// An Adam optimiser over this model's parameters with `config`'s learning rate and weight
-    /// decay (for driving [`LstmPredictor::train_batch`] yourself).
+    /// decay, on the model's instruction-set path (for driving [`LstmPredictor::train_batch`]
+    /// yourself).
     pub fn optimizer(&self, config: &TrainConfig) -> Result<Adam> {
-        Ok(Adam::new(
+        let mut opt = Adam::new(
             self.params.len(),
             AdamConfig {
                 lr: config.lr,
                 weight_decay: config.weight_decay,
                 ..AdamConfig::default()
             },
-        ))
+        );
+        opt.set_isa(self.isa);
+        Ok(opt)
     }
 
     /// One gradient step on one batch of raw windows and targets with the current
@@ -266,7 +269,6 @@ impl LstmPredictor {
         targets: &[[f32; N_OUTPUTS]],
         dropout: Dropout<'_>,
     ) -> Result<f32> {
-        let loss = self.forward_backward(work, windows, targets, dropout)?;
         if opt.len() != self.params.len() {
             return Err(NnError::InvalidArgument(format!(
                 "optimiser for {} parameters, model has {}",
@@ -274,6 +276,7 @@ impl LstmPredictor {
                 self.params.len()
             )));
         }
+        let loss = self.forward_backward(work, windows, targets, dropout)?;
         opt.step(&mut self.params, &work.grads);
         Ok(loss)
     }

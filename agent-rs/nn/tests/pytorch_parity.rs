@@ -231,24 +231,41 @@ fn compare_tensors(
     worst
 }
 
+/// The `lstm_masked` fixture: its expectations, batch, per-step masks and PyTorch's results
+/// (`lstm_masked_torch.safetensors`, the bytes).
+struct MaskedCase {
+    expected: Value,
+    windows: Vec<Window>,
+    targets: Vec<[f32; N_OUTPUTS]>,
+    masks: Vec<Vec<f32>>,
+    results: Vec<u8>,
+}
+
+impl MaskedCase {
+    fn read() -> Self {
+        let expected = expected()["lstm_masked"].clone();
+        Self {
+            windows: windows(&expected["windows"]),
+            targets: targets4(&expected["targets"]),
+            masks: masked_case_masks(&expected),
+            results: std::fs::read(fixture("lstm_masked_torch.safetensors")).unwrap(),
+            expected,
+        }
+    }
+}
+
 #[test]
 fn lstm_masked_gradients_match_pytorch() {
-    let root = expected();
-    let e = &root["lstm_masked"];
-    let bytes = std::fs::read(fixture("lstm_masked_torch.safetensors")).unwrap();
-    let file = safetensors::SafeTensors::deserialize(&bytes).unwrap();
-    let (w, y, masks) = (
-        windows(&e["windows"]),
-        targets4(&e["targets"]),
-        masked_case_masks(e),
-    );
+    let case = MaskedCase::read();
+    let (e, w, y, masks) = (&case.expected, &case.windows, &case.targets, &case.masks);
+    let file = safetensors::SafeTensors::deserialize(&case.results).unwrap();
     assert_eq!(w.len(), 8);
     assert_eq!(masks[0].len(), WINDOW * 50 * w.len());
     let want_loss = floats(&e["losses"])[0];
     for isa in isas() {
         let mut model = LstmPredictor::load(fixture("lstm_torch.safetensors")).unwrap();
         assert_eq!(model.set_isa(isa), isa);
-        let (loss, grads) = model.gradients(&w, &y, Some(&masks[0])).unwrap();
+        let (loss, grads) = model.gradients(w, y, Some(&masks[0])).unwrap();
         let name = isa.name();
         assert_close(&format!("{name} masked loss"), &[loss], &[want_loss], TOL);
         let worst = compare_tensors(&format!("{name} gradient"), &file, "grad", &grads);
@@ -256,7 +273,7 @@ fn lstm_masked_gradients_match_pytorch() {
     }
     // The masks matter: without them the gradients are far from PyTorch's masked ones.
     let mut model = LstmPredictor::load(fixture("lstm_torch.safetensors")).unwrap();
-    let (_, grads) = model.gradients(&w, &y, None).unwrap();
+    let (_, grads) = model.gradients(w, y, None).unwrap();
     let off = max_delta(&file, "grad", &grads);
     eprintln!("without the masks the gradients differ by up to {off:e}");
     assert!(
@@ -282,15 +299,9 @@ fn max_delta(file: &safetensors::SafeTensors<'_>, prefix: &str, got: &[NamedTens
 
 #[test]
 fn lstm_masked_adam_steps_match_pytorch() {
-    let root = expected();
-    let e = &root["lstm_masked"];
-    let bytes = std::fs::read(fixture("lstm_masked_torch.safetensors")).unwrap();
-    let file = safetensors::SafeTensors::deserialize(&bytes).unwrap();
-    let (w, y, masks) = (
-        windows(&e["windows"]),
-        targets4(&e["targets"]),
-        masked_case_masks(e),
-    );
+    let case = MaskedCase::read();
+    let (e, w, y, masks) = (&case.expected, &case.windows, &case.targets, &case.masks);
+    let file = safetensors::SafeTensors::deserialize(&case.results).unwrap();
     let want_losses = floats(&e["losses"]);
     let steps = e["adam"]["steps"].as_u64().unwrap() as usize;
     assert!(steps >= 10 && masks.len() == steps && want_losses.len() == steps);
@@ -306,7 +317,7 @@ fn lstm_masked_adam_steps_match_pytorch() {
         let mut opt = model.optimizer(&config).unwrap();
         let losses: Vec<f32> = masks
             .iter()
-            .map(|m| model.train_batch_with_masks(&mut opt, &w, &y, m).unwrap())
+            .map(|m| model.train_batch_with_masks(&mut opt, w, y, m).unwrap())
             .collect();
         let name = isa.name();
         assert_close(&format!("{name} masked losses"), &losses, &want_losses, TOL);
