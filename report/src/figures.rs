@@ -1,10 +1,13 @@
 //! The paper's figures as PNG files, drawn with plotters into a bitmap. Text uses the DejaVu Sans
 //! font embedded in this crate (`fonts/`, Bitstream Vera licence), so no system font is needed.
 
+use std::ops::Range;
 use std::path::Path;
 use std::sync::Once;
 
 use anyhow::{anyhow, Result};
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::records::{EpochLoss, Segment, TickRow};
@@ -371,6 +374,252 @@ pub fn loss_figure(path: &Path, title: &str, robots: &[Vec<EpochLoss>]) -> Resul
     Ok(())
 }
 
+/// One point of a [`DoseSeries`]: the mean over seeds at one setting `x`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DosePoint {
+    /// The setting (the "dose"), e.g. a noise level or a number of robots.
+    pub x: f64,
+    /// Mean of the response at `x`.
+    pub mean: f64,
+    /// Half-width of the 95 % confidence interval of the mean (drawn as an error bar), if any.
+    pub ci95: Option<f64>,
+}
+
+/// One line of the dose–response figure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DoseSeries {
+    /// Legend label.
+    pub name: String,
+    /// The points, in any order (drawn sorted by `x`).
+    pub points: Vec<DosePoint>,
+}
+
+/// Whether the dose axis is logarithmic: every `x` positive and max/min ≥ 10.
+fn dose_axis_is_log(xs: &[f64]) -> bool {
+    let (lo, hi) = xs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+            (lo.min(*x), hi.max(*x))
+        });
+    !xs.is_empty() && lo > 0.0 && hi / lo >= 10.0
+}
+
+/// A short axis label of a number: an integer as one, else up to 3 significant digits.
+fn number_label(x: f64) -> String {
+    if x == 0.0 || (x.abs() >= 1.0 && (x - x.round()).abs() < 1e-9 * x.abs().max(1.0)) {
+        return format!("{:.0}", x.round());
+    }
+    let digits = (2 - x.abs().log10().floor() as i32).max(0) as usize;
+    let s = format!("{x:.digits$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+/// A dose–response figure: each series as a line with markers through its means against `x`,
+/// with vertical error bars of ± the 95 % confidence half-width where one is given. The x axis
+/// is logarithmic (base 10) if every x is positive and max/min ≥ 10, linear otherwise. If
+/// `baseline` is given it is drawn as a thin dashed horizontal line labelled "baseline". The
+/// legend is at the upper right, above the data (the y range leaves room for it).
+/// Points with a non-finite x or mean are left out; a non-finite CI draws no bar.
+pub fn dose_response_figure(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[DoseSeries],
+    baseline: Option<f64>,
+) -> Result<()> {
+    register_font()?;
+    let cleaned: Vec<(String, Vec<DosePoint>)> = series
+        .iter()
+        .map(|s| {
+            let mut points: Vec<DosePoint> = s
+                .points
+                .iter()
+                .filter(|p| p.x.is_finite() && p.mean.is_finite())
+                .map(|p| DosePoint {
+                    ci95: p.ci95.filter(|c| c.is_finite()).map(f64::abs),
+                    ..p.clone()
+                })
+                .collect();
+            points.sort_by(|a, b| a.x.total_cmp(&b.x));
+            (s.name.clone(), points)
+        })
+        .collect();
+    let xs: Vec<f64> = cleaned
+        .iter()
+        .flat_map(|(_, p)| p.iter().map(|p| p.x))
+        .collect();
+    let baseline = baseline.filter(|b| b.is_finite());
+    let (y_lo, y_hi) = cleaned
+        .iter()
+        .flat_map(|(_, p)| p.iter())
+        .flat_map(|p| {
+            let c = p.ci95.unwrap_or(0.0);
+            [p.mean - c, p.mean + c]
+        })
+        .chain(baseline)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| {
+            (lo.min(y), hi.max(y))
+        });
+    // Head room above the data for the legend (upper right), one line per entry.
+    let entries = cleaned.len() + usize::from(baseline.is_some());
+    let y_range = if y_lo.is_finite() {
+        let pad = ((y_hi - y_lo) * 0.08)
+            .max(y_hi.abs().max(y_lo.abs()) * 0.05)
+            .max(1e-3);
+        let legend = (y_hi - y_lo + 2.0 * pad) * 0.07 * entries as f64;
+        (y_lo - pad)..(y_hi + pad + legend)
+    } else {
+        0.0..1.0
+    };
+    let (x_lo, x_hi) = xs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+            (lo.min(*x), hi.max(*x))
+        });
+
+    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let labels = DoseLabels {
+        title,
+        x_label,
+        y_label,
+    };
+    if dose_axis_is_log(&xs) {
+        let range = (x_lo / 1.25..x_hi * 1.25).log_scale();
+        draw_dose(
+            &root,
+            range,
+            x_lo / 1.25..x_hi * 1.25,
+            y_range,
+            &labels,
+            &cleaned,
+            baseline,
+        )?;
+    } else {
+        let (x_lo, x_hi) = if x_lo.is_finite() {
+            (x_lo, x_hi)
+        } else {
+            (0.0, 1.0)
+        };
+        let pad = ((x_hi - x_lo) * 0.05)
+            .max(x_hi.abs().max(x_lo.abs()) * 0.05)
+            .max(0.5);
+        let range = (x_lo - pad)..(x_hi + pad);
+        draw_dose(
+            &root,
+            range.clone(),
+            range,
+            y_range,
+            &labels,
+            &cleaned,
+            baseline,
+        )?;
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+struct DoseLabels<'a> {
+    title: &'a str,
+    x_label: &'a str,
+    y_label: &'a str,
+}
+
+/// The body of [`dose_response_figure`] for either kind of x axis (`x_spec`, spanning
+/// `x_span`).
+fn draw_dose<X>(
+    root: &DrawingArea<BitMapBackend<'_>, Shift>,
+    x_spec: X,
+    x_span: Range<f64>,
+    y_range: Range<f64>,
+    labels: &DoseLabels<'_>,
+    series: &[(String, Vec<DosePoint>)],
+    baseline: Option<f64>,
+) -> Result<()>
+where
+    X: AsRangedCoord<Value = f64>,
+    X::CoordDescType: ValueFormatter<f64>,
+{
+    let mut chart = ChartBuilder::on(root)
+        .caption(labels.title, (FAMILY, 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x_spec, y_range)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(labels.x_label)
+        .y_desc(labels.y_label)
+        .x_label_formatter(&|x| number_label(*x))
+        .y_label_formatter(&|y| number_label(*y))
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 16))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+    if let Some(b) = baseline {
+        let style: ShapeStyle = BLACK.mix(0.6).stroke_width(1);
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(x_span.start, b), (x_span.end, b)],
+                8,
+                5,
+                style,
+            ))
+            .map_err(err)?
+            .label("baseline")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+    }
+    for (k, (name, points)) in series.iter().enumerate() {
+        let color = robot_color(k);
+        chart
+            .draw_series(points.iter().filter_map(|p| {
+                let c = p.ci95?;
+                Some(ErrorBar::new_vertical(
+                    p.x,
+                    p.mean - c,
+                    p.mean,
+                    p.mean + c,
+                    color.stroke_width(1),
+                    10,
+                ))
+            }))
+            .map_err(err)?;
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().map(|p| (p.x, p.mean)),
+                color.stroke_width(2),
+            ))
+            .map_err(err)?
+            .label(name.as_str())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(3))
+            });
+        chart
+            .draw_series(
+                points
+                    .iter()
+                    .map(|p| Circle::new((p.x, p.mean), 4, color.filled())),
+            )
+            .map_err(err)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FAMILY, 14))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -383,5 +632,99 @@ mod tests {
         assert_eq!(d.first(), Some(&0));
         assert_eq!(d.last(), Some(&9));
         assert!(d.len() <= 5);
+    }
+
+    #[test]
+    fn dose_axis_and_labels() {
+        assert!(dose_axis_is_log(&[0.01, 0.1, 0.05]));
+        assert!(!dose_axis_is_log(&[1.0, 9.0]));
+        assert!(!dose_axis_is_log(&[0.0, 10.0, 100.0]));
+        assert!(!dose_axis_is_log(&[-1.0, 10.0]));
+        assert!(!dose_axis_is_log(&[]));
+        assert_eq!(number_label(20.0), "20");
+        assert_eq!(number_label(0.0), "0");
+        assert_eq!(number_label(0.05), "0.05");
+        assert_eq!(number_label(2.5), "2.5");
+        assert_eq!(number_label(0.123456), "0.123");
+        assert_eq!(number_label(-1.25), "-1.25");
+    }
+
+    /// Decodes a PNG into (width, height, RGB pixels).
+    fn decode_png(path: &Path) -> (u32, u32, Vec<[u8; 3]>) {
+        let bytes = std::fs::read(path).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+        let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+        let mut reader = decoder.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!(info.bit_depth, png::BitDepth::Eight);
+        let channels = info.color_type.samples();
+        assert!(channels >= 3);
+        let pixels = buf[..info.buffer_size()]
+            .chunks(channels)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect();
+        (info.width, info.height, pixels)
+    }
+
+    #[test]
+    fn dose_response_figure_writes_png() {
+        let dir = std::env::temp_dir().join(format!("arena-report-dose-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let point = |x: f64, mean: f64, ci95: Option<f64>| DosePoint { x, mean, ci95 };
+        let series = vec![
+            DoseSeries {
+                name: "LSTM".into(),
+                points: vec![
+                    point(0.1, 80.0, Some(12.0)),
+                    point(0.01, 60.0, Some(9.0)),
+                    point(1.0, 150.0, None),
+                ],
+            },
+            DoseSeries {
+                name: "no LSTM".into(),
+                points: vec![point(0.01, 90.0, Some(20.0)), point(1.0, f64::NAN, None)],
+            },
+        ];
+        let red = robot_color(0);
+        let blue = robot_color(1);
+        // Log axis (0.01 .. 1), linear axis (1 .. 4), and degenerate inputs.
+        let linear = vec![DoseSeries {
+            name: "robots".into(),
+            points: vec![point(1.0, 0.4, Some(0.1)), point(4.0, 0.7, Some(0.05))],
+        }];
+        let single = vec![DoseSeries {
+            name: "one".into(),
+            points: vec![point(3.0, 5.0, None)],
+        }];
+        let cases: [(&str, &[DoseSeries], Option<f64>); 4] = [
+            ("log", &series, Some(100.0)),
+            ("linear", &linear, None),
+            ("single", &single, Some(5.0)),
+            ("empty", &[], None),
+        ];
+        for (name, s, baseline) in cases {
+            let path = dir.join(format!("{name}.png"));
+            dose_response_figure(
+                &path,
+                "collisions vs noise",
+                "noise σ",
+                "collisions",
+                s,
+                baseline,
+            )
+            .unwrap();
+            let (w, h, pixels) = decode_png(&path);
+            assert_eq!((w, h), (900, 560));
+            let count = |c: RGBColor| pixels.iter().filter(|p| **p == [c.0, c.1, c.2]).count();
+            assert!(count(WHITE) > pixels.len() / 2, "{name}: mostly white");
+            if !s.is_empty() {
+                assert!(count(red) > 100, "{name}: the first series is drawn");
+            }
+            if name == "log" {
+                assert!(count(blue) > 50, "the second series is drawn");
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
