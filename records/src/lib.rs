@@ -3,10 +3,11 @@
 //! A run directory (`arena run`, `arena serve`, each stage of `arena paper`) holds
 //! `summary.json` ([`RunSummary`]), `ticks.csv` ([`TickRow`]), `telemetry.csv`
 //! ([`TelemetryRow`]), `segments.csv` ([`SegmentRow`]) and `robot_<k>/agent.json`
-//! ([`AgentRecord`]); an `arena paper` directory adds `paper.json` ([`PaperPlan`]),
-//! `stages.json` ([`StagesFile`]) and, per LSTM, `<model>.json` ([`LstmOutcome`]) beside
-//! `<model>.losses.csv` ([`EpochLoss`]). Every writer (the server, both agents' `train-lstm`,
-//! `arena paper`) and every reader (`arena-report`, the tests) uses these types.
+//! ([`AgentRecord`]); an `arena study` (or `arena paper`) directory adds `study.json`
+//! ([`StudyPlan`]), `stages.json` ([`StagesFile`]) and, per LSTM, `<model>.json`
+//! ([`LstmOutcome`]) beside `<model>.losses.csv` ([`EpochLoss`]). Every writer (the server,
+//! both agents' `train-lstm`, `arena study`) and every reader (`arena-report`, the tests) uses
+//! these types.
 //!
 //! **Versioning.** Every JSON record carries `schema_version` ([`SCHEMA_VERSION`]); the CSV files
 //! of a run directory are versioned by the `summary.json` beside them. A reader meeting another
@@ -20,8 +21,8 @@ mod csv;
 mod error;
 mod json;
 mod lstm;
-mod paper;
 mod run;
+mod study;
 
 pub use agent::{AgentLanguage, AgentRecord};
 pub use csv::{
@@ -31,12 +32,12 @@ pub use csv::{
 pub use error::RecordError;
 pub use json::{parse_json, read_json, read_json_optional, write_json_atomic, JsonRecord};
 pub use lstm::{losses_csv_path, lstm_outcome_path, EpochLoss, LstmOutcome, LstmSettings};
-pub use paper::{Choice, PaperPlan, StageRecord, StageStatus, StagesFile, TestPlan};
 pub use run::{
     optimum_segment, EventTotals, Metrics, RobotCounters, RobotSegment, RunStatus, RunSummary,
     Segment, SelfIdScore, Window,
 };
+pub use study::{Choice, StageRecord, StageStatus, StagesFile, StudyPlan, VariantPlan};
 
 /// Version of every record's schema. Bump it when a field is added, removed, renamed or changes
 /// meaning; readers refuse records of another version.
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;

@@ -1,6 +1,9 @@
-//! The numbers of the report, computed from the records: Table 1 per seed and over seeds, the
-//! collision comparisons against the baseline with their significance tests, the LSTM results,
-//! the stage timings, and what is missing. [`Report`] is also what `report.json` holds.
+//! The numbers of the report, computed from the records: Table 1 per seed and over seeds, every
+//! variant against its baseline (paired differences over seeds with their confidence
+//! intervals, paired t and Wilcoxon signed-rank tests, Holm-corrected across the study's
+//! variants, and the smallest effect detectable at 80 % power), how often each Cr value
+//! occurred, the LSTM results, the stage timings, and what is missing. [`Report`] is also what
+//! `report.json` holds.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -9,16 +12,22 @@ use anyhow::Result;
 use serde::Serialize;
 
 use crate::records::{
-    self, LstmOutcome, PaperPlan, RunStatus, RunSummary, Segment, StageRecord, StageStatus,
-    TestPlan,
+    self, LstmOutcome, RobotTelemetry, RunStatus, RunSummary, Segment, StageRecord, StageStatus,
+    StudyPlan, VariantPlan,
 };
-use crate::stats::{self, Estimate, TTest};
+use crate::stats::{self, Estimate, TTest, Wilcoxon};
 
 /// Every run's `summary.json`, by (seed, test).
 pub type Summaries = BTreeMap<(u64, String), RunSummary>;
 
-/// Significance level of the collision comparisons (two-sided).
+/// Significance level of the comparisons (two-sided, after Holm's correction).
 pub const ALPHA: f64 = 0.05;
+
+/// Power at which the smallest detectable effect is given.
+pub const POWER: f64 = 0.8;
+
+/// Rolling-mean window of the rewards (the paper's 100 ticks).
+pub const ROLLING_TICKS: usize = 100;
 
 /// A row of the paper's Table 1.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -92,6 +101,15 @@ pub struct SeedResult {
     pub collisions: u64,
     /// Reflex triggers caused by a wall.
     pub wall_triggers: u64,
+    /// Every reflex trigger (robot- and wall-caused).
+    pub reflex_triggers: u64,
+    /// Mean agent-reported reward over every robot and tick of the run.
+    pub mean_reward: Option<f64>,
+    /// Per robot, the population standard deviation of the 100-tick rolling mean of the
+    /// agent-reported reward on the optimum segment (full windows inside the segment only).
+    pub reward_rolling_std: Vec<Option<f64>>,
+    /// How many times each Cr value was reported, over every robot (sorted by value).
+    pub cr_counts: Vec<CrCount>,
     /// Physical contact onsets (robot–robot and robot–wall).
     pub contacts: u64,
     /// Smallest distance between robot centres over the run.
@@ -102,6 +120,15 @@ pub struct SeedResult {
     pub ticks_per_sec: f64,
     /// Wall time of the run.
     pub wall_secs: f64,
+}
+
+/// How many ticks an agent reported one Cr value.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CrCount {
+    /// The Cr value.
+    pub value: f64,
+    /// Reports of it.
+    pub ticks: u64,
 }
 
 /// A test's values over seeds: mean ± 95 % CI.
@@ -117,12 +144,18 @@ pub struct TestSummary {
     pub reward_mean: Vec<Option<Estimate>>,
     /// Reward standard deviation per robot.
     pub reward_std: Vec<Option<Estimate>>,
+    /// Standard deviation of the 100-tick rolling mean of the reward per robot.
+    pub reward_rolling_std: Vec<Option<Estimate>>,
     /// Collisions on the optimum segment.
     pub segment_collisions: Option<Estimate>,
     /// Collisions in the window.
     pub window_collisions: Option<Estimate>,
     /// Wall triggers of the run.
     pub wall_triggers: Option<Estimate>,
+    /// Cr values over every seed, robot and tick: (value, share of the reports).
+    pub cr_shares: Vec<(f64, f64)>,
+    /// Cr reports over every seed, robot and tick.
+    pub cr_reports: u64,
     /// Physical contacts of the run.
     pub contacts: Option<Estimate>,
     /// Ticks per second.
@@ -136,8 +169,8 @@ pub struct TestSummary {
 /// Everything about one test.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct TestReport {
-    /// The test as listed in `paper.json`.
-    pub spec: TestPlan,
+    /// The variant as listed in `study.json`.
+    pub spec: VariantPlan,
     /// Each seed with a completed run.
     pub seeds: Vec<SeedResult>,
     /// Seeds whose run is missing or not completed, with why.
@@ -148,54 +181,154 @@ pub struct TestReport {
     pub paper: Option<PaperRow>,
 }
 
-/// Outcome of a comparison against the baseline.
+/// Outcome of a comparison against the baseline, on the window collisions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Verdict {
-    /// Significant reduction (p < 0.05), as in the paper.
-    Reproduced,
-    /// No significant reduction.
-    NotReproduced,
+    /// Significantly fewer collisions (Holm-adjusted paired t-test p < 0.05).
+    Reduction,
+    /// No significant difference.
+    NoSignificantDifference,
+    /// Significantly more collisions.
+    Increase,
     /// Fewer than two paired seeds: no test possible.
     CannotTest,
 }
 
-/// Window collisions of a test against the baseline.
+/// The quantities compared between a variant and its baseline, seed by seed.
+pub const METRICS: [(&str, &str); 5] = [
+    ("window_collisions", "robot-caused collisions in the window"),
+    ("collisions", "robot-caused collisions, whole run"),
+    ("wall_triggers", "wall-caused reflex triggers, whole run"),
+    ("reflex_triggers", "all reflex triggers, whole run"),
+    ("mean_reward", "mean reward, whole run"),
+];
+
+fn metric_value(s: &SeedResult, metric: &str) -> Option<f64> {
+    match metric {
+        "window_collisions" => s.window_collisions.map(|c| c as f64),
+        "collisions" => Some(s.collisions as f64),
+        "wall_triggers" => Some(s.wall_triggers as f64),
+        "reflex_triggers" => Some(s.reflex_triggers as f64),
+        "mean_reward" => s.mean_reward,
+        _ => None,
+    }
+}
+
+/// One quantity of a variant against its baseline over the paired seeds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MetricComparison {
+    /// Key ([`METRICS`]).
+    pub metric: String,
+    /// What it is.
+    pub label: String,
+    /// Seeds with both values.
+    pub seeds: Vec<u64>,
+    /// Baseline values per seed.
+    pub baseline_values: Vec<f64>,
+    /// Variant values per seed.
+    pub variant_values: Vec<f64>,
+    /// Mean of the baseline values.
+    pub baseline_mean: Option<f64>,
+    /// Mean of the variant values.
+    pub variant_mean: Option<f64>,
+    /// Mean paired difference (variant − baseline) with its 95 % CI.
+    pub difference: Option<Estimate>,
+    /// mean(variant) / mean(baseline) − 1.
+    pub relative_change: Option<f64>,
+    /// Paired t-test.
+    pub paired: Option<TTest>,
+    /// Wilcoxon signed-rank test of the differences.
+    pub wilcoxon: Option<Wilcoxon>,
+    /// The paired t-test's p, Holm-adjusted across the study's comparisons of this quantity.
+    pub holm_t_p: Option<f64>,
+    /// The Wilcoxon p, Holm-adjusted likewise.
+    pub holm_wilcoxon_p: Option<f64>,
+    /// The smallest true mean difference a two-sided paired t-test at α = 0.05 detects with 80 %
+    /// power with these seeds and this spread of the differences (unadjusted α).
+    pub mde80: Option<f64>,
+}
+
+fn compare_metric(
+    baseline: &TestReport,
+    test: &TestReport,
+    metric: &str,
+    label: &str,
+) -> MetricComparison {
+    let base: BTreeMap<u64, f64> = baseline
+        .seeds
+        .iter()
+        .filter_map(|s| Some((s.seed, metric_value(s, metric)?)))
+        .collect();
+    let (mut seeds, mut a, mut b) = (Vec::new(), Vec::new(), Vec::new());
+    for s in &test.seeds {
+        if let (Some(&x), Some(y)) = (base.get(&s.seed), metric_value(s, metric)) {
+            seeds.push(s.seed);
+            a.push(x);
+            b.push(y);
+        }
+    }
+    let diffs: Vec<f64> = a.iter().zip(&b).map(|(x, y)| y - x).collect();
+    let (ma, mb) = (stats::mean(&a), stats::mean(&b));
+    MetricComparison {
+        metric: metric.into(),
+        label: label.into(),
+        seeds,
+        difference: stats::estimate(&diffs),
+        relative_change: ma.zip(mb).and_then(|(x, y)| stats::relative_change(x, y)),
+        paired: stats::paired_t_test(&a, &b),
+        wilcoxon: stats::wilcoxon_signed_rank(&diffs),
+        holm_t_p: None,
+        holm_wilcoxon_p: None,
+        mde80: stats::sample_std(&diffs)
+            .and_then(|sd| stats::paired_mde(sd, diffs.len(), ALPHA, POWER)),
+        baseline_mean: ma,
+        variant_mean: mb,
+        baseline_values: a,
+        variant_values: b,
+    }
+}
+
+/// A variant against its baseline.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Comparison {
-    /// The test.
+    /// The variant.
     pub test: String,
-    /// The baseline test.
+    /// Its baseline.
     pub baseline: String,
-    /// Whether the test has the baseline's draws (`TestPlan::draws`): then the runs of a seed
-    /// share their spawn poses, the world's noise and the agents' seeds (common random numbers)
-    /// and the pairing by seed is real; else it is by seed index only.
+    /// Whether the variant has the baseline's draws (`VariantPlan::draws`): then the runs of a
+    /// seed share their spawn poses, the world's noise and the agents' seeds (common random
+    /// numbers) and the pairing by seed is real; else it is by seed index only.
     pub common_draws: bool,
     /// Seeds where both runs are complete.
     pub seeds: Vec<u64>,
     /// Baseline window collisions per seed.
     pub baseline_collisions: Vec<f64>,
-    /// Test window collisions per seed.
+    /// Variant window collisions per seed.
     pub test_collisions: Vec<f64>,
-    /// Per-seed relative change (None where the baseline had none).
+    /// Per-seed relative change of the window collisions (None where the baseline had none).
     pub relative_change: Vec<Option<f64>>,
     /// Mean of the per-seed relative changes.
     pub mean_relative_change: Option<f64>,
-    /// mean(test) / mean(baseline) − 1.
+    /// mean(variant) / mean(baseline) − 1 of the window collisions.
     pub ratio_of_means_change: Option<f64>,
-    /// Paired t-test over seeds (the verdict's test).
+    /// Paired t-test of the window collisions over seeds (unadjusted).
     pub paired: Option<TTest>,
     /// Welch's t-test over seeds (for reference).
     pub welch: Option<TTest>,
-    /// The paper's relative change.
+    /// Every quantity of [`METRICS`], the window collisions first.
+    pub metrics: Vec<MetricComparison>,
+    /// The paper's relative change of this configuration's row against test 1.
     pub paper_relative_change: Option<f64>,
-    /// The verdict.
+    /// The verdict on the window collisions, from the Holm-adjusted paired t-test.
     pub verdict: Verdict,
 }
 
 /// One robot's LSTM of one seed.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct LstmRobot {
+    /// The LSTMs' directory within the seed: `lstm/<baseline>-<inputs>`.
+    pub group: String,
     /// Seed.
     pub seed: u64,
     /// Robot.
@@ -244,17 +377,15 @@ pub struct Report {
     pub command: String,
     /// Whether this is a `--quick` run.
     pub quick: bool,
-    /// `paper.json` as read (defaults if missing).
-    pub config: PaperPlan,
+    /// `study.json` as read.
+    pub config: StudyPlan,
     /// Seeds.
     pub seeds: Vec<u64>,
     /// Robots per run.
     pub robots: usize,
-    /// Name of the baseline test.
-    pub baseline: Option<String>,
-    /// Per test.
+    /// Per variant.
     pub tests: Vec<TestReport>,
-    /// Tests against the baseline.
+    /// Every variant with a baseline against it.
     pub comparisons: Vec<Comparison>,
     /// LSTM per seed and robot.
     pub lstm: Vec<LstmRobot>,
@@ -290,7 +421,12 @@ pub fn tick_label(t: u64) -> String {
     }
 }
 
-fn seed_result(seed: u64, s: &RunSummary, robots: usize) -> SeedResult {
+fn seed_result(
+    seed: u64,
+    s: &RunSummary,
+    robots: usize,
+    telemetry: Option<&[RobotTelemetry]>,
+) -> SeedResult {
     let metrics = s.metrics.clone().unwrap_or_default();
     let opt = arena_records::optimum_segment(&metrics.segments);
     let seg: Option<&Segment> = opt.map(|i| &metrics.segments[i]);
@@ -306,7 +442,40 @@ fn seed_result(seed: u64, s: &RunSummary, robots: usize) -> SeedResult {
         }
     }
     let index = seg.map(|s| s.segment);
+    let telemetry = telemetry.unwrap_or_default();
+    let all_rewards: Vec<f64> = telemetry
+        .iter()
+        .flat_map(|r| r.rewards.iter().map(|&(_, x)| x))
+        .collect();
+    let reward_rolling_std = (0..robots)
+        .map(|k| {
+            let seg = seg?;
+            let inside: Vec<f64> = telemetry
+                .get(k)?
+                .rewards
+                .iter()
+                .filter(|&&(t, _)| t >= seg.start_tick && t < seg.end_tick)
+                .map(|&(_, x)| x)
+                .collect();
+            stats::rolling_mean_std(&inside, ROLLING_TICKS)
+        })
+        .collect();
+    let mut cr: BTreeMap<i64, (f64, u64)> = BTreeMap::new();
+    for value in telemetry.iter().flat_map(|r| &r.cr) {
+        // Values equal to 1e-9 count together.
+        let entry = cr
+            .entry((value * 1e9).round() as i64)
+            .or_insert((*value, 0));
+        entry.1 += 1;
+    }
     SeedResult {
+        reflex_triggers: s.events.reflex_triggers_robot + s.events.reflex_triggers_wall,
+        mean_reward: stats::mean(&all_rewards),
+        reward_rolling_std,
+        cr_counts: cr
+            .into_values()
+            .map(|(value, ticks)| CrCount { value, ticks })
+            .collect(),
         seed,
         status: s.status.to_string(),
         ticks_completed: s.ticks_completed,
@@ -342,6 +511,21 @@ fn estimate_of<F: Fn(&SeedResult) -> Option<f64>>(seeds: &[SeedResult], f: F) ->
     stats::estimate(&values)
 }
 
+fn cr_shares(seeds: &[SeedResult]) -> Vec<(f64, f64)> {
+    let mut total: BTreeMap<i64, (f64, u64)> = BTreeMap::new();
+    for c in seeds.iter().flat_map(|s| &s.cr_counts) {
+        total
+            .entry((c.value * 1e9).round() as i64)
+            .or_insert((c.value, 0))
+            .1 += c.ticks;
+    }
+    let n: u64 = total.values().map(|v| v.1).sum();
+    total
+        .into_values()
+        .map(|(value, ticks)| (value, ticks as f64 / n.max(1) as f64))
+        .collect()
+}
+
 fn summarize(seeds: &[SeedResult], summaries: &[&RunSummary], robots: usize) -> TestSummary {
     let labels: Vec<String> = seeds
         .iter()
@@ -370,6 +554,15 @@ fn summarize(seeds: &[SeedResult], summaries: &[&RunSummary], robots: usize) -> 
         reward_std: (0..robots)
             .map(|k| estimate_of(seeds, |s| s.reward_std[k]))
             .collect(),
+        reward_rolling_std: (0..robots)
+            .map(|k| estimate_of(seeds, |s| s.reward_rolling_std[k]))
+            .collect(),
+        cr_shares: cr_shares(seeds),
+        cr_reports: seeds
+            .iter()
+            .flat_map(|s| &s.cr_counts)
+            .map(|c| c.ticks)
+            .sum(),
         segment_collisions: estimate_of(seeds, |s| s.segment_collisions.map(|c| c as f64)),
         window_collisions: estimate_of(seeds, |s| s.window_collisions.map(|c| c as f64)),
         wall_triggers: estimate_of(seeds, |s| Some(s.wall_triggers as f64)),
@@ -380,52 +573,75 @@ fn summarize(seeds: &[SeedResult], summaries: &[&RunSummary], robots: usize) -> 
     }
 }
 
-/// Compares `test`'s window collisions with the baseline's, over the seeds both completed.
+/// Compares `test` with `baseline` over the seeds both completed (Holm's adjustment is
+/// applied across comparisons afterwards, by [`adjust`]).
 pub fn compare(baseline: &TestReport, test: &TestReport) -> Comparison {
-    let base: BTreeMap<u64, u64> = baseline
-        .seeds
+    let metrics: Vec<MetricComparison> = METRICS
         .iter()
-        .filter_map(|s| Some((s.seed, s.window_collisions?)))
+        .map(|(m, label)| compare_metric(baseline, test, m, label))
         .collect();
-    let mut seeds = Vec::new();
-    let (mut a, mut b) = (Vec::new(), Vec::new());
-    for s in &test.seeds {
-        if let (Some(&c0), Some(c)) = (base.get(&s.seed), s.window_collisions) {
-            seeds.push(s.seed);
-            a.push(c0 as f64);
-            b.push(c as f64);
-        }
-    }
+    let window = &metrics[0];
+    let (a, b) = (
+        window.baseline_values.clone(),
+        window.variant_values.clone(),
+    );
     let relative_change: Vec<Option<f64>> = a
         .iter()
         .zip(&b)
         .map(|(x, y)| stats::relative_change(*x, *y))
         .collect();
     let defined: Vec<f64> = relative_change.iter().flatten().copied().collect();
-    let ratio_of_means_change = match (stats::mean(&a), stats::mean(&b)) {
-        (Some(x), Some(y)) => stats::relative_change(x, y),
-        _ => None,
-    };
-    let paired = stats::paired_t_test(&a, &b);
-    let verdict = match &paired {
-        None => Verdict::CannotTest,
-        Some(t) if t.p < ALPHA && t.mean_difference < 0.0 => Verdict::Reproduced,
-        Some(_) => Verdict::NotReproduced,
-    };
+    let paper_relative_change = test
+        .spec
+        .paper_row
+        .as_deref()
+        .and_then(paper_relative_change);
     Comparison {
         test: test.spec.name.clone(),
         baseline: baseline.spec.name.clone(),
         common_draws: baseline.spec.draws == test.spec.draws,
-        seeds,
+        seeds: window.seeds.clone(),
         welch: stats::welch_t_test(&a, &b),
+        paired: window.paired.clone(),
+        ratio_of_means_change: window.relative_change,
         baseline_collisions: a,
         test_collisions: b,
         relative_change,
         mean_relative_change: stats::mean(&defined),
-        ratio_of_means_change,
-        paired,
-        paper_relative_change: paper_relative_change(&test.spec.name),
-        verdict,
+        paper_relative_change,
+        verdict: Verdict::CannotTest,
+        metrics,
+    }
+}
+
+/// Holm's adjustment of every quantity's p-values across `comparisons` (the study's family of
+/// variants), and the verdicts from the adjusted paired t-test of the window collisions.
+pub fn adjust(comparisons: &mut [Comparison]) {
+    for m in 0..METRICS.len() {
+        let t: Vec<Option<f64>> = comparisons
+            .iter()
+            .map(|c| c.metrics[m].paired.as_ref().map(|t| t.p))
+            .collect();
+        let w: Vec<Option<f64>> = comparisons
+            .iter()
+            .map(|c| c.metrics[m].wilcoxon.as_ref().map(|w| w.p_two_sided))
+            .collect();
+        for (c, (ht, hw)) in comparisons
+            .iter_mut()
+            .zip(stats::holm(&t).into_iter().zip(stats::holm(&w)))
+        {
+            c.metrics[m].holm_t_p = ht;
+            c.metrics[m].holm_wilcoxon_p = hw;
+        }
+    }
+    for c in comparisons.iter_mut() {
+        let window = &c.metrics[0];
+        c.verdict = match (&window.paired, window.holm_t_p) {
+            (Some(t), Some(p)) if p < ALPHA && t.mean_difference < 0.0 => Verdict::Reduction,
+            (Some(_), Some(p)) if p < ALPHA => Verdict::Increase,
+            (Some(_), Some(_)) => Verdict::NoSignificantDifference,
+            _ => Verdict::CannotTest,
+        };
     }
 }
 
@@ -463,19 +679,18 @@ pub fn utc_string(secs: u64) -> String {
 pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
     let mut missing = Vec::new();
     let mut notes = Vec::new();
-    let paper = records::read_paper(dir)?;
+    let config = records::read_study(dir)?;
     let on_disk = records::seeds_on_disk(dir);
-    let config = paper;
     let mut seeds = config.seeds.clone();
     for s in &on_disk {
         if !seeds.contains(s) {
             notes.push(format!(
-                "`seed_{s}` is on disk but not in `paper.json`; it is included"
+                "`seed_{s}` is on disk but not in `study.json`; it is included"
             ));
             seeds.push(*s);
         }
     }
-    let specs = config.tests.clone();
+    let specs = config.variants.clone();
 
     // Every run summary.
     let mut summaries = Summaries::new();
@@ -498,7 +713,13 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
         let mut results = Vec::new();
         let mut used = Vec::new();
         let mut incomplete = Vec::new();
-        for &seed in &seeds {
+        // The variant's own seeds, and any other on disk.
+        let variant_seeds: Vec<u64> = seeds
+            .iter()
+            .copied()
+            .filter(|s| spec.seeds.contains(s) || summaries.contains_key(&(*s, spec.name.clone())))
+            .collect();
+        for &seed in &variant_seeds {
             let run = format!("`seed_{seed}/{}`", spec.name);
             match summaries.get(&(seed, spec.name.clone())) {
                 None => incomplete.push(format!("{run}: missing (no `summary.json`)")),
@@ -520,12 +741,14 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
                         let t = config.ticks;
                         if s.ticks_completed != t {
                             notes.push(format!(
-                                "{run} ran {} ticks, `paper.json` says {t}",
+                                "{run} ran {} ticks, `study.json` says {t}",
                                 s.ticks_completed
                             ));
                         }
                     }
-                    let r = seed_result(seed, s, robots);
+                    let telemetry =
+                        records::read_telemetry(&records::run_dir(dir, seed, &spec.name))?;
+                    let r = seed_result(seed, s, robots, telemetry.as_deref());
                     results.push(r);
                     used.push(s);
                 }
@@ -534,7 +757,7 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
         missing.extend(incomplete.iter().cloned());
         let summary = (!results.is_empty()).then(|| summarize(&results, &used, robots));
         tests.push(TestReport {
-            paper: paper_row(&spec.name),
+            paper: spec.paper_row.as_deref().and_then(paper_row),
             spec: spec.clone(),
             seeds: results,
             incomplete,
@@ -574,46 +797,66 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
         }
     }
 
-    let baseline = specs
+    let mut comparisons: Vec<Comparison> = tests
         .iter()
-        .position(|s| !s.anticipation)
-        .or((!specs.is_empty()).then_some(0));
-    let comparisons = match baseline {
-        Some(b) => tests
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| *i != b)
-            .map(|(_, t)| compare(&tests[b], t))
-            .collect(),
-        None => Vec::new(),
-    };
+        .filter_map(|t| {
+            let base = tests
+                .iter()
+                .find(|b| Some(&b.spec.name) == t.spec.baseline.as_ref())?;
+            Some(compare(base, t))
+        })
+        .collect();
+    adjust(&mut comparisons);
 
-    // LSTM.
+    // LSTM: every (baseline, inputs) the variants use, per seed and robot.
+    let mut groups: Vec<(String, String, Vec<u64>)> = Vec::new();
+    for spec in specs.iter().filter(|s| s.uses_lstm()) {
+        let (Some(base), Some(inputs)) = (&spec.baseline, &spec.lstm_inputs) else {
+            continue;
+        };
+        match groups.iter_mut().find(|(b, i, _)| b == base && i == inputs) {
+            Some(g) => {
+                let new: Vec<u64> = spec
+                    .seeds
+                    .iter()
+                    .copied()
+                    .filter(|s| !g.2.contains(s))
+                    .collect();
+                g.2.extend(new);
+            }
+            None => groups.push((base.clone(), inputs.clone(), spec.seeds.clone())),
+        }
+    }
     let mut lstm = Vec::new();
-    if specs.iter().any(|s| s.anticipation) {
-        for &seed in &seeds {
-            let ldir = records::lstm_dir(dir, seed);
+    for (base, inputs, group_seeds) in &groups {
+        let group = format!("lstm/{base}-{inputs}");
+        for &seed in group_seeds {
+            let ldir = records::lstm_dir(dir, seed, base, inputs);
+            let at = |file: String| format!("`seed_{seed}/{group}/{file}`");
             for robot in 0..robots {
                 let model = ldir.join(format!("robot_{robot}.safetensors"));
                 if !model.exists() {
                     missing.push(format!(
-                        "`seed_{seed}/lstm/robot_{robot}.safetensors`: missing"
+                        "{}: missing",
+                        at(format!("robot_{robot}.safetensors"))
                     ));
                 }
                 let losses = records::read_losses(&ldir, robot)?;
                 if losses.is_none() {
                     missing.push(format!(
-                        "`seed_{seed}/lstm/robot_{robot}.safetensors.losses.csv`: missing"
+                        "{}: missing",
+                        at(format!("robot_{robot}.safetensors.losses.csv"))
                     ));
                 }
                 let result = records::read_lstm_outcome(&ldir, robot)?;
                 if result.is_none() && model.exists() {
-                    missing.push(format!("`seed_{seed}/lstm/robot_{robot}.json`: missing"));
+                    missing.push(format!("{}: missing", at(format!("robot_{robot}.json"))));
                 }
                 let losses = losses.unwrap_or_default();
                 let last = losses.last();
                 if result.is_some() || !losses.is_empty() {
                     lstm.push(LstmRobot {
+                        group: group.clone(),
                         seed,
                         robot,
                         result,
@@ -673,7 +916,6 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
         quick: config.quick,
         seeds,
         robots,
-        baseline: baseline.map(|b| specs[b].name.clone()),
         tests,
         comparisons,
         lstm,

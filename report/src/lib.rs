@@ -1,18 +1,22 @@
-//! Arena's paper report, built from the records of an `arena paper` directory alone.
+//! Arena's study report (and the paper's, `arena paper` being the paper's study), built from the
+//! records of a study directory alone.
 //!
-//! [`write_report`] reads `DIR/paper.json`, `DIR/stages.json`, every run directory
-//! `DIR/seed_<s>/<test>/` (`summary.json`, `telemetry.csv`, `ticks.csv`, `config.toml`) and the
-//! LSTM stage's files `DIR/seed_<s>/lstm/robot_<k>.{safetensors,safetensors.losses.csv,json}`,
+//! [`write_report`] reads `DIR/study.json`, `DIR/stages.json`, every run directory
+//! `DIR/seed_<s>/<variant>/` (`summary.json`, `telemetry.csv`, `ticks.csv`, `config.toml`) and
+//! the LSTM stages' files
+//! `DIR/seed_<s>/lstm/<baseline>-<inputs>/robot_<k>.{safetensors,safetensors.losses.csv,json}`,
 //! and writes:
 //!
 //! - `DIR/report.md`: Table 1 (mean ± 95 % confidence interval over seeds beside the paper's
-//!   numbers, each seed in an appendix), the window collisions of every test against the
-//!   baseline with a paired t-test over seeds and a plain verdict, the figures, the LSTM
-//!   results, ground-truth extras, stage wall times, the configuration, the versions and every
-//!   open choice;
+//!   numbers, each seed in an appendix), every variant against its baseline (paired
+//!   differences with CIs, paired t and Wilcoxon signed-rank tests, Holm-corrected, the
+//!   smallest effect detectable at 80 % power), how often each Cr value occurred, the figures,
+//!   the LSTM results, ground-truth extras, stage wall times, the configuration, the versions
+//!   and every open choice;
 //! - `DIR/report.json`: the same numbers ([`Report`]);
 //! - `DIR/figures/*.png`: the paper's Figures 5 (reward rolling mean and collisions per
-//!   segment, one per test), 6 (LSTM losses) and 7 (trajectories), for the first seed.
+//!   segment, one per variant), 6 (LSTM losses) and 7 (trajectories), for the first seed, and
+//!   a dose–response figure (window collisions against k) when variants differ only in k.
 //!
 //! Missing or unfinished runs and stages never stop the report: they are listed in it.
 
@@ -133,7 +137,7 @@ fn draw_figures(
         });
         written.push(path);
     };
-    let tests: Vec<records::TestPlan> = report.tests.iter().map(|t| t.spec.clone()).collect();
+    let tests: Vec<records::VariantPlan> = report.tests.iter().map(|t| t.spec.clone()).collect();
     let seeds = report.seeds.clone();
 
     // Figure 5, one per test.
@@ -234,10 +238,15 @@ fn draw_figures(
     }
 
     // Figure 6: LSTM losses of the first seed that has them.
-    if tests.iter().any(|t| t.anticipation) {
+    if let Some(first) = tests.iter().find(|t| t.uses_lstm()) {
+        let base = first.baseline.clone().unwrap_or_default();
+        let inputs = first
+            .lstm_inputs
+            .clone()
+            .unwrap_or_else(|| "observed".into());
         let mut drawn = false;
         for &seed in &seeds {
-            let lstm = records::lstm_dir(dir, seed);
+            let lstm = records::lstm_dir(dir, seed, &base, &inputs);
             let mut robots = Vec::new();
             for k in 0..report.robots {
                 match records::read_losses(&lstm, k)? {
@@ -249,7 +258,9 @@ fn draw_figures(
                 continue;
             }
             let path = figures_dir.join("lstm_loss.png");
-            let title = format!("LSTM training and validation loss per epoch (seed {seed})");
+            let title = format!(
+                "LSTM training and validation loss per epoch (seed {seed}, {base}'s history, inputs {inputs})"
+            );
             figures::loss_figure(&path, &title, &robots)
                 .with_context(|| format!("cannot draw {}", path.display()))?;
             let caption = format!(
@@ -269,14 +280,14 @@ fn draw_figures(
     Ok(written)
 }
 
-/// "no anticipation" or "LSTM anticipation, manhattan".
-fn describe(spec: &records::TestPlan) -> String {
-    if spec.anticipation {
-        format!(
-            "LSTM anticipation, {}",
-            spec.metric.as_deref().unwrap_or("default metric")
-        )
-    } else {
-        "no anticipation".into()
+/// "no anticipation" or "lstm anticipation, metric manhattan, k 3".
+pub fn describe(spec: &records::VariantPlan) -> String {
+    if !spec.has_anticipation() {
+        return "no anticipation".into();
     }
+    let mut out = format!("{} anticipation", spec.anticipation);
+    for (k, v) in &spec.agent_options {
+        out += &format!(", {} {}", k.replace('_', " "), v.replace('_', " "));
+    }
+    out
 }

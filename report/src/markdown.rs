@@ -3,8 +3,10 @@
 use std::fmt::Write;
 use std::path::Path;
 
-use crate::analysis::{segment_label, tick_label, Comparison, Report, TestReport, Verdict, ALPHA};
-use crate::stats::{Estimate, TTest};
+use crate::analysis::{
+    segment_label, tick_label, Comparison, Report, TestReport, Verdict, ALPHA, ROLLING_TICKS,
+};
+use crate::stats::Estimate;
 
 const PAPER_TICKS: u64 = 100_000;
 
@@ -14,6 +16,17 @@ fn est(e: &Option<Estimate>, decimals: usize) -> String {
         Some(e) => match e.ci95 {
             Some(ci) => format!("{:.*} ± {:.*}", decimals, e.mean, decimals, ci),
             None => format!("{:.*}", decimals, e.mean),
+        },
+    }
+}
+
+/// A signed mean ± CI half-width ("−12.3 ± 4.5").
+fn signed_est(e: &Option<Estimate>, decimals: usize) -> String {
+    match e {
+        None => "–".into(),
+        Some(e) => match e.ci95 {
+            Some(ci) => format!("{:+.*} ± {:.*}", decimals, e.mean, decimals, ci),
+            None => format!("{:+.*}", decimals, e.mean),
         },
     }
 }
@@ -59,47 +72,51 @@ fn p_value(p: f64) -> String {
 }
 
 fn describe_test(t: &TestReport) -> (String, String) {
-    let lstm = if t.spec.anticipation { "yes" } else { "no" };
-    let metric = t
+    let anticipation = t.spec.anticipation.clone();
+    let options = t
         .spec
-        .metric
-        .clone()
-        .unwrap_or_else(|| "–".into())
-        .replace('_', " ");
-    (lstm.into(), metric)
+        .agent_options
+        .iter()
+        .map(|(k, v)| format!("{} {}", k.replace('_', " "), v.replace('_', " ")))
+        .collect::<Vec<_>>()
+        .join(", ");
+    (
+        anticipation,
+        if options.is_empty() {
+            "–".into()
+        } else {
+            options
+        },
+    )
 }
 
-fn verdict_text(c: &Comparison) -> String {
-    match (&c.verdict, &c.paired) {
-        (Verdict::CannotTest, _) => format!(
+fn verdict_text(c: &Comparison, paper: bool) -> String {
+    let window = &c.metrics[0];
+    let (Some(t), Some(holm)) = (&window.paired, window.holm_t_p) else {
+        return format!(
             "**cannot be tested** (n = {} paired seed{}; a test over seeds needs at least 2): \
              not established",
             c.seeds.len(),
             if c.seeds.len() == 1 { "" } else { "s" }
-        ),
-        (Verdict::Reproduced, Some(t)) => format!(
-            "**reproduced**: significant reduction (paired t-test over {} seeds, p = {} < {ALPHA})",
-            t.n,
-            p_value(t.p)
-        ),
-        (_, Some(t)) if t.mean_difference >= 0.0 && t.p < ALPHA => format!(
-            "**not reproduced**: significant *increase* (paired t-test over {} seeds, p = {})",
-            t.n,
-            p_value(t.p)
-        ),
-        (_, Some(t)) => format!(
-            "**not reproduced**: no significant reduction (paired t-test over {} seeds, p = {} ≥ {ALPHA})",
-            t.n,
-            p_value(t.p)
-        ),
-        (_, None) => "**not reproduced**".into(),
-    }
-}
-
-fn ttest_cell(t: &Option<TTest>) -> String {
-    match t {
-        None => "n < 2: –".into(),
-        Some(t) => format!("t = {:.2}, df = {:.1}, p = {}", t.t, t.df, p_value(t.p)),
+        );
+    };
+    let tests = format!(
+        "paired t-test over {} seeds, p = {}, Holm-adjusted {}",
+        t.n,
+        p_value(t.p),
+        p_value(holm)
+    );
+    let (word, paper_word) = match c.verdict {
+        Verdict::Reduction => ("significant reduction", "reproduced"),
+        Verdict::Increase => ("significant *increase*", "not reproduced"),
+        Verdict::NoSignificantDifference => ("no significant difference", "not reproduced"),
+        Verdict::CannotTest => ("cannot be tested", "not established"),
+    };
+    let compare = if holm < ALPHA { "<" } else { "≥" };
+    if paper {
+        format!("**{paper_word}**: {word} ({tests} {compare} {ALPHA})")
+    } else {
+        format!("**{word}** ({tests} {compare} {ALPHA})")
     }
 }
 
@@ -120,18 +137,27 @@ pub fn render(r: &Report, dir: &Path) -> String {
         .map(|(a, b)| segment_label(a, b))
         .unwrap_or_else(|| format!("{}–end", tick_label(cfg.window_start_tick)));
 
-    let _ = writeln!(w, "# Arena: the paper's Table 1 and figures, reproduced\n");
-    let _ = writeln!(
-        w,
-        "*Deep Reinforcement Learning with anticipatory reward in LSTM for Collision Avoidance of \
-         Mobile Robots*, §III and Table 1, rerun in Arena's simulator.\n"
-    );
+    let paper = cfg.name == "paper";
+    if paper {
+        let _ = writeln!(w, "# Arena: the paper's Table 1 and figures, reproduced\n");
+        let _ = writeln!(
+            w,
+            "*Deep Reinforcement Learning with anticipatory reward in LSTM for Collision Avoidance \
+             of Mobile Robots*, §III and Table 1, rerun in Arena's simulator.\n"
+        );
+    } else {
+        let _ = writeln!(w, "# Arena study: {}\n", cfg.name);
+        if !cfg.description.is_empty() {
+            let _ = writeln!(w, "{}\n", cfg.description);
+        }
+    }
     if r.quick {
         let _ = writeln!(
             w,
             "> **QUICK RUN — NOT the paper's length.** {} ticks per test instead of the paper's \
              100 000 (and a shortened LSTM training): the numbers below show that the pipeline \
-             works, not what the paper measured. Run `arena paper` without `--quick` for that.\n",
+             works, not what the paper measured. Run the same command without `--quick` for \
+             that.\n",
             ticks
         );
     } else if ticks != PAPER_TICKS {
@@ -142,11 +168,18 @@ pub fn render(r: &Report, dir: &Path) -> String {
             ticks
         );
     }
-    if let Some(turn) = Some(cfg.turn_radps).filter(|&t| t != crate::analysis::PAPER_TURN_RADPS) {
+    let other_turns: Vec<String> = cfg
+        .variants
+        .iter()
+        .filter(|v| v.turn_radps != crate::analysis::PAPER_TURN_RADPS)
+        .map(|v| format!("{} (±{} rad/s)", v.name, v.turn_radps))
+        .collect();
+    if !other_turns.is_empty() {
         let _ = writeln!(
             w,
-            "> **NOT the paper's actions:** the agents turn at ±{turn} rad/s instead of the \
-             paper's ±{} rad/s (`--turn-radps`), which changes what the robots can avoid.\n",
+            "> **NOT the paper's actions:** {} turn at another rate than the paper's ±{} rad/s \
+             (`turn_radps`), which changes what the robots can avoid.\n",
+            other_turns.join(", "),
             crate::analysis::PAPER_TURN_RADPS
         );
     }
@@ -178,7 +211,14 @@ pub fn render(r: &Report, dir: &Path) -> String {
         cfg.segment_ticks,
         window_label
     );
-    let _ = writeln!(w, "- Agents: {}; {} robots", cfg.agents, robots);
+    let languages: std::collections::BTreeSet<&str> =
+        cfg.variants.iter().map(|v| v.agents.as_str()).collect();
+    let _ = writeln!(
+        w,
+        "- Agents: {}; {} robots",
+        languages.into_iter().collect::<Vec<_>>().join(", "),
+        robots
+    );
     if r.total_stage_secs > 0.0 {
         let _ = writeln!(
             w,
@@ -202,7 +242,12 @@ pub fn render(r: &Report, dir: &Path) -> String {
          counted at onset) in the window. Ours: mean ± half-width of the 95 % confidence \
          interval over seeds (Student's t, n − 1 degrees of freedom; with n = 1 the value alone, \
          no interval). Segment: the most frequent optimum segment over seeds (seeds with it / \
-         seeds). Rewards: {}; standard deviations are population ones within the segment. Each \
+         seeds). Rewards: {}; *Std dev* is the population standard deviation of the per-tick \
+         reward within the segment, *Std roll.* that of its {ROLLING_TICKS}-tick rolling mean \
+         (full windows inside the segment). The reward of a tick is 1, −0.2 or −1, so a per-tick \
+         standard deviation at a mean of 0.9 is at least 0.33 (11/12 of the ticks at 1, the rest \
+         at −0.2): the paper's 0.01–0.08 at means of 0.90–0.98 are only possible as the standard \
+         deviation of a smoothed reward such as the rolling mean its Figure 5 plots. Each \
          seed's values are in the [appendix](#appendix-each-seed).\n",
         if agent {
             "as reported by the agents (computed on their noisy lidar)"
@@ -210,12 +255,15 @@ pub fn render(r: &Report, dir: &Path) -> String {
             "the agents' where reported, else the server's ground truth"
         }
     );
-    let mut header = String::from("| Test | LSTM | Metric | | Segment |");
+    let mut header = String::from("| Variant | Anticipation | Options | | Segment |");
     for k in 0..robots {
         let _ = write!(header, " Avg reward R{} |", k + 1);
     }
     for k in 0..robots {
         let _ = write!(header, " Std dev R{} |", k + 1);
+    }
+    for k in 0..robots {
+        let _ = write!(header, " Std roll. R{} |", k + 1);
     }
     let sum_label = (1..=robots)
         .map(|k| format!("R{k}"))
@@ -226,7 +274,7 @@ pub fn render(r: &Report, dir: &Path) -> String {
         " Collisions {sum_label} | Total collisions ({window_label}) |"
     );
     let _ = writeln!(w, "{header}");
-    let _ = writeln!(w, "|{}", "---|".repeat(7 + 2 * robots));
+    let _ = writeln!(w, "|{}", "---|".repeat(7 + 3 * robots));
     for t in &r.tests {
         let (lstm, metric) = describe_test(t);
         let name = &t.spec.name;
@@ -246,6 +294,9 @@ pub fn render(r: &Report, dir: &Path) -> String {
                 for e in &s.reward_std {
                     let _ = write!(row, " {} |", est(e, 2));
                 }
+                for e in &s.reward_rolling_std {
+                    let _ = write!(row, " {} |", est(e, 3));
+                }
                 let _ = write!(
                     row,
                     " {} | {} |",
@@ -258,7 +309,7 @@ pub fn render(r: &Report, dir: &Path) -> String {
                 let _ = writeln!(
                     w,
                     "| {name} | {lstm} | {metric} | ours | **no completed run** |{}",
-                    " – |".repeat(2 * robots + 2)
+                    " – |".repeat(3 * robots + 2)
                 );
             }
         }
@@ -270,6 +321,7 @@ pub fn render(r: &Report, dir: &Path) -> String {
             for k in 0..robots {
                 let _ = write!(row, " {} |", opt(p.reward_std.get(k).copied(), 2));
             }
+            let _ = write!(row, "{}", " |".repeat(robots));
             let _ = write!(
                 row,
                 " {:.0} | {:.0} |",
@@ -280,64 +332,122 @@ pub fn render(r: &Report, dir: &Path) -> String {
     }
     let _ = writeln!(w);
 
-    // Collisions against the baseline.
-    if let Some(base) = &r.baseline {
-        let _ = writeln!(w, "## Collisions against {base}\n");
+    // Variants against their baselines.
+    if !r.comparisons.is_empty() {
+        let _ = writeln!(w, "## Variants against their baselines\n");
         let _ = writeln!(
             w,
-            "Total collisions in the window ({window_label}) of each test against {base}, over \
-             the seeds where both runs completed. Mean change: the mean over seeds of each seed's \
-             relative change (seeds where {base} had no collision are left out of it); ratio of \
-             means: mean(test) / mean({base}) − 1. The verdict uses a two-sided **paired t-test** \
-             on the per-seed differences, at α = {ALPHA}: *reproduced* means a significant \
-             reduction, the direction the paper reports. {design} Welch's t-test (unpaired) is \
-             given beside it.\n",
-            design = pairing_design(base, &r.comparisons),
+            "Each variant against its baseline, over the seeds where both runs completed: the \
+             mean paired difference (variant − baseline) with its 95 % confidence interval \
+             (Student's t), the two-sided paired t-test and the Wilcoxon signed-rank test \
+             (zero differences dropped; exact null distribution without ties, else the normal \
+             approximation), each p also **Holm-adjusted across the study's {n} comparison(s)** \
+             of the same quantity, and the smallest true mean difference a paired t-test at \
+             α = {ALPHA} detects with {power:.0} % power with these seeds and this spread of the \
+             differences (*MDE*, noncentral t; unadjusted α). The verdict is on the window \
+             collisions (the paper's measure) from the Holm-adjusted paired t-test at \
+             α = {ALPHA}. {design}\n",
+            n = r.comparisons.len(),
+            power = crate::analysis::POWER * 100.0,
+            design = pairing_design(&r.comparisons),
         );
         let _ = writeln!(
             w,
-            "| Test | Seeds | {base} mean | Test mean | Mean change | Ratio of means | Paired t-test | Welch's t-test | Paper | Verdict |"
+            "| Variant | vs | Quantity | Seeds | Baseline | Variant | Difference (95 % CI) | Change | t-test p | Holm | Wilcoxon p | Holm | MDE (80 %) |"
         );
-        let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
         for c in &r.comparisons {
-            let short = match c.verdict {
-                Verdict::Reproduced => "reproduced",
-                Verdict::NotReproduced => "not reproduced",
-                Verdict::CannotTest => "cannot test (n < 2)",
-            };
-            let _ = writeln!(
-                w,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | **{short}** |",
-                c.test,
-                c.seeds.len(),
-                opt(crate::stats::mean(&c.baseline_collisions), 1),
-                opt(crate::stats::mean(&c.test_collisions), 1),
-                pct(c.mean_relative_change),
-                pct(c.ratio_of_means_change),
-                ttest_cell(&c.paired),
-                ttest_cell(&c.welch),
-                pct(c.paper_relative_change),
-            );
+            for (i, m) in c.metrics.iter().enumerate() {
+                let decimals = if m.metric == "mean_reward" { 4 } else { 1 };
+                let _ = writeln!(
+                    w,
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                    if i == 0 {
+                        format!("**{}**", c.test)
+                    } else {
+                        String::new()
+                    },
+                    if i == 0 {
+                        c.baseline.clone()
+                    } else {
+                        String::new()
+                    },
+                    m.label,
+                    m.seeds.len(),
+                    opt(m.baseline_mean, decimals),
+                    opt(m.variant_mean, decimals),
+                    signed_est(&m.difference, decimals),
+                    pct(m.relative_change),
+                    m.paired
+                        .as_ref()
+                        .map(|t| p_value(t.p))
+                        .unwrap_or_else(|| "–".into()),
+                    m.holm_t_p.map(p_value).unwrap_or_else(|| "–".into()),
+                    m.wilcoxon
+                        .as_ref()
+                        .map(|t| p_value(t.p_two_sided))
+                        .unwrap_or_else(|| "–".into()),
+                    m.holm_wilcoxon_p.map(p_value).unwrap_or_else(|| "–".into()),
+                    opt(m.mde80, decimals),
+                );
+            }
         }
         let _ = writeln!(w);
         for c in &r.comparisons {
-            let metric = r
-                .tests
-                .iter()
-                .find(|t| t.spec.name == c.test)
-                .map(|t| describe_test(t).1)
-                .unwrap_or_default();
+            let spec = r.tests.iter().find(|t| t.spec.name == c.test);
+            let what = spec.map(|t| crate::describe(&t.spec)).unwrap_or_default();
+            let window = &c.metrics[0];
+            let paper_part = match c.paper_relative_change {
+                Some(p) => format!("; the paper: {}", pct(Some(p))),
+                None => String::new(),
+            };
             let _ = writeln!(
                 w,
-                "- **{}** ({metric}): {} window collisions on average against {} for {base} \
-                 ({} by the ratio of means; the paper: {}) — {}.",
+                "- **{}** ({what}): {} window collisions on average against {} for {} ({} by \
+                 the ratio of means{paper_part}; smallest effect detectable at 80 % power: {}) \
+                 — {}.",
                 c.test,
-                opt(crate::stats::mean(&c.test_collisions), 1),
-                opt(crate::stats::mean(&c.baseline_collisions), 1),
-                pct(c.ratio_of_means_change),
-                pct(c.paper_relative_change),
-                verdict_text(c)
+                opt(window.variant_mean, 1),
+                opt(window.baseline_mean, 1),
+                c.baseline,
+                pct(window.relative_change),
+                match (window.mde80, window.baseline_mean) {
+                    (Some(m), Some(b)) if b > 0.0 =>
+                        format!("{m:.1}, {:.0} % of the baseline", 100.0 * m / b),
+                    (Some(m), _) => format!("{m:.1}"),
+                    _ => "–".into(),
+                },
+                verdict_text(c, paper && c.paper_relative_change.is_some())
             );
+        }
+        let _ = writeln!(w);
+    }
+
+    // Cr.
+    let with_cr: Vec<&TestReport> = r
+        .tests
+        .iter()
+        .filter(|t| t.summary.as_ref().is_some_and(|s| s.cr_reports > 0))
+        .collect();
+    if !with_cr.is_empty() {
+        let _ = writeln!(w, "## How often each Cr value occurred\n");
+        let _ = writeln!(
+            w,
+            "Share of the Cr values the agents reported (telemetry `cr`: the Cr computed at that \
+             tick, whichever transition it is credited to), over every seed, robot and tick of \
+             each variant.\n"
+        );
+        let _ = writeln!(w, "| Variant | Reports | Cr values (share) |");
+        let _ = writeln!(w, "|---|---|---|");
+        for t in with_cr {
+            let s = t.summary.as_ref().expect("filtered on it");
+            let shares = s
+                .cr_shares
+                .iter()
+                .map(|(v, share)| format!("{v:+} ({:.1} %)", share * 100.0))
+                .collect::<Vec<_>>()
+                .join(", ");
+            let _ = writeln!(w, "| {} | {} | {shares} |", t.spec.name, s.cr_reports);
         }
         let _ = writeln!(w);
     }
@@ -370,14 +480,15 @@ pub fn render(r: &Report, dir: &Path) -> String {
         );
         let _ = writeln!(
             w,
-            "| Seed | Robot | Epochs | Final train loss | Final val loss | Final val RMSE (m) | Test RMSE (m) | Constant-velocity RMSE (m) | Samples |"
+            "| LSTMs | Seed | Robot | Epochs | Final train loss | Final val loss | Final val RMSE (m) | Test RMSE (m) | Constant-velocity RMSE (m) | Samples |"
         );
-        let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|");
         for l in &r.lstm {
             let res = l.result.as_ref();
             let _ = writeln!(
                 w,
-                "| {} | R{} | {} | {} | {} | {} | {} | {} | {} |",
+                "| `{}` | {} | R{} | {} | {} | {} | {} | {} | {} | {} |",
+                l.group,
                 l.seed,
                 l.robot + 1,
                 l.epochs,
@@ -402,25 +513,31 @@ pub fn render(r: &Report, dir: &Path) -> String {
          and robot–wall onsets), self-identification accuracy in the anonymous pose list (over \
          all seeds' scored ticks), simulation speed.\n"
     );
-    let mut header = String::from("| Test | Runs | Collisions | Wall triggers | Contacts |");
+    let mut header = String::from(
+        "| Variant | Runs | Collisions | Wall triggers | All reflex triggers | Mean reward | Contacts |",
+    );
     for k in 0..robots {
         let _ = write!(header, " Self-id R{} |", k + 1);
     }
     let _ = writeln!(w, "{header} Ticks/s |");
-    let _ = writeln!(w, "|{}", "---|".repeat(6 + robots));
+    let _ = writeln!(w, "|{}", "---|".repeat(8 + robots));
     for t in &r.tests {
         match &t.summary {
             None => {
-                let _ = writeln!(w, "| {} | 0 |{}", t.spec.name, " – |".repeat(4 + robots));
+                let _ = writeln!(w, "| {} | 0 |{}", t.spec.name, " – |".repeat(6 + robots));
             }
             Some(s) => {
-                let collisions: Vec<f64> = t.seeds.iter().map(|x| x.collisions as f64).collect();
+                let of = |f: fn(&crate::analysis::SeedResult) -> Option<f64>| {
+                    crate::stats::estimate(&t.seeds.iter().filter_map(f).collect::<Vec<_>>())
+                };
                 let mut row = format!(
-                    "| {} | {} | {} | {} | {} |",
+                    "| {} | {} | {} | {} | {} | {} | {} |",
                     t.spec.name,
                     s.n,
-                    count(&crate::stats::estimate(&collisions)),
+                    count(&of(|x| Some(x.collisions as f64))),
                     count(&s.wall_triggers),
+                    count(&of(|x| Some(x.reflex_triggers as f64))),
+                    est(&of(|x| x.mean_reward), 4),
                     count(&s.contacts)
                 );
                 for a in &s.self_id_accuracy {
@@ -487,25 +604,32 @@ pub fn render(r: &Report, dir: &Path) -> String {
         }
         let _ = writeln!(w);
     }
-    // The plan as `paper.json` holds it (keys sorted, as a JSON object's), choices apart.
+    // The plan as `study.json` holds it (keys sorted, as a JSON object's), choices and the
+    // study file apart.
     let mut shown = serde_json::to_value(&r.config).unwrap_or_default();
     if let Some(obj) = shown.as_object_mut() {
         obj.remove("choices");
+        obj.remove("study_file");
     }
     let _ = writeln!(
         w,
-        "`paper.json` (the open choices are listed below):\n\n```json\n{}\n```\n",
+        "The study file:\n\n```toml\n{}\n```\n",
+        r.config.study_file.trim_end()
+    );
+    let _ = writeln!(
+        w,
+        "`study.json` (the open choices are listed below):\n\n```json\n{}\n```\n",
         serde_json::to_string_pretty(&shown).unwrap_or_default()
     );
     let _ = writeln!(
         w,
-        "Each run's resolved configuration is in its `config.toml` (`seed_<s>/<test>/config.toml`).\n"
+        "Each run's resolved configuration is in its `config.toml` (`seed_<s>/<variant>/config.toml`).\n"
     );
 
     // Open choices.
     let _ = writeln!(w, "## Choices the paper leaves open\n");
     if cfg.choices.is_empty() {
-        let _ = writeln!(w, "None recorded in `paper.json`.\n");
+        let _ = writeln!(w, "None recorded in `study.json`.\n");
     } else {
         let _ = writeln!(w, "| Choice | Value used |");
         let _ = writeln!(w, "|---|---|");
@@ -597,7 +721,7 @@ pub fn render(r: &Report, dir: &Path) -> String {
     }
     if !r.comparisons.is_empty() {
         let _ = writeln!(w, "### Per-seed relative change of the window collisions\n");
-        let _ = writeln!(w, "| Test | Seed | Baseline | Test | Change |");
+        let _ = writeln!(w, "| Variant | Seed | Baseline | Variant | Change |");
         let _ = writeln!(w, "|---|---|---|---|---|");
         for c in &r.comparisons {
             for (i, seed) in c.seeds.iter().enumerate() {
@@ -616,33 +740,36 @@ pub fn render(r: &Report, dir: &Path) -> String {
     md
 }
 
-/// What the pairing of the comparisons is, from the tests' draws (`TestPlan::draws`).
-fn pairing_design(base: &str, comparisons: &[crate::analysis::Comparison]) -> String {
-    let list = |common: bool| -> Vec<&str> {
+/// What the pairing of the comparisons is, from the variants' draws (`VariantPlan::draws`).
+fn pairing_design(comparisons: &[crate::analysis::Comparison]) -> String {
+    let list = |common: bool| -> Vec<String> {
         comparisons
             .iter()
             .filter(|c| c.common_draws == common)
-            .map(|c| c.test.as_str())
+            .map(|c| format!("{} (vs {})", c.test, c.baseline))
             .collect()
     };
     let (paired, by_index) = (list(true), list(false));
-    // "Test test4", "Tests test2 and test3", "Tests test2, test3 and test4".
-    let names = |tests: &[&str]| -> String {
+    let names = |tests: &[String]| -> String {
         match tests {
-            [one] => format!("Test {one}"),
-            [rest @ .., last] => format!("Tests {} and {last}", rest.join(", ")),
+            [one] => one.clone(),
+            [rest @ .., last] => format!("{} and {last}", rest.join(", ")),
             [] => String::new(),
         }
     };
     let mut out = String::new();
     if !paired.is_empty() {
         out += &format!(
-            "{} {} {base}'s draws: the runs of one seed have the same world seed, so the same \
-             spawn poses and lidar noise stream and the same agent seeds (initial weights, \
-             exploration and replay streams) — common random numbers, and the pairing removes \
-             the variance they share.",
+            "{} {} its baseline's draws: the runs of one seed have the same world seed, so \
+             the same spawn poses and lidar noise stream and the same agent seeds (initial \
+             weights, exploration and replay streams) — common random numbers, and the pairing \
+             removes the variance they share.",
             names(&paired),
-            if paired.len() == 1 { "has" } else { "have" },
+            if paired.len() == 1 {
+                "has"
+            } else {
+                "each have"
+            },
         );
     }
     if !by_index.is_empty() {
@@ -650,7 +777,7 @@ fn pairing_design(base: &str, comparisons: &[crate::analysis::Comparison]) -> St
             out.push(' ');
         }
         out += &format!(
-            "{} {} draws of {} own (a replicate), so against {base} the pairing is by seed \
+            "{} {} draws of {} own (a replicate), so against the baseline the pairing is by seed \
              index only and removes no variance.",
             names(&by_index),
             if by_index.len() == 1 { "has" } else { "have" },

@@ -1,4 +1,4 @@
-//! Reading the records of an `arena paper` directory: `paper.json`, `stages.json`, each run's
+//! Reading the records of a study directory: `study.json`, `stages.json`, each run's
 //! `summary.json`, `telemetry.csv`, `ticks.csv` and `config.toml`, and the LSTM stage's files.
 //!
 //! The record types are `arena-records`' (the writers use the same ones). A missing file is
@@ -13,8 +13,8 @@ use anyhow::{Context, Result};
 use arena_records::{read_csv, read_json, read_json_optional, TelemetryRow};
 
 pub use arena_records::{
-    EpochLoss, EventTotals, LstmOutcome, Metrics, PaperPlan, RobotSegment, RunStatus, RunSummary,
-    Segment, SelfIdScore, StageRecord, StageStatus, StagesFile, TestPlan, TickRow, Window,
+    EpochLoss, EventTotals, LstmOutcome, Metrics, RobotSegment, RunStatus, RunSummary, Segment,
+    SelfIdScore, StageRecord, StageStatus, StagesFile, StudyPlan, TickRow, VariantPlan, Window,
     LOSSES_FILE_SUFFIX,
 };
 
@@ -26,9 +26,12 @@ pub fn run_dir(dir: &Path, seed: u64, test: &str) -> PathBuf {
     dir.join(format!("seed_{seed}")).join(test)
 }
 
-/// Paths of a seed's LSTM directory.
-pub fn lstm_dir(dir: &Path, seed: u64) -> PathBuf {
-    dir.join(format!("seed_{seed}")).join("lstm")
+/// A seed's directory of the LSTMs trained on `baseline`'s history with `inputs` (`observed`
+/// or `action`): `seed_<s>/lstm/<baseline>-<inputs>`.
+pub fn lstm_dir(dir: &Path, seed: u64, baseline: &str, inputs: &str) -> PathBuf {
+    dir.join(format!("seed_{seed}"))
+        .join("lstm")
+        .join(format!("{baseline}-{inputs}"))
 }
 
 fn read_optional(path: &Path) -> Result<Option<String>> {
@@ -39,9 +42,9 @@ fn read_optional(path: &Path) -> Result<Option<String>> {
     }
 }
 
-/// `DIR/paper.json` (required: `arena paper` writes it before anything runs).
-pub fn read_paper(dir: &Path) -> Result<PaperPlan> {
-    Ok(read_json(&dir.join("paper.json"))?)
+/// `DIR/study.json` (required: `arena study` and `arena paper` write it before anything runs).
+pub fn read_study(dir: &Path) -> Result<StudyPlan> {
+    Ok(read_json(&dir.join("study.json"))?)
 }
 
 /// `DIR/stages.json`, if present.
@@ -114,6 +117,36 @@ pub fn read_telemetry_rewards(run: &Path) -> Result<Option<Vec<RewardSeries>>> {
             .map(|v| v.into_iter().map(|(_, t, r)| (t, r)).collect())
             .collect(),
     ))
+}
+
+/// What one robot's agent reported over a run (`telemetry.csv`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RobotTelemetry {
+    /// (tick, reward), in tick order.
+    pub rewards: RewardSeries,
+    /// Every Cr the agent reported, in tick order.
+    pub cr: Vec<f64>,
+}
+
+/// Per robot, the rewards and Cr values its agent reported. `None` when the file is missing.
+pub fn read_telemetry(run: &Path) -> Result<Option<Vec<RobotTelemetry>>> {
+    let Some(rows) = read_csv::<TelemetryRow>(&run.join("telemetry.csv"))? else {
+        return Ok(None);
+    };
+    let mut out: Vec<RobotTelemetry> = Vec::new();
+    for row in rows {
+        if out.len() <= row.robot {
+            out.resize_with(row.robot + 1, RobotTelemetry::default);
+        }
+        let robot = &mut out[row.robot];
+        if let Some(r) = row.telemetry.reward {
+            robot.rewards.push((row.telemetry.tick, r));
+        }
+        if let Some(cr) = row.telemetry.cr {
+            robot.cr.push(cr);
+        }
+    }
+    Ok(Some(out))
 }
 
 /// Per robot, its rows of `ticks.csv` in tick order. `None` when the file is missing.

@@ -9,9 +9,9 @@ use std::path::{Path, PathBuf};
 
 use arena_records::{
     optimum_segment, read_json, write_json_atomic, AgentLanguage, Choice, CsvRecord, EpochLoss,
-    EventTotals, LstmOutcome, LstmSettings, Metrics, PaperPlan, Reflex, RobotSegment, RunStatus,
-    RunSummary, Segment, SelfIdScore, StageRecord, StageStatus, StagesFile, TelemetryRow, TestPlan,
-    TickRow, Window, SCHEMA_VERSION,
+    EventTotals, LstmOutcome, LstmSettings, Metrics, Reflex, RobotSegment, RunStatus, RunSummary,
+    Segment, SelfIdScore, StageRecord, StageStatus, StagesFile, StudyPlan, TelemetryRow, TickRow,
+    VariantPlan, Window, SCHEMA_VERSION,
 };
 use arena_report::analysis::Verdict;
 use arena_report::write_report;
@@ -247,7 +247,36 @@ fn write_lstm(dir: &Path, seed: u64, robots: &[usize]) {
     }
 }
 
-fn paper_plan(seeds: &[u64], quick: bool) -> PaperPlan {
+/// The paper's four tests, as `studies/paper.toml` plans them.
+fn paper_variants(seeds: &[u64]) -> Vec<VariantPlan> {
+    let test = |n: u32, metric: Option<&str>, draws: u32| VariantPlan {
+        name: format!("test{n}"),
+        agents: "rust".into(),
+        turn_radps: 0.15,
+        anticipation: if metric.is_some() { "lstm" } else { "none" }.into(),
+        agent_options: metric
+            .map(|m| {
+                [("metric".to_string(), m.to_string())]
+                    .into_iter()
+                    .collect()
+            })
+            .unwrap_or_default(),
+        world: BTreeMap::new(),
+        baseline: metric.map(|_| "test1".to_string()),
+        lstm_inputs: metric.map(|_| "observed".to_string()),
+        draws,
+        seeds: seeds.to_vec(),
+        paper_row: Some(format!("test{n}")),
+    };
+    vec![
+        test(1, None, 1),
+        test(2, Some("manhattan"), 1),
+        test(3, Some("squared_euclidean"), 1),
+        test(4, Some("squared_euclidean"), 4),
+    ]
+}
+
+fn paper_plan(seeds: &[u64], quick: bool) -> StudyPlan {
     let versions: BTreeMap<String, Value> = [
         ("arena", Value::from("0.1.0")),
         ("protocol", Value::from(1)),
@@ -261,18 +290,19 @@ fn paper_plan(seeds: &[u64], quick: bool) -> PaperPlan {
         item: item.into(),
         value: value.into(),
     };
-    PaperPlan {
+    StudyPlan {
         schema_version: SCHEMA_VERSION,
         command: "arena paper --out DIR".into(),
+        name: "paper".into(),
+        description: "The paper's four tests.".into(),
+        study_file: "name = \"paper\"\n".into(),
         seeds: seeds.to_vec(),
         ticks: TICKS,
         segment_ticks: SEGMENT,
         window_start_tick: WINDOW,
         quick,
-        agents: "rust".into(),
-        turn_radps: 0.15,
         lstm: lstm_settings(),
-        tests: TestPlan::paper_tests(),
+        variants: paper_variants(seeds),
         versions,
         choices: vec![
             choice("LSTM split", "chronological 80/20"),
@@ -282,14 +312,14 @@ fn paper_plan(seeds: &[u64], quick: bool) -> PaperPlan {
 }
 
 fn write_paper(dir: &Path, seeds: &[u64], quick: bool) {
-    write_json_atomic(&dir.join("paper.json"), &paper_plan(seeds, quick)).unwrap();
+    write_json_atomic(&dir.join("study.json"), &paper_plan(seeds, quick)).unwrap();
 }
 
 /// Stages and their wall times, per seed (611 s).
 const STAGES: [(&str, f64); 6] = [
     ("test1", 70.0),
-    ("lstm_robot_0", 150.0),
-    ("lstm_robot_1", 150.0),
+    ("lstm_test1_observed_robot_0", 150.0),
+    ("lstm_test1_observed_robot_1", 150.0),
     ("test2", 80.0),
     ("test3", 80.0),
     ("test4", 81.0),
@@ -359,7 +389,11 @@ fn full_dir(name: &str) -> PathBuf {
                 },
             );
         }
-        write_lstm(&dir.join(format!("seed_{seed}/lstm")), seed, &[0, 1]);
+        write_lstm(
+            &dir.join(format!("seed_{seed}/lstm/test1-observed")),
+            seed,
+            &[0, 1],
+        );
     }
     dir
 }
@@ -404,7 +438,7 @@ fn report_of_a_complete_directory() {
 
     // Comparisons: test4 − test1 = −50, −58, −59: paired t = −55.667 / (4.933 / √3).
     let c4 = r.comparisons.iter().find(|c| c.test == "test4").unwrap();
-    assert_eq!(c4.verdict, Verdict::Reproduced);
+    assert_eq!(c4.verdict, Verdict::Reduction);
     let paired = c4.paired.as_ref().unwrap();
     let d = [-50.0f64, -58.0, -59.0];
     let md_ = d.iter().sum::<f64>() / 3.0;
@@ -418,7 +452,7 @@ fn report_of_a_complete_directory() {
     let mean_rel = (-0.5 + (52.0 / 110.0 - 1.0) + (61.0 / 120.0 - 1.0)) / 3.0;
     assert!(close(c4.mean_relative_change.unwrap(), mean_rel));
     let c2 = r.comparisons.iter().find(|c| c.test == "test2").unwrap();
-    assert_eq!(c2.verdict, Verdict::NotReproduced);
+    assert_eq!(c2.verdict, Verdict::NoSignificantDifference);
     assert!(c2.paired.as_ref().unwrap().p > 0.5);
     assert!(c2.welch.is_some());
 
@@ -436,8 +470,8 @@ fn report_of_a_complete_directory() {
     // The markdown says what a researcher needs.
     for needle in [
         "## Table 1",
-        "| paper | 70k–80k | 0.90 | 0.95 | 0.07 | 0.05 | 25 | 204 |",
-        "| paper | 60k–70k | 0.93 | 0.95 | 0.04 | 0.03 | 11 | 91 |",
+        "| paper | 70k–80k | 0.90 | 0.95 | 0.07 | 0.05 | | | 25 | 204 |",
+        "| paper | 60k–70k | 0.93 | 0.95 | 0.04 | 0.03 | | | 11 | 91 |",
         "ours (n = 3)",
         "700–800 (2/3)",
         "110.0 ± 24.8",
@@ -453,7 +487,7 @@ fn report_of_a_complete_directory() {
         "Nothing: every run and stage is complete.",
         "## Appendix: each seed",
         "Not the paper's length",
-        "| 0 | R1 | 10 | 0.1000 | 0.0800 | 0.0316 | 0.0500 | 0.0600 | 980 |",
+        "| `lstm/test1-observed` | 0 | R1 | 10 | 0.1000 | 0.0800 | 0.0316 | 0.0500 | 0.0600 | 980 |",
     ] {
         assert!(md.contains(needle), "report.md lacks `{needle}`:\n{md}");
     }
@@ -467,7 +501,7 @@ fn report_of_a_complete_directory() {
         json["tests"][0]["summary"]["window_collisions"]["mean"],
         110.0
     );
-    assert_eq!(json["comparisons"][2]["verdict"], "reproduced");
+    assert_eq!(json["comparisons"][2]["verdict"], "reduction");
     assert_eq!(json["tests"][3]["paper"]["window_collisions"], 85.0);
     fs::remove_dir_all(&dir).unwrap();
 }
@@ -512,8 +546,8 @@ fn report_with_missing_stages_is_still_written() {
             );
         }
     }
-    write_lstm(&dir.join("seed_0/lstm"), 0, &[0, 1]);
-    write_lstm(&dir.join("seed_1/lstm"), 1, &[0]);
+    write_lstm(&dir.join("seed_0/lstm/test1-observed"), 0, &[0, 1]);
+    write_lstm(&dir.join("seed_1/lstm/test1-observed"), 1, &[0]);
 
     let out = write_report(&dir).unwrap();
     let md = fs::read_to_string(&out.markdown).unwrap();
@@ -525,8 +559,8 @@ fn report_with_missing_stages_is_still_written() {
         "`seed_0/test4`: status `running` at tick 500 of 1000",
         "stage `test3` of seed 1: `failed` (robot_0's agent exited with status 1)",
         "stage `test4` of seed 1: `skipped` (needs seed 1 test3, which did not complete)",
-        "`seed_1/lstm/robot_1.safetensors`: missing",
-        "| test4 | yes | squared euclidean | ours | **no completed run** |",
+        "`seed_1/lstm/test1-observed/robot_1.safetensors`: missing",
+        "| test4 | lstm | metric squared euclidean | ours | **no completed run** |",
         "**cannot be tested** (n = 1 paired seed",
     ] {
         assert!(md.contains(needle), "report.md lacks `{needle}`:\n{md}");
@@ -553,10 +587,12 @@ fn report_with_missing_stages_is_still_written() {
 #[test]
 fn another_turn_rate_than_the_papers_is_flagged() {
     let dir = full_dir("turn");
-    let path = dir.join("paper.json");
-    let mut paper: PaperPlan = read_json(&path).unwrap();
+    let path = dir.join("study.json");
+    let mut paper: StudyPlan = read_json(&path).unwrap();
     for (turn, flagged) in [(0.15, false), (0.5, true)] {
-        paper.turn_radps = turn;
+        for v in &mut paper.variants {
+            v.turn_radps = turn;
+        }
         write_json_atomic(&path, &paper).unwrap();
         let out = write_report(&dir).unwrap();
         let md = fs::read_to_string(&out.markdown).unwrap();
@@ -565,7 +601,7 @@ fn another_turn_rate_than_the_papers_is_flagged() {
             flagged,
             "{turn}: {md}"
         );
-        assert_eq!(md.contains("±0.5 rad/s instead of"), flagged, "{turn}");
+        assert_eq!(md.contains("test1 (±0.5 rad/s)"), flagged, "{turn}");
     }
     fs::remove_dir_all(&dir).unwrap();
 }
@@ -576,7 +612,7 @@ fn a_directory_without_paper_json_is_an_error() {
     let dir = temp_dir("empty");
     let err = format!("{:#}", write_report(&dir).unwrap_err());
     assert!(
-        err.contains(&dir.join("paper.json").display().to_string()),
+        err.contains(&dir.join("study.json").display().to_string()),
         "{err}"
     );
     assert!(!dir.join("report.md").exists());
@@ -596,7 +632,7 @@ fn report_of_a_directory_with_only_paper_json() {
         "`stages.json` is missing",
         "`seed_0/test1`: missing (no `summary.json`)",
         "`seed_0/test4`: missing (no `summary.json`)",
-        "`seed_0/lstm/robot_0.safetensors`: missing",
+        "`seed_0/lstm/test1-observed/robot_0.safetensors`: missing",
         "No figure could be drawn",
     ] {
         assert!(md.contains(needle), "report.md lacks `{needle}`:\n{md}");
@@ -628,8 +664,8 @@ fn a_record_of_another_schema_version_is_refused() {
     write_json_atomic(&summary, &good).unwrap();
 
     // The other records of the directory, one at a time.
-    let paper = dir.join("paper.json");
-    let mut plan: PaperPlan = read_json(&paper).unwrap();
+    let paper = dir.join("study.json");
+    let mut plan: StudyPlan = read_json(&paper).unwrap();
     plan.schema_version = 999;
     write_json_atomic(&paper, &plan).unwrap();
     assert_refused(&dir, &paper, &["schema_version 999"]);
@@ -644,7 +680,7 @@ fn a_record_of_another_schema_version_is_refused() {
     file.schema_version = SCHEMA_VERSION;
     write_json_atomic(&stages, &file).unwrap();
 
-    let outcome = dir.join("seed_2/lstm/robot_1.json");
+    let outcome = dir.join("seed_2/lstm/test1-observed/robot_1.json");
     let mut lstm = lstm_outcome(2, 1);
     lstm.schema_version = 999;
     write_json_atomic(&outcome, &lstm).unwrap();

@@ -28,11 +28,14 @@ enum Cmd {
     Serve(ServeArgs),
     /// Run one experiment: the server plus one `arena-agent` process per robot.
     Run(RunArgs),
-    /// Reproduce the paper: tests 1–4 per seed (DQN, LSTMs, anticipation), then DIR/report.md.
+    /// Reproduce the paper: tests 1–4 per seed (DQN, LSTMs, anticipation), then DIR/report.md
+    /// (the study file studies/paper.toml).
     Paper(PaperArgs),
-    /// Recompute DIR/report.md and its figures from the records of an `arena paper` directory.
+    /// Run a study file: its baselines and variants per seed, then DIR/report.md.
+    Study(StudyArgs),
+    /// Recompute DIR/report.md and its figures from the records of a study directory.
     Report {
-        /// The `arena paper` output directory.
+        /// The `arena study` / `arena paper` output directory.
         dir: PathBuf,
     },
 }
@@ -42,15 +45,6 @@ struct PaperArgs {
     /// Number of seeds (0 … N−1); each changes spawn poses, lidar noise and agents' draws.
     #[arg(long, default_value_t = 1)]
     seeds: u64,
-    /// Ticks per test (default 100 000, the paper's; 20 000 with --quick).
-    #[arg(long)]
-    ticks: Option<u64>,
-    /// A small version (20 000 ticks, 5 LSTM epochs): minutes, not the paper's length.
-    #[arg(long)]
-    quick: bool,
-    /// LSTM epochs (default 50, the paper's; 5 with --quick).
-    #[arg(long)]
-    epochs: Option<usize>,
     /// Turn rate of the agents' turning actions in rad/s: [-turn, 0, +turn] (default the
     /// paper's 0.15; at 0.25 m/s that is a 1.67 m turning radius in a 2.5 m arena).
     #[arg(long, default_value_t = arena_core::TURN_RADPS)]
@@ -58,7 +52,42 @@ struct PaperArgs {
     /// Agents' language: rust, python, or mixed.
     #[arg(long, value_enum, default_value = "rust")]
     agents: run::AgentKind,
-    /// Output directory (default runs/paper-<id>); run again with the same one to resume.
+    #[command(flatten)]
+    common: StudyFlags,
+}
+
+#[derive(Args)]
+struct StudyArgs {
+    /// The study file (TOML: a baseline and variants; see studies/ and docs/design.md §5.9).
+    #[arg(value_name = "FILE")]
+    file: PathBuf,
+    /// Number of seeds (0 … N−1; default the study file's).
+    #[arg(long)]
+    seeds: Option<u64>,
+    /// Turn rate in rad/s of every variant that does not set its own (default the file's).
+    #[arg(long)]
+    turn_radps: Option<f64>,
+    /// Agents' language of every variant that does not set its own: rust, python, or mixed.
+    #[arg(long, value_enum)]
+    agents: Option<run::AgentKind>,
+    #[command(flatten)]
+    common: StudyFlags,
+}
+
+/// The flags of `arena paper` and `arena study` alike.
+#[derive(Args)]
+struct StudyFlags {
+    /// Ticks per run (default the study file's: 100 000, the paper's; 20 000 with --quick).
+    #[arg(long)]
+    ticks: Option<u64>,
+    /// The study file's small version (20 000 ticks, 5 LSTM epochs unless it says otherwise):
+    /// minutes, not the paper's length.
+    #[arg(long)]
+    quick: bool,
+    /// LSTM epochs (default 50, the paper's; 5 with --quick).
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Output directory (default runs/<study>-<id>); run again with the same one to resume.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Stages at once (default: the number of cores).
@@ -310,57 +339,99 @@ fn real_main() -> Result<()> {
             report(&outcome);
         }
         Cmd::Paper(args) => {
-            if !(args.turn_radps.is_finite() && args.turn_radps >= 0.0) {
-                anyhow::bail!("--turn-radps must be a finite rate >= 0");
-            }
-            let base = match &args.config {
-                Some(path) => ServerConfig::from_file(path)?,
-                None => ServerConfig::default(),
-            };
-            let config = overrides::apply(&base, &args.set)?;
-            config.validate()?;
-            let agents = run::AgentLaunch::resolve(args.agents, args.agent_bin, args.python)?;
-            let out = args.out.unwrap_or_else(|| {
-                PathBuf::from("runs").join(format!(
-                    "paper-{}",
-                    run::run_id(0).trim_end_matches("-seed0")
-                ))
-            });
-            let jobs = args.jobs.unwrap_or_else(|| {
-                std::thread::available_parallelism()
-                    .map(|n| n.get())
-                    .unwrap_or(1)
-            });
-            if args.quick {
-                eprintln!("--quick: a small version of the protocol, NOT the paper's length");
-            }
-            let started = std::time::Instant::now();
-            let report = arena_server::paper::paper(
-                arena_server::paper::PaperOptions {
-                    turn_radps: args.turn_radps,
-                    seeds: args.seeds,
-                    ticks: args.ticks,
-                    quick: args.quick,
-                    epochs: args.epochs,
-                    out,
-                    jobs,
-                    agents,
-                    config,
-                    progress_bar: !args.quiet,
-                },
-                cancel_on_ctrl_c(),
+            let study = arena_server::study::StudyFile::parse(arena_server::study::PAPER_STUDY)?;
+            run_study(
+                study,
+                arena_server::study::PAPER_STUDY.to_string(),
+                Some(args.seeds),
+                Some(args.turn_radps),
+                Some(args.agents),
+                args.common,
             )?;
-            println!(
-                "done in {:.1} s; report: {}",
-                started.elapsed().as_secs_f64(),
-                report.display()
-            );
+        }
+        Cmd::Study(args) => {
+            let (study, text) = arena_server::study::StudyFile::read(&args.file)?;
+            run_study(
+                study,
+                text,
+                args.seeds,
+                args.turn_radps,
+                args.agents,
+                args.common,
+            )?;
         }
         Cmd::Report { dir } => {
             let report = arena_server::report::write(&dir)?;
             println!("report: {}", report.display());
         }
     }
+    Ok(())
+}
+
+/// `arena paper` and `arena study`: checks the flags, runs (or resumes) the study, prints where
+/// the report is.
+fn run_study(
+    study: arena_server::study::StudyFile,
+    study_text: String,
+    seeds: Option<u64>,
+    turn_radps: Option<f64>,
+    agents_kind: Option<run::AgentKind>,
+    args: StudyFlags,
+) -> Result<()> {
+    if turn_radps.is_some_and(|t| !(t.is_finite() && t >= 0.0)) {
+        anyhow::bail!("--turn-radps must be a finite rate >= 0");
+    }
+    let base = match &args.config {
+        Some(path) => ServerConfig::from_file(path)?,
+        None => ServerConfig::default(),
+    };
+    let config = overrides::apply(&base, &args.set)?;
+    config.validate()?;
+    // The launch's kind is only a default: each variant's language is in the plan.
+    let agents = run::AgentLaunch::resolve(
+        agents_kind.unwrap_or(run::AgentKind::Rust),
+        args.agent_bin,
+        args.python,
+    )?;
+    let out = args.out.unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!(
+            "{}-{}",
+            study.name,
+            run::run_id(0).trim_end_matches("-seed0")
+        ))
+    });
+    let jobs = args.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    if args.quick {
+        eprintln!("--quick: the study's small version, NOT the paper's length");
+    }
+    let started = std::time::Instant::now();
+    let report = arena_server::study::study(
+        arena_server::study::StudyOptions {
+            study,
+            study_text,
+            seeds,
+            ticks: args.ticks,
+            quick: args.quick,
+            epochs: args.epochs,
+            turn_radps,
+            agents_kind: agents_kind.map(|k| k.as_str().to_string()),
+            out,
+            jobs,
+            agents,
+            config,
+            progress_bar: !args.quiet,
+        },
+        cancel_on_ctrl_c(),
+    )?;
+    println!(
+        "done in {:.1} s; report: {}",
+        started.elapsed().as_secs_f64(),
+        report.display()
+    );
     Ok(())
 }
 

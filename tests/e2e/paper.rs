@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use arena_records::{PaperPlan, RunStatus, StageStatus, StagesFile};
+use arena_records::{RunStatus, StageStatus, StagesFile, StudyPlan};
 use arena_tests::{bin, Proc};
 
 fn paper(out: &std::path::Path, tag: &str) -> Proc {
@@ -47,8 +47,8 @@ fn paper_quick_runs_every_stage_once_and_writes_the_report() {
     assert_eq!(
         names,
         [
-            "lstm_robot_0",
-            "lstm_robot_1",
+            "lstm_test1_observed_robot_0",
+            "lstm_test1_observed_robot_1",
             "test1",
             "test2",
             "test3",
@@ -69,7 +69,7 @@ fn paper_quick_runs_every_stage_once_and_writes_the_report() {
             "ten segments at any length"
         );
     }
-    let plan: PaperPlan = arena_records::read_json(&out.join("paper.json")).unwrap();
+    let plan: StudyPlan = arena_records::read_json(&out.join("study.json")).unwrap();
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(plan.quick);
     assert!(plan.choices.len() >= 10, "the open choices are listed");
@@ -84,10 +84,14 @@ fn paper_quick_runs_every_stage_once_and_writes_the_report() {
     let agent_seed = |test: &str, robot: usize| {
         let path = out.join(format!("seed_0/{test}/robot_{robot}/agent.json"));
         let record: arena_records::AgentRecord = arena_records::read_json(&path).unwrap();
-        record.options["seed"].clone()
+        // The seed of the initial weights, as the agent reports having used it.
+        let weights = record.hyperparameters["dqn"]["seed"].clone();
+        assert!(weights.is_u64(), "{path:?}: {weights}");
+        (record.options["seed"].clone(), weights)
     };
-    for spec in &plan.tests {
-        let shares = spec.draws == plan.tests[0].draws;
+    assert_eq!(plan.name, "paper");
+    for spec in &plan.variants {
+        let shares = spec.draws == plan.variants[0].draws;
         assert_eq!(world(&spec.name) == world("test1"), shares, "{}", spec.name);
         for robot in 0..2 {
             assert_eq!(
@@ -99,15 +103,15 @@ fn paper_quick_runs_every_stage_once_and_writes_the_report() {
         }
     }
     assert_eq!(
-        plan.tests.iter().map(|t| t.draws).collect::<Vec<_>>(),
+        plan.variants.iter().map(|t| t.draws).collect::<Vec<_>>(),
         [1, 1, 1, 4]
     );
     assert!(
-        report.contains("Tests test2 and test3 have test1's draws"),
+        report.contains("test2 (vs test1) and test3 (vs test1) each have its baseline's draws"),
         "{report}"
     );
     assert!(
-        report.contains("Test test4 has draws of its own"),
+        report.contains("test4 (vs test1) has draws of its own"),
         "{report}"
     );
     // Tests 3 and 4 repeat one configuration with different draws: they must differ.
@@ -142,7 +146,7 @@ fn paper_quick_runs_every_stage_once_and_writes_the_report() {
     let mtime = |p: &std::path::Path| std::fs::metadata(p).unwrap().modified().unwrap();
     let before = [
         mtime(&out.join("seed_0/test1/ticks.csv")),
-        mtime(&out.join("seed_0/lstm/robot_0.safetensors")),
+        mtime(&out.join("seed_0/lstm/test1-observed/robot_0.safetensors")),
     ];
     let mut second = paper(&out, "second");
     assert!(
@@ -152,7 +156,7 @@ fn paper_quick_runs_every_stage_once_and_writes_the_report() {
     );
     let after = [
         mtime(&out.join("seed_0/test1/ticks.csv")),
-        mtime(&out.join("seed_0/lstm/robot_0.safetensors")),
+        mtime(&out.join("seed_0/lstm/test1-observed/robot_0.safetensors")),
     ];
     assert_eq!(before, after, "a finished stage was run again");
     let again = arena_records::read_json::<StagesFile>(&out.join("stages.json"))

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use arena_records::{
     read_csv, read_json, write_json_atomic, AgentRecord, CsvRecord, EpochLoss, JsonRecord,
-    LstmOutcome, PaperPlan, RunSummary, SegmentRow, StagesFile, TelemetryRow, TickRow,
+    LstmOutcome, RunSummary, SegmentRow, StagesFile, StudyPlan, TelemetryRow, TickRow,
 };
 
 /// Reads `path` as `T`, writes it again beside it and compares the bytes.
@@ -42,14 +42,45 @@ fn csv_round_trip<T: CsvRecord>(path: &Path) -> Vec<T> {
     rows
 }
 
-/// Checks every record of the `arena paper` directory `out` (one seed, two robots).
+/// The LSTM directories (`lstm/<baseline>-<inputs>`) a seed of `plan` has.
+fn lstm_groups(plan: &StudyPlan, seed: u64) -> Vec<String> {
+    let mut groups: Vec<String> = plan
+        .variants
+        .iter()
+        .filter(|v| v.uses_lstm() && v.seeds.contains(&seed))
+        .map(|v| {
+            format!(
+                "lstm/{}-{}",
+                v.baseline.as_deref().unwrap(),
+                v.lstm_inputs.as_deref().unwrap()
+            )
+        })
+        .collect();
+    groups.sort();
+    groups.dedup();
+    groups
+}
+
+/// Checks every record of the study directory `out` (`arena study` or `arena paper`; two
+/// robots).
 pub fn every_record_round_trips(out: &Path) {
-    let plan: PaperPlan = json_round_trip(&out.join("paper.json"));
+    let plan: StudyPlan = json_round_trip(&out.join("study.json"));
     let stages: StagesFile = json_round_trip(&out.join("stages.json"));
-    assert_eq!(stages.stages.len(), plan.tests.len() + 2);
+    let expected: usize = plan
+        .seeds
+        .iter()
+        .map(|&s| {
+            plan.variants
+                .iter()
+                .filter(|v| v.seeds.contains(&s))
+                .count()
+                + 2 * lstm_groups(&plan, s).len()
+        })
+        .sum();
+    assert_eq!(stages.stages.len(), expected);
     for seed in &plan.seeds {
         let seed_dir = out.join(format!("seed_{seed}"));
-        for test in &plan.tests {
+        for test in plan.variants.iter().filter(|v| v.seeds.contains(seed)) {
             let run: PathBuf = seed_dir.join(&test.name);
             let summary: RunSummary = json_round_trip(&run.join("summary.json"));
             let robots = summary.robot_count;
@@ -67,8 +98,11 @@ pub fn every_record_round_trips(out: &Path) {
                     .all(|r| r.telemetry.reward.is_some() || r.telemetry.tick == 0),
                 "rewards from tick 1"
             );
-            if test.anticipation {
+            if test.uses_lstm() {
                 assert!(telemetry.iter().any(|r| r.telemetry.prediction.is_some()));
+            }
+            if test.has_anticipation() {
+                assert!(telemetry.iter().any(|r| r.telemetry.cr.is_some()));
             }
             // segments.csv is the per-robot view of the summary's segments, row for row.
             let segments: Vec<SegmentRow> = csv_round_trip(&run.join("segments.csv"));
@@ -88,17 +122,20 @@ pub fn every_record_round_trips(out: &Path) {
                     json_round_trip(&run.join(format!("robot_{robot}/agent.json")));
                 assert_eq!(agent.robot, robot);
                 assert_eq!(agent.options["policy"], "dqn");
-                assert_eq!(agent.options["turn_radps"], plan.turn_radps);
+                assert_eq!(agent.options["turn_radps"], test.turn_radps);
                 assert!(
                     !agent.hyperparameters.is_empty(),
                     "a learner lists its settings"
                 );
             }
         }
-        for robot in 0..2 {
-            let model = seed_dir.join(format!("lstm/robot_{robot}.safetensors"));
+        for (group, robot) in lstm_groups(&plan, *seed)
+            .into_iter()
+            .flat_map(|g| [(g.clone(), 0), (g, 1)])
+        {
+            let model = seed_dir.join(format!("{group}/robot_{robot}.safetensors"));
             let outcome: LstmOutcome = json_round_trip(&model.with_extension("json"));
-            assert_eq!(outcome.settings, plan.lstm);
+            assert_eq!(outcome.settings.epochs, plan.lstm.epochs);
             let losses: Vec<EpochLoss> = csv_round_trip(&PathBuf::from(format!(
                 "{}{}",
                 model.display(),

@@ -1,7 +1,8 @@
-//! The stages of `arena paper` for one seed: test 1 (DQN, every agent records its history) →
-//! one `train-lstm` per robot on its own test-1 history → tests 2–4 with LSTM anticipation.
-//! Each stage is real processes (a server and one agent per robot, or `train-lstm`); whether a
-//! stage is complete is read from its records alone.
+//! The stages of a study for one seed: each baseline run (DQN, every agent recording its
+//! history when a variant needs LSTMs trained on it) → one `train-lstm` per robot and kind of
+//! LSTM inputs on its own history of that baseline → the variants' runs. Each stage is real
+//! processes (a server and one agent per robot, or `train-lstm`); whether a stage is complete
+//! is read from its records alone.
 
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
@@ -11,61 +12,122 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use arena_core::{derive_seed, SeedPurpose};
-use arena_records::{LstmOutcome, PaperPlan, RunStatus, RunSummary, LOSSES_FILE_SUFFIX};
+use arena_records::{LstmOutcome, RunStatus, RunSummary, StudyPlan, LOSSES_FILE_SUFFIX};
 use arena_transport::ConnectArgs;
 
 use super::scheduler::Stages;
 use crate::config::ServerConfig;
-use crate::run::{self, AgentLaunch, RunOptions};
+use crate::run::{self, AgentKind, AgentLaunch, RunOptions};
 
-/// How this module derives its seeds, as recorded in `paper.json`'s choices.
+/// How this module derives its seeds, as recorded in `study.json`'s choices.
 pub const SEEDS_CHOICE: &str =
-    "every seed from arena_core::derive_seed(parent, purpose, index): world seed of a test = \
-     derive_seed(seed, World, draws) (tests 1-3: draws 1, common random numbers; test 4: 4, a \
-     replicate); agent k's = derive_seed(world seed, Agent, k) \
-     (run::agent_seed); robot k's train-lstm = derive_seed(seed, Lstm, k)";
+    "every seed from arena_core::derive_seed(parent, purpose, index): world seed of a variant's \
+     run = derive_seed(seed, World, draws) (variants of equal draws — by default all, 1 — share \
+     it: common random numbers; the paper's test 4 has draws 4, a replicate); agent k's = \
+     derive_seed(world seed, Agent, k) (run::agent_seed); robot k's train-lstm = \
+     derive_seed(seed, Lstm, k)";
 
-/// One stage of the protocol.
+/// One stage of the study.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Task {
-    /// Test `test` (an index into the plan's tests) of seed `seed`.
+    /// Variant `variant` (an index into the plan's variants) on seed `seed`.
     Run {
         /// Seed.
         seed: u64,
-        /// Index into [`PaperPlan::tests`].
-        test: usize,
+        /// Index into [`StudyPlan::variants`].
+        variant: usize,
     },
-    /// The LSTM of robot `robot`, trained on its history of the seed's first test.
+    /// The LSTM of robot `robot`, trained on its history of baseline `baseline` (an index into
+    /// the plan's variants) of seed `seed`, with inputs `action` (else `observed`).
     Lstm {
         /// Seed.
         seed: u64,
+        /// Index of the baseline variant.
+        baseline: usize,
+        /// Action-conditioned inputs.
+        action: bool,
         /// Robot.
         robot: usize,
     },
 }
 
-/// The protocol's stages in one output directory.
-pub struct Paper {
-    /// The plan (as in `paper.json`).
-    pub plan: PaperPlan,
+/// The study's stages in one output directory.
+pub struct Study {
+    /// The plan (as in `study.json`).
+    pub plan: StudyPlan,
     /// The output directory.
     pub out: PathBuf,
-    /// Base server configuration (seed and lengths are set per stage).
+    /// Base server configuration (seed and lengths are set per stage, variants add theirs).
     pub config: ServerConfig,
-    /// How agents and trainings are started.
+    /// How agents and trainings are started (the kind is set per variant).
     pub agents: AgentLaunch,
     /// Robots per run.
     pub robots: usize,
 }
 
-impl Paper {
-    /// Every task of the plan, in a good start order (per seed: test 1, the LSTMs, the rest).
+fn inputs_name(action: bool) -> &'static str {
+    if action {
+        "action"
+    } else {
+        "observed"
+    }
+}
+
+/// The LSTM directory of a baseline and kind of inputs within a seed directory:
+/// `lstm/<baseline>-<inputs>`.
+pub fn lstm_dir_name(baseline: &str, inputs: &str) -> String {
+    format!("lstm/{baseline}-{inputs}")
+}
+
+impl Study {
+    /// The LSTM kinds (baseline index, action inputs) that variant `variant` needs.
+    fn lstm_of(&self, variant: usize) -> Option<(usize, bool)> {
+        let v = &self.plan.variants[variant];
+        if !v.uses_lstm() {
+            return None;
+        }
+        let base = self.variant_index(v.baseline.as_deref()?)?;
+        Some((base, v.lstm_inputs.as_deref() == Some("action")))
+    }
+
+    fn variant_index(&self, name: &str) -> Option<usize> {
+        self.plan.variants.iter().position(|v| v.name == name)
+    }
+
+    /// Whether the agents of `variant`'s run on `seed` record their history (some variant of
+    /// that seed trains LSTMs on it).
+    fn records_history(&self, variant: usize, seed: u64) -> bool {
+        (0..self.plan.variants.len()).any(|i| {
+            self.plan.variants[i].seeds.contains(&seed)
+                && self.lstm_of(i).is_some_and(|(b, _)| b == variant)
+        })
+    }
+
+    /// Every task of the plan, in a good start order: per seed, the baselines, the LSTMs, the
+    /// variants.
     pub fn tasks(&self) -> Vec<Task> {
         let mut tasks = Vec::new();
+        let variants = &self.plan.variants;
         for &seed in &self.plan.seeds {
-            tasks.push(Task::Run { seed, test: 0 });
-            tasks.extend((0..self.robots).map(|robot| Task::Lstm { seed, robot }));
-            tasks.extend((1..self.plan.tests.len()).map(|test| Task::Run { seed, test }));
+            let here: Vec<usize> = (0..variants.len())
+                .filter(|&i| variants[i].seeds.contains(&seed))
+                .collect();
+            let baselines = here.iter().filter(|&&i| variants[i].baseline.is_none());
+            tasks.extend(baselines.map(|&variant| Task::Run { seed, variant }));
+            let mut lstms: Vec<(usize, bool)> =
+                here.iter().filter_map(|&i| self.lstm_of(i)).collect();
+            lstms.sort_unstable();
+            lstms.dedup();
+            for (baseline, action) in lstms {
+                tasks.extend((0..self.robots).map(|robot| Task::Lstm {
+                    seed,
+                    baseline,
+                    action,
+                    robot,
+                }));
+            }
+            let rest = here.iter().filter(|&&i| variants[i].baseline.is_some());
+            tasks.extend(rest.map(|&variant| Task::Run { seed, variant }));
         }
         tasks
     }
@@ -74,59 +136,66 @@ impl Paper {
         self.out.join(format!("seed_{seed}"))
     }
 
-    /// The run directory of test `test` of seed `seed`.
-    pub fn run_dir(&self, seed: u64, test: usize) -> PathBuf {
-        self.seed_dir(seed).join(&self.plan.tests[test].name)
+    /// The run directory of variant `variant` on seed `seed`.
+    pub fn run_dir(&self, seed: u64, variant: usize) -> PathBuf {
+        self.seed_dir(seed).join(&self.plan.variants[variant].name)
     }
 
-    /// The LSTM model file of robot `robot` of seed `seed`; its outcome is
-    /// `model.with_extension("json")`.
-    pub fn model_path(&self, seed: u64, robot: usize) -> PathBuf {
-        self.seed_dir(seed)
-            .join("lstm")
+    fn lstm_dir(&self, seed: u64, baseline: usize, action: bool) -> PathBuf {
+        self.seed_dir(seed).join(lstm_dir_name(
+            &self.plan.variants[baseline].name,
+            inputs_name(action),
+        ))
+    }
+
+    /// The LSTM model file of robot `robot` trained on `baseline`'s history of seed `seed`;
+    /// its outcome is `model.with_extension("json")`.
+    pub fn model_path(&self, seed: u64, baseline: usize, action: bool, robot: usize) -> PathBuf {
+        self.lstm_dir(seed, baseline, action)
             .join(format!("robot_{robot}.safetensors"))
+    }
+
+    fn launch(&self, variant: usize) -> Result<AgentLaunch> {
+        let kind = match self.plan.variants[variant].agents.as_str() {
+            "rust" => AgentKind::Rust,
+            "python" => AgentKind::Python,
+            "mixed" => AgentKind::Mixed,
+            other => bail!("unknown agents {other:?}"),
+        };
+        Ok(AgentLaunch {
+            kind,
+            ..self.agents.clone()
+        })
     }
 
     fn execute_run(
         &self,
         seed: u64,
-        test: usize,
+        variant: usize,
         progress: &Arc<AtomicU64>,
         cancel: &Arc<AtomicBool>,
     ) -> Result<()> {
-        let dir = self.run_dir(seed, test);
+        let dir = self.run_dir(seed, variant);
         if dir.exists() {
             // An unfinished run (killed, failed): start it again from scratch.
             std::fs::remove_dir_all(&dir)
                 .with_context(|| format!("cannot clear {}", dir.display()))?;
         }
-        let plan_test = &self.plan.tests[test];
-        let mut config = self.config.clone();
-        config.sim.seed = derive_seed(seed, SeedPurpose::World, u64::from(plan_test.draws));
+        let v = &self.plan.variants[variant];
+        let assignments: Vec<String> = v.world.iter().map(|(k, x)| format!("{k}={x}")).collect();
+        let mut config = crate::overrides::apply(&self.config, &assignments)?;
+        config.sim.seed = derive_seed(seed, SeedPurpose::World, u64::from(v.draws));
         config.run.ticks = self.plan.ticks;
         config.run.segment_ticks = self.plan.segment_ticks;
         config.run.window_start_tick = self.plan.window_start_tick;
-        let mut agent_args: Vec<String> = vec![
-            "--policy".into(),
-            "dqn".into(),
-            "--turn-radps".into(),
-            self.plan.turn_radps.to_string(),
-        ];
-        if plan_test.anticipation {
+        let mut agent_args = v.agent_args();
+        if let Some((baseline, action)) = self.lstm_of(variant) {
             let model = self
-                .seed_dir(seed)
-                .join("lstm")
+                .lstm_dir(seed, baseline, action)
                 .join("robot_{robot}.safetensors");
-            agent_args.extend([
-                "--anticipation".into(),
-                "lstm".into(),
-                "--model".into(),
-                model.display().to_string(),
-            ]);
-            if let Some(metric) = &plan_test.metric {
-                agent_args.extend(["--metric".into(), metric.clone()]);
-            }
-        } else {
+            agent_args.extend(["--model".into(), model.display().to_string()]);
+        }
+        if self.records_history(variant, seed) {
             agent_args.extend(["--record".into(), "{run}/robot_{robot}/history.csv".into()]);
         }
         let outcome = run::run(
@@ -137,7 +206,7 @@ impl Paper {
                     ..ConnectArgs::default()
                 },
                 out_dir: Some(dir.clone()),
-                agents: self.agents.clone(),
+                agents: self.launch(variant)?,
                 agent_args,
                 progress_bar: false,
                 progress: Some(progress.clone()),
@@ -156,11 +225,20 @@ impl Paper {
         Ok(())
     }
 
-    fn execute_lstm(&self, seed: u64, robot: usize, progress: &AtomicU64) -> Result<()> {
+    fn execute_lstm(&self, task: Task, progress: &AtomicU64) -> Result<()> {
+        let Task::Lstm {
+            seed,
+            baseline,
+            action,
+            robot,
+        } = task
+        else {
+            bail!("not an LSTM task");
+        };
         let history = self
-            .run_dir(seed, 0)
+            .run_dir(seed, baseline)
             .join(format!("robot_{robot}/history.csv"));
-        let model = self.model_path(seed, robot);
+        let model = self.model_path(seed, baseline, action, robot);
         std::fs::create_dir_all(model.parent().expect("model path has a parent"))?;
         let losses = PathBuf::from(format!("{}{LOSSES_FILE_SUFFIX}", model.display()));
         let outcome_path = model.with_extension("json");
@@ -168,7 +246,8 @@ impl Paper {
             let _ = std::fs::remove_file(stale);
         }
         let lstm = &self.plan.lstm;
-        let mut command = self.agents.train_command(robot);
+        // The baseline's language trains its LSTMs.
+        let mut command = self.launch(baseline)?.train_command(robot);
         command
             .arg("--data")
             .arg(&history)
@@ -193,6 +272,9 @@ impl Paper {
                 &derive_seed(seed, SeedPurpose::Lstm, robot as u64).to_string(),
             ])
             .arg("--quiet");
+        if action {
+            command.args(["--inputs", "action"]);
+        }
         if let Some(patience) = lstm.early_stopping {
             command.args(["--early-stopping", &patience.to_string()]);
         }
@@ -202,7 +284,7 @@ impl Paper {
             .stderr(Stdio::piped())
             .spawn()
             .context("cannot start train-lstm")?;
-        let weight = self.weight(Task::Lstm { seed, robot });
+        let weight = self.weight(task);
         let status = loop {
             if let Some(status) = child.try_wait()? {
                 break status;
@@ -228,7 +310,8 @@ impl Paper {
         let outcome: LstmOutcome = arena_records::read_json(&outcome_path)
             .context("train-lstm exited without its outcome record")?;
         tracing::info!(
-            "seed {seed}: LSTM of robot {robot}: test RMSE {:?} m",
+            "seed {seed}: LSTM of robot {robot} on {}: test RMSE {:?} m",
+            self.plan.variants[baseline].name,
             outcome.test_rmse_m
         );
         progress.store(weight, Ordering::Relaxed);
@@ -251,23 +334,54 @@ pub fn completed_lstm(model: &Path) -> Option<f64> {
     model.is_file().then_some(outcome.wall_secs)
 }
 
-impl Stages for Paper {
+impl Stages for Study {
     type Task = Task;
 
     fn deps(&self, task: Task) -> Vec<Task> {
         match task {
-            Task::Run { test: 0, .. } => vec![],
-            Task::Lstm { seed, .. } => vec![Task::Run { seed, test: 0 }],
-            Task::Run { seed, .. } => (0..self.robots)
-                .map(|robot| Task::Lstm { seed, robot })
-                .collect(),
+            Task::Lstm { seed, baseline, .. } => vec![Task::Run {
+                seed,
+                variant: baseline,
+            }],
+            Task::Run { seed, variant } => {
+                let v = &self.plan.variants[variant];
+                match (self.lstm_of(variant), v.baseline.as_deref()) {
+                    (Some((baseline, action)), _) => (0..self.robots)
+                        .map(|robot| Task::Lstm {
+                            seed,
+                            baseline,
+                            action,
+                            robot,
+                        })
+                        .collect(),
+                    // A comparison needs no order; running the baseline first keeps a
+                    // partial study's comparisons complete.
+                    (None, Some(name)) => self
+                        .variant_index(name)
+                        .map(|b| vec![Task::Run { seed, variant: b }])
+                        .unwrap_or_default(),
+                    (None, None) => vec![],
+                }
+            }
         }
     }
 
     fn label(&self, task: Task) -> (u64, String) {
         match task {
-            Task::Run { seed, test } => (seed, self.plan.tests[test].name.clone()),
-            Task::Lstm { seed, robot } => (seed, format!("lstm_robot_{robot}")),
+            Task::Run { seed, variant } => (seed, self.plan.variants[variant].name.clone()),
+            Task::Lstm {
+                seed,
+                baseline,
+                action,
+                robot,
+            } => (
+                seed,
+                format!(
+                    "lstm_{}_{}_robot_{robot}",
+                    self.plan.variants[baseline].name,
+                    inputs_name(action)
+                ),
+            ),
         }
     }
 
@@ -282,8 +396,15 @@ impl Stages for Paper {
 
     fn finished(&self, task: Task) -> Option<f64> {
         match task {
-            Task::Run { seed, test } => completed_run(&self.run_dir(seed, test), self.plan.ticks),
-            Task::Lstm { seed, robot } => completed_lstm(&self.model_path(seed, robot)),
+            Task::Run { seed, variant } => {
+                completed_run(&self.run_dir(seed, variant), self.plan.ticks)
+            }
+            Task::Lstm {
+                seed,
+                baseline,
+                action,
+                robot,
+            } => completed_lstm(&self.model_path(seed, baseline, action, robot)),
         }
     }
 
@@ -294,8 +415,8 @@ impl Stages for Paper {
         cancel: &Arc<AtomicBool>,
     ) -> Result<()> {
         match task {
-            Task::Run { seed, test } => self.execute_run(seed, test, progress, cancel),
-            Task::Lstm { seed, robot } => self.execute_lstm(seed, robot, progress),
+            Task::Run { seed, variant } => self.execute_run(seed, variant, progress, cancel),
+            Task::Lstm { .. } => self.execute_lstm(task, progress),
         }
     }
 }

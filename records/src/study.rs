@@ -1,0 +1,189 @@
+//! `study.json` (the protocol of an `arena study` or `arena paper` directory, written before
+//! anything runs) and `stages.json` (each stage's status and wall time).
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::json::JsonRecord;
+use crate::LstmSettings;
+
+/// One variant of a study: a configuration of the agents and the world, run on some seeds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VariantPlan {
+    /// The directory name of the variant's runs (`seed_<s>/<name>`), e.g. `test1` or `sqe_k3`.
+    pub name: String,
+    /// Agents' language: `rust`, `python` or `mixed`.
+    pub agents: String,
+    /// Turn rate of the agents' turning actions in rad/s (the paper's 0.15).
+    pub turn_radps: f64,
+    /// Anticipation: `none`, `lstm` (the LSTM's prediction) or `hindsight` (the positions
+    /// observed at the predicted tick: a control without prediction error).
+    pub anticipation: String,
+    /// Every other agent option, by its long name with underscores (`metric`, `k`,
+    /// `cr_credit`, `danger_threshold`, …), passed to the agents as `--name value`.
+    pub agent_options: BTreeMap<String, String>,
+    /// World settings over the base configuration, as `SECTION.KEY` → value (`arena run
+    /// --set`).
+    pub world: BTreeMap<String, String>,
+    /// The variant this one is compared with, and whose history of the same seed trains its
+    /// LSTMs; `None` for a baseline.
+    pub baseline: Option<String>,
+    /// What the LSTMs are trained on, with LSTM anticipation: `observed` (the history as
+    /// recorded) or `action` (each row's velocity replaced by the one that followed it, for
+    /// action-aware anticipation).
+    pub lstm_inputs: Option<String>,
+    /// The variant's draws: the runs of one seed whose variants have the same `draws` share
+    /// every random number (world seed `derive_seed(seed, World, draws)`: spawn poses, the
+    /// world's noise stream, and through it the agents' seeds — initial weights, exploration
+    /// and replay streams). Common random numbers make a comparison between such variants
+    /// paired for real.
+    pub draws: u32,
+    /// The seeds this variant runs (a subset of the study's).
+    pub seeds: Vec<u64>,
+    /// The paper's Table 1 row this variant's configuration corresponds to (`test1` …
+    /// `test4`), shown beside it.
+    pub paper_row: Option<String>,
+}
+
+impl VariantPlan {
+    /// Whether the agents use an LSTM (and so need the LSTMs trained on the baseline's
+    /// history).
+    pub fn uses_lstm(&self) -> bool {
+        self.anticipation == "lstm"
+    }
+
+    /// Whether Cr enters the agents' Bellman target (LSTM or hindsight).
+    pub fn has_anticipation(&self) -> bool {
+        self.anticipation != "none"
+    }
+
+    /// The options given to every agent of the variant's runs (model and recording apart),
+    /// as command-line arguments, in a fixed order (`--turn-radps`, `--anticipation`, then
+    /// the other options by name).
+    pub fn agent_args(&self) -> Vec<String> {
+        let mut args = vec![
+            "--policy".to_string(),
+            "dqn".to_string(),
+            "--turn-radps".to_string(),
+            self.turn_radps.to_string(),
+        ];
+        if self.has_anticipation() {
+            args.extend(["--anticipation".to_string(), self.anticipation.clone()]);
+        }
+        for (key, value) in &self.agent_options {
+            args.push(format!("--{}", key.replace('_', "-")));
+            args.push(value.clone());
+        }
+        args
+    }
+}
+
+/// A choice the paper leaves open, with the value used.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Choice {
+    /// What is chosen.
+    pub item: String,
+    /// The value used here.
+    pub value: String,
+}
+
+/// `DIR/study.json`: the whole protocol of a study (`arena paper`: the paper's), written before
+/// anything runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyPlan {
+    /// [`crate::SCHEMA_VERSION`].
+    pub schema_version: u32,
+    /// The command line that wrote this plan.
+    pub command: String,
+    /// The study's name (`paper` for `arena paper`).
+    pub name: String,
+    /// What the study asks, from its file.
+    pub description: String,
+    /// The study file as read (TOML text), so the directory says what was asked.
+    pub study_file: String,
+    /// Seeds, in order; the first one is drawn in the figures.
+    pub seeds: Vec<u64>,
+    /// Ticks per test.
+    pub ticks: u64,
+    /// Ticks per metrics segment.
+    pub segment_ticks: u64,
+    /// First tick of the late-run collision window.
+    pub window_start_tick: u64,
+    /// A small version of the protocol (not the paper's length).
+    pub quick: bool,
+    /// LSTM training (`inputs` is set per variant).
+    pub lstm: LstmSettings,
+    /// The variants, in order; every variant's baseline comes before it.
+    pub variants: Vec<VariantPlan>,
+    /// Software versions (`arena`, `commit`, `protocol`, `zenoh`, `rapier2d`).
+    pub versions: BTreeMap<String, serde_json::Value>,
+    /// Every choice the paper leaves open (docs/design.md §2), with the value used.
+    pub choices: Vec<Choice>,
+}
+
+impl JsonRecord for StudyPlan {}
+
+/// How a stage ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StageStatus {
+    /// Its records are complete on disk.
+    Done,
+    /// It ran and failed (`error` says why).
+    Failed,
+    /// Not run: a stage it needs failed.
+    Skipped,
+}
+
+impl std::fmt::Display for StageStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            StageStatus::Done => "done",
+            StageStatus::Failed => "failed",
+            StageStatus::Skipped => "skipped",
+        })
+    }
+}
+
+/// One stage's record in `stages.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageRecord {
+    /// Seed.
+    pub seed: u64,
+    /// A variant's name, or `lstm_<baseline>_<inputs>_robot_<k>`.
+    pub stage: String,
+    /// How it ended.
+    pub status: StageStatus,
+    /// Wall time of the stage (of the run that produced it, if resumed).
+    pub wall_secs: f64,
+    /// Why it failed or was skipped.
+    pub error: Option<String>,
+}
+
+/// `DIR/stages.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StagesFile {
+    /// [`crate::SCHEMA_VERSION`].
+    pub schema_version: u32,
+    /// Every stage that ended, sorted by (seed, stage).
+    pub stages: Vec<StageRecord>,
+}
+
+impl JsonRecord for StagesFile {}
+
+impl StagesFile {
+    /// A file with `stages`, sorted.
+    pub fn new(mut stages: Vec<StageRecord>) -> Self {
+        stages.sort_by(|a, b| (a.seed, &a.stage).cmp(&(b.seed, &b.stage)));
+        StagesFile {
+            schema_version: crate::SCHEMA_VERSION,
+            stages,
+        }
+    }
+}
