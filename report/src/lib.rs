@@ -237,6 +237,85 @@ fn draw_figures(
         add(report, path, caption);
     }
 
+    // Dose–response: window collisions against k, for variants that differ only in k.
+    let mut series: Vec<(String, String, figures::DoseSeries)> = Vec::new();
+    for t in report.tests.iter().filter(|t| t.spec.has_anticipation()) {
+        let Some(base) = t.spec.baseline.clone() else {
+            continue;
+        };
+        let Some(k) = t
+            .spec
+            .agent_options
+            .get("k")
+            .map_or(Some(1.0), |k| k.parse::<f64>().ok())
+        else {
+            continue;
+        };
+        let Some(window) = t.summary.as_ref().and_then(|s| s.window_collisions.clone()) else {
+            continue;
+        };
+        let mut rest = t.spec.clone();
+        rest.agent_options.remove("k");
+        let key = serde_json::to_string(&(
+            &rest.anticipation,
+            &rest.agent_options,
+            &rest.world,
+            &rest.lstm_inputs,
+            &rest.agents,
+            rest.turn_radps.to_string(),
+            &base,
+        ))?;
+        let point = figures::DosePoint {
+            x: k,
+            mean: window.mean,
+            ci95: window.ci95,
+        };
+        match series.iter_mut().find(|(k, _, _)| *k == key) {
+            Some((_, _, s)) => s.points.push(point),
+            None => series.push((
+                key,
+                base,
+                figures::DoseSeries {
+                    name: describe(&rest),
+                    points: vec![point],
+                },
+            )),
+        }
+    }
+    series.retain(|(_, _, s)| s.points.len() >= 2);
+    if let Some((_, base, _)) = series.first() {
+        let base = base.clone();
+        let baseline = report
+            .tests
+            .iter()
+            .find(|t| t.spec.name == base)
+            .and_then(|t| t.summary.as_ref()?.window_collisions.as_ref().map(|e| e.mean));
+        let lines: Vec<figures::DoseSeries> = series
+            .into_iter()
+            .filter(|(_, b, _)| *b == base)
+            .map(|(_, _, mut s)| {
+                s.points.sort_by(|a, b| a.x.total_cmp(&b.x));
+                s
+            })
+            .collect();
+        let path = figures_dir.join("dose_response.png");
+        figures::dose_response_figure(
+            &path,
+            "Window collisions against the weight k of Cr",
+            "k",
+            "robot-caused collisions in the window",
+            &lines,
+            baseline,
+        )
+        .with_context(|| format!("cannot draw {}", path.display()))?;
+        let caption = format!(
+            "Dose–response: robot-caused collisions in the window (mean ± 95 % CI over seeds) \
+             against the weight k of Cr, for the variants that differ only in k; dashed: \
+             {base}, without anticipation."
+        );
+        add(report, path, caption);
+    }
+
     // Figure 6: LSTM losses of the first seed that has them.
     if let Some(first) = tests.iter().find(|t| t.uses_lstm()) {
         let base = first.baseline.clone().unwrap_or_default();

@@ -58,7 +58,7 @@ struct PaperArgs {
 
 #[derive(Args)]
 struct StudyArgs {
-    /// The study file (TOML: a baseline and variants; see studies/ and docs/design.md §5.9).
+    /// The study file (TOML: a baseline and variants; see studies/ and docs/design.md §7.5).
     #[arg(value_name = "FILE")]
     file: PathBuf,
     /// Number of seeds (0 … N−1; default the study file's).

@@ -8,4 +8,5 @@ mod lockstep;
 mod paper;
 mod records;
 mod secure;
+mod study;
 mod support;

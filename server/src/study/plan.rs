@@ -16,7 +16,7 @@ use crate::run::AgentLaunch;
 /// The paper's study file (tests 1–4), which `arena paper` runs.
 pub const PAPER_STUDY: &str = include_str!("../../../studies/paper.toml");
 
-/// A study file: a baseline and its variants (docs/design.md §5.9 documents every key).
+/// A study file: a baseline and its variants (docs/design.md §7.5 documents every key).
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StudyFile {
@@ -556,6 +556,26 @@ mod tests {
         let quick = super::plan(&options(PAPER_STUDY, true)).unwrap();
         assert_eq!((quick.ticks, quick.lstm.epochs), (20_000, 5));
         assert_eq!(quick.window_start_tick, 8_000);
+    }
+
+    #[test]
+    fn the_checked_in_anticipation_study_plans() {
+        let text = include_str!("../../../studies/anticipation.toml");
+        let full = plan(&options(text, false)).unwrap();
+        assert_eq!(full.seeds.len(), 8);
+        assert_eq!(full.ticks, 100_000);
+        assert_eq!(full.lstm.epochs, 50);
+        let by = |name: &str| full.variants.iter().find(|v| v.name == name).unwrap();
+        assert_eq!(by("baseline").turn_radps, 0.5);
+        assert_eq!(by("sqe_k1_015").turn_radps, 0.15);
+        assert_eq!(by("sqe_k1_015").seeds.len(), 4);
+        assert_eq!(by("sqe_k1_015").baseline.as_deref(), Some("baseline_015"));
+        assert_eq!(by("sqe_k1_aware").lstm_inputs.as_deref(), Some("action"));
+        assert_eq!(by("sqe_k1_hindsight").lstm_inputs, None);
+        assert!(full.variants.iter().all(|v| v.draws == 1), "one paired design");
+        let quick = plan(&options(text, true)).unwrap();
+        assert_eq!((quick.seeds.len(), quick.ticks, quick.lstm.epochs), (2, 6000, 3));
+        assert_eq!(quick.variants.len(), 6, "five variants and their baseline");
     }
 
     #[test]

@@ -1,0 +1,175 @@
+//! `arena study FILE`: a small study with every kind of variant — LSTM anticipation with both
+//! kinds of LSTM inputs, hindsight, another k, world settings — at tiny sizes: its stages, its
+//! paired design and its report, from the records.
+
+use std::time::Duration;
+
+use arena_records::{AgentRecord, LstmOutcome, RunStatus, StageStatus, StagesFile, StudyPlan};
+use arena_tests::{bin, Proc};
+
+const STUDY: &str = r#"
+name = "e2e"
+description = "Every kind of variant, tiny."
+seeds = 2
+ticks = 2000
+turn_radps = 0.5
+[lstm]
+epochs = 2
+
+[[variant]]
+name = "base"
+
+[[variant]]
+name = "sqe"
+baseline = "base"
+anticipation = "lstm"
+agent = { metric = "squared_euclidean" }
+
+[[variant]]
+name = "sqe_k3"
+baseline = "base"
+anticipation = "lstm"
+agent = { metric = "squared_euclidean", k = 3 }
+
+[[variant]]
+name = "aware"
+baseline = "base"
+anticipation = "lstm"
+agent = { metric = "squared_euclidean", cr_credit = "chosen_action" }
+
+[[variant]]
+name = "hindsight"
+baseline = "base"
+anticipation = "hindsight"
+agent = { metric = "euclidean", danger_threshold = 0.33, caution_threshold = 0.555 }
+
+[[variant]]
+name = "noisy"
+baseline = "base"
+world = { "sim.lidar_noise_std_m" = 0.02 }
+seeds = 1
+"#;
+
+#[test]
+fn a_study_runs_shared_stages_once_pairs_its_variants_and_reports_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("e2e.toml");
+    std::fs::write(&file, STUDY).unwrap();
+    let out = tmp.path().join("study");
+    let args: Vec<String> = [
+        "study",
+        &file.display().to_string(),
+        "--jobs",
+        "2",
+        "--quiet",
+        "--out",
+        &out.display().to_string(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut study = Proc::start("arena study", &bin("arena"), &args, &out.with_extension("log"))
+        .unwrap();
+    let status = study.wait(Duration::from_secs(900)).unwrap();
+    assert!(status.success(), "{}", study.log_text());
+
+    crate::records::every_record_round_trips(&out);
+    let plan: StudyPlan = arena_records::read_json(&out.join("study.json")).unwrap();
+    assert_eq!(plan.study_file, STUDY, "the directory says what was asked");
+    let stages = arena_records::read_json::<StagesFile>(&out.join("stages.json"))
+        .unwrap()
+        .stages;
+    let names = |seed: u64| -> Vec<&str> {
+        stages
+            .iter()
+            .filter(|s| s.seed == seed)
+            .map(|s| s.stage.as_str())
+            .collect()
+    };
+    // One baseline run and one LSTM per robot and kind of inputs per seed, shared.
+    assert_eq!(
+        names(0),
+        [
+            "aware",
+            "base",
+            "hindsight",
+            "lstm_base_action_robot_0",
+            "lstm_base_action_robot_1",
+            "lstm_base_observed_robot_0",
+            "lstm_base_observed_robot_1",
+            "noisy",
+            "sqe",
+            "sqe_k3"
+        ]
+    );
+    assert_eq!(names(1).len(), 9, "noisy runs on one seed only");
+    assert!(stages.iter().all(|s| s.status == StageStatus::Done));
+
+    // The paired design: on one seed, every variant has the baseline's world seed and the
+    // same agent seeds, hence the same initial weights.
+    for seed in 0..2u64 {
+        let dir = out.join(format!("seed_{seed}"));
+        let world = |v: &str| arena_tests::summary(&dir.join(v)).unwrap().seed;
+        let agent = |v: &str, robot: usize| -> AgentRecord {
+            arena_records::read_json(&dir.join(format!("{v}/robot_{robot}/agent.json"))).unwrap()
+        };
+        for v in ["sqe", "sqe_k3", "aware", "hindsight", "noisy"] {
+            if seed == 1 && v == "noisy" {
+                continue;
+            }
+            assert_eq!(world(v), world("base"), "seed {seed} {v}");
+            for robot in 0..2 {
+                let (a, b) = (agent(v, robot), agent("base", robot));
+                assert_eq!(a.options["seed"], b.options["seed"]);
+                assert_eq!(
+                    a.hyperparameters["dqn"]["seed"], b.hyperparameters["dqn"]["seed"],
+                    "equal initial weights"
+                );
+            }
+        }
+        let aware = agent("aware", 0);
+        assert_eq!(aware.options["cr_credit"], "chosen_action");
+        assert_eq!(agent("hindsight", 1).options["anticipation"], "hindsight");
+        assert_eq!(agent("sqe_k3", 0).options["k"], 3.0);
+        let outcome: LstmOutcome = arena_records::read_json(
+            &dir.join("lstm/base-action/robot_0.json"),
+        )
+        .unwrap();
+        assert_eq!(
+            serde_json::to_value(&outcome.settings).unwrap()["inputs"],
+            "action"
+        );
+        for v in ["base", "sqe_k3", "aware", "hindsight"] {
+            let s = arena_tests::summary(&dir.join(v)).unwrap();
+            assert_eq!((s.status, s.ticks_completed), (RunStatus::Completed, 2000));
+        }
+    }
+    // The world setting reached the noisy variant's server, and only it.
+    let config = |v: &str| std::fs::read_to_string(out.join(format!("seed_0/{v}/config.toml")));
+    assert!(config("noisy").unwrap().contains("lidar_noise_std_m = 0.02"));
+    assert!(!config("base").unwrap().contains("lidar_noise_std_m = 0.02"));
+
+    // The report: every variant against its baseline, Holm-corrected, with Cr shares.
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let comparisons = report["comparisons"].as_array().unwrap();
+    assert_eq!(comparisons.len(), 5);
+    for c in comparisons {
+        assert_eq!(c["baseline"], "base");
+        assert_eq!(c["metrics"].as_array().unwrap().len(), 5);
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for needle in [
+        "# Arena study: e2e",
+        "## Variants against their baselines",
+        "Holm-adjusted across the study's 5 comparison(s)",
+        "Wilcoxon",
+        "## How often each Cr value occurred",
+        "MDE (80 %)",
+        "Std roll. R1",
+        "figures/dose_response.png",
+        "variant aware",
+    ] {
+        assert!(md.contains(needle), "report.md lacks `{needle}`:\n{md}");
+    }
+}
