@@ -4,6 +4,21 @@
 //! separation: −0.2 if `d < 0.225`, 0 if `d < 0.45`, +0.2 otherwise, and enters the Bellman target
 //! as `R_t + k·Cr + γ·max Q(s′)`. The squared-Euclidean metric compares d² (m²) against the same
 //! numbers, as the paper does: it is therefore the most lenient metric (d² < 0.225 ⇔ d < 0.474 m).
+//!
+//! # Variants: where Cr comes from and which transition it is credited to
+//! Two orthogonal settings of [`AnticipationConfig`], each the paper's (as implemented) by
+//! default. At observation t, with s_t the state, R_t the reward of a_{t−1} from this scan:
+//!
+//! | `source` / `credit` | `previous_action` (default) | `chosen_action` |
+//! |---|---|---|
+//! | `lstm` (default) | 1. predict positions at t+1 from the window ending at t → Cr_t; store (s_{t−1}, a_{t−1}, R_t, Cr_t, s_t) | 3. after a_t is chosen, predict t+1 from the window conditioned on a_t ([`crate::condition_on_action`]) → Cr_t^a, pending; at t+1 store (s_t, a_t, R_{t+1}, Cr_t^a, s_{t+1}) (Cr 0 if there was no full window at t) |
+//! | `hindsight` | 2. the transition formed at t is held back and stored at t+1 with Cr from the positions observed at t+1 (what 1 predicted at t); one transition is always pending and dropped at the end of a run | 4. store (s_{t−1}, a_{t−1}, R_t, Cr, s_t) with Cr from the positions observed at t |
+//!
+//! Hindsight positions are those of the tick's [`crate::HistoryRow`] (self, nearest other,
+//! f32) and need no model. A tick gap does not drop what is pending (2, 3): the learner keeps
+//! its previous (state, action) across a gap today, so the pending transition or Cr simply goes
+//! to the next transition formed, with the positions of the next observation. [`CrLedger`] holds
+//! this logic once for both agents.
 
 use std::fmt;
 use std::str::FromStr;
@@ -73,10 +88,129 @@ impl FromStr for Metric {
     }
 }
 
-/// Metric, thresholds, values and weight of Cr (the paper's by default).
+/// Where Cr's positions come from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CrSource {
+    /// The LSTM's prediction of the next tick's positions (the paper).
+    #[default]
+    Lstm,
+    /// A control: the positions actually observed at the tick the LSTM would predict (self
+    /// pose and nearest other of that tick's history row); needs no model.
+    Hindsight,
+}
+
+impl CrSource {
+    /// Every source.
+    pub const ALL: [CrSource; 2] = [CrSource::Lstm, CrSource::Hindsight];
+
+    /// The configuration spelling: `"lstm"` or `"hindsight"`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            CrSource::Lstm => "lstm",
+            CrSource::Hindsight => "hindsight",
+        }
+    }
+}
+
+/// Which transition a Cr is credited to.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CrCredit {
+    /// The paper as implemented: the Cr of a prediction made at t, before a_t is chosen, goes
+    /// to a_{t−1}'s transition (s_{t−1}, a_{t−1}, R_t, Cr, s_t).
+    #[default]
+    PreviousAction,
+    /// Action-aware: the Cr is about the action about to be applied and goes to that action's
+    /// transition.
+    ChosenAction,
+}
+
+impl CrCredit {
+    /// Every credit rule.
+    pub const ALL: [CrCredit; 2] = [CrCredit::PreviousAction, CrCredit::ChosenAction];
+
+    /// The configuration spelling: `"previous_action"` or `"chosen_action"`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            CrCredit::PreviousAction => "previous_action",
+            CrCredit::ChosenAction => "chosen_action",
+        }
+    }
+}
+
+impl fmt::Display for CrSource {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl fmt::Display for CrCredit {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A string that names no [`CrSource`].
+#[derive(Debug, Error, Clone, PartialEq, Eq)]
+#[error("unknown Cr source {0:?} (expected \"lstm\" or \"hindsight\")")]
+pub struct ParseCrSourceError(pub String);
+
+/// A string that names no [`CrCredit`].
+#[derive(Debug, Error, Clone, PartialEq, Eq)]
+#[error("unknown Cr credit {0:?} (expected \"previous_action\" or \"chosen_action\")")]
+pub struct ParseCrCreditError(pub String);
+
+impl FromStr for CrSource {
+    type Err = ParseCrSourceError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        CrSource::ALL
+            .into_iter()
+            .find(|m| m.as_str() == s)
+            .ok_or_else(|| ParseCrSourceError(s.to_owned()))
+    }
+}
+
+impl FromStr for CrCredit {
+    type Err = ParseCrCreditError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        CrCredit::ALL
+            .into_iter()
+            .find(|m| m.as_str() == s)
+            .ok_or_else(|| ParseCrCreditError(s.to_owned()))
+    }
+}
+
+/// An [`AnticipationConfig`] that cannot be used.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum AnticipationConfigError {
+    /// A threshold, a Cr value or k is NaN or infinite.
+    #[error("{name} must be finite, got {value}")]
+    NotFinite {
+        /// The field (its CLI spelling without dashes: `danger_threshold`, …).
+        name: &'static str,
+        /// The value.
+        value: f64,
+    },
+    /// `danger_threshold > caution_threshold`.
+    #[error("danger_threshold ({danger}) must not exceed caution_threshold ({caution})")]
+    ThresholdOrder {
+        /// `danger_threshold`.
+        danger: f64,
+        /// `caution_threshold`.
+        caution: f64,
+    },
+}
+
+/// Metric, thresholds, values and weight of Cr, its source and its credit (the paper's by
+/// default). Every field has a default, so older JSON without `source`/`credit` still reads.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct AnticipationConfig {
+    /// Where the positions come from (the LSTM by default).
+    pub source: CrSource,
+    /// Which transition the Cr goes to (a_{t−1}'s by default).
+    pub credit: CrCredit,
     /// How the predicted separation is measured.
     pub metric: Metric,
     /// Below this predicted separation: `danger_cr` (same number for every metric).
@@ -96,6 +230,8 @@ pub struct AnticipationConfig {
 impl Default for AnticipationConfig {
     fn default() -> Self {
         Self {
+            source: CrSource::Lstm,
+            credit: CrCredit::PreviousAction,
             metric: Metric::Euclidean,
             danger_threshold: 0.225,
             caution_threshold: 0.45,
@@ -108,6 +244,29 @@ impl Default for AnticipationConfig {
 }
 
 impl AnticipationConfig {
+    /// Checks that the thresholds, values and k are finite and `danger ≤ caution`.
+    pub fn validate(&self) -> Result<(), AnticipationConfigError> {
+        for (name, value) in [
+            ("danger_threshold", self.danger_threshold),
+            ("caution_threshold", self.caution_threshold),
+            ("danger_cr", self.danger_cr),
+            ("caution_cr", self.caution_cr),
+            ("clear_cr", self.clear_cr),
+            ("k", self.k),
+        ] {
+            if !value.is_finite() {
+                return Err(AnticipationConfigError::NotFinite { name, value });
+            }
+        }
+        if self.danger_threshold > self.caution_threshold {
+            return Err(AnticipationConfigError::ThresholdOrder {
+                danger: self.danger_threshold,
+                caution: self.caution_threshold,
+            });
+        }
+        Ok(())
+    }
+
     /// Cr for the predicted positions `p1` (me) and `p2` (the other); strict comparisons, a NaN
     /// separation reads as apart.
     pub fn cr(&self, p1: [f64; 2], p2: [f64; 2]) -> f64 {
@@ -130,6 +289,95 @@ impl AnticipationConfig {
     /// `k · Cr`, the shaping term added to R in the Bellman target.
     pub fn weighted(&self, cr: f64) -> f64 {
         self.k * cr
+    }
+}
+
+/// Routes each tick's Cr to its transition under a [`CrSource`] × [`CrCredit`] combination
+/// (the table of the module docs), for both agents: a transition `T` (without its Cr) formed at
+/// tick t goes in, a transition with the Cr it is credited with comes out, now or a tick later.
+///
+/// Per tick a learner calls, in this order: [`CrLedger::settle`] once (with the Cr computed
+/// before the action, if any, and the transition (s_{t−1}, a_{t−1}, R_t, ·, s_t) if there was a
+/// previous action), stores what it returns and trains if it stored; then, after choosing a_t,
+/// [`CrLedger::after_action`] once (with the action-conditioned Cr for `lstm` +
+/// `chosen_action`, else `None`).
+#[derive(Clone, Debug)]
+pub struct CrLedger<T> {
+    source: CrSource,
+    credit: CrCredit,
+    /// `hindsight` + `previous_action`: the transition formed last tick, awaiting its Cr.
+    held: Option<T>,
+    /// `lstm` + `chosen_action`: the Cr predicted for the action chosen last tick.
+    pending_cr: Option<f64>,
+}
+
+impl<T> CrLedger<T> {
+    /// An empty ledger for `source` × `credit`.
+    pub fn new(source: CrSource, credit: CrCredit) -> Self {
+        Self {
+            source,
+            credit,
+            held: None,
+            pending_cr: None,
+        }
+    }
+
+    /// The source.
+    pub fn source(&self) -> CrSource {
+        self.source
+    }
+
+    /// The credit rule.
+    pub fn credit(&self) -> CrCredit {
+        self.credit
+    }
+
+    /// Whether this tick's Cr is computed before the action (all but `lstm` + `chosen_action`):
+    /// from the LSTM (`lstm` + `previous_action`) or from this tick's observed positions
+    /// (`hindsight`).
+    pub fn cr_before_action(&self) -> bool {
+        !self.cr_after_action()
+    }
+
+    /// Whether this tick's Cr is predicted after the action, conditioned on it (`lstm` +
+    /// `chosen_action`).
+    pub fn cr_after_action(&self) -> bool {
+        self.source == CrSource::Lstm && self.credit == CrCredit::ChosenAction
+    }
+
+    /// Whether a transition is held back awaiting next tick's Cr (`hindsight` +
+    /// `previous_action`, after the first transition).
+    pub fn holds(&self) -> bool {
+        self.held.is_some()
+    }
+
+    /// At tick t, before the action: `cr_now` is the Cr computed now before the action (`None`
+    /// if none was: no model or no full window, or `lstm` + `chosen_action`), `formed` the
+    /// transition formed now. Returns the transition to store now with its Cr (0 where none
+    /// was computed), if any.
+    pub fn settle(&mut self, cr_now: Option<f64>, formed: Option<T>) -> Option<(T, f64)> {
+        match (self.source, self.credit) {
+            (CrSource::Hindsight, CrCredit::PreviousAction) => {
+                let out = self.held.take().map(|t| (t, cr_now.unwrap_or(0.0)));
+                if formed.is_some() {
+                    self.held = formed;
+                }
+                out
+            }
+            (CrSource::Lstm, CrCredit::ChosenAction) => {
+                let cr = self.pending_cr.take().unwrap_or(0.0);
+                formed.map(|t| (t, cr))
+            }
+            _ => formed.map(|t| (t, cr_now.unwrap_or(0.0))),
+        }
+    }
+
+    /// At tick t, after choosing a_t: the Cr predicted for a_t (`lstm` + `chosen_action`; `None`
+    /// without a full window, then that transition gets 0). Ignored for the other combinations.
+    pub fn after_action(&mut self, cr: Option<f64>) {
+        if self.cr_after_action() {
+            self.pending_cr = cr;
+        }
     }
 }
 
@@ -221,5 +469,136 @@ mod tests {
             "Euclidean".parse::<Metric>(),
             Err(ParseMetricError("Euclidean".into()))
         );
+    }
+
+    #[test]
+    fn source_and_credit_strings_and_serde() {
+        for s in CrSource::ALL {
+            assert_eq!(s.as_str().parse::<CrSource>(), Ok(s));
+            assert_eq!(serde_json::to_string(&s).unwrap(), format!("\"{s}\""));
+        }
+        for c in CrCredit::ALL {
+            assert_eq!(c.as_str().parse::<CrCredit>(), Ok(c));
+            assert_eq!(serde_json::to_string(&c).unwrap(), format!("\"{c}\""));
+        }
+        assert_eq!(
+            "Lstm".parse::<CrSource>(),
+            Err(ParseCrSourceError("Lstm".into()))
+        );
+        assert!("previous"
+            .parse::<CrCredit>()
+            .unwrap_err()
+            .to_string()
+            .contains("previous_action"));
+        // Old JSON (no source, no credit) reads with the defaults; new JSON round-trips.
+        let old: AnticipationConfig =
+            serde_json::from_str(r#"{"metric":"manhattan","k":0.5}"#).unwrap();
+        assert_eq!(old.source, CrSource::Lstm);
+        assert_eq!(old.credit, CrCredit::PreviousAction);
+        assert_eq!((old.metric, old.k), (Metric::Manhattan, 0.5));
+        let new = AnticipationConfig {
+            source: CrSource::Hindsight,
+            credit: CrCredit::ChosenAction,
+            ..AnticipationConfig::default()
+        };
+        let text = serde_json::to_string(&new).unwrap();
+        assert!(
+            text.contains(r#""source":"hindsight""#)
+                && text.contains(r#""credit":"chosen_action""#)
+        );
+        assert_eq!(
+            serde_json::from_str::<AnticipationConfig>(&text).unwrap(),
+            new
+        );
+        assert!(serde_json::from_str::<AnticipationConfig>(r#"{"source":"oracle"}"#).is_err());
+    }
+
+    #[test]
+    fn validation() {
+        assert_eq!(AnticipationConfig::default().validate(), Ok(()));
+        let equal = AnticipationConfig {
+            danger_threshold: 0.3,
+            caution_threshold: 0.3,
+            ..AnticipationConfig::default()
+        };
+        assert_eq!(equal.validate(), Ok(()));
+        let swapped = AnticipationConfig {
+            danger_threshold: 0.5,
+            ..AnticipationConfig::default()
+        };
+        assert!(matches!(
+            swapped.validate(),
+            Err(AnticipationConfigError::ThresholdOrder { .. })
+        ));
+        let nan = AnticipationConfig {
+            clear_cr: f64::NAN,
+            ..AnticipationConfig::default()
+        };
+        assert!(nan.validate().unwrap_err().to_string().contains("clear_cr"));
+        let inf = AnticipationConfig {
+            k: f64::INFINITY,
+            ..AnticipationConfig::default()
+        };
+        assert!(inf.validate().is_err());
+    }
+
+    /// Drives a ledger over ticks 0..5 as a learner does: at tick t the transition formed is
+    /// `t − 1` (a_{t−1}'s, none at t = 0), the Cr before the action is `before[t]`, after it
+    /// `after[t]`; returns (tick, transition, Cr) of every transition stored.
+    fn drive(
+        source: CrSource,
+        credit: CrCredit,
+        before: [Option<f64>; 5],
+        after: [Option<f64>; 5],
+    ) -> Vec<(u64, u64, f64)> {
+        let mut ledger = CrLedger::new(source, credit);
+        let mut out = Vec::new();
+        for t in 0..5u64 {
+            let formed = t.checked_sub(1);
+            let cr_now = if ledger.cr_before_action() {
+                before[t as usize]
+            } else {
+                None
+            };
+            if let Some((transition, cr)) = ledger.settle(cr_now, formed) {
+                out.push((t, transition, cr));
+            }
+            ledger.after_action(after[t as usize]);
+        }
+        out
+    }
+
+    #[test]
+    fn ledger_credits_each_combination() {
+        let before = [Some(0.1), Some(0.2), Some(0.3), Some(0.4), Some(0.5)];
+        let after = [Some(-1.0), None, Some(-3.0), Some(-4.0), Some(-5.0)];
+        // 1. lstm + previous_action: a_{t−1}'s transition at t with the Cr of t (0 without one).
+        let mut partial = before;
+        partial[2] = None;
+        assert_eq!(
+            drive(CrSource::Lstm, CrCredit::PreviousAction, partial, after),
+            vec![(1, 0, 0.2), (2, 1, 0.0), (3, 2, 0.4), (4, 3, 0.5)]
+        );
+        // 2. hindsight + previous_action: a_{t−1}'s transition formed at t, stored at t + 1
+        // with the Cr of t + 1; the last one (a_3's) stays held.
+        assert_eq!(
+            drive(CrSource::Hindsight, CrCredit::PreviousAction, before, after),
+            vec![(2, 0, 0.3), (3, 1, 0.4), (4, 2, 0.5)]
+        );
+        // 3. lstm + chosen_action: a_{t−1}'s transition at t with the Cr predicted after
+        // choosing a_{t−1} (0 where there was none: tick 1's).
+        assert_eq!(
+            drive(CrSource::Lstm, CrCredit::ChosenAction, before, after),
+            vec![(1, 0, -1.0), (2, 1, 0.0), (3, 2, -3.0), (4, 3, -4.0)]
+        );
+        // 4. hindsight + chosen_action: a_{t−1}'s transition at t with the Cr of t.
+        assert_eq!(
+            drive(CrSource::Hindsight, CrCredit::ChosenAction, before, after),
+            vec![(1, 0, 0.2), (2, 1, 0.3), (3, 2, 0.4), (4, 3, 0.5)]
+        );
+        let mut held = CrLedger::new(CrSource::Hindsight, CrCredit::PreviousAction);
+        assert!(held.settle(Some(0.2), None::<u8>).is_none() && !held.holds());
+        assert!(held.settle(Some(0.2), Some(1)).is_none() && held.holds());
+        assert!(held.cr_before_action() && !held.cr_after_action());
     }
 }

@@ -393,5 +393,110 @@ pub fn windows(rows: &[HistoryRow], len: usize) -> Vec<Window> {
         .collect()
 }
 
+/// What the LSTM's (v, ω) inputs mean: the velocity observed at each row's tick (the paper) or
+/// the velocity that follows each row's action (for action-aware Cr, [`crate::CrCredit`]).
+/// Recorded in a model's safetensors metadata (`"inputs"`, absent = observed) and in its
+/// `train-lstm` record.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LstmInputs {
+    /// Row j's own measured (v, ω) ([`windows`]).
+    #[default]
+    Observed,
+    /// Row j's (v, ω) replaced by row j+1's: the velocity after the action chosen at j
+    /// ([`action_conditioned_windows`], [`condition_on_action`]).
+    Action,
+}
+
+impl LstmInputs {
+    /// Every kind.
+    pub const ALL: [LstmInputs; 2] = [LstmInputs::Observed, LstmInputs::Action];
+
+    /// The spelling of `--inputs` and of the model metadata: `"observed"` or `"action"`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            LstmInputs::Observed => "observed",
+            LstmInputs::Action => "action",
+        }
+    }
+
+    /// The kind of a model file's `"inputs"` metadata (`None`, a file written before the
+    /// variants existed: observed).
+    pub fn from_metadata(value: Option<&str>) -> Result<Self, ParseLstmInputsError> {
+        value.map_or(Ok(LstmInputs::Observed), str::parse)
+    }
+}
+
+impl std::fmt::Display for LstmInputs {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A string that names no [`LstmInputs`].
+#[derive(Debug, Error, Clone, PartialEq, Eq)]
+#[error("unknown LSTM inputs {0:?} (expected \"observed\" or \"action\")")]
+pub struct ParseLstmInputsError(pub String);
+
+impl std::str::FromStr for LstmInputs {
+    type Err = ParseLstmInputsError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        LstmInputs::ALL
+            .into_iter()
+            .find(|m| m.as_str() == s)
+            .ok_or_else(|| ParseLstmInputsError(s.to_owned()))
+    }
+}
+
+/// Conditions an online window (rows t−len+1..t, oldest first) on the action a_t about to be
+/// applied: every row but the last takes the next row's (v, ω) (the velocity measured after
+/// that row's action), the last row takes the commanded `(v_mps, omega_radps)` of a_t (as
+/// `f32`). The input of an [`LstmInputs::Action`] model.
+///
+/// In training ([`action_conditioned_windows`]) the last row gets the target row's *measured*
+/// velocity, which the reflex layer may have overridden; online it is the *commanded* one, the
+/// only one known before the action is applied.
+pub fn condition_on_action(window: &mut [[f32; FEATURE_LEN]], v_mps: f64, omega_radps: f64) {
+    let n = window.len();
+    if n == 0 {
+        return;
+    }
+    for j in 0..n - 1 {
+        let (v, w) = (window[j + 1][0], window[j + 1][1]);
+        window[j][0] = v;
+        window[j][1] = w;
+    }
+    window[n - 1][0] = v_mps as f32;
+    window[n - 1][1] = omega_radps as f32;
+}
+
+/// [`windows`] for an [`LstmInputs::Action`] model: the same windows and targets, with row j's
+/// (v, ω) replaced by row j+1's (for the last row: the target row's, the measured velocity after
+/// the window's last action; see [`condition_on_action`] for how that differs online).
+pub fn action_conditioned_windows(rows: &[HistoryRow], len: usize) -> Vec<Window> {
+    window_starts(rows, len)
+        .into_iter()
+        .map(|i| {
+            let mut input: Vec<[f32; FEATURE_LEN]> =
+                rows[i..i + len].iter().map(|r| r.features).collect();
+            let next = &rows[i + len].features;
+            condition_on_action(&mut input, f64::from(next[0]), f64::from(next[1]));
+            Window {
+                start_tick: rows[i].tick,
+                input,
+                target: rows[i + len].target(),
+            }
+        })
+        .collect()
+}
+
+/// [`windows`] or [`action_conditioned_windows`], as `inputs` says.
+pub fn windows_for(rows: &[HistoryRow], len: usize, inputs: LstmInputs) -> Vec<Window> {
+    match inputs {
+        LstmInputs::Observed => windows(rows, len),
+        LstmInputs::Action => action_conditioned_windows(rows, len),
+    }
+}
+
 #[cfg(test)]
 mod tests;

@@ -19,7 +19,9 @@
 //!    [`RewardConfig::reward_for_scan`];
 //! 5. if anticipating and its [`RollingHistory`] holds a full 20-tick window: **predicts**
 //!    `(x1, y1, x2, y2)` with the LSTM (outside this crate) and computes **Cr** with
-//!    [`AnticipationConfig::cr_from_prediction`] (else Cr = 0);
+//!    [`AnticipationConfig::cr_from_prediction`] (else Cr = 0) — the default variant; the
+//!    others (hindsight Cr, action-aware credit) are in [`anticipation`], routed by
+//!    [`CrLedger`];
 //! 6. **stores the transition** `(s_{t−1}, a_{t−1}, R_{t−1}, Cr, s_t)` in its [`ReplayBuffer`]
 //!    (and appends the tick's [`HistoryRow`] to its [`RollingHistory`] and [`HistoryWriter`]);
 //! 7. **trains** on a sampled batch with target `R + k·Cr + γ·max Q(s′)` (outside this crate);
@@ -69,11 +71,15 @@ pub mod seed;
 pub mod state;
 pub mod zones;
 
-pub use anticipation::{AnticipationConfig, Metric, ParseMetricError};
+pub use anticipation::{
+    AnticipationConfig, AnticipationConfigError, CrCredit, CrLedger, CrSource, Metric,
+    ParseCrCreditError, ParseCrSourceError, ParseMetricError,
+};
 pub use dataset::{
-    read_history, read_history_report, window_starts, windows, DatasetError, HistoryFile,
-    HistoryRow, HistoryWriter, Window, DEFAULT_FLUSH_EVERY_ROWS, FEATURE_LEN, HISTORY_HEADER,
-    TARGET_LEN, WINDOW_LEN,
+    action_conditioned_windows, condition_on_action, read_history, read_history_report,
+    window_starts, windows, windows_for, DatasetError, HistoryFile, HistoryRow, HistoryWriter,
+    LstmInputs, ParseLstmInputsError, Window, DEFAULT_FLUSH_EVERY_ROWS, FEATURE_LEN,
+    HISTORY_HEADER, TARGET_LEN, WINDOW_LEN,
 };
 pub use expected_scan::ScanModel;
 pub use history::RollingHistory;

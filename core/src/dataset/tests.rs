@@ -201,3 +201,84 @@ fn windows_never_span_a_gap() {
     assert!(windows(&rows[..20], WINDOW_LEN).is_empty());
     assert_eq!(windows(&rows[..21], WINDOW_LEN).len(), 1);
 }
+
+/// Rows with distinct (v, ω) per tick: v = 0.01·tick, ω = −0.001·tick (exact in f32 as written).
+fn distinct_rows(ticks: impl IntoIterator<Item = u64>) -> Vec<HistoryRow> {
+    ticks
+        .into_iter()
+        .map(|t| {
+            let mut r = row(t);
+            r.features[0] = t as f32 * 0.01;
+            r.features[1] = -(t as f32) * 0.001;
+            r
+        })
+        .collect()
+}
+
+#[test]
+fn action_conditioned_windows_shift_the_velocities() {
+    // A gap after tick 29: windows never span it, in either kind.
+    let rows = distinct_rows((0..30).chain(40..65));
+    let observed = windows(&rows, 20);
+    let action = action_conditioned_windows(&rows, 20);
+    assert_eq!(observed.len(), 10 + 5);
+    assert_eq!(action.len(), observed.len());
+    assert_eq!(windows_for(&rows, 20, LstmInputs::Observed), observed);
+    assert_eq!(windows_for(&rows, 20, LstmInputs::Action), action);
+    for (o, a) in observed.iter().zip(&action) {
+        assert_eq!((o.start_tick, o.target), (a.start_tick, a.target));
+        let start = o.start_tick;
+        for (j, (ro, ra)) in o.input.iter().zip(&a.input).enumerate() {
+            // Positions and headings unchanged; (v, ω) of the next tick, exactly.
+            assert_eq!(ro[2..], ra[2..]);
+            let next = start + j as u64 + 1;
+            assert_eq!(ra[0], next as f32 * 0.01, "window {start} row {j}");
+            assert_eq!(ra[1], -(next as f32) * 0.001, "window {start} row {j}");
+            assert_eq!(ro[0], (start + j as u64) as f32 * 0.01);
+        }
+    }
+    // The first window after the gap starts at 40: its last row gets tick 60's velocity.
+    let w = action.iter().find(|w| w.start_tick == 40).unwrap();
+    assert_eq!(w.input[19][0], 60.0 * 0.01);
+    assert_eq!(w.input[0][1], -41.0 * 0.001);
+}
+
+#[test]
+fn condition_on_action_takes_the_command_last() {
+    let rows = distinct_rows(0..20);
+    let mut window: Vec<[f32; FEATURE_LEN]> = rows.iter().map(|r| r.features).collect();
+    let original = window.clone();
+    condition_on_action(&mut window, 0.25, -0.15);
+    for j in 0..19 {
+        assert_eq!(window[j][0], original[j + 1][0]);
+        assert_eq!(window[j][1], original[j + 1][1]);
+        assert_eq!(window[j][2..], original[j][2..]);
+    }
+    assert_eq!((window[19][0], window[19][1]), (0.25f32, -0.15f32));
+    assert_eq!(window[19][2..], original[19][2..]);
+    // Online conditioning with the target row's velocity is the training conditioning.
+    let rows = distinct_rows(0..21);
+    let mut online: Vec<[f32; FEATURE_LEN]> = rows[..20].iter().map(|r| r.features).collect();
+    condition_on_action(
+        &mut online,
+        f64::from(rows[20].features[0]),
+        f64::from(rows[20].features[1]),
+    );
+    assert_eq!(action_conditioned_windows(&rows, 20)[0].input, online);
+    let mut empty: Vec<[f32; FEATURE_LEN]> = Vec::new();
+    condition_on_action(&mut empty, 1.0, 1.0);
+}
+
+#[test]
+fn lstm_inputs_strings() {
+    for k in LstmInputs::ALL {
+        assert_eq!(k.as_str().parse::<LstmInputs>(), Ok(k));
+        assert_eq!(serde_json::to_string(&k).unwrap(), format!("\"{k}\""));
+    }
+    assert_eq!(LstmInputs::from_metadata(None), Ok(LstmInputs::Observed));
+    assert_eq!(
+        LstmInputs::from_metadata(Some("action")),
+        Ok(LstmInputs::Action)
+    );
+    assert!(LstmInputs::from_metadata(Some("commanded")).is_err());
+}
