@@ -6,15 +6,22 @@
 //! observe → identify self → state s_t → reward R_t (of a_{t−1}, from this scan) → history row →
 //! (anticipation with a full 20-step history) predict positions at t+1 → Cr_t → store
 //! (s_{t−1}, a_{t−1}, R_t, Cr_t, s_t) → one training step after the warm-up → act a_t.
+//!
+//! That is the default variant (`lstm` + `previous_action`). The others
+//! (`arena_core::anticipation`'s table): `hindsight` takes Cr from this tick's observed positions
+//! instead of a prediction; `chosen_action` credits the Cr to the transition of the action it is
+//! about — with `lstm`, predicted after a_t is chosen from the window conditioned on a_t. The
+//! shared `arena_core::CrLedger` decides which transition is stored when and with which Cr; a
+//! training step follows every transition stored.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use arena_core::{
-    build_state, derive_seed, AnticipationConfig, BoltzmannPolicy, HistoryRow, HistoryWriter,
-    IdentifyConfig, Pose2, ReplayBuffer, RewardConfig, RollingHistory, SeedPurpose, SelfIdentifier,
-    State, StateConfig,
+    build_state, condition_on_action, derive_seed, AnticipationConfig, BoltzmannPolicy, CrCredit,
+    CrLedger, CrSource, HistoryRow, HistoryWriter, IdentifyConfig, LstmInputs, Pose2, ReplayBuffer,
+    RewardConfig, RollingHistory, SeedPurpose, SelfIdentifier, State, StateConfig,
 };
 use arena_nn::{
     Dqn, DqnConfig, DqnSample, LstmPredictor, Window, N_ACTIONS, N_FEATURES, N_OUTPUTS, STATE_DIM,
@@ -50,9 +57,12 @@ pub struct LearnerConfig {
     pub state: StateConfig,
     /// Reward thresholds.
     pub reward: RewardConfig,
-    /// Cr metric, thresholds and weight (used only with a model).
+    /// Cr source, credit, metric, thresholds and weight: used with a model (`source` `lstm`)
+    /// or, without one, with `source` `hindsight`; else there is no anticipation (Cr 0).
     pub anticipation: AnticipationConfig,
-    /// The LSTM predictor, for anticipation.
+    /// The LSTM predictor, for anticipation (`source` `lstm`; not loaded for `hindsight`). Its
+    /// inputs (the file's `"inputs"` metadata) must be `observed` for `previous_action`,
+    /// `action` for `chosen_action`.
     pub model: Option<PathBuf>,
     /// Start from these DQN weights instead of a fresh initialisation.
     pub load_model: Option<PathBuf>,
@@ -60,6 +70,16 @@ pub struct LearnerConfig {
     pub save_model: Option<PathBuf>,
     /// Record the 8 LSTM features per tick to this CSV (the LSTM's training data).
     pub record: Option<PathBuf>,
+}
+
+impl LearnerConfig {
+    /// Whether Cr is computed at all: with a model (`lstm`) or with `hindsight`.
+    pub fn anticipates(&self) -> bool {
+        match self.anticipation.source {
+            CrSource::Lstm => self.model.is_some(),
+            CrSource::Hindsight => true,
+        }
+    }
 }
 
 impl Default for LearnerConfig {
@@ -88,6 +108,9 @@ pub struct Learner {
     config: LearnerConfig,
     dqn: Dqn,
     lstm: Option<LstmPredictor>,
+    /// What the loaded LSTM's (v, ω) inputs mean.
+    lstm_inputs: LstmInputs,
+    ledger: CrLedger<DqnSample>,
     identifier: SelfIdentifier,
     boltzmann: BoltzmannPolicy,
     replay: ReplayBuffer<DqnSample>,
@@ -110,6 +133,28 @@ fn record_value(value: &impl serde::Serialize) -> serde_json::Value {
         .unwrap_or(serde_json::Value::Null)
 }
 
+/// Refuses an LSTM whose inputs do not fit the credit rule: `previous_action` predicts from the
+/// observed window (`observed` models), `chosen_action` from the window conditioned on the
+/// action (`action` models, `train-lstm --inputs action`).
+pub fn check_lstm_inputs(
+    credit: CrCredit,
+    inputs: LstmInputs,
+    path: &std::path::Path,
+) -> Result<()> {
+    let needed = match credit {
+        CrCredit::PreviousAction => LstmInputs::Observed,
+        CrCredit::ChosenAction => LstmInputs::Action,
+    };
+    if inputs != needed {
+        anyhow::bail!(
+            "--cr-credit {credit} needs an LSTM trained with --inputs {needed}, but {} was \
+             trained with --inputs {inputs} (train-lstm --inputs {needed})",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
 fn pose2(p: &Pose) -> Pose2 {
     Pose2::new(p.position.x, p.position.y, p.orientation.yaw_rad())
 }
@@ -125,12 +170,27 @@ impl Learner {
                 .with_context(|| format!("cannot load DQN {}", path.display()))?,
             None => Dqn::new(dqn_config).context("cannot build the DQN")?,
         };
-        let lstm = match &config.model {
-            Some(path) => Some(
-                LstmPredictor::load(path)
-                    .with_context(|| format!("cannot load LSTM {}", path.display()))?,
-            ),
-            None => None,
+        config
+            .anticipation
+            .validate()
+            .map_err(|e| anyhow::anyhow!("anticipation: {e}"))?;
+        let a = config.anticipation;
+        let (lstm, lstm_inputs) = match (&config.model, a.source) {
+            (Some(path), CrSource::Lstm) => {
+                let lstm = LstmPredictor::load(path)
+                    .with_context(|| format!("cannot load LSTM {}", path.display()))?;
+                let inputs =
+                    LstmInputs::from_metadata(lstm.metadata().get("inputs").map(String::as_str))
+                        .map_err(|e| anyhow::anyhow!("LSTM {}: {e}", path.display()))?;
+                check_lstm_inputs(a.credit, inputs, path)?;
+                (Some(lstm), inputs)
+            }
+            _ => (None, LstmInputs::Observed),
+        };
+        let ledger = if config.anticipates() {
+            CrLedger::new(a.source, a.credit)
+        } else {
+            CrLedger::new(CrSource::Lstm, CrCredit::PreviousAction)
         };
         let recorder = match &config.record {
             Some(path) => {
@@ -162,6 +222,8 @@ impl Learner {
             recorder,
             dqn,
             lstm,
+            lstm_inputs,
+            ledger,
             config,
             previous: None,
             last_probabilities: Vec::new(),
@@ -207,26 +269,39 @@ impl Learner {
             self_index: Some(me.self_index),
             ..Telemetry::default()
         };
-        let mut cr = 0.0;
-        if let (Some(lstm), Some(window)) = (&self.lstm, self.history.window()) {
-            let window: Window = window
-                .try_into()
-                .map_err(|_| anyhow::anyhow!("history window is not {WINDOW} rows"))?;
-            let prediction = lstm.predict(&window);
-            cr = self.config.anticipation.cr_from_prediction(prediction);
-            telemetry.cr = Some(cr);
-            telemetry.prediction = Some(prediction.map(f64::from));
+        // Cr before the action: the LSTM's (lstm + previous_action) or this tick's observed
+        // positions (hindsight); after it, conditioned on a_t (lstm + chosen_action), below.
+        let mut cr_now = None;
+        if self.ledger.cr_before_action() {
+            if self.ledger.source() == CrSource::Hindsight {
+                let cr = self.config.anticipation.cr_from_prediction(row.target());
+                cr_now = Some(cr);
+                telemetry.cr = Some(cr);
+            } else if let (Some(lstm), Some(window)) = (&self.lstm, self.history.window()) {
+                let window: Window = window
+                    .try_into()
+                    .map_err(|_| anyhow::anyhow!("history window is not {WINDOW} rows"))?;
+                let prediction = lstm.predict(&window);
+                let cr = self.config.anticipation.cr_from_prediction(prediction);
+                cr_now = Some(cr);
+                telemetry.cr = Some(cr);
+                telemetry.prediction = Some(prediction.map(f64::from));
+            }
         }
-        if let Some((prev_state, prev_action)) = self.previous {
+        let formed = self.previous.map(|(prev_state, prev_action)| {
             let reward = self.config.reward.reward_for_scan(scan);
             telemetry.reward = Some(reward);
-            self.replay.push(DqnSample {
+            DqnSample {
                 state: prev_state,
                 action: prev_action,
                 reward: reward as f32,
-                cr: cr as f32,
+                cr: 0.0,
                 next_state: state,
-            });
+            }
+        });
+        if let Some((mut sample, cr)) = self.ledger.settle(cr_now, formed) {
+            sample.cr = cr as f32;
+            self.replay.push(sample);
             if self.replay.len() >= self.config.warmup_steps.max(1) {
                 let batch = self
                     .replay
@@ -243,14 +318,29 @@ impl Learner {
         telemetry.action = Some(choice.action);
         telemetry.q_values = q.iter().map(|&v| f64::from(v)).collect();
         telemetry.k_t = Some(choice.k_t);
+        let angular_radps =
+            arena_core::action_angular_radps_with(choice.action, self.config.turn_radps)
+                .ok_or_else(|| anyhow::anyhow!("action {} out of range", choice.action))?;
+        if self.ledger.cr_after_action() {
+            let mut cr = None;
+            if let (Some(lstm), Some(window)) = (&self.lstm, self.history.window()) {
+                let mut window: Window = window
+                    .try_into()
+                    .map_err(|_| anyhow::anyhow!("history window is not {WINDOW} rows"))?;
+                // The commanded velocity of a_t as the last row's (see condition_on_action).
+                condition_on_action(&mut window, self.config.linear_mps, angular_radps);
+                let prediction = lstm.predict(&window);
+                let value = self.config.anticipation.cr_from_prediction(prediction);
+                cr = Some(value);
+                telemetry.cr = Some(value);
+                telemetry.prediction = Some(prediction.map(f64::from));
+            }
+            self.ledger.after_action(cr);
+        }
         Ok(Decision {
             action: Action {
                 linear_mps: self.config.linear_mps,
-                angular_radps: arena_core::action_angular_radps_with(
-                    choice.action,
-                    self.config.turn_radps,
-                )
-                .ok_or_else(|| anyhow::anyhow!("action {} out of range", choice.action))?,
+                angular_radps,
             },
             telemetry: Some(telemetry),
         })
@@ -289,8 +379,10 @@ impl Policy for Learner {
             ("turn_radps".to_string(), c.turn_radps.into()),
             ("actions_radps".to_string(), actions.into()),
         ]);
-        if let Some(lstm) = &self.lstm {
+        if c.anticipates() {
             out.insert("anticipation".into(), record_value(&c.anticipation));
+        }
+        if let Some(lstm) = &self.lstm {
             let l = lstm.config();
             out.insert(
                 "lstm".into(),
@@ -300,6 +392,7 @@ impl Policy for Learner {
                     "window": WINDOW,
                     "features": N_FEATURES,
                     "outputs": N_OUTPUTS,
+                    "inputs": self.lstm_inputs.as_str(),
                 }),
             );
         }

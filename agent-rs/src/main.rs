@@ -10,7 +10,7 @@ use arena_agent::learner::{Learner, LearnerConfig};
 use arena_agent::link::{self, LinkOptions};
 use arena_agent::policy::{Avoid, Policy, RandomTurns, Straight, PAPER_LINEAR_MPS};
 use arena_agent::train::{train_lstm, TrainLstmOptions};
-use arena_core::{Metric, PoseOrder};
+use arena_core::{AnticipationConfig, CrCredit, CrSource, LstmInputs, Metric, PoseOrder};
 use arena_nn::TrainConfig;
 use arena_transport::ConnectArgs;
 use clap::{Args, Parser, Subcommand};
@@ -70,9 +70,17 @@ struct RunArgs {
     /// paper's 0.15 by default).
     #[arg(long, default_value_t = arena_agent::core::TURN_RADPS)]
     turn_radps: f64,
-    /// Anticipation: `none` or `lstm` (needs --model).
+    /// Anticipation: `none`, `lstm` (Cr from the LSTM's prediction; needs --model) or
+    /// `hindsight` (a control: Cr from the positions actually observed at the predicted tick;
+    /// no model).
     #[arg(long, default_value = "none")]
     anticipation: String,
+    /// Which transition Cr is credited to: `previous_action` (the paper as implemented: a
+    /// prediction made before a_t is chosen, credited to a_{t-1}) or `chosen_action`
+    /// (action-aware: Cr about the action about to be applied, credited to it; with lstm it
+    /// needs a model trained with `train-lstm --inputs action`). Ignored with none.
+    #[arg(long, default_value = "previous_action")]
+    cr_credit: CrCredit,
     /// LSTM predictor (safetensors, from `train-lstm` or the Python agent).
     #[arg(long, value_name = "FILE")]
     model: Option<PathBuf>,
@@ -82,6 +90,21 @@ struct RunArgs {
     /// Weight k of the anticipation term Cr in the Bellman target.
     #[arg(long, default_value_t = 1.0)]
     k: f64,
+    /// Cr is --danger-cr below this separation (m; m² for squared_euclidean).
+    #[arg(long, default_value_t = 0.225)]
+    danger_threshold: f64,
+    /// Cr is --caution-cr below this separation (and not below --danger-threshold).
+    #[arg(long, default_value_t = 0.45)]
+    caution_threshold: f64,
+    /// Cr when the robots are predicted to collide.
+    #[arg(long, default_value_t = -0.2, allow_negative_numbers = true)]
+    danger_cr: f64,
+    /// Cr when they are predicted close.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    caution_cr: f64,
+    /// Cr when they are predicted apart.
+    #[arg(long, default_value_t = 0.2, allow_negative_numbers = true)]
+    clear_cr: f64,
     /// Order of the two poses in the state: self_first (default) or received.
     #[arg(long, default_value = "self_first")]
     pose_order: PoseOrder,
@@ -148,6 +171,11 @@ struct TrainArgs {
     /// each use a seed derived from it (arena_core::derive_seed).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// What the (v, ω) inputs are: `observed` (each row's measured velocity, the paper) or
+    /// `action` (each row's velocity replaced by the next row's: the velocity after the
+    /// row's action; for agents with --cr-credit chosen_action). Recorded in the model file.
+    #[arg(long, default_value = "observed")]
+    inputs: LstmInputs,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -246,14 +274,32 @@ fn build_policy(cli: &RunArgs) -> Result<Box<dyn Policy>> {
     if !(cli.turn_radps.is_finite() && cli.turn_radps >= 0.0) {
         bail!("--turn-radps must be a finite rate >= 0");
     }
-    let model = match cli.anticipation.as_str() {
-        "none" => None,
+    let (source, model) = match cli.anticipation.as_str() {
+        "none" => (CrSource::Lstm, None),
         "lstm" => match &cli.model {
-            Some(path) => Some(path.clone()),
+            Some(path) => (CrSource::Lstm, Some(path.clone())),
             None => bail!("--anticipation lstm needs --model FILE (train one with train-lstm)"),
         },
-        other => bail!("unknown --anticipation {other:?}: expected none or lstm"),
+        "hindsight" => (CrSource::Hindsight, None),
+        other => bail!("unknown --anticipation {other:?}: expected none, lstm or hindsight"),
     };
+    let anticipation = AnticipationConfig {
+        source,
+        credit: cli.cr_credit,
+        metric: cli.metric,
+        danger_threshold: cli.danger_threshold,
+        caution_threshold: cli.caution_threshold,
+        danger_cr: cli.danger_cr,
+        caution_cr: cli.caution_cr,
+        clear_cr: cli.clear_cr,
+        k: cli.k,
+    };
+    if let Err(e) = anticipation.validate() {
+        bail!(
+            "bad anticipation flags (--danger-threshold, --caution-threshold, --danger-cr, \
+             --caution-cr, --clear-cr, --k): {e}"
+        );
+    }
     let policy: Box<dyn Policy> = match cli.policy.as_str() {
         "straight" => Box::new(Straight {
             linear_mps: cli.speed_mps,
@@ -283,8 +329,7 @@ fn build_policy(cli: &RunArgs) -> Result<Box<dyn Policy>> {
             };
             config.dqn.target_sync_steps = cli.target_sync_steps;
             config.state.order = cli.pose_order;
-            config.anticipation.metric = cli.metric;
-            config.anticipation.k = cli.k;
+            config.anticipation = anticipation;
             Box::new(Learner::new(config)?)
         }
         other => bail!("unknown --policy {other:?}: expected dqn, straight, random or avoid"),
@@ -310,6 +355,7 @@ fn train(args: TrainArgs) -> Result<()> {
             seed: 0,
         },
         seed: args.seed,
+        inputs: args.inputs,
     };
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()

@@ -11,7 +11,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use arena_core::{derive_seed, read_history_report, windows, SeedPurpose, WINDOW_LEN};
+use arena_core::{
+    derive_seed, read_history_report, windows_for, LstmInputs, SeedPurpose, WINDOW_LEN,
+};
 use arena_nn::{EpochReport, LstmConfig, LstmPredictor, TrainConfig, TrainReport, Window};
 use arena_records::{
     losses_csv_path, lstm_outcome_path, write_json_atomic, AgentLanguage, CsvRecord, EpochLoss,
@@ -33,6 +35,9 @@ pub struct TrainLstmOptions {
     /// The `--seed`, recorded in the outcome: the weight initialisation is seeded with
     /// `derive_seed(seed, LstmWeights, 0)`, the batches with `derive_seed(seed, LstmBatches, 0)`.
     pub seed: u64,
+    /// What the (v, ω) inputs are (`--inputs`): recorded in the model's `"inputs"` metadata
+    /// and in the outcome's settings.
+    pub inputs: LstmInputs,
 }
 
 /// The result, for printing.
@@ -69,8 +74,10 @@ fn epoch_loss(epoch: &EpochReport) -> EpochLoss {
     }
 }
 
-/// Reads the datasets into (window, target) pairs.
-pub fn load_windows(paths: &[PathBuf]) -> Result<(Vec<Window>, Vec<[f32; 4]>)> {
+/// Reads the datasets into (window, target) pairs, the windows' (v, ω) as `inputs` says
+/// ([`arena_core::windows_for`]).
+pub fn load_windows(paths: &[PathBuf], inputs: LstmInputs) -> Result<(Vec<Window>, Vec<[f32; 4]>)> {
+    let kind = inputs;
     let (mut inputs, mut targets) = (Vec::new(), Vec::new());
     for path in paths {
         let file = read_history_report(path)
@@ -78,7 +85,7 @@ pub fn load_windows(paths: &[PathBuf]) -> Result<(Vec<Window>, Vec<[f32; 4]>)> {
         if file.torn_rows > 0 {
             tracing::warn!("{}: skipped a torn last row", path.display());
         }
-        for w in windows(&file.rows, WINDOW_LEN) {
+        for w in windows_for(&file.rows, WINDOW_LEN, kind) {
             let input: Window = w
                 .input
                 .try_into()
@@ -121,7 +128,7 @@ pub fn train_lstm(
     mut on_epoch: impl FnMut(&EpochReport),
 ) -> Result<TrainLstmOutcome> {
     let started = Instant::now();
-    let (inputs, targets) = load_windows(&opts.data)?;
+    let (inputs, targets) = load_windows(&opts.data, opts.inputs)?;
     let losses_csv = opts
         .losses_csv
         .clone()
@@ -155,6 +162,7 @@ pub fn train_lstm(
     if let Some(dir) = opts.out.parent() {
         std::fs::create_dir_all(dir)?;
     }
+    model.set_metadata("inputs", opts.inputs.as_str());
     model
         .save(&opts.out)
         .with_context(|| format!("cannot save {}", opts.out.display()))?;
@@ -171,6 +179,7 @@ pub fn train_lstm(
             weight_decay: t.weight_decay,
             val_fraction: t.val_fraction,
             early_stopping: t.early_stopping_patience,
+            inputs: opts.inputs,
         },
         seed: opts.seed,
         train_samples: report.n_train as u64,
@@ -224,6 +233,7 @@ mod tests {
                 ..TrainConfig::default()
             },
             seed: 3,
+            inputs: LstmInputs::Observed,
         };
         let outcome = train_lstm(&opts, |_| {}).unwrap();
         assert_eq!(outcome.outcome_json, dir.path().join("lstm/robot_0.json"));
@@ -256,6 +266,30 @@ mod tests {
         assert_eq!(record.data, vec![history.display().to_string()]);
         assert_eq!((record.seed, record.epochs_run), (3, 2));
         assert_eq!(record.settings.epochs, 2);
+        assert_eq!(record.settings.inputs, LstmInputs::Observed);
+        let model = LstmPredictor::load(&out).unwrap();
+        assert_eq!(
+            model.metadata().get("inputs").map(String::as_str),
+            Some("observed")
+        );
+        // --inputs action: the same windows, conditioned; recorded in the model and the outcome.
+        let action_out = dir.path().join("lstm").join("action.safetensors");
+        let action = train_lstm(
+            &TrainLstmOptions {
+                out: action_out.clone(),
+                inputs: LstmInputs::Action,
+                ..opts.clone()
+            },
+            |_| {},
+        )
+        .unwrap();
+        assert_eq!(action.samples, outcome.samples);
+        assert_eq!(action.record.settings.inputs, LstmInputs::Action);
+        let model = LstmPredictor::load(&action_out).unwrap();
+        assert_eq!(
+            model.metadata().get("inputs").map(String::as_str),
+            Some("action")
+        );
         // 80 rows → 60 windows of 20 (+ target); 12 of them validate.
         assert_eq!((record.train_samples, record.val_samples), (48, 12));
         assert!(record.test_rmse_m.is_some_and(|r| r > 0.0));

@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use arena_core::LstmInputs;
 use serde::{Deserialize, Serialize};
 
 use crate::json::JsonRecord;
@@ -38,6 +39,11 @@ pub struct LstmSettings {
     pub val_fraction: f64,
     /// Early-stopping patience in epochs (`None`: never; the paper trains every epoch).
     pub early_stopping: Option<usize>,
+    /// What the (v, ω) inputs mean (`--inputs`): `observed` (the paper; the default, also for
+    /// records written before this field existed) or `action`
+    /// ([`arena_core::action_conditioned_windows`]).
+    #[serde(default)]
+    pub inputs: LstmInputs,
 }
 
 impl Default for LstmSettings {
@@ -49,6 +55,7 @@ impl Default for LstmSettings {
             weight_decay: 1e-5,
             val_fraction: 0.2,
             early_stopping: None,
+            inputs: LstmInputs::Observed,
         }
     }
 }
@@ -99,6 +106,30 @@ pub struct EpochLoss {
 #[cfg(test)]
 mod tests {
     use std::path::{Path, PathBuf};
+
+    use super::{LstmInputs, LstmSettings};
+
+    #[test]
+    fn settings_without_inputs_read_as_observed() {
+        let old = r#"{"epochs":5,"batch_size":32,"lr":0.0005,"weight_decay":1e-5,
+                      "val_fraction":0.2,"early_stopping":null}"#;
+        let s: LstmSettings = serde_json::from_str(old).unwrap();
+        assert_eq!(s.inputs, LstmInputs::Observed);
+        assert_eq!(
+            s,
+            LstmSettings {
+                epochs: 5,
+                ..LstmSettings::default()
+            }
+        );
+        let action = LstmSettings {
+            inputs: LstmInputs::Action,
+            ..LstmSettings::default()
+        };
+        let text = serde_json::to_string(&action).unwrap();
+        assert!(text.contains(r#""inputs":"action""#), "{text}");
+        assert_eq!(serde_json::from_str::<LstmSettings>(&text).unwrap(), action);
+    }
 
     #[test]
     fn files_beside_a_model() {

@@ -273,7 +273,12 @@ impl Dqn {
     /// Writes the online network to a safetensors file with PyTorch's names (see
     /// [`Dqn::named_tensors`]). The target network and the optimiser state are not saved.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
-        io::write(path.as_ref(), &self.named_tensors(), "arena-dqn")
+        io::write(
+            path.as_ref(),
+            &self.named_tensors(),
+            "arena-dqn",
+            &Default::default(),
+        )
     }
 
     /// Reads a network written by [`Dqn::save`] or by PyTorch under the same names; the hidden

@@ -1,6 +1,6 @@
 //! Reading and writing safetensors model files (f32 tensors under PyTorch's names).
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, TensorView};
@@ -35,6 +35,8 @@ impl NamedTensor {
 pub(crate) struct TensorFile {
     path: PathBuf,
     tensors: HashMap<String, (Vec<usize>, Vec<f32>)>,
+    /// The file's `__metadata__` (string to string; empty if it has none).
+    pub(crate) metadata: HashMap<String, String>,
 }
 
 impl TensorFile {
@@ -51,6 +53,9 @@ impl TensorFile {
         };
         let file = SafeTensors::deserialize(&bytes)
             .map_err(|e| bad(format!("not a readable safetensors file: {e}")))?;
+        let (_, header) = SafeTensors::read_metadata(&bytes)
+            .map_err(|e| bad(format!("not a readable safetensors file: {e}")))?;
+        let metadata = header.metadata().clone().unwrap_or_default();
         let mut tensors = HashMap::new();
         for (name, view) in file.tensors() {
             let values = to_f32(&view).ok_or_else(|| {
@@ -72,6 +77,7 @@ impl TensorFile {
         Ok(Self {
             path: path.to_path_buf(),
             tensors,
+            metadata,
         })
     }
 
@@ -133,8 +139,13 @@ fn to_f32(view: &TensorView<'_>) -> Option<Vec<f32>> {
     Some(v)
 }
 
-/// Writes `tensors` (f32) to `path` with `{"format": kind}` as metadata.
-pub(crate) fn write(path: &Path, tensors: &[NamedTensor], kind: &str) -> Result<()> {
+/// Writes `tensors` (f32) to `path` with `{"format": kind}` plus `extra` as metadata.
+pub(crate) fn write(
+    path: &Path,
+    tensors: &[NamedTensor],
+    kind: &str,
+    extra: &BTreeMap<String, String>,
+) -> Result<()> {
     let bad = |message: String| NnError::BadModelFile {
         path: path.to_path_buf(),
         message,
@@ -152,7 +163,8 @@ pub(crate) fn write(path: &Path, tensors: &[NamedTensor], kind: &str) -> Result<
                 .map_err(|e| bad(format!("tensor `{}`: {e}", t.name)))
         })
         .collect::<Result<Vec<_>>>()?;
-    let metadata = HashMap::from([("format".to_string(), kind.to_string())]);
+    let mut metadata: HashMap<String, String> = extra.clone().into_iter().collect();
+    metadata.insert("format".to_string(), kind.to_string());
     let bytes = safetensors::serialize(views, Some(metadata))
         .map_err(|e| bad(format!("cannot serialise: {e}")))?;
     std::fs::write(path, bytes).map_err(|source| NnError::Io {

@@ -1,6 +1,7 @@
 //! The LSTM position predictor: 2 layers × 50, input 20 × 8 standardised, linear head to
 //! (x1, y1, x2, y2) at t + 1, with PyTorch's tensor names and layouts.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use rand::SeedableRng;
@@ -72,6 +73,9 @@ pub struct LstmPredictor {
     pub(crate) isa: Isa,
     /// The training buffers of the last [`LstmPredictor::train_batch`] (kept between calls).
     pub(crate) work: Option<Workspace>,
+    /// String metadata saved with the model besides `"format"` (e.g. `"inputs"`), read back by
+    /// [`LstmPredictor::load`]; not interpreted here.
+    pub(crate) metadata: BTreeMap<String, String>,
 }
 
 impl LstmPredictor {
@@ -108,6 +112,7 @@ impl LstmPredictor {
             fast,
             isa,
             work: None,
+            metadata: BTreeMap::new(),
         })
     }
 
@@ -186,9 +191,26 @@ impl LstmPredictor {
         out
     }
 
-    /// Writes the model and its statistics to a safetensors file.
+    /// The string metadata of the model file besides `"format"` (what [`LstmPredictor::load`]
+    /// read, or what [`LstmPredictor::set_metadata`] set), e.g. `"inputs"`.
+    pub fn metadata(&self) -> &BTreeMap<String, String> {
+        &self.metadata
+    }
+
+    /// Sets a metadata entry written by [`LstmPredictor::save`] (`"format"` is reserved).
+    pub fn set_metadata(&mut self, key: impl Into<String>, value: impl Into<String>) {
+        self.metadata.insert(key.into(), value.into());
+    }
+
+    /// Writes the model and its statistics to a safetensors file, with `{"format":
+    /// "arena-lstm"}` and [`LstmPredictor::metadata`] as its metadata.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
-        io::write(path.as_ref(), &self.named_tensors(), "arena-lstm")
+        io::write(
+            path.as_ref(),
+            &self.named_tensors(),
+            "arena-lstm",
+            &self.metadata,
+        )
     }
 
     /// Reads a model written by [`LstmPredictor::save`] or by PyTorch under the same names. The
@@ -236,7 +258,13 @@ impl LstmPredictor {
             target_std: arr4("norm.target_std")?,
         };
         norm.validate().map_err(bad)?;
-        Self::from_params(config, params, norm)
+        let mut model = Self::from_params(config, params, norm)?;
+        model.metadata = file
+            .metadata
+            .into_iter()
+            .filter(|(k, _)| k != "format")
+            .collect();
+        Ok(model)
     }
 }
 

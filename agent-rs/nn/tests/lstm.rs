@@ -185,6 +185,16 @@ fn save_then_load_gives_identical_outputs() {
     let path = dir.path().join("lstm.safetensors");
     model.save(&path).unwrap();
     let loaded = LstmPredictor::load(&path).unwrap();
+    assert!(loaded.metadata().is_empty(), "{:?}", loaded.metadata());
+    model.set_metadata("inputs", "action");
+    let tagged = dir.path().join("tagged.safetensors");
+    model.save(&tagged).unwrap();
+    let reloaded = LstmPredictor::load(&tagged).unwrap();
+    assert_eq!(
+        reloaded.metadata().get("inputs").map(String::as_str),
+        Some("action")
+    );
+    assert_eq!(reloaded.metadata().len(), 1, "\"format\" is not echoed");
     assert_eq!(loaded.config().hidden, 16);
     assert_eq!(loaded.config().layers, 2);
     assert_eq!(loaded.normalization(), model.normalization());
