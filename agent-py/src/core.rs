@@ -5,9 +5,10 @@
 use std::path::PathBuf;
 
 use arena_core::{
-    AnticipationConfig, BoltzmannPolicy, DatasetError, HistoryRow, HistoryWriter, IdentifyConfig,
-    Method, Metric, PoseOrder, ReplayBuffer, RewardConfig, RollingHistory, SeedPurpose,
-    SelfIdentifier, StateConfig, Transition, FEATURE_LEN, STATE_LEN, TARGET_LEN,
+    AnticipationConfig, BoltzmannPolicy, CrCredit, CrLedger, CrSource, DatasetError, HistoryRow,
+    HistoryWriter, IdentifyConfig, LstmInputs, Method, Metric, PoseOrder, ReplayBuffer,
+    RewardConfig, RollingHistory, SeedPurpose, SelfIdentifier, StateConfig, Transition,
+    FEATURE_LEN, STATE_LEN, TARGET_LEN,
 };
 use numpy::{PyArray1, PyArray2, PyArray3};
 use pyo3::exceptions::{PyOSError, PyValueError};
@@ -384,7 +385,8 @@ impl PyRewardConfig {
     }
 }
 
-/// Metric, thresholds, values and weight k of the anticipation term Cr.
+/// Source, credit, metric, thresholds, values and weight k of the anticipation term Cr
+/// (validated: finite numbers, danger_threshold <= caution_threshold).
 #[pyclass(name = "AnticipationConfig", module = "arena_agent._native", frozen)]
 pub struct PyAnticipationConfig {
     inner: AnticipationConfig,
@@ -394,7 +396,8 @@ pub struct PyAnticipationConfig {
 impl PyAnticipationConfig {
     #[new]
     #[pyo3(signature = (*, metric="euclidean", k=1.0, danger_threshold=0.225,
-                        caution_threshold=0.45, danger_cr=-0.2, caution_cr=0.0, clear_cr=0.2))]
+                        caution_threshold=0.45, danger_cr=-0.2, caution_cr=0.0, clear_cr=0.2,
+                        source="lstm", credit="previous_action"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         metric: &str,
@@ -404,18 +407,22 @@ impl PyAnticipationConfig {
         danger_cr: f64,
         caution_cr: f64,
         clear_cr: f64,
+        source: &str,
+        credit: &str,
     ) -> PyResult<Self> {
-        Ok(PyAnticipationConfig {
-            inner: AnticipationConfig {
-                metric: parse_metric(metric)?,
-                danger_threshold,
-                caution_threshold,
-                danger_cr,
-                caution_cr,
-                clear_cr,
-                k,
-            },
-        })
+        let inner = AnticipationConfig {
+            source: source.parse::<CrSource>().map_err(value_error)?,
+            credit: credit.parse::<CrCredit>().map_err(value_error)?,
+            metric: parse_metric(metric)?,
+            danger_threshold,
+            caution_threshold,
+            danger_cr,
+            caution_cr,
+            clear_cr,
+            k,
+        };
+        inner.validate().map_err(value_error)?;
+        Ok(PyAnticipationConfig { inner })
     }
     #[getter]
     fn metric(&self) -> &'static str {
@@ -424,6 +431,22 @@ impl PyAnticipationConfig {
     #[getter]
     fn k(&self) -> f64 {
         self.inner.k
+    }
+    /// "lstm" or "hindsight".
+    #[getter]
+    fn source(&self) -> &'static str {
+        self.inner.source.as_str()
+    }
+    /// "previous_action" or "chosen_action".
+    #[getter]
+    fn credit(&self) -> &'static str {
+        self.inner.credit.as_str()
+    }
+
+    /// Cr for the positions a history row holds (self x, y, other x, y as float32): the
+    /// hindsight Cr of that tick.
+    fn cr_from_row(&self, row: &PyHistoryRow) -> f64 {
+        self.inner.cr_from_prediction(row.inner.target())
     }
 
     /// Cr for predicted positions p1 (me) and p2 (the other).
@@ -447,6 +470,96 @@ impl PyAnticipationConfig {
     fn to_json(&self) -> PyResult<String> {
         config_json(&self.inner)
     }
+}
+
+/// `arena_core::CrLedger`: which transition each tick's Cr is credited to, and when, for a
+/// (source, credit) combination — the Rust learner's logic, run by the Python learner. The
+/// transitions are any Python objects.
+#[pyclass(name = "CrLedger", module = "arena_agent._native")]
+pub struct PyCrLedger {
+    inner: CrLedger<Py<PyAny>>,
+}
+
+#[pymethods]
+impl PyCrLedger {
+    #[new]
+    #[pyo3(signature = (source="lstm", credit="previous_action"))]
+    fn new(source: &str, credit: &str) -> PyResult<Self> {
+        Ok(PyCrLedger {
+            inner: CrLedger::new(
+                source.parse::<CrSource>().map_err(value_error)?,
+                credit.parse::<CrCredit>().map_err(value_error)?,
+            ),
+        })
+    }
+
+    #[getter]
+    fn source(&self) -> &'static str {
+        self.inner.source().as_str()
+    }
+
+    #[getter]
+    fn credit(&self) -> &'static str {
+        self.inner.credit().as_str()
+    }
+
+    /// Whether this tick's Cr is computed before the action (all but lstm + chosen_action).
+    fn cr_before_action(&self) -> bool {
+        self.inner.cr_before_action()
+    }
+
+    /// Whether this tick's Cr is predicted after the action, conditioned on it.
+    fn cr_after_action(&self) -> bool {
+        self.inner.cr_after_action()
+    }
+
+    /// Whether a transition is held back awaiting next tick's Cr.
+    fn holds(&self) -> bool {
+        self.inner.holds()
+    }
+
+    /// At tick t before the action: the Cr computed now (or None) and the transition formed
+    /// now (or None); returns (transition, Cr) to store now, or None.
+    #[pyo3(signature = (cr_now, formed))]
+    fn settle(
+        &mut self,
+        cr_now: Option<f64>,
+        formed: Option<Py<PyAny>>,
+    ) -> Option<(Py<PyAny>, f64)> {
+        self.inner.settle(cr_now, formed)
+    }
+
+    /// At tick t after choosing a_t: the Cr predicted for a_t (lstm + chosen_action), or None.
+    fn after_action(&mut self, cr: Option<f64>) {
+        self.inner.after_action(cr);
+    }
+}
+
+/// `arena_core::condition_on_action`: a copy of `window` (float32 `[n, 8]`) whose rows but the last take
+/// the next row's (v, ω) and whose last row takes the commanded (v_mps, omega_radps) of the
+/// action about to be applied (float32): the input of an `inputs = "action"` LSTM.
+#[pyfunction]
+fn condition_on_action<'py>(
+    py: Python<'py>,
+    window: numpy::PyReadonlyArray2<'py, f32>,
+    v_mps: f64,
+    omega_radps: f64,
+) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    let view = window.as_array();
+    if view.ncols() != FEATURE_LEN {
+        return Err(PyValueError::new_err(format!(
+            "a window has rows of {FEATURE_LEN} features, got {}",
+            view.ncols()
+        )));
+    }
+    let mut rows: Vec<[f32; FEATURE_LEN]> = view
+        .rows()
+        .into_iter()
+        .map(|r| std::array::from_fn(|j| r[j]))
+        .collect();
+    arena_core::condition_on_action(&mut rows, v_mps, omega_radps);
+    let n = rows.len();
+    array2(py, rows.into_iter().flatten().collect(), n, FEATURE_LEN)
 }
 
 /// The separation of p1 and p2 under `metric` (m, or m² for squared_euclidean).
@@ -835,18 +948,26 @@ fn read_history<'py>(py: Python<'py>, path: PathBuf) -> PyResult<History<'py>> {
 
 /// Every `len`-tick window of the history files (in order, never across a tick gap) with the
 /// next tick's positions as target: `(inputs [M, len, 8] f32, targets [M, 4] f32, torn_rows)`.
+/// `inputs="action"`: each row's (v, ω) replaced by the next row's
+/// (`arena_core::action_conditioned_windows`).
 #[pyfunction]
-#[pyo3(signature = (paths, len=arena_core::WINDOW_LEN))]
-fn load_windows<'py>(py: Python<'py>, paths: Vec<PathBuf>, len: usize) -> PyResult<Windows<'py>> {
+#[pyo3(signature = (paths, len=arena_core::WINDOW_LEN, inputs="observed"))]
+fn load_windows<'py>(
+    py: Python<'py>,
+    paths: Vec<PathBuf>,
+    len: usize,
+    inputs: &str,
+) -> PyResult<Windows<'py>> {
+    let kind: LstmInputs = inputs.parse().map_err(value_error)?;
     let (mut inputs, mut targets, mut torn, mut m) = (Vec::new(), Vec::new(), 0, 0);
     for path in &paths {
         let file = arena_core::read_history_report(path).map_err(dataset_error)?;
         torn += file.torn_rows;
-        for start in arena_core::window_starts(&file.rows, len) {
-            for row in &file.rows[start..start + len] {
-                inputs.extend_from_slice(&row.features);
+        for w in arena_core::windows_for(&file.rows, len, kind) {
+            for row in &w.input {
+                inputs.extend_from_slice(row);
             }
-            targets.extend_from_slice(&file.rows[start + len].target());
+            targets.extend_from_slice(&w.target);
             m += 1;
         }
     }
@@ -877,6 +998,21 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
         Metric::ALL.iter().map(|m| m.as_str()).collect::<Vec<_>>(),
     )?;
     m.add(
+        "CR_SOURCES",
+        CrSource::ALL.iter().map(|m| m.as_str()).collect::<Vec<_>>(),
+    )?;
+    m.add(
+        "CR_CREDITS",
+        CrCredit::ALL.iter().map(|m| m.as_str()).collect::<Vec<_>>(),
+    )?;
+    m.add(
+        "LSTM_INPUTS",
+        LstmInputs::ALL
+            .iter()
+            .map(|m| m.as_str())
+            .collect::<Vec<_>>(),
+    )?;
+    m.add(
         "SEED_PURPOSES",
         SeedPurpose::ALL
             .iter()
@@ -889,6 +1025,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySelfIdentifier>()?;
     m.add_class::<PyRewardConfig>()?;
     m.add_class::<PyAnticipationConfig>()?;
+    m.add_class::<PyCrLedger>()?;
     m.add_class::<PyChoice>()?;
     m.add_class::<PyBoltzmannPolicy>()?;
     m.add_class::<PyReplayBuffer>()?;
@@ -909,5 +1046,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(action_angular_radps, m)?)?;
     m.add_function(wrap_pyfunction!(read_history, m)?)?;
     m.add_function(wrap_pyfunction!(load_windows, m)?)?;
+    m.add_function(wrap_pyfunction!(condition_on_action, m)?)?;
     Ok(())
 }

@@ -67,6 +67,38 @@ def test_bad_combinations_are_refused() -> None:
     assert out.returncode != 0 and "--robot K is required" in out.stderr
 
 
+@pytest.mark.parametrize(("flags", "message"), [
+    (("--anticipation", "oracle"), "expected none, lstm or hindsight"),
+    (("--anticipation", "hindsight", "--danger-threshold", "0.5"),
+     "danger_threshold (0.5) must not exceed caution_threshold (0.45)"),
+    (("--anticipation", "hindsight", "--clear-cr", "nan"), "clear_cr must be finite"),
+    (("--anticipation", "hindsight", "--k", "inf"), "k must be finite"),
+], ids=["anticipation", "threshold-order", "nan", "inf"])
+def test_bad_anticipation_flags_are_refused_in_both_languages(flags, message) -> None:
+    with pytest.raises(SystemExit, match=re.escape(message)):
+        make_policy(run_parser("x").parse_args(["--policy", "dqn", *flags]))
+    out = subprocess.run([binary("arena-agent"), "--robot", "1", "--policy", "dqn", *flags],
+                         capture_output=True, text=True, timeout=60, check=False)
+    assert out.returncode != 0 and message in out.stderr, out.stderr
+    for command in ([binary("arena-agent")], [PYTHON, "-m", "arena_agent", "run"]):
+        out = subprocess.run([*command, "--robot", "1", "--cr-credit", "chosen"],
+                             capture_output=True, text=True, timeout=60, check=False)
+        assert out.returncode != 0 and "chosen_action" in out.stderr, out.stderr
+    out = subprocess.run([binary("arena-agent"), "train-lstm", "--data", "x.csv", "--out", "m",
+                          "--inputs", "commanded"],
+                         capture_output=True, text=True, timeout=60, check=False)
+    assert out.returncode != 0 and "observed" in out.stderr, out.stderr
+    with pytest.raises(SystemExit):
+        train_parser("x").parse_args(["--data", "x", "--out", "m", "--inputs", "commanded"])
+
+
+def test_variant_defaults() -> None:
+    a = run_parser("x").parse_args([])
+    assert (a.cr_credit, a.danger_threshold, a.caution_threshold, a.danger_cr, a.caution_cr,
+            a.clear_cr) == ("previous_action", 0.225, 0.45, -0.2, 0.0, 0.2)
+    assert train_parser("x").parse_args(["--data", "x", "--out", "m"]).inputs == "observed"
+
+
 def test_agent_without_server_gives_up_in_time() -> None:
     out = subprocess.run(
         [PYTHON, "-m", "arena_agent", "--robot", "0", "--connect", "tcp/127.0.0.1:9",
@@ -151,7 +183,10 @@ def agent_records(tmp_path: Path, *flags: object) -> dict[str, dict]:
     ("--policy", "dqn", "--anticipation", "lstm", "--metric", "squared_euclidean",
      "--model", NN_FIXTURES / "lstm_torch.safetensors",
      "--load-model", NN_FIXTURES / "dqn_torch.safetensors"),
-], ids=["random-defaults", "avoid", "dqn", "dqn-lstm-loaded"])
+    ("--policy", "dqn", "--anticipation", "hindsight", "--cr-credit", "chosen_action",
+     "--danger-threshold", "0.3", "--caution-threshold", "0.6", "--danger-cr", "-1",
+     "--caution-cr", "-0.1", "--clear-cr", "0.5", "--metric", "manhattan"),
+], ids=["random-defaults", "avoid", "dqn", "dqn-lstm-loaded", "dqn-hindsight-chosen"])
 def test_agent_records_are_the_same_in_both_languages(tmp_path: Path, flags) -> None:
     records = agent_records(tmp_path, *flags)
     rust, python = records["rust"], records["python"]
@@ -177,8 +212,19 @@ def test_agent_records_are_the_same_in_both_languages(tmp_path: Path, flags) -> 
     assert ("lstm" in hyper) == ("lstm" in flags)
     if "lstm" in flags:
         assert hyper["anticipation"]["metric"] == "squared_euclidean"
+        assert hyper["anticipation"]["source"] == "lstm"
+        assert hyper["anticipation"]["credit"] == "previous_action"
         assert hyper["lstm"]["hidden"] == 50 and hyper["lstm"]["layers"] == 2
+        assert hyper["lstm"]["inputs"] == "observed"
+    elif "hindsight" in flags:
+        assert hyper["anticipation"] == {
+            "source": "hindsight", "credit": "chosen_action", "metric": "manhattan",
+            "danger_threshold": 0.3, "caution_threshold": 0.6, "danger_cr": -1.0,
+            "caution_cr": -0.1, "clear_cr": 0.5, "k": 1.0}
+        assert rust["options"]["cr_credit"] == "chosen_action"
+        assert rust["options"]["danger_cr"] == -1.0
     else:
+        assert "anticipation" not in hyper
         assert hyper["warmup_steps"] == 100 and hyper["buffer_capacity"] == 500
         assert hyper["dqn"]["target_sync_steps"] == 0 and hyper["dqn"]["anticipation_weight"] == 0.5
         assert hyper["state"]["order"] == "received"

@@ -259,6 +259,96 @@ def test_history_rows_windows_and_files(tmp_path: Path) -> None:
         aa.read_history(tmp_path / "missing.csv")
 
 
+def test_anticipation_variants_config() -> None:
+    c = aa.AnticipationConfig()
+    assert (c.source, c.credit) == ("lstm", "previous_action")
+    c = aa.AnticipationConfig(source="hindsight", credit="chosen_action", metric="manhattan")
+    assert (c.source, c.credit, c.metric) == ("hindsight", "chosen_action", "manhattan")
+    assert '"source":"hindsight"' in c.to_json() and '"credit":"chosen_action"' in c.to_json()
+    with pytest.raises(ValueError, match="hindsight"):
+        aa.AnticipationConfig(source="oracle")
+    with pytest.raises(ValueError, match="chosen_action"):
+        aa.AnticipationConfig(credit="chosen")
+    with pytest.raises(ValueError, match="must not exceed"):
+        aa.AnticipationConfig(danger_threshold=0.5)
+    with pytest.raises(ValueError, match="danger_cr must be finite"):
+        aa.AnticipationConfig(danger_cr=math.nan)
+    assert (aa.CR_SOURCES, aa.CR_CREDITS, aa.LSTM_INPUTS) == (
+        ["lstm", "hindsight"], ["previous_action", "chosen_action"], ["observed", "action"])
+    # The hindsight Cr of a row: from its (self x, y, other x, y) as float32.
+    row = aa.HistoryRow(3, 0.25, 0.0, (1.0, 1.0, 0.0), (1.1, 1.0, 0.0))
+    assert aa.AnticipationConfig().cr_from_row(row) == -0.2
+    far = aa.HistoryRow(3, 0.25, 0.0, (1.0, 1.0, 0.0), (2.0, 2.0, 0.0))
+    assert aa.AnticipationConfig().cr_from_row(far) == 0.2
+
+
+def drive_ledger(source: str, credit: str, before, after) -> list[tuple[int, int, float]]:
+    """As the Rust ledger test: at tick t the transition formed is t - 1 (none at 0), the Cr
+    before the action before[t], after it after[t]; (tick, transition, Cr) of each stored."""
+    ledger = aa.CrLedger(source, credit)
+    out = []
+    for t in range(5):
+        formed = t - 1 if t > 0 else None
+        cr_now = before[t] if ledger.cr_before_action() else None
+        settled = ledger.settle(cr_now, formed)
+        if settled is not None:
+            out.append((t, settled[0], settled[1]))
+        ledger.after_action(after[t])
+    return out
+
+
+def test_cr_ledger_credits_each_combination() -> None:
+    before = [0.1, 0.2, 0.3, 0.4, 0.5]
+    after = [-1.0, None, -3.0, -4.0, -5.0]
+    partial = [0.1, 0.2, None, 0.4, 0.5]
+    assert drive_ledger("lstm", "previous_action", partial, after) == [
+        (1, 0, 0.2), (2, 1, 0.0), (3, 2, 0.4), (4, 3, 0.5)]
+    assert drive_ledger("hindsight", "previous_action", before, after) == [
+        (2, 0, 0.3), (3, 1, 0.4), (4, 2, 0.5)]
+    assert drive_ledger("lstm", "chosen_action", before, after) == [
+        (1, 0, -1.0), (2, 1, 0.0), (3, 2, -3.0), (4, 3, -4.0)]
+    assert drive_ledger("hindsight", "chosen_action", before, after) == [
+        (1, 0, 0.2), (2, 1, 0.3), (3, 2, 0.4), (4, 3, 0.5)]
+    ledger = aa.CrLedger("hindsight", "previous_action")
+    assert ledger.settle(0.2, ("s", 0)) is None and ledger.holds()
+    assert (ledger.source, ledger.credit) == ("hindsight", "previous_action")
+    assert aa.CrLedger("lstm", "chosen_action").cr_after_action()
+    with pytest.raises(ValueError):
+        aa.CrLedger("lstm", "next_action")
+
+
+def test_action_conditioning(tmp_path: Path) -> None:
+    # Distinct (v, omega) per tick: v = 0.01 t, omega = -0.001 t (a gap after tick 24).
+    ticks = [*range(25), *range(30, 52)]
+    path = tmp_path / "history.csv"
+    w = aa.HistoryWriter(path)
+    for t in ticks:
+        w.write_row(aa.HistoryRow(t, 0.01 * t, -0.001 * t, (0.5 + 0.01 * t, 0.7, 0.1),
+                                  (2.0, 1.0, -0.2)))
+    w.finish()
+    observed, t_obs, _ = aa.load_windows([path], 20)
+    action, t_act, _ = aa.load_windows([path], 20, "action")
+    assert observed.shape == action.shape == (5 + 2, 20, 8)
+    assert np.array_equal(t_obs, t_act)
+    assert np.array_equal(observed[:, :, 2:], action[:, :, 2:])
+    # Row j of a window takes row j + 1's (v, omega); the last row the target row's.
+    assert np.array_equal(action[:, :-1, :2], observed[:, 1:, :2])
+    assert action[0, -1, 0] == np.float32(0.01 * 20) and action[-1, -1, 1] == np.float32(-0.001 * 51)
+    with pytest.raises(ValueError, match="observed"):
+        aa.load_windows([path], 20, "commanded")
+    window = observed[0]
+    online = aa.condition_on_action(window, 0.25, -0.15)
+    assert online.dtype == np.float32 and online.shape == (20, 8)
+    assert np.array_equal(online[:-1, :2], window[1:, :2])
+    assert np.array_equal(online[:, 2:], window[:, 2:])
+    assert tuple(online[-1, :2]) == (np.float32(0.25), np.float32(-0.15))
+    assert np.array_equal(window, observed[0]), "the input is not modified"
+    # With the target row's velocity, online conditioning is the training conditioning.
+    _, features, _ = aa.read_history(path)
+    v, om = features[20, 0], features[20, 1]
+    assert np.array_equal(aa.condition_on_action(window, float(v), float(om)), action[0])
+
+
 def test_identification_example() -> None:
     """lib.rs's example: bootstrap from the scan, then tracking by odometry."""
     me = aa.SelfIdentifier()

@@ -235,6 +235,64 @@ def test_pytorch_trained_models_give_the_pytorch_outputs_in_rust(
     assert np.max(np.abs(lstm.predict(windows) - p_rust)) < TOL
 
 
+def test_action_models_cross_load_and_are_checked_in_both_languages(live_run,
+                                                                    tmp_path: Path) -> None:
+    """`train-lstm --inputs action` in either language writes `"inputs": "action"` in the
+    model's metadata and its outcome; the other language reads it so; an agent with
+    --cr-credit chosen_action takes it, a previous_action agent refuses it (and vice versa
+    for an observed model)."""
+    from safetensors import safe_open
+
+    from arena_agent.twin import write_observations
+
+    models = {"rust": tmp_path / "rust_action.safetensors",
+              "python": tmp_path / "py_action.safetensors"}
+    for language, command, data in (
+        ("rust", [binary("arena-agent")], live_run.rust_history),
+        ("python", [PYTHON, "-m", "arena_agent"], live_run.python_history),
+    ):
+        out = subprocess.run(
+            [*command, "train-lstm", "--quiet", "--epochs", "1", "--inputs", "action",
+             "--data", data, "--out", models[language]],
+            capture_output=True, text=True, timeout=300, check=False)
+        assert out.returncode == 0, out.stderr
+        with safe_open(str(models[language]), framework="pt") as f:
+            assert f.metadata() == {"format": "arena-lstm", "inputs": "action"}
+        outcome = json.loads(models[language].with_suffix(".json").read_text())
+        assert outcome["settings"]["inputs"] == "action"
+    assert LstmPredictor.load(models["rust"]).inputs == "action"
+    observed = tmp_path / "observed.safetensors"
+    LstmPredictor.load(models["rust"]).save(observed)  # "inputs" kept: still action
+    model = LstmPredictor.load(observed)
+    model.inputs = "observed"
+    model.save(observed)
+    stream = tmp_path / "observations.bin"
+    write_observations(stream, live_run.observations[:30])
+    for language, command, model in (
+        ("rust", [binary("arena-agent"), "twin"], models["python"]),
+        ("python", [PYTHON, "-m", "arena_agent", "twin"], models["rust"]),
+    ):
+        base = [*command, "--robot", "1", "--observations", stream, "--policy", "dqn",
+                "--anticipation", "lstm"]
+        for flags, refused in (
+            (["--model", model], "--cr-credit previous_action needs an LSTM trained with "
+             "--inputs observed"),
+            (["--model", observed, "--cr-credit", "chosen_action"],
+             "--cr-credit chosen_action needs an LSTM trained with --inputs action"),
+        ):
+            out = subprocess.run([str(a) for a in [*base, *flags]], capture_output=True,
+                                 text=True, timeout=300, check=False)
+            assert out.returncode != 0 and refused in out.stderr, (language, out.stderr)
+        out = subprocess.run(
+            [str(a) for a in [*base, "--model", model, "--cr-credit", "chosen_action"]],
+            capture_output=True, text=True, timeout=300, check=False)
+        assert out.returncode == 0, (language, out.stderr)
+        lines = [json.loads(line) for line in out.stdout.splitlines()]
+        # The first action-conditioned prediction comes after the 20th observation's action.
+        with_cr = [x["tick"] for x in lines if "cr" in x["telemetry"]]
+        assert with_cr == [x["tick"] for x in lines[aa.WINDOW_LEN - 1:]], language
+
+
 def test_rust_train_lstm_reads_python_histories(live_run, tmp_path: Path) -> None:
     out = subprocess.run(
         [binary("arena-agent"), "train-lstm", "--quiet", "--epochs", "1",
@@ -263,7 +321,7 @@ def test_train_lstm_outcomes_are_one_record_in_both_languages(live_run, python_l
         assert o["data"] == [str(data)] and o["seed"] == seed and o["epochs_run"] == 3
         assert o["settings"] == {"epochs": 3, "batch_size": 32, "lr": 5e-4,
                                  "weight_decay": 1e-5, "val_fraction": 0.2,
-                                 "early_stopping": None}
+                                 "early_stopping": None, "inputs": "observed"}
         assert o["train_samples"] + o["val_samples"] == len(live_run.observations) - 20
         assert o["val_samples"] == round(0.2 * (len(live_run.observations) - 20))
         assert o["baseline_rmse_m"] > 0 and o["wall_secs"] > 0

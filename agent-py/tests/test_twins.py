@@ -186,6 +186,8 @@ def compare_learners(rust: list[dict], python: list[dict], metric: str) -> Agree
             a.prediction = max(a.prediction, dp)
             if rt["cr"] != pt["cr"]:
                 pytest.fail(cr_report(t, r, p, metric))
+        elif "cr" in rt:  # hindsight: from the observed positions, the core's number
+            assert rt["cr"] == pt["cr"], f"tick {t}: hindsight Cr {rt['cr']} vs {pt['cr']}"
         # The same RNG stream: the same draw (times the probabilities' sum, equal to rounding).
         assert abs(r["draw"] - p["draw"]) <= 1e-12, f"tick {t}: draws {r['draw']}, {p['draw']}"
         # The networks': within tolerance.
@@ -248,6 +250,48 @@ def test_dqn_twins_agree_with_lstm_anticipation(stream: Path, initial_dqn: Path)
     assert len(set(with_cr)) > 1, "Cr must vary for its comparison to mean anything"
     print(f"DQN + LSTM twins (Rust {rs:.1f} s, Python {ps:.1f} s): {a}; Cr values "
           f"{sorted(set(with_cr))}")
+
+
+def test_dqn_twins_agree_with_hindsight_cr_for_the_previous_action(
+        stream: Path, initial_dqn: Path) -> None:
+    """hindsight + previous_action: Cr from the observed positions, every transition held
+    back a tick (so the first train step comes a tick later than without anticipation)."""
+    rust, python, rs, ps = twins(
+        stream, "--policy", "dqn", "--seed", "9", "--warmup-steps", WARMUP, "--target-sync-steps",
+        SYNC, "--load-model", initial_dqn, "--anticipation", "hindsight", "--metric",
+        "manhattan", "--caution-threshold", "1.5", "--clear-cr", "0.3")
+    a = compare_learners(rust, python, "manhattan")
+    assert a.trained >= MIN_TRAINED, a
+    assert all("cr" in r["telemetry"] and "prediction" not in r["telemetry"] for r in rust)
+    assert len({r["telemetry"]["cr"] for r in rust}) > 1, "Cr must vary"
+    # The first transition is stored at tick 2 (formed at 1, credited at 2): WARMUP of them
+    # are stored by tick WARMUP + 1, the first with a train step.
+    first_loss = next(i for i, r in enumerate(rust) if "loss" in r["telemetry"])
+    assert first_loss == WARMUP + 1
+    print(f"DQN + hindsight twins (Rust {rs:.1f} s, Python {ps:.1f} s): {a}")
+
+
+def test_dqn_twins_agree_with_action_aware_lstm_cr(stream: Path, initial_dqn: Path,
+                                                   tmp_path: Path) -> None:
+    """lstm + chosen_action: the prediction conditioned on a_t, after it is chosen (the
+    fixture LSTM marked as an action model: the weights do not matter for the agreement)."""
+    from arena_agent.models import LstmPredictor
+
+    model = LstmPredictor.load(LSTM)
+    model.inputs = "action"
+    action_lstm = tmp_path / "lstm_action.safetensors"
+    model.save(action_lstm)
+    metric = "squared_euclidean"
+    rust, python, rs, ps = twins(
+        stream, "--policy", "dqn", "--seed", "9", "--warmup-steps", WARMUP, "--target-sync-steps",
+        SYNC, "--load-model", initial_dqn, "--anticipation", "lstm", "--model", action_lstm,
+        "--cr-credit", "chosen_action", "--metric", metric, "--k", "0.5")
+    a = compare_learners(rust, python, metric)
+    assert a.trained >= MIN_TRAINED, a
+    with_cr = [r["telemetry"]["cr"] for r in rust if "cr" in r["telemetry"]]
+    assert len(with_cr) == TICKS - (aa.WINDOW_LEN - 1)
+    assert len(set(with_cr)) > 1, "Cr must vary for its comparison to mean anything"
+    print(f"DQN + action-aware LSTM twins (Rust {rs:.1f} s, Python {ps:.1f} s): {a}")
 
 
 @pytest.mark.parametrize("flags", [

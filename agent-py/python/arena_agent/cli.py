@@ -26,7 +26,10 @@ import torch
 from arena_agent import __version__, twin
 from arena_agent._native import (
     GIT_COMMIT,
+    AnticipationConfig,
     LINEAR_MPS,
+    CR_CREDITS,
+    LSTM_INPUTS,
     METRICS,
     SCHEMA_VERSION,
     TURN_RADPS,
@@ -101,10 +104,30 @@ def run_parser(prog: str) -> argparse.ArgumentParser:
         default=TURN_RADPS,
         help="turn rate of the turning actions in rad/s: [-turn, 0, +turn] (the paper's 0.15)",
     )
-    p.add_argument("--anticipation", default="none", help="none or lstm (needs --model)")
+    p.add_argument(
+        "--anticipation",
+        default="none",
+        help="none, lstm (Cr from the LSTM's prediction; needs --model) or hindsight (a "
+        "control: Cr from the positions observed at the predicted tick; no model)",
+    )
+    p.add_argument(
+        "--cr-credit",
+        default="previous_action",
+        choices=CR_CREDITS,
+        help="which transition Cr goes to: previous_action (the paper as implemented) or "
+        "chosen_action (action-aware; with lstm, needs a model trained with --inputs action); "
+        "ignored with none",
+    )
     p.add_argument("--model", type=Path, metavar="FILE", help="LSTM predictor (safetensors)")
     p.add_argument("--metric", default="euclidean", choices=METRICS, help="distance of Cr")
     p.add_argument("--k", type=float, default=1.0, help="weight k of Cr in the Bellman target")
+    p.add_argument("--danger-threshold", type=float, default=0.225,
+                   help="Cr is --danger-cr below this separation (m; m² for squared_euclidean)")
+    p.add_argument("--caution-threshold", type=float, default=0.45,
+                   help="Cr is --caution-cr below this separation")
+    p.add_argument("--danger-cr", type=float, default=-0.2, help="Cr when predicted to collide")
+    p.add_argument("--caution-cr", type=float, default=0.0, help="Cr when predicted close")
+    p.add_argument("--clear-cr", type=float, default=0.2, help="Cr when predicted apart")
     p.add_argument(
         "--pose-order", default="self_first", choices=("self_first", "received"), help="poses"
     )
@@ -176,19 +199,37 @@ def train_parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument("--val-fraction", type=float, default=0.2)
     p.add_argument("--early-stopping", type=int, metavar="N")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--inputs",
+        default="observed",
+        choices=LSTM_INPUTS,
+        help="what the (v, omega) inputs are: observed (the paper) or action (each row's "
+        "velocity replaced by the next row's; for agents with --cr-credit chosen_action)",
+    )
     p.add_argument("--quiet", action="store_true", help="no per-epoch progress")
     return p
 
 
 def make_policy(a: argparse.Namespace) -> Policy:
     if a.anticipation == "none":
-        model = None
+        source, model = "lstm", None
     elif a.anticipation == "lstm":
         if a.model is None:
             raise SystemExit("error: --anticipation lstm needs --model FILE (train one with train-lstm)")
-        model = a.model
+        source, model = "lstm", a.model
+    elif a.anticipation == "hindsight":
+        source, model = "hindsight", None
     else:
-        raise SystemExit(f"error: unknown --anticipation {a.anticipation!r}: expected none or lstm")
+        raise SystemExit(f"error: unknown --anticipation {a.anticipation!r}: expected none, lstm "
+                         "or hindsight")
+    try:
+        AnticipationConfig(metric=a.metric, k=a.k, danger_threshold=a.danger_threshold,
+                           caution_threshold=a.caution_threshold, danger_cr=a.danger_cr,
+                           caution_cr=a.caution_cr, clear_cr=a.clear_cr, source=source,
+                           credit=a.cr_credit)
+    except ValueError as e:
+        raise SystemExit("error: bad anticipation flags (--danger-threshold, --caution-threshold, "
+                         f"--danger-cr, --caution-cr, --clear-cr, --k): {e}") from None
     if a.policy == "straight":
         policy: Policy = Straight(a.speed_mps)
     elif a.policy == "random":
@@ -207,6 +248,13 @@ def make_policy(a: argparse.Namespace) -> Policy:
                 pose_order=a.pose_order,
                 metric=a.metric,
                 k=a.k,
+                source=source,
+                credit=a.cr_credit,
+                danger_threshold=a.danger_threshold,
+                caution_threshold=a.caution_threshold,
+                danger_cr=a.danger_cr,
+                caution_cr=a.caution_cr,
+                clear_cr=a.clear_cr,
                 model=model,
                 load_model=a.load_model,
                 save_model=a.save_model,
@@ -273,6 +321,7 @@ def cmd_train(argv: Sequence[str], prog: str) -> int:
         val_fraction=a.val_fraction,
         early_stopping=a.early_stopping,
         seed=a.seed,
+        inputs=a.inputs,
     )
     seed_everything(a.seed)
 

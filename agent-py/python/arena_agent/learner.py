@@ -9,6 +9,12 @@ observe → identify self → state s_t → reward R_t (of a_{t−1}, from this 
 (anticipation with a full 20-step history) predict positions at t+1 → Cr_t → store
 (s_{t−1}, a_{t−1}, R_t, Cr_t, s_t) → one training step after the warm-up → act a_t.
 
+That is the default variant (lstm + previous_action); ``hindsight`` takes Cr from this tick's
+observed positions, ``chosen_action`` credits Cr to the transition of the action it is about
+(with lstm: predicted after a_t is chosen, from the window conditioned on a_t). Which
+transition is stored when, with which Cr, is decided by the core's :class:`CrLedger`, the code
+the Rust learner runs (``arena_core::anticipation``).
+
 Seeds, as in Rust, all from the core's :func:`derive_seed` (never recomputed here):
 ``derive_seed(seed, "dqn_weights", 0)`` initialises the weights (through ``torch.manual_seed``;
 PyTorch's initial weights differ from arena-nn's) and ``derive_seed(seed, "policy", 0)`` seeds
@@ -38,6 +44,7 @@ from arena_agent._native import (
     WINDOW_LEN,
     AnticipationConfig,
     BoltzmannPolicy,
+    CrLedger,
     HistoryRow,
     HistoryWriter,
     Observation,
@@ -49,6 +56,7 @@ from arena_agent._native import (
     StateConfig,
     action_angular_radps,
     build_state,
+    condition_on_action,
     derive_seed,
     encode_telemetry,
     nearest_other,
@@ -84,14 +92,44 @@ class LearnerConfig:
     """Distance of the anticipation term: euclidean, manhattan, squared_euclidean."""
     k: float = 1.0
     """Weight k of Cr in the Bellman target."""
+    source: str = "lstm"
+    """Where Cr's positions come from: lstm (needs ``model``; without one, no anticipation)
+    or hindsight (the positions observed at the predicted tick; no model)."""
+    credit: str = "previous_action"
+    """Which transition Cr goes to: previous_action or chosen_action."""
+    danger_threshold: float = 0.225
+    """Cr is ``danger_cr`` below this separation."""
+    caution_threshold: float = 0.45
+    """Cr is ``caution_cr`` below this separation (and not below ``danger_threshold``)."""
+    danger_cr: float = -0.2
+    """Cr when the robots are predicted to collide."""
+    caution_cr: float = 0.0
+    """Cr when they are predicted close."""
+    clear_cr: float = 0.2
+    """Cr when they are predicted apart."""
     model: Path | None = None
-    """The LSTM predictor, for anticipation."""
+    """The LSTM predictor, for anticipation (source lstm); its inputs must be "observed" for
+    previous_action, "action" for chosen_action."""
     load_model: Path | None = None
     """Start from these DQN weights instead of a fresh initialisation."""
     save_model: Path | None = None
     """Write the DQN weights here when the run ends."""
     record: Path | None = None
     """Record the 8 LSTM features per tick to this CSV (the LSTM's training data)."""
+
+    def anticipates(self) -> bool:
+        """Whether Cr is computed at all: with a model (lstm) or with hindsight."""
+        return self.source == "hindsight" or self.model is not None
+
+
+def check_lstm_inputs(credit: str, inputs: str, path: Path) -> None:
+    """Refuses an LSTM whose inputs do not fit the credit rule (as the Rust
+    ``check_lstm_inputs``): previous_action needs "observed", chosen_action "action"."""
+    needed = "observed" if credit == "previous_action" else "action"
+    if inputs != needed:
+        raise ValueError(
+            f"--cr-credit {credit} needs an LSTM trained with --inputs {needed}, but {path} was "
+            f"trained with --inputs {inputs} (train-lstm --inputs {needed})")
 
 
 class Learner:
@@ -105,7 +143,17 @@ class Learner:
         else:
             torch.manual_seed(derive_seed(config.seed, "dqn_weights", 0))
             self.dqn = Dqn(dqn_config)
-        self.lstm = LstmPredictor.load(config.model) if config.model is not None else None
+        self.anticipation = AnticipationConfig(
+            metric=config.metric, k=config.k, danger_threshold=config.danger_threshold,
+            caution_threshold=config.caution_threshold, danger_cr=config.danger_cr,
+            caution_cr=config.caution_cr, clear_cr=config.clear_cr, source=config.source,
+            credit=config.credit)
+        self.lstm: LstmPredictor | None = None
+        if config.model is not None and config.source == "lstm":
+            self.lstm = LstmPredictor.load(config.model)
+            check_lstm_inputs(config.credit, self.lstm.inputs, config.model)
+        self.ledger = (CrLedger(config.source, config.credit) if config.anticipates()
+                       else CrLedger("lstm", "previous_action"))
         self.recorder: HistoryWriter | None = None
         if config.record is not None:
             config.record.parent.mkdir(parents=True, exist_ok=True)
@@ -117,7 +165,6 @@ class Learner:
         )
         self.boltzmann = BoltzmannPolicy(config.kt_period_steps)
         self.reward = RewardConfig()
-        self.anticipation = AnticipationConfig(metric=config.metric, k=config.k)
         self.replay = ReplayBuffer(max(config.buffer_capacity, 1))
         self.history = RollingHistory(WINDOW_LEN)
         self.rng = Rng(derive_seed(config.seed, "policy", 0))
@@ -144,18 +191,30 @@ class Learner:
         if self.recorder is not None:
             self.recorder.write_row(row)
         telemetry: dict = {"self_index": me.self_index}
-        cr = 0.0
-        window = self.history.window() if self.lstm is not None else None
-        if self.lstm is not None and window is not None:
-            prediction = self.lstm.predict(window)
-            cr = self.anticipation.cr_from_prediction(prediction)
-            telemetry["cr"] = cr
-            telemetry["prediction"] = [float(p) for p in prediction]
+        # Cr before the action: the LSTM's (lstm + previous_action) or this tick's observed
+        # positions (hindsight); after it, conditioned on a_t (lstm + chosen_action), below.
+        cr_now = None
+        if self.ledger.cr_before_action():
+            if self.ledger.source == "hindsight":
+                cr_now = self.anticipation.cr_from_row(row)
+                telemetry["cr"] = cr_now
+            else:
+                window = self.history.window() if self.lstm is not None else None
+                if self.lstm is not None and window is not None:
+                    prediction = self.lstm.predict(window)
+                    cr_now = self.anticipation.cr_from_prediction(prediction)
+                    telemetry["cr"] = cr_now
+                    telemetry["prediction"] = [float(p) for p in prediction]
+        formed = None
         if self.previous is not None:
             prev_state, prev_action = self.previous
             reward = self.reward.reward_for_scan(scan)
             telemetry["reward"] = reward
-            self.replay.push(prev_state, prev_action, reward, cr, state)
+            formed = (prev_state, prev_action, reward, state)
+        settled = self.ledger.settle(cr_now, formed)
+        if settled is not None:
+            (s0, a0, r0, s1), cr = settled
+            self.replay.push(s0, a0, r0, cr, s1)
             if len(self.replay) >= max(self.config.warmup_steps, 1):
                 batch = self.replay.sample(self.dqn.config.batch_size, self.rng)
                 telemetry["loss"] = self.dqn.train_step(*batch)
@@ -168,6 +227,17 @@ class Learner:
         angular = action_angular_radps(choice.action, self.config.turn_radps)
         if angular is None:
             raise ValueError(f"action {choice.action} out of range")
+        if self.ledger.cr_after_action():
+            cr_after = None
+            window = self.history.window() if self.lstm is not None else None
+            if self.lstm is not None and window is not None:
+                # The commanded velocity of a_t as the last row's (see condition_on_action).
+                prediction = self.lstm.predict(
+                    condition_on_action(window, self.config.linear_mps, angular))
+                cr_after = self.anticipation.cr_from_prediction(prediction)
+                telemetry["cr"] = cr_after
+                telemetry["prediction"] = [float(p) for p in prediction]
+            self.ledger.after_action(cr_after)
         return Decision(
             action=Action(self.config.linear_mps, angular),
             telemetry=encode_telemetry(
@@ -201,11 +271,13 @@ class Learner:
             "turn_radps": c.turn_radps,
             "actions_radps": [action_angular_radps(i, c.turn_radps) for i in range(N_ACTIONS)],
         }
-        if self.lstm is not None:
+        if c.anticipates():
             out["anticipation"] = json.loads(self.anticipation.to_json())
+        if self.lstm is not None:
             out["lstm"] = {"hidden": self.lstm.lstm.hidden_size,
                            "layers": self.lstm.lstm.num_layers, "window": WINDOW_LEN,
-                           "features": FEATURE_LEN, "outputs": TARGET_LEN}
+                           "features": FEATURE_LEN, "outputs": TARGET_LEN,
+                           "inputs": self.lstm.inputs}
         return out
 
     def last_inputs(self) -> tuple[np.ndarray, list[float], float] | None:

@@ -27,10 +27,18 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 from torch import nn
 
-from arena_agent._native import FEATURE_LEN, N_ACTIONS, STATE_LEN, TARGET_LEN, WINDOW_LEN
+from arena_agent._native import (
+    FEATURE_LEN,
+    LSTM_INPUTS,
+    N_ACTIONS,
+    STATE_LEN,
+    TARGET_LEN,
+    WINDOW_LEN,
+)
 
 MIN_STD = 1e-6
 """Standard deviations below this are replaced by 1 (as ``arena_nn::norm::MIN_STD``)."""
@@ -110,8 +118,12 @@ class Normalization(nn.Module):
 class LstmPredictor(nn.Module):
     """The LSTM position predictor: a window of 20 × 8 features to (x1, y1, x2, y2) at t + 1."""
 
-    def __init__(self, hidden: int = 50, layers: int = 2, dropout: float = 0.3):
+    def __init__(self, hidden: int = 50, layers: int = 2, dropout: float = 0.3,
+                 inputs: str = "observed"):
         super().__init__()
+        self.inputs = inputs
+        """What the (v, ω) inputs mean: "observed" or "action" (``train-lstm --inputs``), saved
+        as the file's ``"inputs"`` metadata (absent when read: observed)."""
         self.lstm = nn.LSTM(
             FEATURE_LEN, hidden, num_layers=layers, batch_first=True, dropout=dropout
         )
@@ -145,18 +157,25 @@ class LstmPredictor(nn.Module):
     def save(self, path: str | Path) -> None:
         """Writes the model and its statistics as safetensors (the Rust agent's format)."""
         tensors = {k: v.detach().contiguous() for k, v in self.state_dict().items()}
-        save_file(tensors, str(path), metadata={"format": "arena-lstm"})
+        save_file(tensors, str(path), metadata={"format": "arena-lstm", "inputs": self.inputs})
 
     @staticmethod
     def load(path: str | Path, dropout: float = 0.3) -> LstmPredictor:
         """Reads a model written by either language; the hidden width and the number of layers
-        come from the file, every tensor must be used (``strict=True``)."""
+        come from the file, every tensor must be used (``strict=True``); ``inputs`` from its
+        metadata (absent: "observed")."""
         state = load_file(str(path))
+        with safe_open(str(path), framework="pt") as f:
+            metadata = f.metadata() or {}
+        inputs = metadata.get("inputs", "observed")
+        if inputs not in LSTM_INPUTS:
+            raise ValueError(f"{path}: unknown LSTM inputs {inputs!r} (expected one of "
+                             f"{', '.join(LSTM_INPUTS)})")
         hidden = state["lstm.weight_hh_l0"].shape[1]
         layers = 0
         while f"lstm.weight_ih_l{layers}" in state:
             layers += 1
-        model = LstmPredictor(hidden, layers, dropout if layers > 1 else 0.0)
+        model = LstmPredictor(hidden, layers, dropout if layers > 1 else 0.0, inputs)
         model.load_state_dict({k: v.float() for k, v in state.items()}, strict=True)
         model.eval()
         return model

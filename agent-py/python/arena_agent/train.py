@@ -58,6 +58,10 @@ class TrainConfig:
     """Fraction of the samples, from the end (chronological split), held out for validation."""
     early_stopping: int | None = None
     """Stop after N epochs without a lower validation loss and restore the best epoch's weights."""
+    inputs: str = "observed"
+    """What the (v, ω) inputs are (``--inputs``): "observed" (the paper) or "action" (each row's
+    replaced by the next row's, ``arena_core::action_conditioned_windows``); recorded in the
+    model's metadata and in the outcome's settings."""
     seed: int = 0
     """Seed of the training: the initialisation (with the dropout masks, drawn after it from
     PyTorch's global generator) uses ``derive_seed(seed, "lstm_weights", 0)``, the batch order
@@ -200,13 +204,13 @@ def train_lstm(
     """Reads the histories, trains a fresh predictor (seeded from ``config.seed``), writes the
     loss CSV as it goes, then the model and ``<model>.json``."""
     started = time.monotonic()
-    inputs, targets, _torn = load_windows([str(p) for p in data], WINDOW_LEN)
+    inputs, targets, _torn = load_windows([str(p) for p in data], WINDOW_LEN, config.inputs)
     if len(inputs) == 0:
         raise ValueError(f"no complete {WINDOW_LEN}-tick window in {[str(p) for p in data]}")
     losses_csv = losses_csv or losses_csv_path(out)
     losses_csv.parent.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(derive_seed(config.seed, "lstm_weights", 0))
-    model = LstmPredictor()
+    model = LstmPredictor(inputs=config.inputs)
     with open(losses_csv, "w", encoding="utf-8") as csv:
         csv.write(EPOCH_LOSS_HEADER)
 
@@ -233,6 +237,7 @@ def train_lstm(
             "weight_decay": config.weight_decay,
             "val_fraction": config.val_fraction,
             "early_stopping": config.early_stopping,
+            "inputs": config.inputs,
         },
         "seed": config.seed,
         "train_samples": outcome.n_train,
