@@ -72,7 +72,7 @@ mod tests {
 
     use crate::{parse_json, LstmOutcome, RecordError};
 
-    const OUTCOME: &str = r#"{"schema_version": 2, "language": "python", "data": ["h.csv"],
+    const OUTCOME: &str = r#"{"schema_version": 3, "language": "python", "data": ["h.csv"],
         "settings": {"epochs": 2, "batch_size": 32, "lr": 0.0005, "weight_decay": 1e-5,
                      "val_fraction": 0.2, "early_stopping": null},
         "seed": 3, "train_samples": 80, "val_samples": 20, "epochs_run": 2,
@@ -101,7 +101,7 @@ mod tests {
         assert!(e.contains("settings.lr: invalid type: string"), "{e}");
         let e = error(&OUTCOME.replace(r#""seed": 3"#, r#""seed": 3, "sed": 4"#));
         assert!(e.contains("unknown field `sed`"), "{e}");
-        let e = parse_json::<LstmOutcome>(Path::new("m.json"), &OUTCOME.replace(": 2,", ": 1,"));
+        let e = parse_json::<LstmOutcome>(Path::new("m.json"), &OUTCOME.replace(": 3,", ": 1,"));
         assert!(
             matches!(e, Err(RecordError::Version { found: Some(1), .. })),
             "{e:?}"

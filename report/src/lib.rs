@@ -289,7 +289,13 @@ fn draw_figures(
             .tests
             .iter()
             .find(|t| t.spec.name == base)
-            .and_then(|t| t.summary.as_ref()?.window_collisions.as_ref().map(|e| e.mean));
+            .and_then(|t| {
+                t.summary
+                    .as_ref()?
+                    .window_collisions
+                    .as_ref()
+                    .map(|e| e.mean)
+            });
         let lines: Vec<figures::DoseSeries> = series
             .into_iter()
             .filter(|(_, b, _)| *b == base)

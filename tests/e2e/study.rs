@@ -68,8 +68,13 @@ fn a_study_runs_shared_stages_once_pairs_its_variants_and_reports_them() {
     .iter()
     .map(|s| s.to_string())
     .collect();
-    let mut study = Proc::start("arena study", &bin("arena"), &args, &out.with_extension("log"))
-        .unwrap();
+    let mut study = Proc::start(
+        "arena study",
+        &bin("arena"),
+        &args,
+        &out.with_extension("log"),
+    )
+    .unwrap();
     let status = study.wait(Duration::from_secs(900)).unwrap();
     assert!(status.success(), "{}", study.log_text());
 
@@ -131,10 +136,8 @@ fn a_study_runs_shared_stages_once_pairs_its_variants_and_reports_them() {
         assert_eq!(aware.options["cr_credit"], "chosen_action");
         assert_eq!(agent("hindsight", 1).options["anticipation"], "hindsight");
         assert_eq!(agent("sqe_k3", 0).options["k"], 3.0);
-        let outcome: LstmOutcome = arena_records::read_json(
-            &dir.join("lstm/base-action/robot_0.json"),
-        )
-        .unwrap();
+        let outcome: LstmOutcome =
+            arena_records::read_json(&dir.join("lstm/base-action/robot_0.json")).unwrap();
         assert_eq!(
             serde_json::to_value(&outcome.settings).unwrap()["inputs"],
             "action"
@@ -146,7 +149,9 @@ fn a_study_runs_shared_stages_once_pairs_its_variants_and_reports_them() {
     }
     // The world setting reached the noisy variant's server, and only it.
     let config = |v: &str| std::fs::read_to_string(out.join(format!("seed_0/{v}/config.toml")));
-    assert!(config("noisy").unwrap().contains("lidar_noise_std_m = 0.02"));
+    assert!(config("noisy")
+        .unwrap()
+        .contains("lidar_noise_std_m = 0.02"));
     assert!(!config("base").unwrap().contains("lidar_noise_std_m = 0.02"));
 
     // The report: every variant against its baseline, Holm-corrected, with Cr shares.

@@ -572,9 +572,15 @@ mod tests {
         assert_eq!(by("sqe_k1_015").baseline.as_deref(), Some("baseline_015"));
         assert_eq!(by("sqe_k1_aware").lstm_inputs.as_deref(), Some("action"));
         assert_eq!(by("sqe_k1_hindsight").lstm_inputs, None);
-        assert!(full.variants.iter().all(|v| v.draws == 1), "one paired design");
+        assert!(
+            full.variants.iter().all(|v| v.draws == 1),
+            "one paired design"
+        );
         let quick = plan(&options(text, true)).unwrap();
-        assert_eq!((quick.seeds.len(), quick.ticks, quick.lstm.epochs), (2, 6000, 3));
+        assert_eq!(
+            (quick.seeds.len(), quick.ticks, quick.lstm.epochs),
+            (2, 6000, 3)
+        );
         assert_eq!(quick.variants.len(), 6, "five variants and their baseline");
     }
 
