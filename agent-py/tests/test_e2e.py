@@ -128,10 +128,70 @@ def test_arena_paper_quick_with_mixed_agents(tmp_path: Path) -> None:
     assert out.returncode == 0, out.stderr
     stages = json.loads((out_dir / "stages.json").read_text())["stages"]
     assert [s["status"] for s in stages] == ["done"] * 6, stages
-    lstm = json.loads((out_dir / "seed_0" / "lstm" / "robot_1.json").read_text())
+    lstm = json.loads(
+        (out_dir / "seed_0" / "lstm" / "test1-observed" / "robot_1.json").read_text())
     assert lstm["language"] == "python", lstm
     assert lstm["test_rmse_m"] is not None and lstm["train_samples"] > 0, lstm
     assert (out_dir / "report.md").is_file()
+
+
+STUDY = """
+name = "py"
+seeds = 1
+ticks = 1500
+turn_radps = 0.5
+[lstm]
+epochs = 1
+[[variant]]
+name = "base"
+agents = "python"
+[[variant]]
+name = "aware"
+baseline = "base"
+agents = "python"
+anticipation = "lstm"
+agent = { metric = "squared_euclidean", cr_credit = "chosen_action", k = 3 }
+[[variant]]
+name = "hindsight_mixed"
+baseline = "base"
+agents = "mixed"
+anticipation = "hindsight"
+agent = { metric = "euclidean", danger_threshold = 0.45, caution_threshold = 0.675 }
+"""
+
+
+def test_arena_study_with_python_and_mixed_variants(tmp_path: Path) -> None:
+    """A study whose variants run in Python (the baseline and an action-aware variant, with the
+    LSTMs trained by the Python trainer on the Python baseline's history) and mixed (hindsight):
+    the options reach the agents of either language, and the design is paired."""
+    study = tmp_path / "py.toml"
+    study.write_text(STUDY)
+    out_dir = tmp_path / "study"
+    out = subprocess.run(
+        [binary("arena"), "study", study, "--python", PYTHON, "--quiet", "--out", out_dir],
+        capture_output=True, text=True, timeout=900, check=False,
+    )
+    assert out.returncode == 0, out.stderr
+    stages = json.loads((out_dir / "stages.json").read_text())["stages"]
+    assert [s["status"] for s in stages] == ["done"] * 5, stages
+    seed = out_dir / "seed_0"
+    lstm = json.loads((seed / "lstm" / "base-action" / "robot_0.json").read_text())
+    assert lstm["language"] == "python" and lstm["settings"]["inputs"] == "action", lstm
+    def agent(variant: str, robot: int) -> dict:
+        return json.loads((seed / variant / f"robot_{robot}" / "agent.json").read_text())
+    aware = agent("aware", 1)
+    assert aware["language"] == "python"
+    assert aware["options"]["cr_credit"] == "chosen_action" and aware["options"]["k"] == 3.0
+    assert aware["hyperparameters"]["anticipation"]["credit"] == "chosen_action"
+    assert agent("hindsight_mixed", 0)["language"] == "rust"
+    assert agent("hindsight_mixed", 1)["language"] == "python"
+    assert agent("hindsight_mixed", 1)["options"]["anticipation"] == "hindsight"
+    for variant in ["aware", "hindsight_mixed"]:
+        assert agent(variant, 0)["options"]["seed"] == agent("base", 0)["options"]["seed"]
+    telemetry = read_csv(seed / "hindsight_mixed" / "telemetry.csv")
+    assert any(row["cr"] for row in telemetry if row["robot"] == "1"), "Python reports Cr"
+    report = json.loads((out_dir / "report.json").read_text())
+    assert [c["test"] for c in report["comparisons"]] == ["aware", "hindsight_mixed"]
 
 
 def test_client_agents_started_before_their_router_server(procs, tmp_path: Path) -> None:

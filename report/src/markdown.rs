@@ -760,7 +760,7 @@ fn pairing_design(comparisons: &[crate::analysis::Comparison]) -> String {
     let mut out = String::new();
     if !paired.is_empty() {
         out += &format!(
-            "{} {} its baseline's draws: the runs of one seed have the same world seed, so \
+            "{} {} baseline's draws: the runs of one seed have the same world seed, so \
              the same spawn poses and lidar noise stream and the same agent seeds (initial \
              weights, exploration and replay streams) — common random numbers, and the pairing \
              removes the variance they share.",

@@ -107,7 +107,7 @@ fn paper_quick_runs_every_stage_once_and_writes_the_report() {
         [1, 1, 1, 4]
     );
     assert!(
-        report.contains("test2 (vs test1) and test3 (vs test1) each have its baseline's draws"),
+        report.contains("test2 (vs test1) and test3 (vs test1) have their baseline's draws"),
         "{report}"
     );
     assert!(
