@@ -431,3 +431,188 @@ impl Policy for Learner {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use arena_core::ScanModel;
+    use arena_protocol::msg::{Pose, PoseArray};
+
+    use super::*;
+
+    /// Separations of the other robot from me, cycling tick after tick (clear at tick 0, so the
+    /// self-identification bootstraps cleanly), and their Euclidean Cr (`caution_cr` 0.1, so
+    /// that no Cr is the 0 of a transition without one).
+    const SEPARATIONS: [(f64, f64); 3] = [(1.0, 0.2), (0.2, -0.2), (0.3, 0.1)];
+
+    /// Observation `tick`: I stand still at (1, 1.25) (odometry 0), the other robot stands
+    /// `SEPARATIONS[tick % 3]` to my right; the pose list alternates its order.
+    fn observation(tick: u64) -> Observation {
+        let me = Pose2::new(1.0, 1.25, 0.0);
+        let other = Pose2::new(1.0 + SEPARATIONS[tick as usize % 3].0, 1.25, 0.0);
+        let mut obs = Observation {
+            tick,
+            ..Observation::default()
+        };
+        obs.scan.ranges = ScanModel::default()
+            .expected_scan(me, &[other], 360)
+            .into_iter()
+            .map(|r| r as f32)
+            .collect();
+        obs.odom.pose.pose = Pose::planar(0.0, 0.0, 0.0);
+        let (a, b) = if tick.is_multiple_of(2) {
+            (other, me)
+        } else {
+            (me, other)
+        };
+        obs.poses = PoseArray {
+            poses: vec![
+                Pose::planar(a.x_m, a.y_m, a.heading_rad),
+                Pose::planar(b.x_m, b.y_m, b.heading_rad),
+            ],
+            ..PoseArray::default()
+        };
+        obs
+    }
+
+    fn fixture_lstm() -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("nn/tests/fixtures/lstm_torch.safetensors")
+    }
+
+    /// Each tick's telemetry Cr, each tick's state, the stored transitions' (Cr, next state).
+    type Driven = (Vec<Option<f64>>, Vec<State>, Vec<(f32, State)>);
+
+    /// Drives a learner (no training: a huge warm-up) over `ticks` observations.
+    fn drive(source: CrSource, credit: CrCredit, model: Option<PathBuf>, ticks: u64) -> Driven {
+        let mut learner = Learner::new(LearnerConfig {
+            warmup_steps: 1_000_000,
+            anticipation: AnticipationConfig {
+                source,
+                credit,
+                caution_cr: 0.1,
+                ..AnticipationConfig::default()
+            },
+            model,
+            ..LearnerConfig::default()
+        })
+        .unwrap();
+        let (mut crs, mut states) = (Vec::new(), Vec::new());
+        for t in 0..ticks {
+            let decision = learner.decide(&observation(t)).unwrap();
+            let telemetry = decision.telemetry.unwrap();
+            assert_eq!(telemetry.self_index, Some(usize::from(t.is_multiple_of(2))));
+            crs.push(telemetry.cr);
+            states.push(learner.previous.unwrap().0);
+        }
+        let stored = learner
+            .replay
+            .iter()
+            .map(|s| (s.cr, s.next_state))
+            .collect();
+        (crs, states, stored)
+    }
+
+    fn hindsight_cr(tick: usize) -> f64 {
+        SEPARATIONS[tick % 3].1
+    }
+
+    #[test]
+    fn hindsight_for_the_previous_action_is_a_tick_late() {
+        let (crs, states, stored) = drive(CrSource::Hindsight, CrCredit::PreviousAction, None, 9);
+        // Cr every tick, from the observed positions.
+        assert_eq!(
+            crs,
+            (0..9).map(|t| Some(hindsight_cr(t))).collect::<Vec<_>>()
+        );
+        // Transition k is a_k's, formed at tick k + 1, stored at k + 2 with tick k + 2's Cr; the
+        // last one (a_7's) is still held.
+        assert_eq!(stored.len(), 7);
+        for (k, (cr, next)) in stored.iter().enumerate() {
+            assert_eq!(*next, states[k + 1], "transition {k}");
+            assert_eq!(*cr, hindsight_cr(k + 2) as f32, "transition {k}");
+        }
+    }
+
+    #[test]
+    fn hindsight_for_the_chosen_action_is_the_next_observation() {
+        let (crs, states, stored) = drive(CrSource::Hindsight, CrCredit::ChosenAction, None, 9);
+        assert_eq!(
+            crs,
+            (0..9).map(|t| Some(hindsight_cr(t))).collect::<Vec<_>>()
+        );
+        assert_eq!(stored.len(), 8);
+        for (k, (cr, next)) in stored.iter().enumerate() {
+            assert_eq!(*next, states[k + 1], "transition {k}");
+            assert_eq!(*cr, hindsight_cr(k + 1) as f32, "transition {k}");
+        }
+    }
+
+    #[test]
+    fn lstm_cr_goes_to_the_previous_or_the_chosen_action() {
+        let ticks = 26;
+        let (crs, states, stored) = drive(
+            CrSource::Lstm,
+            CrCredit::PreviousAction,
+            Some(fixture_lstm()),
+            ticks,
+        );
+        // Predicted from tick 19 (a full window) on, before the action: transition k (formed at
+        // tick k + 1) gets tick k + 1's Cr, 0 before.
+        assert!(crs
+            .iter()
+            .enumerate()
+            .all(|(t, c)| c.is_some() == (t >= 19)));
+        assert_eq!(stored.len(), ticks as usize - 1);
+        for (k, (cr, next)) in stored.iter().enumerate() {
+            assert_eq!(*next, states[k + 1]);
+            assert_eq!(*cr, crs[k + 1].unwrap_or(0.0) as f32, "transition {k}");
+        }
+        assert_eq!(stored[17].0, 0.0);
+        assert_ne!(stored[18].0, 0.0, "no Cr value is 0");
+
+        // chosen_action: an action model (the fixture's weights, marked so).
+        let dir = tempfile::tempdir().unwrap();
+        let action_model = dir.path().join("action.safetensors");
+        let mut lstm = LstmPredictor::load(fixture_lstm()).unwrap();
+        lstm.set_metadata("inputs", "action");
+        lstm.save(&action_model).unwrap();
+        let (crs, states, stored) = drive(
+            CrSource::Lstm,
+            CrCredit::ChosenAction,
+            Some(action_model.clone()),
+            ticks,
+        );
+        // Predicted after the action from tick 19 on; transition k (a_k's) gets tick k's Cr.
+        assert!(crs
+            .iter()
+            .enumerate()
+            .all(|(t, c)| c.is_some() == (t >= 19)));
+        assert_eq!(stored.len(), ticks as usize - 1);
+        for (k, (cr, next)) in stored.iter().enumerate() {
+            assert_eq!(*next, states[k + 1]);
+            assert_eq!(*cr, crs[k].unwrap_or(0.0) as f32, "transition {k}");
+        }
+        assert_eq!(stored[18].0, 0.0, "a_18 was chosen without a full window");
+        assert_ne!(stored[19].0, 0.0);
+
+        // Each credit refuses the other kind of model.
+        let refuse = |credit, model: PathBuf, needed: &str| {
+            let err = Learner::new(LearnerConfig {
+                anticipation: AnticipationConfig {
+                    credit,
+                    ..AnticipationConfig::default()
+                },
+                model: Some(model),
+                ..LearnerConfig::default()
+            })
+            .err()
+            .expect("refused");
+            assert!(
+                err.to_string()
+                    .contains(&format!("needs an LSTM trained with --inputs {needed}")),
+                "{err}"
+            );
+        };
+        refuse(CrCredit::PreviousAction, action_model, "observed");
+        refuse(CrCredit::ChosenAction, fixture_lstm(), "action");
+    }
+}

@@ -8,7 +8,7 @@ of the Rust code raise ``ValueError`` (``OSError`` for file errors)."""
 from collections.abc import Sequence
 from os import PathLike
 from pathlib import Path
-from typing import Literal, final
+from typing import Any, Literal, final
 
 import numpy as np
 import numpy.typing as npt
@@ -117,6 +117,12 @@ WINDOW_LEN: int
 HISTORY_HEADER: str
 FRONTAL_HALF_ANGLE_DEG: float
 METRICS: list[str]
+CR_SOURCES: list[str]
+"""Where Cr's positions come from: "lstm", "hindsight"."""
+CR_CREDITS: list[str]
+"""Which transition Cr goes to: "previous_action", "chosen_action"."""
+LSTM_INPUTS: list[str]
+"""What an LSTM's (v, ω) inputs are: "observed", "action"."""
 
 SEED_PURPOSES: list[str]
 """Every seed purpose of :func:`derive_seed`, in the order of their tags."""
@@ -246,16 +252,46 @@ class AnticipationConfig:
         danger_cr: float = -0.2,
         caution_cr: float = 0.0,
         clear_cr: float = 0.2,
-    ) -> None: ...
+        source: str = "lstm",
+        credit: str = "previous_action",
+    ) -> None:
+        """Raises ValueError for an unknown source or credit, a non-finite number, or
+        danger_threshold > caution_threshold."""
     @property
     def metric(self) -> str: ...
     @property
     def k(self) -> float: ...
+    @property
+    def source(self) -> str: ...
+    @property
+    def credit(self) -> str: ...
+    def cr_from_row(self, row: HistoryRow) -> float:
+        """The hindsight Cr of a row: from its (self x, y, other x, y) as float32."""
     def cr(self, p1: tuple[float, float], p2: tuple[float, float]) -> float: ...
     def cr_from_prediction(self, prediction: _Floats) -> float: ...
     def weighted(self, cr: float) -> float: ...
     def to_json(self) -> str:
         """The configuration as the JSON of the Rust ``AnticipationConfig``."""
+
+@final
+class CrLedger:
+    """``arena_core::CrLedger``: which transition each tick's Cr goes to, and when."""
+
+    def __init__(self, source: str = "lstm", credit: str = "previous_action") -> None: ...
+    @property
+    def source(self) -> str: ...
+    @property
+    def credit(self) -> str: ...
+    def cr_before_action(self) -> bool: ...
+    def cr_after_action(self) -> bool: ...
+    def holds(self) -> bool: ...
+    def settle(self, cr_now: float | None, formed: object | None) -> tuple[Any, float] | None:
+        """At tick t before the action: (transition, Cr) to store now, or None."""
+    def after_action(self, cr: float | None) -> None: ...
+
+def condition_on_action(window: _F32, v_mps: float, omega_radps: float) -> _F32:
+    """A copy of a float32 window [n, 8]: rows but the last take the next row's (v, ω), the
+    last the commanded (v_mps, omega_radps)."""
 
 def metric_distance(metric: str, p1: tuple[float, float], p2: tuple[float, float]) -> float: ...
 def k_t(step: int, period: int) -> float: ...
@@ -331,7 +367,9 @@ class HistoryWriter:
     def finish(self) -> int: ...
 
 def read_history(path: _Path) -> tuple[npt.NDArray[np.uint64], _F32, int]: ...
-def load_windows(paths: Sequence[_Path], len: int = 20) -> tuple[_F32, _F32, int]: ...
+def load_windows(
+    paths: Sequence[_Path], len: int = 20, inputs: str = "observed"
+) -> tuple[_F32, _F32, int]: ...
 
 # ------------------------------------------------------------------------------------ records
 
