@@ -247,6 +247,10 @@ pub struct MetricComparison {
     /// The smallest true mean difference a two-sided paired t-test at α = 0.05 detects with 80 %
     /// power with these seeds and this spread of the differences (unadjusted α).
     pub mde80: Option<f64>,
+    /// Paired seeds a two-sided paired t-test at α = 0.05 would need to detect, with 80 %
+    /// power, a true change of 20 % of the baseline mean, given this spread of the differences
+    /// (`None` beyond 1 000 or without a spread).
+    pub seeds_for_20pct: Option<usize>,
 }
 
 fn compare_metric(
@@ -282,6 +286,9 @@ fn compare_metric(
         holm_wilcoxon_p: None,
         mde80: stats::sample_std(&diffs)
             .and_then(|sd| stats::paired_mde(sd, diffs.len(), ALPHA, POWER)),
+        seeds_for_20pct: stats::sample_std(&diffs).zip(ma).and_then(|(sd, m)| {
+            (sd > 0.0).then(|| stats::pairs_needed(0.2 * m / sd, ALPHA, POWER, 1000))?
+        }),
         baseline_mean: ma,
         variant_mean: mb,
         baseline_values: a,

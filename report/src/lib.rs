@@ -263,6 +263,7 @@ fn draw_figures(
             &rest.lstm_inputs,
             &rest.agents,
             rest.turn_radps.to_string(),
+            rest.draws,
             &base,
         ))?;
         let point = figures::DosePoint {
@@ -282,7 +283,8 @@ fn draw_figures(
             )),
         }
     }
-    series.retain(|(_, _, s)| s.points.len() >= 2);
+    // A dose–response needs two doses at least.
+    series.retain(|(_, _, s)| s.points.iter().any(|p| p.x != s.points[0].x));
     if let Some((_, base, _)) = series.first() {
         let base = base.clone();
         let baseline = report

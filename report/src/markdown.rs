@@ -344,7 +344,9 @@ pub fn render(r: &Report, dir: &Path) -> String {
              approximation), each p also **Holm-adjusted across the study's {n} comparison(s)** \
              of the same quantity, and the smallest true mean difference a paired t-test at \
              α = {ALPHA} detects with {power:.0} % power with these seeds and this spread of the \
-             differences (*MDE*, noncentral t; unadjusted α). The verdict is on the window \
+             differences (*MDE*, noncentral t; unadjusted α), and the paired seeds that would be \
+             needed to detect a change of 20 % of the baseline at that power (*Seeds for 20 %*). \
+             The verdict is on the window \
              collisions (the paper's measure) from the Holm-adjusted paired t-test at \
              α = {ALPHA}. {design}\n",
             n = r.comparisons.len(),
@@ -353,15 +355,18 @@ pub fn render(r: &Report, dir: &Path) -> String {
         );
         let _ = writeln!(
             w,
-            "| Variant | vs | Quantity | Seeds | Baseline | Variant | Difference (95 % CI) | Change | t-test p | Holm | Wilcoxon p | Holm | MDE (80 %) |"
+            "| Variant | vs | Quantity | Seeds | Baseline | Variant | Difference (95 % CI) | Change | t-test p | Holm | Wilcoxon p | Holm | MDE (80 %) | Seeds for 20 % |"
         );
-        let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(
+            w,
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        );
         for c in &r.comparisons {
             for (i, m) in c.metrics.iter().enumerate() {
                 let decimals = if m.metric == "mean_reward" { 4 } else { 1 };
                 let _ = writeln!(
                     w,
-                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                     if i == 0 {
                         format!("**{}**", c.test)
                     } else {
@@ -389,6 +394,9 @@ pub fn render(r: &Report, dir: &Path) -> String {
                         .unwrap_or_else(|| "–".into()),
                     m.holm_wilcoxon_p.map(p_value).unwrap_or_else(|| "–".into()),
                     opt(m.mde80, decimals),
+                    m.seeds_for_20pct
+                        .map(|n| n.to_string())
+                        .unwrap_or_else(|| "> 1000 or –".into()),
                 );
             }
         }

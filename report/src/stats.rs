@@ -371,6 +371,34 @@ fn integrate_over_chi(df: f64, scale: f64, g: impl Fn(f64) -> f64) -> f64 {
     sum * h / 3.0
 }
 
+/// The smallest number of pairs (2 … `max_n`) with which a two-sided paired t-test at `alpha`
+/// detects a true mean difference of `delta_over_sd` standard deviations of the differences with
+/// probability at least `power` ([`power_paired_t`]); `None` beyond `max_n` or for a zero or
+/// non-finite effect.
+pub fn pairs_needed(delta_over_sd: f64, alpha: f64, power: f64, max_n: usize) -> Option<usize> {
+    if !(delta_over_sd.is_finite() && delta_over_sd != 0.0) {
+        return None;
+    }
+    // Power grows with n: bisection over [2, max_n].
+    let enough = |n: usize| power_paired_t(delta_over_sd, n, alpha).is_some_and(|p| p >= power);
+    if !enough(max_n) {
+        return None;
+    }
+    let (mut lo, mut hi) = (2, max_n);
+    if enough(lo) {
+        return Some(lo);
+    }
+    while hi - lo > 1 {
+        let mid = (lo + hi) / 2;
+        if enough(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Some(hi)
+}
+
 /// Power of the two-sided paired (one-sample) t-test at level `alpha` with `n` pairs when the
 /// true mean difference is `delta_over_sd` standard deviations of the differences.
 ///
@@ -437,6 +465,30 @@ pub fn paired_mde(sd_diff: f64, n: usize, alpha: f64, power: f64) -> Option<f64>
         }
     }
     Some(hi * sd_diff)
+}
+
+#[cfg(test)]
+mod pairs_tests {
+    use super::*;
+
+    #[test]
+    fn pairs_needed_is_the_first_n_with_enough_power() {
+        // Δ/sd = 1 at α = 0.05: power 0.803 with 10 pairs (R's power.t.test), less with 9.
+        assert_eq!(pairs_needed(1.0, 0.05, 0.8, 1000), Some(10));
+        assert!(power_paired_t(1.0, 9, 0.05).unwrap() < 0.8);
+        assert_eq!(
+            pairs_needed(-1.0, 0.05, 0.8, 1000),
+            Some(10),
+            "the sign does not matter"
+        );
+        let small = pairs_needed(0.2, 0.05, 0.8, 1000).unwrap();
+        assert!(
+            (190..=202).contains(&small),
+            "{small}: about (1.96 + 0.84)² / 0.04"
+        );
+        assert_eq!(pairs_needed(0.01, 0.05, 0.8, 100), None, "beyond max_n");
+        assert_eq!(pairs_needed(0.0, 0.05, 0.8, 100), None);
+    }
 }
 
 #[cfg(test)]

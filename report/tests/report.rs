@@ -451,6 +451,20 @@ fn report_of_a_complete_directory() {
     ));
     let mean_rel = (-0.5 + (52.0 / 110.0 - 1.0) + (61.0 / 120.0 - 1.0)) / 3.0;
     assert!(close(c4.mean_relative_change.unwrap(), mean_rel));
+    // Wilcoxon on three negative differences: exact two-sided p = 2/8.
+    let w4 = &c4.metrics[0];
+    assert_eq!(w4.metric, "window_collisions");
+    assert!(close(w4.wilcoxon.as_ref().unwrap().p_two_sided, 0.25));
+    assert!(close(w4.difference.as_ref().unwrap().mean, md_));
+    // Holm over the three comparisons: test4 has the smallest p (×3); test3's adjusted p is
+    // raised to it (monotone); test2's stays its own, the largest.
+    let p4 = paired.p;
+    let c3 = r.comparisons.iter().find(|c| c.test == "test3").unwrap();
+    let p3 = c3.metrics[0].paired.as_ref().unwrap().p;
+    assert!(p4 < p3 && 2.0 * p3 < 3.0 * p4, "{p4} {p3}");
+    assert!(close(w4.holm_t_p.unwrap(), 3.0 * p4));
+    assert!(close(c3.metrics[0].holm_t_p.unwrap(), 3.0 * p4));
+    assert!(w4.mde80.unwrap() > 0.0 && w4.mde80.unwrap() < 55.0);
     let c2 = r.comparisons.iter().find(|c| c.test == "test2").unwrap();
     assert_eq!(c2.verdict, Verdict::NoSignificantDifference);
     assert!(c2.paired.as_ref().unwrap().p > 0.5);
