@@ -389,21 +389,17 @@ pub fn plan(opts: &StudyOptions) -> Result<StudyPlan> {
 }
 
 /// Fails unless `previous` (the plan already in the directory) runs the same protocol as `plan`
-/// (seeds, ticks, LSTM settings and variants), so that resuming cannot mix two protocols in
-/// one directory.
+/// (seeds, ticks, LSTM settings and variants — in any order: the order only says which stages
+/// start first), so that resuming cannot mix two protocols in one directory.
 pub fn check_resumable(
     previous: &StudyPlan,
     plan: &StudyPlan,
     dir: &std::path::Path,
 ) -> Result<()> {
     let comparable = |p: &StudyPlan| {
-        (
-            p.seeds.clone(),
-            p.ticks,
-            p.quick,
-            p.lstm.clone(),
-            p.variants.clone(),
-        )
+        let mut variants = p.variants.clone();
+        variants.sort_by(|a, b| a.name.cmp(&b.name));
+        (p.seeds.clone(), p.ticks, p.quick, p.lstm.clone(), variants)
     };
     if comparable(previous) != comparable(plan) {
         bail!(
@@ -488,11 +484,11 @@ fn choices(plan_ticks: u64, config: &ServerConfig, variants: &[VariantPlan]) -> 
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::run::AgentKind;
 
-    fn options(text: &str, quick: bool) -> StudyOptions {
+    pub(crate) fn options(text: &str, quick: bool) -> StudyOptions {
         StudyOptions {
             study: StudyFile::parse(text).unwrap(),
             study_text: text.into(),
@@ -666,8 +662,9 @@ mod tests {
         let a = plan(&options(PAPER_STUDY, false)).unwrap();
         let mut b = a.clone();
         b.command = "another command line".into();
+        b.variants.swap(1, 2);
         check_resumable(&a, &b, std::path::Path::new("d")).unwrap();
-        b.variants[1].agent_options.insert("k".into(), "3".into());
+        b.variants[2].agent_options.insert("k".into(), "3".into());
         assert!(check_resumable(&a, &b, std::path::Path::new("d")).is_err());
     }
 }

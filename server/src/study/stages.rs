@@ -103,33 +103,29 @@ impl Study {
         })
     }
 
-    /// Every task of the plan, in a good start order: per seed, the baselines, the LSTMs, the
-    /// variants.
+    /// Every task of the plan, in the order stages start when they are ready: variant by
+    /// variant in the study file's order, seed by seed, each preceded by what it needs (its
+    /// baseline's run, its LSTMs). The study file's order is therefore its priority: with
+    /// `--jobs` workers, the first variants are complete on every seed before the last ones
+    /// start, so an interrupted study has whole comparisons rather than whole seeds.
     pub fn tasks(&self) -> Vec<Task> {
         let mut tasks = Vec::new();
-        let variants = &self.plan.variants;
-        for &seed in &self.plan.seeds {
-            let here: Vec<usize> = (0..variants.len())
-                .filter(|&i| variants[i].seeds.contains(&seed))
-                .collect();
-            let baselines = here.iter().filter(|&&i| variants[i].baseline.is_none());
-            tasks.extend(baselines.map(|&variant| Task::Run { seed, variant }));
-            let mut lstms: Vec<(usize, bool)> =
-                here.iter().filter_map(|&i| self.lstm_of(i)).collect();
-            lstms.sort_unstable();
-            lstms.dedup();
-            for (baseline, action) in lstms {
-                tasks.extend((0..self.robots).map(|robot| Task::Lstm {
-                    seed,
-                    baseline,
-                    action,
-                    robot,
-                }));
+        for (variant, v) in self.plan.variants.iter().enumerate() {
+            for &seed in &v.seeds {
+                self.push_with_deps(Task::Run { seed, variant }, &mut tasks);
             }
-            let rest = here.iter().filter(|&&i| variants[i].baseline.is_some());
-            tasks.extend(rest.map(|&variant| Task::Run { seed, variant }));
         }
         tasks
+    }
+
+    fn push_with_deps(&self, task: Task, tasks: &mut Vec<Task>) {
+        if tasks.contains(&task) {
+            return;
+        }
+        for dep in self.deps(task) {
+            self.push_with_deps(dep, tasks);
+        }
+        tasks.push(task);
     }
 
     fn seed_dir(&self, seed: u64) -> PathBuf {
@@ -425,6 +421,47 @@ impl Stages for Study {
 mod tests {
     use super::*;
     use arena_records::{write_json_atomic, AgentLanguage, LstmSettings};
+
+    #[test]
+    fn stages_start_variant_by_variant_each_after_what_it_needs() {
+        let mut opts = crate::study::plan::tests::options(crate::study::PAPER_STUDY, false);
+        opts.seeds = Some(2);
+        let study = Study {
+            plan: crate::study::plan(&opts).unwrap(),
+            out: PathBuf::from("/nonexistent"),
+            config: ServerConfig::default(),
+            agents: opts.agents.clone(),
+            robots: 2,
+        };
+        let lstm = |seed, robot| Task::Lstm {
+            seed,
+            baseline: 0,
+            action: false,
+            robot,
+        };
+        let run = |seed, variant| Task::Run { seed, variant };
+        assert_eq!(
+            study.tasks(),
+            [
+                run(0, 0),
+                run(1, 0),
+                lstm(0, 0),
+                lstm(0, 1),
+                run(0, 1),
+                lstm(1, 0),
+                lstm(1, 1),
+                run(1, 1),
+                run(0, 2),
+                run(1, 2),
+                run(0, 3),
+                run(1, 3),
+            ]
+        );
+        assert_eq!(study.deps(run(1, 2)), [lstm(1, 0), lstm(1, 1)]);
+        assert_eq!(study.deps(lstm(1, 1)), [run(1, 0)]);
+        assert!(study.deps(run(0, 0)).is_empty());
+        assert_eq!(study.label(lstm(1, 1)).1, "lstm_test1_observed_robot_1");
+    }
 
     #[test]
     fn only_a_completed_run_of_the_planned_length_is_finished() {
