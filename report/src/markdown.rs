@@ -774,9 +774,9 @@ fn pairing_design(comparisons: &[crate::analysis::Comparison]) -> String {
              removes the variance they share.",
             names(&paired),
             if paired.len() == 1 {
-                "has"
+                "has its"
             } else {
-                "each have"
+                "have their"
             },
         );
     }
