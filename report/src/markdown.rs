@@ -385,7 +385,11 @@ pub fn render(r: &Report, dir: &Path) -> String {
                     pct(m.relative_change),
                     m.paired
                         .as_ref()
-                        .map(|t| p_value(t.p))
+                        .map(|t| if t.t.is_infinite() {
+                            "0 (every difference equal)".to_string()
+                        } else {
+                            p_value(t.p)
+                        })
                         .unwrap_or_else(|| "–".into()),
                     m.holm_t_p.map(p_value).unwrap_or_else(|| "–".into()),
                     m.wilcoxon
