@@ -36,7 +36,9 @@ pub use run::{
     optimum_segment, EventTotals, Metrics, RobotCounters, RobotSegment, RunStatus, RunSummary,
     Segment, SelfIdScore, Window,
 };
-pub use study::{Choice, StageRecord, StageStatus, StagesFile, StudyPlan, VariantPlan};
+pub use study::{
+    lstm_dir_name, Choice, StageRecord, StageStatus, StagesFile, StudyPlan, VariantPlan,
+};
 
 /// Version of every record's schema. Bump it when a field is added, removed, renamed or changes
 /// meaning; readers refuse records of another version.

@@ -47,7 +47,25 @@ pub struct VariantPlan {
     pub paper_row: Option<String>,
 }
 
+/// The directory, within a seed's directory, of the LSTMs trained on `baseline`'s history
+/// with `inputs` (`observed` or `action`): `lstm/<baseline>-<inputs>`.
+pub fn lstm_dir_name(baseline: &str, inputs: &str) -> String {
+    format!("lstm/{baseline}-{inputs}")
+}
+
 impl VariantPlan {
+    /// The directory (within a seed's) of the LSTMs this variant's agents use, when it uses
+    /// LSTMs: [`lstm_dir_name`] of its baseline and inputs.
+    pub fn lstm_dir(&self) -> Option<String> {
+        if !self.uses_lstm() {
+            return None;
+        }
+        Some(lstm_dir_name(
+            self.baseline.as_deref()?,
+            self.lstm_inputs.as_deref().unwrap_or("observed"),
+        ))
+    }
+
     /// Whether the agents use an LSTM (and so need the LSTMs trained on the baseline's
     /// history).
     pub fn uses_lstm(&self) -> bool {

@@ -307,28 +307,26 @@ pub struct Comparison {
     /// seed share their spawn poses, the world's noise and the agents' seeds (common random
     /// numbers) and the pairing by seed is real; else it is by seed index only.
     pub common_draws: bool,
-    /// Seeds where both runs are complete.
-    pub seeds: Vec<u64>,
-    /// Baseline window collisions per seed.
-    pub baseline_collisions: Vec<f64>,
-    /// Variant window collisions per seed.
-    pub test_collisions: Vec<f64>,
-    /// Per-seed relative change of the window collisions (None where the baseline had none).
+    /// Per-seed relative change of the window collisions, in the order of
+    /// [`Comparison::window`]'s seeds (None where the baseline had none).
     pub relative_change: Vec<Option<f64>>,
     /// Mean of the per-seed relative changes.
     pub mean_relative_change: Option<f64>,
-    /// mean(variant) / mean(baseline) − 1 of the window collisions.
-    pub ratio_of_means_change: Option<f64>,
-    /// Paired t-test of the window collisions over seeds (unadjusted).
-    pub paired: Option<TTest>,
-    /// Welch's t-test over seeds (for reference).
+    /// Welch's t-test of the window collisions over seeds (for reference).
     pub welch: Option<TTest>,
-    /// Every quantity of [`METRICS`], the window collisions first.
+    /// Every quantity of [`METRICS`], the window collisions first ([`Comparison::window`]).
     pub metrics: Vec<MetricComparison>,
     /// The paper's relative change of this configuration's row against test 1.
     pub paper_relative_change: Option<f64>,
     /// The verdict on the window collisions, from the Holm-adjusted paired t-test.
     pub verdict: Verdict,
+}
+
+impl Comparison {
+    /// The window collisions, the paper's measure and the verdict's: `metrics[0]`.
+    pub fn window(&self) -> &MetricComparison {
+        &self.metrics[0]
+    }
 }
 
 /// One robot's LSTM of one seed.
@@ -467,22 +465,11 @@ fn seed_result(
             stats::rolling_mean_std(&inside, ROLLING_TICKS)
         })
         .collect();
-    let mut cr: BTreeMap<i64, (f64, u64)> = BTreeMap::new();
-    for value in telemetry.iter().flat_map(|r| &r.cr) {
-        // Values equal to 1e-9 count together.
-        let entry = cr
-            .entry((value * 1e9).round() as i64)
-            .or_insert((*value, 0));
-        entry.1 += 1;
-    }
     SeedResult {
         reflex_triggers: s.events.reflex_triggers_robot + s.events.reflex_triggers_wall,
         mean_reward: stats::mean(&all_rewards),
         reward_rolling_std,
-        cr_counts: cr
-            .into_values()
-            .map(|(value, ticks)| CrCount { value, ticks })
-            .collect(),
+        cr_counts: tally_cr(telemetry.iter().flat_map(|r| r.cr.iter().map(|&v| (v, 1)))),
         seed,
         status: s.status.to_string(),
         ticks_completed: s.ticks_completed,
@@ -518,22 +505,25 @@ fn estimate_of<F: Fn(&SeedResult) -> Option<f64>>(seeds: &[SeedResult], f: F) ->
     stats::estimate(&values)
 }
 
-fn cr_shares(seeds: &[SeedResult]) -> Vec<(f64, f64)> {
-    let mut total: BTreeMap<i64, (f64, u64)> = BTreeMap::new();
-    for c in seeds.iter().flat_map(|s| &s.cr_counts) {
+/// (value, ticks) pairs summed by value (values within 1e-9 count together), sorted by value.
+fn tally_cr(counts: impl IntoIterator<Item = (f64, u64)>) -> Vec<CrCount> {
+    let mut total: BTreeMap<i64, CrCount> = BTreeMap::new();
+    for (value, ticks) in counts {
         total
-            .entry((c.value * 1e9).round() as i64)
-            .or_insert((c.value, 0))
-            .1 += c.ticks;
+            .entry((value * 1e9).round() as i64)
+            .or_insert(CrCount { value, ticks: 0 })
+            .ticks += ticks;
     }
-    let n: u64 = total.values().map(|v| v.1).sum();
-    total
-        .into_values()
-        .map(|(value, ticks)| (value, ticks as f64 / n.max(1) as f64))
-        .collect()
+    total.into_values().collect()
 }
 
 fn summarize(seeds: &[SeedResult], summaries: &[&RunSummary], robots: usize) -> TestSummary {
+    let cr = tally_cr(
+        seeds
+            .iter()
+            .flat_map(|s| s.cr_counts.iter().map(|c| (c.value, c.ticks))),
+    );
+    let cr_reports: u64 = cr.iter().map(|c| c.ticks).sum();
     let labels: Vec<String> = seeds
         .iter()
         .filter_map(|s| Some(segment_label(s.segment_start_tick?, s.segment_end_tick?)))
@@ -564,12 +554,11 @@ fn summarize(seeds: &[SeedResult], summaries: &[&RunSummary], robots: usize) -> 
         reward_rolling_std: (0..robots)
             .map(|k| estimate_of(seeds, |s| s.reward_rolling_std[k]))
             .collect(),
-        cr_shares: cr_shares(seeds),
-        cr_reports: seeds
+        cr_shares: cr
             .iter()
-            .flat_map(|s| &s.cr_counts)
-            .map(|c| c.ticks)
-            .sum(),
+            .map(|c| (c.value, c.ticks as f64 / cr_reports.max(1) as f64))
+            .collect(),
+        cr_reports,
         segment_collisions: estimate_of(seeds, |s| s.segment_collisions.map(|c| c as f64)),
         window_collisions: estimate_of(seeds, |s| s.window_collisions.map(|c| c as f64)),
         wall_triggers: estimate_of(seeds, |s| Some(s.wall_triggers as f64)),
@@ -587,14 +576,10 @@ pub fn compare(baseline: &TestReport, test: &TestReport) -> Comparison {
         .iter()
         .map(|(m, label)| compare_metric(baseline, test, m, label))
         .collect();
-    let window = &metrics[0];
-    let (a, b) = (
-        window.baseline_values.clone(),
-        window.variant_values.clone(),
-    );
+    let (a, b) = (&metrics[0].baseline_values, &metrics[0].variant_values);
     let relative_change: Vec<Option<f64>> = a
         .iter()
-        .zip(&b)
+        .zip(b)
         .map(|(x, y)| stats::relative_change(*x, *y))
         .collect();
     let defined: Vec<f64> = relative_change.iter().flatten().copied().collect();
@@ -607,12 +592,7 @@ pub fn compare(baseline: &TestReport, test: &TestReport) -> Comparison {
         test: test.spec.name.clone(),
         baseline: baseline.spec.name.clone(),
         common_draws: baseline.spec.draws == test.spec.draws,
-        seeds: window.seeds.clone(),
-        welch: stats::welch_t_test(&a, &b),
-        paired: window.paired.clone(),
-        ratio_of_means_change: window.relative_change,
-        baseline_collisions: a,
-        test_collisions: b,
+        welch: stats::welch_t_test(a, b),
         relative_change,
         mean_relative_change: stats::mean(&defined),
         paper_relative_change,
@@ -642,7 +622,7 @@ pub fn adjust(comparisons: &mut [Comparison]) {
         }
     }
     for c in comparisons.iter_mut() {
-        let window = &c.metrics[0];
+        let window = c.window();
         c.verdict = match (&window.paired, window.holm_t_p) {
             (Some(t), Some(p)) if p < ALPHA && t.mean_difference < 0.0 => Verdict::Reduction,
             (Some(_), Some(p)) if p < ALPHA => Verdict::Increase,
@@ -816,29 +796,28 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
     adjust(&mut comparisons);
 
     // LSTM: every (baseline, inputs) the variants use, per seed and robot.
-    let mut groups: Vec<(String, String, Vec<u64>)> = Vec::new();
-    for spec in specs.iter().filter(|s| s.uses_lstm()) {
-        let (Some(base), Some(inputs)) = (&spec.baseline, &spec.lstm_inputs) else {
+    let mut groups: Vec<(String, Vec<u64>)> = Vec::new();
+    for spec in &specs {
+        let Some(group) = spec.lstm_dir() else {
             continue;
         };
-        match groups.iter_mut().find(|(b, i, _)| b == base && i == inputs) {
-            Some(g) => {
+        match groups.iter_mut().find(|(g, _)| *g == group) {
+            Some((_, seeds)) => {
                 let new: Vec<u64> = spec
                     .seeds
                     .iter()
                     .copied()
-                    .filter(|s| !g.2.contains(s))
+                    .filter(|s| !seeds.contains(s))
                     .collect();
-                g.2.extend(new);
+                seeds.extend(new);
             }
-            None => groups.push((base.clone(), inputs.clone(), spec.seeds.clone())),
+            None => groups.push((group, spec.seeds.clone())),
         }
     }
     let mut lstm = Vec::new();
-    for (base, inputs, group_seeds) in &groups {
-        let group = format!("lstm/{base}-{inputs}");
+    for (group, group_seeds) in &groups {
         for &seed in group_seeds {
-            let ldir = records::lstm_dir(dir, seed, base, inputs);
+            let ldir = records::lstm_dir(dir, seed, group);
             let at = |file: String| format!("`seed_{seed}/{group}/{file}`");
             for robot in 0..robots {
                 let model = ldir.join(format!("robot_{robot}.safetensors"));
@@ -949,6 +928,28 @@ mod tests {
         assert_eq!(utc_string(0), "1970-01-01 00:00 UTC");
         assert_eq!(utc_string(1_700_000_000), "2023-11-14 22:13 UTC");
         assert_eq!(utc_string(951_782_400), "2000-02-29 00:00 UTC");
+    }
+
+    #[test]
+    fn cr_values_are_summed_by_value_and_sorted() {
+        let tally = tally_cr([(0.2, 3), (-0.2, 1), (0.2 + 1e-12, 2), (0.0, 4)]);
+        assert_eq!(
+            tally,
+            [
+                CrCount {
+                    value: -0.2,
+                    ticks: 1
+                },
+                CrCount {
+                    value: 0.0,
+                    ticks: 4
+                },
+                CrCount {
+                    value: 0.2,
+                    ticks: 5
+                },
+            ]
+        );
     }
 
     #[test]

@@ -88,7 +88,8 @@ pub fn write_report(dir: &Path) -> Result<ReportOutput> {
 /// recomputed from `ticks.csv` (the reward of the action at tick n is that of the frontal
 /// minimum at n + 1). The flag says whether they are the agents'.
 fn run_rewards(run: &Path) -> Result<Option<(Vec<records::RewardSeries>, bool)>> {
-    if let Some(r) = records::read_telemetry_rewards(run)? {
+    if let Some(robots) = records::read_telemetry(run)? {
+        let r: Vec<records::RewardSeries> = robots.into_iter().map(|t| t.rewards).collect();
         if r.iter().any(|v| !v.is_empty()) {
             return Ok(Some((r, true)));
         }
@@ -238,11 +239,12 @@ fn draw_figures(
     }
 
     // Dose–response: window collisions against k, for variants that differ only in k.
-    let mut series: Vec<(String, String, figures::DoseSeries)> = Vec::new();
+    // Keyed by the variant without its k, name, seeds and paper row: what the series share.
+    let mut series: Vec<(records::VariantPlan, figures::DoseSeries)> = Vec::new();
     for t in report.tests.iter().filter(|t| t.spec.has_anticipation()) {
-        let Some(base) = t.spec.baseline.clone() else {
+        if t.spec.baseline.is_none() {
             continue;
-        };
+        }
         let Some(k) = t
             .spec
             .agent_options
@@ -254,39 +256,33 @@ fn draw_figures(
         let Some(window) = t.summary.as_ref().and_then(|s| s.window_collisions.clone()) else {
             continue;
         };
-        let mut rest = t.spec.clone();
-        rest.agent_options.remove("k");
-        let key = serde_json::to_string(&(
-            &rest.anticipation,
-            &rest.agent_options,
-            &rest.world,
-            &rest.lstm_inputs,
-            &rest.agents,
-            rest.turn_radps.to_string(),
-            rest.draws,
-            &base,
-        ))?;
+        let mut key = t.spec.clone();
+        key.agent_options.remove("k");
+        key.name.clear();
+        key.seeds.clear();
+        key.paper_row = None;
         let point = figures::DosePoint {
             x: k,
             mean: window.mean,
             ci95: window.ci95,
         };
-        match series.iter_mut().find(|(k, _, _)| *k == key) {
-            Some((_, _, s)) => s.points.push(point),
-            None => series.push((
-                key,
-                base,
-                figures::DoseSeries {
-                    name: describe(&rest),
-                    points: vec![point],
-                },
-            )),
+        match series.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, s)) => s.points.push(point),
+            None => {
+                let name = describe(&key);
+                series.push((
+                    key,
+                    figures::DoseSeries {
+                        name,
+                        points: vec![point],
+                    },
+                ));
+            }
         }
     }
     // A dose–response needs two doses at least.
-    series.retain(|(_, _, s)| s.points.iter().any(|p| p.x != s.points[0].x));
-    if let Some((_, base, _)) = series.first() {
-        let base = base.clone();
+    series.retain(|(_, s)| s.points.iter().any(|p| p.x != s.points[0].x));
+    if let Some(base) = series.first().and_then(|(k, _)| k.baseline.clone()) {
         let baseline = report
             .tests
             .iter()
@@ -300,8 +296,8 @@ fn draw_figures(
             });
         let lines: Vec<figures::DoseSeries> = series
             .into_iter()
-            .filter(|(_, b, _)| *b == base)
-            .map(|(_, _, mut s)| {
+            .filter(|(k, _)| k.baseline.as_ref() == Some(&base))
+            .map(|(_, mut s)| {
                 s.points.sort_by(|a, b| a.x.total_cmp(&b.x));
                 s
             })
@@ -325,15 +321,10 @@ fn draw_figures(
     }
 
     // Figure 6: LSTM losses of the first seed that has them.
-    if let Some(first) = tests.iter().find(|t| t.uses_lstm()) {
-        let base = first.baseline.clone().unwrap_or_default();
-        let inputs = first
-            .lstm_inputs
-            .clone()
-            .unwrap_or_else(|| "observed".into());
+    if let Some(group) = tests.iter().find_map(|t| t.lstm_dir()) {
         let mut drawn = false;
         for &seed in &seeds {
-            let lstm = records::lstm_dir(dir, seed, &base, &inputs);
+            let lstm = records::lstm_dir(dir, seed, &group);
             let mut robots = Vec::new();
             for k in 0..report.robots {
                 match records::read_losses(&lstm, k)? {
@@ -345,9 +336,8 @@ fn draw_figures(
                 continue;
             }
             let path = figures_dir.join("lstm_loss.png");
-            let title = format!(
-                "LSTM training and validation loss per epoch (seed {seed}, {base}'s history, inputs {inputs})"
-            );
+            let title =
+                format!("LSTM training and validation loss per epoch (seed {seed}, {group})");
             figures::loss_figure(&path, &title, &robots)
                 .with_context(|| format!("cannot draw {}", path.display()))?;
             let caption = format!(
@@ -372,9 +362,18 @@ pub fn describe(spec: &records::VariantPlan) -> String {
     if !spec.has_anticipation() {
         return "no anticipation".into();
     }
-    let mut out = format!("{} anticipation", spec.anticipation);
-    for (k, v) in &spec.agent_options {
-        out += &format!(", {} {}", k.replace('_', " "), v.replace('_', " "));
+    match options_text(spec) {
+        None => format!("{} anticipation", spec.anticipation),
+        Some(options) => format!("{} anticipation, {options}", spec.anticipation),
     }
-    out
+}
+
+/// A variant's agent options in words ("metric squared euclidean, k 3"); `None` without any.
+fn options_text(spec: &records::VariantPlan) -> Option<String> {
+    let options: Vec<String> = spec
+        .agent_options
+        .iter()
+        .map(|(k, v)| format!("{} {}", k.replace('_', " "), v.replace('_', " ")))
+        .collect();
+    (!options.is_empty()).then(|| options.join(", "))
 }

@@ -72,32 +72,18 @@ fn p_value(p: f64) -> String {
 }
 
 fn describe_test(t: &TestReport) -> (String, String) {
-    let anticipation = t.spec.anticipation.clone();
-    let options = t
-        .spec
-        .agent_options
-        .iter()
-        .map(|(k, v)| format!("{} {}", k.replace('_', " "), v.replace('_', " ")))
-        .collect::<Vec<_>>()
-        .join(", ");
-    (
-        anticipation,
-        if options.is_empty() {
-            "–".into()
-        } else {
-            options
-        },
-    )
+    let options = crate::options_text(&t.spec).unwrap_or_else(|| "–".into());
+    (t.spec.anticipation.clone(), options)
 }
 
 fn verdict_text(c: &Comparison, paper: bool) -> String {
-    let window = &c.metrics[0];
+    let window = c.window();
     let (Some(t), Some(holm)) = (&window.paired, window.holm_t_p) else {
         return format!(
             "**cannot be tested** (n = {} paired seed{}; a test over seeds needs at least 2): \
              not established",
-            c.seeds.len(),
-            if c.seeds.len() == 1 { "" } else { "s" }
+            window.seeds.len(),
+            if window.seeds.len() == 1 { "" } else { "s" }
         );
     };
     let tests = format!(
@@ -341,15 +327,21 @@ pub fn render(r: &Report, dir: &Path) -> String {
              mean paired difference (variant − baseline) with its 95 % confidence interval \
              (Student's t), the two-sided paired t-test and the Wilcoxon signed-rank test \
              (zero differences dropped; exact null distribution without ties, else the normal \
-             approximation), each p also **Holm-adjusted across the study's {n} comparison(s)** \
-             of the same quantity, and the smallest true mean difference a paired t-test at \
+             approximation), each p also **Holm-adjusted across the study's comparisons of the \
+             same quantity that have a p-value** ({n} of the {all} for the window collisions; a \
+             comparison without two paired seeds has none and does not count), and the smallest true mean difference a paired t-test at \
              α = {ALPHA} detects with {power:.0} % power with these seeds and this spread of the \
              differences (*MDE*, noncentral t; unadjusted α), and the paired seeds that would be \
              needed to detect a change of 20 % of the baseline at that power (*Seeds for 20 %*). \
              The verdict is on the window \
              collisions (the paper's measure) from the Holm-adjusted paired t-test at \
              α = {ALPHA}. {design}\n",
-            n = r.comparisons.len(),
+            n = r
+                .comparisons
+                .iter()
+                .filter(|c| c.window().paired.is_some())
+                .count(),
+            all = r.comparisons.len(),
             power = crate::analysis::POWER * 100.0,
             design = pairing_design(&r.comparisons),
         );
@@ -408,7 +400,7 @@ pub fn render(r: &Report, dir: &Path) -> String {
         for c in &r.comparisons {
             let spec = r.tests.iter().find(|t| t.spec.name == c.test);
             let what = spec.map(|t| crate::describe(&t.spec)).unwrap_or_default();
-            let window = &c.metrics[0];
+            let window = c.window();
             let paper_part = match c.paper_relative_change {
                 Some(p) => format!("; the paper: {}", pct(Some(p))),
                 None => String::new(),
@@ -736,13 +728,14 @@ pub fn render(r: &Report, dir: &Path) -> String {
         let _ = writeln!(w, "| Variant | Seed | Baseline | Variant | Change |");
         let _ = writeln!(w, "|---|---|---|---|---|");
         for c in &r.comparisons {
-            for (i, seed) in c.seeds.iter().enumerate() {
+            let window = c.window();
+            for (i, seed) in window.seeds.iter().enumerate() {
                 let _ = writeln!(
                     w,
                     "| {} | {seed} | {:.0} | {:.0} | {} |",
                     c.test,
-                    c.baseline_collisions[i],
-                    c.test_collisions[i],
+                    window.baseline_values[i],
+                    window.variant_values[i],
                     pct(c.relative_change[i])
                 );
             }

@@ -26,12 +26,10 @@ pub fn run_dir(dir: &Path, seed: u64, test: &str) -> PathBuf {
     dir.join(format!("seed_{seed}")).join(test)
 }
 
-/// A seed's directory of the LSTMs trained on `baseline`'s history with `inputs` (`observed`
-/// or `action`): `seed_<s>/lstm/<baseline>-<inputs>`.
-pub fn lstm_dir(dir: &Path, seed: u64, baseline: &str, inputs: &str) -> PathBuf {
-    dir.join(format!("seed_{seed}"))
-        .join("lstm")
-        .join(format!("{baseline}-{inputs}"))
+/// A seed's directory of LSTMs, `group` being [`arena_records::lstm_dir_name`]'s
+/// `lstm/<baseline>-<inputs>` (as [`VariantPlan::lstm_dir`] gives it).
+pub fn lstm_dir(dir: &Path, seed: u64, group: &str) -> PathBuf {
+    dir.join(format!("seed_{seed}")).join(group)
 }
 
 fn read_optional(path: &Path) -> Result<Option<String>> {
@@ -99,24 +97,6 @@ fn per_robot<T>(rows: Vec<T>, robot: impl Fn(&T) -> usize) -> Vec<Vec<T>> {
         out[k].push(row);
     }
     out
-}
-
-/// Per robot, the rewards the agent reported (`telemetry.csv`), as (tick, reward) in tick order.
-/// `None` when the file is missing.
-pub fn read_telemetry_rewards(run: &Path) -> Result<Option<Vec<RewardSeries>>> {
-    let Some(rows) = read_csv::<TelemetryRow>(&run.join("telemetry.csv"))? else {
-        return Ok(None);
-    };
-    let rows: Vec<(usize, u64, f64)> = rows
-        .into_iter()
-        .filter_map(|r| Some((r.robot, r.telemetry.tick, r.telemetry.reward?)))
-        .collect();
-    Ok(Some(
-        per_robot(rows, |r| r.0)
-            .into_iter()
-            .map(|v| v.into_iter().map(|(_, t, r)| (t, r)).collect())
-            .collect(),
-    ))
 }
 
 /// What one robot's agent reported over a run (`telemetry.csv`).

@@ -439,14 +439,14 @@ fn report_of_a_complete_directory() {
     // Comparisons: test4 − test1 = −50, −58, −59: paired t = −55.667 / (4.933 / √3).
     let c4 = r.comparisons.iter().find(|c| c.test == "test4").unwrap();
     assert_eq!(c4.verdict, Verdict::Reduction);
-    let paired = c4.paired.as_ref().unwrap();
+    let paired = c4.window().paired.as_ref().unwrap();
     let d = [-50.0f64, -58.0, -59.0];
     let md_ = d.iter().sum::<f64>() / 3.0;
     let sd = (d.iter().map(|x| (x - md_).powi(2)).sum::<f64>() / 2.0).sqrt();
     assert!(close(paired.t, md_ / (sd / 3f64.sqrt())));
     assert!(paired.p < 0.01);
     assert!(close(
-        c4.ratio_of_means_change.unwrap(),
+        c4.window().relative_change.unwrap(),
         163.0 / 3.0 / 110.0 - 1.0
     ));
     let mean_rel = (-0.5 + (52.0 / 110.0 - 1.0) + (61.0 / 120.0 - 1.0)) / 3.0;
@@ -467,7 +467,7 @@ fn report_of_a_complete_directory() {
     assert!(w4.mde80.unwrap() > 0.0 && w4.mde80.unwrap() < 55.0);
     let c2 = r.comparisons.iter().find(|c| c.test == "test2").unwrap();
     assert_eq!(c2.verdict, Verdict::NoSignificantDifference);
-    assert!(c2.paired.as_ref().unwrap().p > 0.5);
+    assert!(c2.window().paired.as_ref().unwrap().p > 0.5);
     assert!(c2.welch.is_some());
 
     // Figures: one per test, trajectories, LSTM losses; all exist and are linked.
@@ -490,6 +490,7 @@ fn report_of_a_complete_directory() {
         "700–800 (2/3)",
         "110.0 ± 24.8",
         "**reproduced**",
+        "(3 of the 3 for the window collisions;",
         "**not reproduced**",
         "paired t-test",
         "-58.3 %",

@@ -49,6 +49,14 @@ pub enum AgentKind {
 }
 
 impl AgentKind {
+    /// Every kind.
+    pub const ALL: [AgentKind; 3] = [AgentKind::Rust, AgentKind::Python, AgentKind::Mixed];
+
+    /// The kind named `name` ([`AgentKind::as_str`]), if any.
+    pub fn parse(name: &str) -> Option<AgentKind> {
+        AgentKind::ALL.into_iter().find(|k| k.as_str() == name)
+    }
+
     /// Lower-case name.
     pub fn as_str(self) -> &'static str {
         match self {

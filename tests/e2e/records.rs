@@ -47,14 +47,8 @@ fn lstm_groups(plan: &StudyPlan, seed: u64) -> Vec<String> {
     let mut groups: Vec<String> = plan
         .variants
         .iter()
-        .filter(|v| v.uses_lstm() && v.seeds.contains(&seed))
-        .map(|v| {
-            format!(
-                "lstm/{}-{}",
-                v.baseline.as_deref().unwrap(),
-                v.lstm_inputs.as_deref().unwrap()
-            )
-        })
+        .filter(|v| v.seeds.contains(&seed))
+        .filter_map(|v| v.lstm_dir())
         .collect();
     groups.sort();
     groups.dedup();

@@ -167,7 +167,7 @@ fn a_study_runs_shared_stages_once_pairs_its_variants_and_reports_them() {
     for needle in [
         "# Arena study: e2e",
         "## Variants against their baselines",
-        "Holm-adjusted across the study's 5 comparison(s)",
+        "(4 of the 5 for the window collisions;", // noisy has one seed: no p
         "Wilcoxon",
         "## How often each Cr value occurred",
         "MDE (80 %)",

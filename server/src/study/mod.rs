@@ -17,7 +17,7 @@ pub mod scheduler;
 mod stages;
 
 pub use plan::{check_resumable, describe_variant, plan, StudyFile, StudyOptions, PAPER_STUDY};
-pub use stages::{lstm_dir_name, Study, Task};
+pub use stages::{Study, Task};
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -32,10 +32,8 @@ use scheduler::{Pool, StageLog};
 /// every stage that did not depend on it.
 pub fn study(opts: StudyOptions, cancel: Arc<AtomicBool>) -> Result<PathBuf> {
     let plan = plan(&opts)?;
-    for kind in ["rust", "python", "mixed"] {
-        if plan.variants.iter().any(|v| v.agents == kind) {
-            let kind = <crate::run::AgentKind as clap::ValueEnum>::from_str(kind, false)
-                .map_err(|e| anyhow::anyhow!(e))?;
+    for kind in crate::run::AgentKind::ALL {
+        if plan.variants.iter().any(|v| v.agents == kind.as_str()) {
             crate::run::AgentLaunch {
                 kind,
                 ..opts.agents.clone()

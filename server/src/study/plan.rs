@@ -256,7 +256,7 @@ pub fn plan(opts: &StudyOptions) -> Result<StudyPlan> {
             bail!(at("the name is used twice".into()));
         }
         let agents = v.agents.clone().unwrap_or_else(|| default_agents.clone());
-        if !["rust", "python", "mixed"].contains(&agents.as_str()) {
+        if crate::run::AgentKind::parse(&agents).is_none() {
             bail!(at(format!(
                 "agents {agents:?}: expected rust, python or mixed"
             )));

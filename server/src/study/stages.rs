@@ -12,7 +12,9 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use arena_core::{derive_seed, SeedPurpose};
-use arena_records::{LstmOutcome, RunStatus, RunSummary, StudyPlan, LOSSES_FILE_SUFFIX};
+use arena_records::{
+    lstm_dir_name, LstmOutcome, RunStatus, RunSummary, StudyPlan, LOSSES_FILE_SUFFIX,
+};
 use arena_transport::ConnectArgs;
 
 use super::scheduler::Stages;
@@ -71,12 +73,6 @@ fn inputs_name(action: bool) -> &'static str {
     } else {
         "observed"
     }
-}
-
-/// The LSTM directory of a baseline and kind of inputs within a seed directory:
-/// `lstm/<baseline>-<inputs>`.
-pub fn lstm_dir_name(baseline: &str, inputs: &str) -> String {
-    format!("lstm/{baseline}-{inputs}")
 }
 
 impl Study {
@@ -152,12 +148,8 @@ impl Study {
     }
 
     fn launch(&self, variant: usize) -> Result<AgentLaunch> {
-        let kind = match self.plan.variants[variant].agents.as_str() {
-            "rust" => AgentKind::Rust,
-            "python" => AgentKind::Python,
-            "mixed" => AgentKind::Mixed,
-            other => bail!("unknown agents {other:?}"),
-        };
+        let name = &self.plan.variants[variant].agents;
+        let kind = AgentKind::parse(name).with_context(|| format!("unknown agents {name:?}"))?;
         Ok(AgentLaunch {
             kind,
             ..self.agents.clone()
