@@ -11,6 +11,7 @@
 //! | [`telemetry`] | `<prefix>/robot_<k>/telemetry` |
 //! | [`agent_token`] | `<prefix>/robot_<k>/agent` (liveliness) |
 //! | [`truth`] | `<prefix>/truth` |
+//! | [`truth_obs`] | `<prefix>/truth/robot_<k>/obs` |
 //! | [`status`] | `<prefix>/status` |
 //! | [`server_token`] | `<prefix>/server` (liveliness) |
 //! | [`control`] | `<prefix>/control/{info,reset,pause,resume,stop}` |
@@ -86,6 +87,17 @@ pub fn agent_token(prefix: &str, k: usize) -> String {
 /// `<prefix>/truth`: ground truth with robot ids (server → viewers, recorder; never agents).
 pub fn truth(prefix: &str) -> String {
     format!("{prefix}/truth")
+}
+
+/// `<prefix>/truth/robot_<k>/obs`: a copy of robot k's observation for viewers (its scan), in
+/// the ground truth's space: never readable by agents under the secure profile.
+pub fn truth_obs(prefix: &str, k: usize) -> String {
+    format!("{prefix}/truth/robot_{k}/obs")
+}
+
+/// `<prefix>/truth/robot_$*/obs`: every robot's observation copy.
+pub fn truth_obs_all(prefix: &str) -> String {
+    format!("{prefix}/truth/robot_$*/obs")
 }
 
 /// `<prefix>/status`: JSON server status (server → all).
@@ -214,6 +226,8 @@ mod tests {
         assert_eq!(telemetry("lab/a1", 3), "lab/a1/robot_3/telemetry");
         assert_eq!(agent_token(P, 7), "arena/robot_7/agent");
         assert_eq!(truth(P), "arena/truth");
+        assert_eq!(truth_obs(P, 2), "arena/truth/robot_2/obs");
+        assert_eq!(truth_obs_all(P), "arena/truth/robot_$*/obs");
         assert_eq!(status(P), "arena/status");
         assert_eq!(server_token(P), "arena/server");
         assert_eq!(control(P, ControlOp::Info), "arena/control/info");

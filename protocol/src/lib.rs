@@ -9,7 +9,8 @@
 //! * [`cdr`]: their CDR encoding (little-endian, XCDR1 alignment) and a decoder that never
 //!   panics and validates what it reads ([`cdr::DecodeError`]);
 //! * [`keys`]: every Zenoh key expression of the protocol;
-//! * [`telemetry`]: the agents' JSON telemetry.
+//! * [`telemetry`]: the agents' JSON telemetry;
+//! * [`truth`]: the server's JSON ground truth, for viewers and recorders.
 //!
 //! It does no I/O and knows nothing of Zenoh itself.
 //!
@@ -33,6 +34,7 @@ pub mod cdr;
 pub mod keys;
 pub mod msg;
 pub mod telemetry;
+pub mod truth;
 
 pub use cdr::{CdrMessage, DecodeError};
 pub use keys::{ControlOp, KeyError, DEFAULT_PREFIX};

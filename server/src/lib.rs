@@ -1,5 +1,6 @@
 //! The Arena server: the simulated world ([`sim`], re-exported from `arena-sim`) served over Zenoh
-//! ([`net`]), its records on disk ([`records`]) and the one-command experiment runner ([`run`]).
+//! ([`net`]), its records on disk ([`records`]) the one-command experiment runner ([`run`]) and the
+//! browser viewer ([`view`]).
 
 #![warn(missing_docs)]
 
@@ -15,3 +16,4 @@ pub mod report;
 pub mod run;
 pub mod secure;
 pub mod study;
+pub mod view;

@@ -33,6 +33,8 @@ enum Cmd {
     Paper(PaperArgs),
     /// Run a study file: its baselines and variants per seed, then DIR/report.md.
     Study(StudyArgs),
+    /// Watch a run in the browser: live over Zenoh, or replayed from RUN_DIR's records.
+    View(ViewArgs),
     /// Recompute DIR/report.md and its figures from the records of a study directory.
     Report {
         /// The `arena study` / `arena paper` output directory.
@@ -108,6 +110,38 @@ struct StudyFlags {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+}
+
+#[derive(Args)]
+struct ViewArgs {
+    /// A run directory to replay; without it, watch the arena live.
+    #[arg(value_name = "RUN_DIR")]
+    run_dir: Option<PathBuf>,
+    /// Address of the page (never all interfaces); port 0 picks a free port.
+    #[arg(long, value_name = "HOST:PORT", default_value = arena_server::view::DEFAULT_HTTP)]
+    http: String,
+    /// How the live viewer reaches the arena (it connects to tcp/127.0.0.1:7447 unless told
+    /// otherwise); under the secure profile, in client mode with the `viewer` user's
+    /// credentials.
+    #[command(flatten)]
+    connect: ConnectArgs,
+}
+
+/// `--view` and `--http` of `serve` and `run`.
+#[derive(Args)]
+struct ViewFlags {
+    /// Serve a live viewer of this run in the browser (the URL is printed).
+    #[arg(long)]
+    view: bool,
+    /// Address of the viewer's page with --view (never all interfaces).
+    #[arg(long, value_name = "HOST:PORT", default_value = arena_server::view::DEFAULT_HTTP)]
+    http: String,
+}
+
+impl ViewFlags {
+    fn address(&self) -> Option<String> {
+        self.view.then(|| self.http.clone())
+    }
 }
 
 /// Configuration flags shared by `serve` and `run`; each overrides the config file.
@@ -193,6 +227,8 @@ struct ServeArgs {
     /// `--cfg 'transport/auth/usrpwd/user:"robot_<k>"' --cfg 'transport/auth/usrpwd/password:"…"'`.
     #[arg(long, value_name = "FILE")]
     secure: Option<PathBuf>,
+    #[command(flatten)]
+    view: ViewFlags,
 }
 
 #[derive(Args)]
@@ -236,6 +272,8 @@ struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    #[command(flatten)]
+    view: ViewFlags,
 }
 
 fn main() {
@@ -270,6 +308,7 @@ fn real_main() -> Result<()> {
                 print!("{}", config.to_toml());
                 return Ok(());
             }
+            let mut viewer_cfg = Vec::new();
             if let Some(credentials) = &args.secure {
                 // Appended after the user's --cfg items: nothing can loosen the profile.
                 let cfg = arena_server::secure::server_cfg(
@@ -278,6 +317,9 @@ fn real_main() -> Result<()> {
                     config.sim.robot_count,
                 )?;
                 args.connect.cfg.extend(cfg);
+                if args.view.view {
+                    viewer_cfg = arena_server::secure::viewer_cfg(credentials)?;
+                }
                 tracing::info!(
                     "secure profile: router with user/password authentication and per-robot access control"
                 );
@@ -287,14 +329,35 @@ fn real_main() -> Result<()> {
                 .out
                 .clone()
                 .unwrap_or_else(|| PathBuf::from("runs").join(run::run_id(config.sim.seed)));
-            let outcome = net::serve(ServeOptions {
+            let listening = net::listen(ServeOptions {
                 config,
-                connect: args.connect,
+                connect: args.connect.clone(),
                 out_dir,
                 progress: Arc::new(AtomicU64::new(0)),
                 cancel: cancel_on_ctrl_c(),
             })?;
-            report(&outcome);
+            let viewer = match args.view.address() {
+                Some(http) => {
+                    let requested = args
+                        .connect
+                        .listen
+                        .first()
+                        .map_or(arena_transport::DEFAULT_ENDPOINT, String::as_str);
+                    let endpoint = listening.endpoint(requested)?;
+                    Some(arena_server::view::beside(
+                        &endpoint,
+                        &args.connect,
+                        &viewer_cfg,
+                        &http,
+                    )?)
+                }
+                None => None,
+            };
+            let outcome = listening.run();
+            if let Some(viewer) = viewer {
+                viewer.close();
+            }
+            report(&outcome?);
         }
         Cmd::Run(args) => {
             let config = args.config.resolve()?;
@@ -332,6 +395,7 @@ fn real_main() -> Result<()> {
                     agent_args,
                     progress_bar: !args.quiet,
                     progress: None,
+                    view: args.view.address(),
                 },
                 cancel_on_ctrl_c(),
             )
@@ -360,11 +424,33 @@ fn real_main() -> Result<()> {
                 args.common,
             )?;
         }
+        Cmd::View(args) => view(args)?,
         Cmd::Report { dir } => {
             let report = arena_server::report::write(&dir)?;
             println!("report: {}", report.display());
         }
     }
+    Ok(())
+}
+
+/// `arena view`: serves the page until Ctrl-C.
+fn view(args: ViewArgs) -> Result<()> {
+    use arena_server::view::{live::Live, replay::Replay, Source, Viewer};
+    let source = match &args.run_dir {
+        Some(dir) => Source::Replay(Replay::load(dir)?),
+        None => Source::Live(Live::open(&args.connect)?),
+    };
+    let viewer = Viewer::start(source, &args.http)?;
+    match &args.run_dir {
+        Some(dir) => println!("replay of {}: {}", dir.display(), viewer.url()),
+        None => println!("live viewer: {}", viewer.url()),
+    }
+    println!("(Ctrl-C to stop)");
+    let cancel = cancel_on_ctrl_c();
+    while !cancel.load(Ordering::Relaxed) {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    viewer.close();
     Ok(())
 }
 

@@ -35,6 +35,8 @@ pub struct RunOptions {
     pub progress_bar: bool,
     /// Completed ticks, for a caller that draws its own progress (e.g. `arena paper`).
     pub progress: Option<Arc<AtomicU64>>,
+    /// Serve a live viewer beside the run on this HTTP address (`--view`, `--http`).
+    pub view: Option<String>,
 }
 
 /// Which language drives which robot.
@@ -310,6 +312,11 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
     // Bound before any agent starts, so that they are given the port the listener really got.
     let listening = net::listen(serve_opts)?;
     let endpoint = listening.endpoint(&opts.connect.listen[0])?;
+    // Before the agents: the viewer sees the run from its first tick.
+    let viewer = match &opts.view {
+        Some(http) => Some(crate::view::beside(&endpoint, &opts.connect, &[], http)?),
+        None => None,
+    };
     let server = std::thread::Builder::new()
         .name("arena-server".into())
         .spawn(move || listening.run())?;
@@ -345,6 +352,9 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
         .join()
         .map_err(|_| anyhow!("the server thread panicked"))?;
     agents.reap(Duration::from_secs(10));
+    if let Some(viewer) = viewer {
+        viewer.close();
+    }
     let outcome = outcome?;
     if let Some(failure) = agent_failure {
         bail!("{failure} (agent logs in {})", dir.display());

@@ -114,6 +114,33 @@ pub fn access_control(prefix: &str, robot_count: usize) -> Value {
             "subjects": [user],
         }));
     }
+    // The viewer reads what watchers may: the truth (with its observation copies), the status
+    // and the telemetry. It sends nothing.
+    let viewer_reads = json!([
+        keys::truth(prefix),
+        keys::truth_obs_all(prefix),
+        keys::status(prefix),
+        keys::telemetry_all(prefix),
+    ]);
+    rules.push(json!({
+        "id": "viewer subscribes",
+        "permission": "allow",
+        "flows": ["ingress"],
+        "messages": ["declare_subscriber"],
+        "key_exprs": viewer_reads,
+    }));
+    rules.push(json!({
+        "id": "viewer receives",
+        "permission": "allow",
+        "flows": ["egress"],
+        "messages": ["put"],
+        "key_exprs": viewer_reads,
+    }));
+    subjects.push(json!({ "id": VIEWER_USER, "usernames": [VIEWER_USER] }));
+    policies.push(json!({
+        "rules": ["viewer subscribes", "viewer receives"],
+        "subjects": [VIEWER_USER],
+    }));
     json!({
         "enabled": true,
         "default_permission": "deny",
@@ -121,6 +148,34 @@ pub fn access_control(prefix: &str, robot_count: usize) -> Value {
         "subjects": subjects,
         "policies": policies,
     })
+}
+
+/// The user name of the viewer (`arena view`): it may read the truth, the status and the
+/// telemetry, and nothing else.
+pub const VIEWER_USER: &str = "viewer";
+
+/// The `--cfg KEY:VALUE` items of a viewer's session under the secure profile: client mode
+/// and the `viewer` user's credentials from `credentials`, which must have a `viewer` line.
+pub fn viewer_cfg(credentials: &Path) -> Result<Vec<String>> {
+    let text = std::fs::read_to_string(credentials)
+        .with_context(|| format!("cannot read credentials {}", credentials.display()))?;
+    users(credentials)?;
+    let password = text
+        .lines()
+        .filter_map(|line| line.trim().split_once(':'))
+        .find(|(user, _)| *user == VIEWER_USER)
+        .map(|(_, password)| password.to_string())
+        .with_context(|| {
+            format!(
+                "{} has no `{VIEWER_USER}:password` line: the viewer needs its own credentials",
+                credentials.display()
+            )
+        })?;
+    Ok(vec![
+        "mode:\"client\"".to_string(),
+        format!("transport/auth/usrpwd/user:{}", json!(VIEWER_USER)),
+        format!("transport/auth/usrpwd/password:{}", json!(password)),
+    ])
 }
 
 /// The `--cfg KEY:VALUE` items that turn a server session into the secure router: router mode,
@@ -174,9 +229,37 @@ mod tests {
     fn each_agent_is_allowed_only_its_own_keys() {
         let acl = access_control("arena", 2);
         assert_eq!(acl["default_permission"], "deny");
-        let text = acl.to_string();
-        assert!(!text.contains("truth"), "{text}");
         let rules = acl["rules"].as_array().unwrap();
+        let robots: Vec<&Value> = rules
+            .iter()
+            .filter(|r| r["id"].as_str().unwrap().starts_with("robot_"))
+            .collect();
+        let text = serde_json::to_string(&robots).unwrap();
+        assert!(!text.contains("truth"), "{text}");
+        // The viewer only subscribes and receives, on the watchers' keys.
+        let viewer: Vec<&Value> = rules
+            .iter()
+            .filter(|r| r["id"].as_str().unwrap().starts_with("viewer "))
+            .collect();
+        assert_eq!(viewer.len(), 2);
+        for rule in viewer {
+            let allowed = [
+                "arena/truth",
+                "arena/truth/robot_$*/obs",
+                "arena/status",
+                "arena/robot_$*/telemetry",
+            ];
+            for key in rule["key_exprs"].as_array().unwrap() {
+                assert!(allowed.contains(&key.as_str().unwrap()), "{rule}");
+            }
+            assert!(
+                !rule["messages"].to_string().contains("liveliness"),
+                "{rule}"
+            );
+            let ingress_put = rule["flows"].to_string().contains("ingress")
+                && rule["messages"].to_string().contains("put");
+            assert!(!ingress_put, "the viewer may not publish: {rule}");
+        }
         let of = |user: &str| -> Vec<&Value> {
             rules
                 .iter()

@@ -10,3 +10,4 @@ mod records;
 mod secure;
 mod study;
 mod support;
+mod view;

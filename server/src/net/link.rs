@@ -38,6 +38,8 @@ pub(super) struct Link {
     pub(super) obs: Vec<Publisher<'static>>,
     /// `<arena>/truth`.
     pub(super) truth: Publisher<'static>,
+    /// `<arena>/truth/robot_<k>/obs`, indexed by robot; empty without `run.publish_truth`.
+    pub(super) truth_obs: Vec<Publisher<'static>>,
     /// `<arena>/status`.
     pub(super) status: Publisher<'static>,
     /// Everything the callbacks forward, in arrival order.
@@ -58,7 +60,15 @@ impl Link {
         let obs = (0..robot_count)
             .map(|k| declare_publisher(&session, keys::obs(prefix, k)))
             .collect::<Result<Vec<_>>>()?;
-        let truth = declare_publisher(&session, keys::truth(prefix))?;
+        // What watchers read never holds the run back: a slow viewer loses samples.
+        let truth = declare_watch_publisher(&session, keys::truth(prefix))?;
+        let truth_obs = if config.run.publish_truth {
+            (0..robot_count)
+                .map(|k| declare_watch_publisher(&session, keys::truth_obs(prefix, k)))
+                .collect::<Result<Vec<_>>>()?
+        } else {
+            Vec::new()
+        };
         let status = declare_publisher(&session, keys::status(prefix))?;
 
         let cmd_tx = tx.clone();
@@ -131,6 +141,7 @@ impl Link {
         Ok(Link {
             obs,
             truth,
+            truth_obs,
             status,
             events,
             _declared: declared,
@@ -142,6 +153,17 @@ impl Link {
     /// rest, the server's token included).
     pub(super) fn close(self) {
         drop(self.obs);
+        drop(self.truth_obs);
         let _ = self.session.close().wait();
     }
+}
+
+/// A publisher for watchers (viewers, recorders): dropped rather than blocking when a
+/// subscriber cannot keep up, so that no watcher can slow the run.
+fn declare_watch_publisher(session: &Session, key: String) -> Result<Publisher<'static>> {
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .wait()
+        .map_err(|e| anyhow!("cannot declare publisher on {key}: {e}"))
 }

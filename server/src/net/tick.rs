@@ -9,7 +9,7 @@ use arena_sim::{Command, RobotTruth};
 use arena_transport::put_logged;
 
 use super::serve::Server;
-use super::truth::truth_json;
+use super::truth::truth_message;
 use crate::observe;
 
 impl Server {
@@ -21,6 +21,9 @@ impl Server {
             buf.clear();
             observe::observation(&self.world, robot).encode_into(buf);
             put_logged(&self.link.obs[robot], buf.clone());
+            if let Some(copy) = self.link.truth_obs.get(robot) {
+                put_logged(copy, buf.clone());
+            }
         }
     }
 
@@ -43,7 +46,7 @@ impl Server {
         if self.config.run.publish_truth {
             put_logged(
                 &self.link.truth,
-                truth_json(tick, &before, &events).into_bytes(),
+                truth_message(&self.config.sim, tick, &before, &events).encode(),
             );
         }
         // The same reward function the agents use, on the noiseless ground truth.

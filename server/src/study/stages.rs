@@ -198,6 +198,7 @@ impl Study {
                 agent_args,
                 progress_bar: false,
                 progress: Some(progress.clone()),
+                view: None,
             },
             cancel.clone(),
         )?;

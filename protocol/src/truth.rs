@@ -1,0 +1,152 @@
+//! The ground truth the server publishes on `<prefix>/truth` after every tick (docs/design.md
+//! §4.4): poses and firmware states *with robot ids*, for viewers and recorders — never for
+//! agents (the secure profile denies it to them). JSON.
+
+use serde::{Deserialize, Serialize};
+
+/// Largest truth payload a reader accepts (4 096 robots fit easily).
+pub const MAX_TRUTH_BYTES: usize = 1 << 20;
+
+/// One robot in a [`Truth`] message.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TruthRobot {
+    /// Arena x of the robot's centre at the tick, in metres.
+    pub x_m: f64,
+    /// Arena y, in metres.
+    pub y_m: f64,
+    /// Heading in the arena frame, in radians.
+    pub heading_rad: f64,
+    /// Firmware reflex state at the tick: `drive`, `stopped` or `turning`.
+    pub reflex: String,
+    /// What triggered the reflex during the period after the tick, if it fired: `robot` (a
+    /// collision) or `wall`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trigger: Option<String>,
+}
+
+/// The ground truth of one tick: the state at `tick`, before the step, and the events of the
+/// period that followed it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Truth {
+    /// The tick.
+    pub tick: u64,
+    /// Side of the walled square in metres (inner faces of the walls at 0 and this).
+    pub arena_side_m: f64,
+    /// Radius of every robot in metres.
+    pub robot_radius_m: f64,
+    /// Every robot, indexed by robot id.
+    pub robots: Vec<TruthRobot>,
+    /// Reflex triggers in the period after the tick, all robots.
+    pub reflex_triggers: usize,
+    /// Contacts in that period.
+    pub contacts: usize,
+    /// Smallest distance between two robot centres in the period, metres; −1 with one robot.
+    pub min_robot_distance_m: f64,
+}
+
+/// Why truth bytes were refused.
+#[derive(Debug, thiserror::Error)]
+pub enum TruthError {
+    /// Bigger than [`MAX_TRUTH_BYTES`].
+    #[error("truth of {0} bytes exceeds {MAX_TRUTH_BYTES}")]
+    TooLong(usize),
+    /// Not the JSON of a [`Truth`].
+    #[error("invalid truth JSON: {0}")]
+    Json(#[from] serde_json::Error),
+    /// A NaN or infinite coordinate, or a geometry that is not positive.
+    #[error("invalid truth value: {0}")]
+    Invalid(&'static str),
+}
+
+impl Truth {
+    /// Encodes as JSON bytes.
+    pub fn encode(&self) -> Vec<u8> {
+        serde_json::to_vec(self).expect("truth is always representable as JSON")
+    }
+
+    /// Decodes and validates (size, schema, finite coordinates, positive geometry).
+    pub fn decode(bytes: &[u8]) -> Result<Truth, TruthError> {
+        if bytes.len() > MAX_TRUTH_BYTES {
+            return Err(TruthError::TooLong(bytes.len()));
+        }
+        let t: Truth = serde_json::from_slice(bytes)?;
+        if !(t.arena_side_m.is_finite() && t.arena_side_m > 0.0) {
+            return Err(TruthError::Invalid("arena_side_m"));
+        }
+        if !(t.robot_radius_m.is_finite() && t.robot_radius_m > 0.0) {
+            return Err(TruthError::Invalid("robot_radius_m"));
+        }
+        if t.robots
+            .iter()
+            .any(|r| !(r.x_m.is_finite() && r.y_m.is_finite() && r.heading_rad.is_finite()))
+        {
+            return Err(TruthError::Invalid("robot pose"));
+        }
+        Ok(t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Truth {
+        Truth {
+            tick: 7,
+            arena_side_m: 2.5,
+            robot_radius_m: 0.105,
+            robots: vec![
+                TruthRobot {
+                    x_m: 0.5,
+                    y_m: 1.25,
+                    heading_rad: -0.3,
+                    reflex: "drive".into(),
+                    trigger: None,
+                },
+                TruthRobot {
+                    x_m: 2.0,
+                    y_m: 0.75,
+                    heading_rad: 3.0,
+                    reflex: "stopped".into(),
+                    trigger: Some("robot".into()),
+                },
+            ],
+            reflex_triggers: 1,
+            contacts: 0,
+            min_robot_distance_m: 1.6,
+        }
+    }
+
+    #[test]
+    fn round_trips() {
+        let t = sample();
+        let bytes = t.encode();
+        assert_eq!(Truth::decode(&bytes).unwrap(), t);
+        // No trigger: the key is absent, not null.
+        assert!(!String::from_utf8(bytes)
+            .unwrap()
+            .contains("\"trigger\":null"));
+    }
+
+    #[test]
+    fn refuses_bad_input() {
+        assert!(matches!(
+            Truth::decode(b"{\"tick\":1}"),
+            Err(TruthError::Json(_))
+        ));
+        assert!(Truth::decode(&vec![b' '; MAX_TRUTH_BYTES + 1]).is_err());
+        let mut t = sample();
+        t.arena_side_m = 0.0;
+        assert!(matches!(
+            Truth::decode(&t.encode()),
+            Err(TruthError::Invalid("arena_side_m"))
+        ));
+        let text = String::from_utf8(sample().encode())
+            .unwrap()
+            .replace("0.5", "1e999");
+        assert!(Truth::decode(text.as_bytes()).is_err());
+        for garbage in [&b""[..], b"\xff\xfe", b"[]", b"null"] {
+            assert!(Truth::decode(garbage).is_err());
+        }
+    }
+}

@@ -1,0 +1,245 @@
+//! What the page draws: one [`Frame`] per request of `/api/state`, the same JSON for a live run
+//! and a replay, and the per-robot bookkeeping both sources share (trails, reflex-trigger
+//! counts, the rolling reward).
+
+use std::collections::VecDeque;
+
+use arena_protocol::msg::LaserScan;
+use serde::Serialize;
+
+/// Positions kept in a robot's trail (one per tick).
+pub const TRAIL_TICKS: usize = 60;
+/// Telemetry rewards in a robot's rolling mean (the report's rolling window).
+pub const REWARD_WINDOW_TICKS: usize = 100;
+
+/// The state of the arena at one tick, as the page draws it.
+#[derive(Clone, Debug, Serialize)]
+pub struct Frame {
+    /// `live` or `replay`.
+    pub mode: &'static str,
+    /// Side of the square in metres; `None` until a live viewer has heard the truth.
+    pub arena_side_m: Option<f64>,
+    /// Robot radius in metres.
+    pub robot_radius_m: Option<f64>,
+    /// The tick drawn; `None` before the first truth.
+    pub tick: Option<u64>,
+    /// First and last tick a replay can show (`None` live).
+    pub first_tick: Option<u64>,
+    /// Last tick of a replay.
+    pub last_tick: Option<u64>,
+    /// Ticks per wall-clock second of the run (live: measured from the truth's arrival).
+    pub ticks_per_sec: Option<f64>,
+    /// The server's last status `state` (`waiting`, `running`, `completed`, …), `recorded` for a
+    /// replay, or what the viewer is waiting for.
+    pub status: String,
+    /// Every robot, by id.
+    pub robots: Vec<RobotFrame>,
+    /// The selected robot's last scan, if known.
+    pub scan: Option<ScanFrame>,
+}
+
+/// One robot in a [`Frame`].
+#[derive(Clone, Debug, Serialize)]
+pub struct RobotFrame {
+    /// Robot id.
+    pub id: usize,
+    /// Arena x in metres.
+    pub x_m: f64,
+    /// Arena y in metres.
+    pub y_m: f64,
+    /// Heading in radians.
+    pub heading_rad: f64,
+    /// Reflex state: `drive`, `stopped`, `turning`.
+    pub reflex: String,
+    /// Robot-caused reflex triggers (collisions) so far.
+    pub collisions: u64,
+    /// Wall-caused reflex triggers so far.
+    pub wall_triggers: u64,
+    /// Tick of the last reflex trigger of either cause.
+    pub last_trigger_tick: Option<u64>,
+    /// Cause of that trigger: `robot` or `wall`.
+    pub last_trigger: Option<String>,
+    /// Oldest first, the current position last: `[x_m, y_m]`.
+    pub trail: Vec<[f32; 2]>,
+    /// Mean of the agent's last [`REWARD_WINDOW_TICKS`] rewards (telemetry).
+    pub reward_mean: Option<f64>,
+    /// The agent's latest Cr (telemetry).
+    pub cr: Option<f64>,
+}
+
+/// A lidar scan in the robot's own frame, with the robot's arena pose at the scan's tick (the
+/// scan of tick n is drawn where the robot was at tick n, not where it is now).
+#[derive(Clone, Debug, Serialize)]
+pub struct ScanFrame {
+    /// Whose scan.
+    pub robot: usize,
+    /// The tick of the observation it came from.
+    pub tick: u64,
+    /// Arena x of the robot at that tick, metres.
+    pub x_m: f64,
+    /// Arena y, metres.
+    pub y_m: f64,
+    /// Heading at that tick, radians.
+    pub heading_rad: f64,
+    /// Angle of the first ray, radians, counter-clockwise from the heading.
+    pub angle_min_rad: f32,
+    /// Angle between rays.
+    pub angle_increment_rad: f32,
+    /// Largest range the lidar reports.
+    pub range_max_m: f32,
+    /// One range per ray; `null` where the ray saw nothing.
+    pub ranges_m: Vec<Option<f32>>,
+}
+
+impl ScanFrame {
+    /// The scan of robot `robot`'s observation at `tick`, taken at arena pose
+    /// (`x_m`, `y_m`, `heading_rad`).
+    pub fn from_scan(
+        robot: usize,
+        tick: u64,
+        (x_m, y_m, heading_rad): (f64, f64, f64),
+        scan: &LaserScan,
+    ) -> ScanFrame {
+        ScanFrame {
+            robot,
+            tick,
+            x_m,
+            y_m,
+            heading_rad,
+            angle_min_rad: scan.angle_min,
+            angle_increment_rad: scan.angle_increment,
+            range_max_m: scan.range_max,
+            ranges_m: scan
+                .ranges
+                .iter()
+                .map(|&r| r.is_finite().then_some(r))
+                .collect(),
+        }
+    }
+}
+
+/// A robot's running state for a live viewer: what each truth and telemetry message adds.
+#[derive(Clone, Debug, Default)]
+pub struct RobotTrack {
+    frame: Option<RobotFrame>,
+    trail: VecDeque<[f32; 2]>,
+    rewards: VecDeque<f64>,
+    reward_sum: f64,
+}
+
+impl RobotTrack {
+    /// Adds the truth of one tick: pose, reflex, and the trigger of the period after it.
+    pub fn on_truth(&mut self, id: usize, tick: u64, robot: &arena_protocol::truth::TruthRobot) {
+        if self.trail.len() == TRAIL_TICKS {
+            self.trail.pop_front();
+        }
+        self.trail.push_back([robot.x_m as f32, robot.y_m as f32]);
+        let previous = self.frame.take();
+        let mut frame = RobotFrame {
+            id,
+            x_m: robot.x_m,
+            y_m: robot.y_m,
+            heading_rad: robot.heading_rad,
+            reflex: robot.reflex.clone(),
+            collisions: previous.as_ref().map_or(0, |f| f.collisions),
+            wall_triggers: previous.as_ref().map_or(0, |f| f.wall_triggers),
+            last_trigger_tick: previous.as_ref().and_then(|f| f.last_trigger_tick),
+            last_trigger: previous.as_ref().and_then(|f| f.last_trigger.clone()),
+            trail: Vec::new(),
+            reward_mean: previous.as_ref().and_then(|f| f.reward_mean),
+            cr: previous.as_ref().and_then(|f| f.cr),
+        };
+        match robot.trigger.as_deref() {
+            Some("robot") => frame.collisions += 1,
+            Some("wall") => frame.wall_triggers += 1,
+            _ => {}
+        }
+        if robot.trigger.is_some() {
+            frame.last_trigger_tick = Some(tick);
+            frame.last_trigger = robot.trigger.clone();
+        }
+        self.frame = Some(frame);
+    }
+
+    /// Adds one telemetry message's reward and Cr.
+    pub fn on_telemetry(&mut self, reward: Option<f64>, cr: Option<f64>) {
+        if let Some(reward) = reward {
+            if self.rewards.len() == REWARD_WINDOW_TICKS {
+                self.reward_sum -= self.rewards.pop_front().unwrap_or(0.0);
+            }
+            self.rewards.push_back(reward);
+            // Once the window is full it is summed afresh: no drift from adding and removing.
+            self.reward_sum = if self.rewards.len() == REWARD_WINDOW_TICKS {
+                self.rewards.iter().sum()
+            } else {
+                self.reward_sum + reward
+            };
+        }
+        if let Some(frame) = &mut self.frame {
+            if !self.rewards.is_empty() {
+                frame.reward_mean = Some(self.reward_sum / self.rewards.len() as f64);
+            }
+            if cr.is_some() {
+                frame.cr = cr;
+            }
+        }
+    }
+
+    /// The robot as drawn now, with its trail; `None` before its first truth.
+    pub fn frame(&self) -> Option<RobotFrame> {
+        let mut frame = self.frame.clone()?;
+        frame.trail = self.trail.iter().copied().collect();
+        Some(frame)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use arena_protocol::truth::TruthRobot;
+
+    fn at(x: f64, trigger: Option<&str>) -> TruthRobot {
+        TruthRobot {
+            x_m: x,
+            y_m: 1.0,
+            heading_rad: 0.0,
+            reflex: "drive".into(),
+            trigger: trigger.map(str::to_string),
+        }
+    }
+
+    #[test]
+    fn counts_triggers_and_bounds_the_trail() {
+        let mut track = RobotTrack::default();
+        assert!(track.frame().is_none());
+        for tick in 0..100u64 {
+            let trigger = match tick {
+                10 | 30 => Some("robot"),
+                20 => Some("wall"),
+                _ => None,
+            };
+            track.on_truth(3, tick, &at(tick as f64 * 0.01, trigger));
+        }
+        let f = track.frame().unwrap();
+        assert_eq!((f.id, f.collisions, f.wall_triggers), (3, 2, 1));
+        assert_eq!(f.last_trigger_tick, Some(30));
+        assert_eq!(f.last_trigger.as_deref(), Some("robot"));
+        assert_eq!(f.trail.len(), TRAIL_TICKS);
+        assert_eq!(f.trail.last().unwrap()[0], 0.99f32);
+    }
+
+    #[test]
+    fn rolling_reward_is_the_mean_of_the_last_window() {
+        let mut track = RobotTrack::default();
+        track.on_truth(0, 0, &at(1.0, None));
+        for i in 0..250 {
+            track.on_telemetry(Some(i as f64), Some(-0.2));
+        }
+        let f = track.frame().unwrap();
+        // Mean of 150..=249.
+        assert!((f.reward_mean.unwrap() - 199.5).abs() < 1e-9);
+        assert_eq!(f.cr, Some(-0.2));
+        track.on_telemetry(None, None);
+        assert_eq!(track.frame().unwrap().cr, Some(-0.2));
+    }
+}

@@ -1,0 +1,220 @@
+//! A replay: a finished (or interrupted) run read from its records — `config.toml` for the
+//! geometry, `ticks.csv` for the poses, reflex states and triggers, `telemetry.csv` for rewards
+//! and Cr — and any tick of it drawn on request.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use arena_records::{read_csv, Body, TelemetryRow, TickRow};
+
+use super::frame::{Frame, RobotFrame, REWARD_WINDOW_TICKS, TRAIL_TICKS};
+
+/// One robot at one tick.
+#[derive(Clone, Copy, Debug)]
+struct Pose {
+    x_m: f64,
+    y_m: f64,
+    heading_rad: f64,
+    reflex: arena_records::Reflex,
+}
+
+/// A reflex trigger with the counts so far, its own included.
+#[derive(Clone, Copy, Debug)]
+struct Trigger {
+    tick: u64,
+    robot_caused: bool,
+    collisions: u64,
+    wall_triggers: u64,
+}
+
+#[derive(Default)]
+struct RobotSeries {
+    triggers: Vec<Trigger>,
+    /// (tick, reward) of every telemetry row with a reward, in tick order, and the running sum
+    /// of rewards before each.
+    rewards: Vec<(u64, f64)>,
+    reward_prefix: Vec<f64>,
+    /// (tick, cr) of every telemetry row with a Cr.
+    crs: Vec<(u64, f64)>,
+}
+
+/// A recorded run, loaded.
+pub struct Replay {
+    dir: PathBuf,
+    arena_side_m: f64,
+    robot_radius_m: f64,
+    first_tick: u64,
+    /// `poses[t - first_tick][robot]`.
+    poses: Vec<Vec<Option<Pose>>>,
+    robots: Vec<RobotSeries>,
+}
+
+impl Replay {
+    /// Loads the run in `dir`; fails with a message naming the file if a record is missing or
+    /// malformed.
+    pub fn load(dir: &Path) -> Result<Replay> {
+        let (arena_side_m, robot_radius_m) = geometry(&dir.join("config.toml"))?;
+        let ticks_path = dir.join("ticks.csv");
+        let rows: Vec<TickRow> = read_csv(&ticks_path)?
+            .with_context(|| format!("{} is not a run directory: no ticks.csv", dir.display()))?;
+        let Some(first_tick) = rows.iter().map(|r| r.tick).min() else {
+            bail!("{} has no ticks yet", ticks_path.display());
+        };
+        let last_tick = rows.iter().map(|r| r.tick).max().unwrap_or(first_tick);
+        let robot_count = rows.iter().map(|r| r.robot + 1).max().unwrap_or(0);
+        let mut poses = vec![vec![None; robot_count]; (last_tick - first_tick + 1) as usize];
+        let mut robots: Vec<RobotSeries> =
+            (0..robot_count).map(|_| RobotSeries::default()).collect();
+        for row in &rows {
+            poses[(row.tick - first_tick) as usize][row.robot] = Some(Pose {
+                x_m: row.x_m,
+                y_m: row.y_m,
+                heading_rad: row.heading_rad,
+                reflex: row.reflex,
+            });
+            if let Some(cause) = row.reflex_trigger {
+                let series = &mut robots[row.robot];
+                let (collisions, walls) = series
+                    .triggers
+                    .last()
+                    .map_or((0, 0), |t| (t.collisions, t.wall_triggers));
+                let robot_caused = matches!(cause, Body::Robot(_));
+                series.triggers.push(Trigger {
+                    tick: row.tick,
+                    robot_caused,
+                    collisions: collisions + u64::from(robot_caused),
+                    wall_triggers: walls + u64::from(!robot_caused),
+                });
+            }
+        }
+        let telemetry: Vec<TelemetryRow> =
+            read_csv(&dir.join("telemetry.csv"))?.unwrap_or_default();
+        for row in &telemetry {
+            let Some(series) = robots.get_mut(row.robot) else {
+                continue;
+            };
+            if let Some(reward) = row.telemetry.reward {
+                series.rewards.push((row.telemetry.tick, reward));
+            }
+            if let Some(cr) = row.telemetry.cr {
+                series.crs.push((row.telemetry.tick, cr));
+            }
+        }
+        for series in &mut robots {
+            series.rewards.sort_by_key(|(tick, _)| *tick);
+            series.crs.sort_by_key(|(tick, _)| *tick);
+            let mut sum = 0.0;
+            series.reward_prefix = std::iter::once(0.0)
+                .chain(series.rewards.iter().map(|(_, r)| {
+                    sum += r;
+                    sum
+                }))
+                .collect();
+        }
+        Ok(Replay {
+            dir: dir.to_path_buf(),
+            arena_side_m,
+            robot_radius_m,
+            first_tick,
+            poses,
+            robots,
+        })
+    }
+
+    /// The run directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The last recorded tick.
+    pub fn last_tick(&self) -> u64 {
+        self.first_tick + self.poses.len() as u64 - 1
+    }
+
+    /// The frame of `tick` (clamped to the recorded ticks; the first when `None`).
+    pub fn frame(&self, tick: Option<u64>) -> Frame {
+        let tick = tick
+            .unwrap_or(self.first_tick)
+            .clamp(self.first_tick, self.last_tick());
+        let index = (tick - self.first_tick) as usize;
+        let robots = self
+            .robots
+            .iter()
+            .enumerate()
+            .filter_map(|(id, series)| {
+                let pose = self.poses[index][id]?;
+                let trail = self.poses[index.saturating_sub(TRAIL_TICKS - 1)..=index]
+                    .iter()
+                    .filter_map(|tick| tick[id])
+                    .map(|p| [p.x_m as f32, p.y_m as f32])
+                    .collect();
+                let seen = series.triggers.partition_point(|t| t.tick <= tick);
+                let last = seen.checked_sub(1).map(|i| series.triggers[i]);
+                let rewarded = series.rewards.partition_point(|(t, _)| *t <= tick);
+                let from = rewarded.saturating_sub(REWARD_WINDOW_TICKS);
+                let reward_mean = (rewarded > from).then(|| {
+                    (series.reward_prefix[rewarded] - series.reward_prefix[from])
+                        / (rewarded - from) as f64
+                });
+                let cr = series
+                    .crs
+                    .partition_point(|(t, _)| *t <= tick)
+                    .checked_sub(1)
+                    .map(|i| series.crs[i].1);
+                Some(RobotFrame {
+                    id,
+                    x_m: pose.x_m,
+                    y_m: pose.y_m,
+                    heading_rad: pose.heading_rad,
+                    reflex: pose.reflex.to_string(),
+                    collisions: last.map_or(0, |t| t.collisions),
+                    wall_triggers: last.map_or(0, |t| t.wall_triggers),
+                    last_trigger_tick: last.map(|t| t.tick),
+                    last_trigger: last
+                        .map(|t| if t.robot_caused { "robot" } else { "wall" }.to_string()),
+                    trail,
+                    reward_mean,
+                    cr,
+                })
+            })
+            .collect();
+        Frame {
+            mode: "replay",
+            arena_side_m: Some(self.arena_side_m),
+            robot_radius_m: Some(self.robot_radius_m),
+            tick: Some(tick),
+            first_tick: Some(self.first_tick),
+            last_tick: Some(self.last_tick()),
+            ticks_per_sec: None,
+            status: "recorded".to_string(),
+            robots,
+            scan: None,
+        }
+    }
+}
+
+/// Arena side and robot radius from a run's `config.toml` (its `[sim]` table; the defaults of
+/// today's world where a key is missing, as the server would have used).
+fn geometry(path: &Path) -> Result<(f64, f64)> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read {} (is this a run directory?)", path.display()))?;
+    let value: toml::Value =
+        toml::from_str(&text).with_context(|| format!("invalid {}", path.display()))?;
+    let defaults = arena_sim::SimConfig::default();
+    let get = |key: &str, default: f64| -> Result<f64> {
+        match value.get("sim").and_then(|sim| sim.get(key)) {
+            None => Ok(default),
+            Some(v) => v
+                .as_float()
+                .or_else(|| v.as_integer().map(|i| i as f64))
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .with_context(|| {
+                    format!("{}: sim.{key} must be a positive number", path.display())
+                }),
+        }
+    };
+    Ok((
+        get("arena_side_m", defaults.arena_side_m)?,
+        get("robot_radius_m", defaults.robot_radius_m)?,
+    ))
+}
