@@ -53,7 +53,11 @@ fn secure_agent(
 fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
     let tmp = tempfile::tempdir().unwrap();
     let credentials = tmp.path().join("users.txt");
-    std::fs::write(&credentials, "robot_0:zero-secret\nrobot_1:one-secret\n").unwrap();
+    std::fs::write(
+        &credentials,
+        "robot_0:zero-secret\nrobot_1:one-secret\nviewer:view-secret\n",
+    )
+    .unwrap();
     let out = tmp.path().join("run");
     // Zenoh's router logs why it refuses a handshake at debug level, in this module.
     let mut server = Proc::start_logging(
@@ -71,6 +75,9 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
             "2",
             "--out",
             &out.display().to_string(),
+            "--view",
+            "--http",
+            "127.0.0.1:0",
         ]
         .map(String::from),
         &tmp.path().join("server.log"),
@@ -165,9 +172,47 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
     let (own_obs, _s0) = counter(keys::obs(keys::DEFAULT_PREFIX, 0));
     let (other_obs, _s1) = counter(keys::obs(keys::DEFAULT_PREFIX, 1));
     let (truth, _s2) = counter(keys::truth(keys::DEFAULT_PREFIX));
+    let (truth_obs, _s3) = counter(keys::truth_obs(keys::DEFAULT_PREFIX, 0));
+
+    // A node with the viewer's credentials reads the truth (with its observation copies), the
+    // status and the telemetry, and nothing else; what it writes reaches no one.
+    let viewer = with_password("viewer", "view-secret")
+        .open(Role::Agent)
+        .unwrap();
+    let viewer_counter = |key: String| {
+        let count = Arc::new(AtomicU64::new(0));
+        let seen = count.clone();
+        let sub = viewer
+            .declare_subscriber(key)
+            .callback(move |_| {
+                seen.fetch_add(1, Ordering::Relaxed);
+            })
+            .wait()
+            .unwrap();
+        (count, sub)
+    };
+    let (viewer_truth, _v0) = viewer_counter(keys::truth(keys::DEFAULT_PREFIX));
+    let (viewer_scan, _v1) = viewer_counter(keys::truth_obs(keys::DEFAULT_PREFIX, 1));
+    let (viewer_status, _v2) = viewer_counter(keys::status(keys::DEFAULT_PREFIX));
+    let (viewer_obs, _v3) = viewer_counter(keys::obs(keys::DEFAULT_PREFIX, 0));
+    // Commands from anyone but the viewer itself (its own puts are delivered to it locally).
+    let viewer_cmd = Arc::new(AtomicU64::new(0));
+    let _v4 = {
+        let seen = viewer_cmd.clone();
+        viewer
+            .declare_subscriber(keys::cmd_vel_all(keys::DEFAULT_PREFIX))
+            .callback(move |sample| {
+                if sample.payload().to_bytes().as_ref() != [0xbe, 0xef] {
+                    seen.fetch_add(1, Ordering::Relaxed);
+                }
+            })
+            .wait()
+            .unwrap()
+    };
     let stop = Arc::new(AtomicBool::new(false));
     let garbage = {
         let session = session.clone();
+        let viewer = viewer.clone();
         let stop = stop.clone();
         std::thread::spawn(move || {
             for _ in 0..3000 {
@@ -179,6 +224,9 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
                         .put(keys::cmd_vel(keys::DEFAULT_PREFIX, robot), vec![0xde, 0xad])
                         .wait();
                 }
+                let _ = viewer
+                    .put(keys::cmd_vel(keys::DEFAULT_PREFIX, 1), vec![0xbe, 0xef])
+                    .wait();
                 std::thread::sleep(Duration::from_millis(5));
             }
         })
@@ -200,6 +248,17 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
             &tmp.path().join("agent_1.log"),
         ),
     ];
+    // The server's own viewer (`--view`, with the viewer's credentials) sees the run.
+    let url = crate::view::printed_url(&mut server, "viewer: ").unwrap();
+    wait_until(
+        Duration::from_secs(60),
+        "the server's viewer to see a tick",
+        || {
+            crate::view::http_get(&url, "/api/state")
+                .is_ok_and(|(status, body)| status == 200 && !body.contains("\"tick\":null"))
+        },
+    )
+    .unwrap_or_else(|e| panic!("{e}; server log:\n{}", server.log_text()));
     let status = server.wait(Duration::from_secs(120)).unwrap();
     stop.store(true, Ordering::Relaxed);
     garbage.join().unwrap();
@@ -221,7 +280,7 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
     assert_eq!(
         rejected(1),
         0,
-        "robot 1's key was written by robot 0's credentials: {s:?}"
+        "robot 1's key was written by robot 0's or the viewer's credentials: {s:?}"
     );
     assert!(
         own_obs.load(Ordering::Relaxed) > 0,
@@ -233,5 +292,24 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
         "robot 1's observations leaked"
     );
     assert_eq!(truth.load(Ordering::Relaxed), 0, "the ground truth leaked");
+    assert_eq!(
+        truth_obs.load(Ordering::Relaxed),
+        0,
+        "the viewers' scans leaked"
+    );
+    let seen = |c: &AtomicU64| c.load(Ordering::Relaxed);
+    assert!(seen(&viewer_truth) > 0, "the viewer reads the truth");
+    assert!(
+        seen(&viewer_scan) > 0,
+        "the viewer reads the observation copies"
+    );
+    assert!(seen(&viewer_status) > 0, "the viewer reads the status");
+    assert_eq!(
+        seen(&viewer_obs),
+        0,
+        "an agent's own observations reached the viewer"
+    );
+    assert_eq!(seen(&viewer_cmd), 0, "commands reached the viewer");
+    let _ = viewer.close().wait();
     let _ = session.close().wait();
 }

@@ -113,7 +113,7 @@ fn readback(dom: &str) -> Result<Value> {
 }
 
 /// The URL a process printed after `prefix` (e.g. `viewer: http://127.0.0.1:PORT/`).
-fn printed_url(proc: &mut Proc, prefix: &str) -> Result<String> {
+pub(crate) fn printed_url(proc: &mut Proc, prefix: &str) -> Result<String> {
     let mut url = None;
     wait_until(Duration::from_secs(30), "the viewer's URL", || {
         url = proc.log_text().lines().find_map(|line| {
@@ -126,7 +126,8 @@ fn printed_url(proc: &mut Proc, prefix: &str) -> Result<String> {
     url.ok_or_else(|| anyhow!("no URL printed; log:\n{}", proc.log_text()))
 }
 
-fn http_get(url: &str, path: &str) -> Result<(u16, String)> {
+/// `GET path` from the viewer at `url`: (status, body).
+pub(crate) fn http_get(url: &str, path: &str) -> Result<(u16, String)> {
     let host = url
         .trim_start_matches("http://")
         .trim_end_matches('/')
