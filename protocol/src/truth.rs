@@ -1,6 +1,8 @@
-//! The ground truth the server publishes on `<prefix>/truth` after every tick (docs/design.md
-//! §4.4): poses and firmware states *with robot ids*, for viewers and recorders — never for
-//! agents (the secure profile denies it to them). JSON.
+//! The ground truth the server publishes on `<prefix>/truth` (docs/design.md §4.4): poses,
+//! firmware states and reflex-trigger counts *with robot ids*, for viewers and recorders —
+//! never for agents (the secure profile denies it to them). JSON. It is published at most
+//! `run.truth_rate_hz` times per wall-clock second, so a message need not follow the previous
+//! tick: the counts are totals since the run began.
 
 use serde::{Deserialize, Serialize};
 
@@ -18,10 +20,17 @@ pub struct TruthRobot {
     pub heading_rad: f64,
     /// Firmware reflex state at the tick: `drive`, `stopped` or `turning`.
     pub reflex: String,
-    /// What triggered the reflex during the period after the tick, if it fired: `robot` (a
-    /// collision) or `wall`.
+    /// Robot-caused reflex triggers (collisions) of this robot since the run began, up to the
+    /// period after the tick.
+    pub collisions: u64,
+    /// Wall-caused reflex triggers since the run began.
+    pub wall_triggers: u64,
+    /// The tick whose period had this robot's last reflex trigger.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub trigger: Option<String>,
+    pub last_trigger_tick: Option<u64>,
+    /// What caused it: `robot` or `wall`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub last_trigger: Option<String>,
 }
 
 /// The ground truth of one tick: the state at `tick`, before the step, and the events of the
@@ -101,14 +110,20 @@ mod tests {
                     y_m: 1.25,
                     heading_rad: -0.3,
                     reflex: "drive".into(),
-                    trigger: None,
+                    collisions: 0,
+                    wall_triggers: 0,
+                    last_trigger_tick: None,
+                    last_trigger: None,
                 },
                 TruthRobot {
                     x_m: 2.0,
                     y_m: 0.75,
                     heading_rad: 3.0,
                     reflex: "stopped".into(),
-                    trigger: Some("robot".into()),
+                    collisions: 3,
+                    wall_triggers: 1,
+                    last_trigger_tick: Some(7),
+                    last_trigger: Some("robot".into()),
                 },
             ],
             reflex_triggers: 1,

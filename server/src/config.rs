@@ -52,8 +52,13 @@ pub struct RunConfig {
     pub reward_collision_m: f64,
     /// See `reward_collision_m`.
     pub reward_near_m: f64,
-    /// Publish the per-tick ground truth on `<arena>/truth` (never read by agents).
+    /// Publish the ground truth on `<arena>/truth` and the observation copies on
+    /// `<arena>/truth/robot_<k>/obs`, for watchers (never read by agents).
     pub publish_truth: bool,
+    /// At most this many ground-truth publications per wall-clock second (0: every tick).
+    /// Watchers see the latest state (a page draws about 30 frames a second); the records
+    /// have every tick whatever this is.
+    pub truth_rate_hz: f64,
 }
 
 impl Default for RunConfig {
@@ -70,6 +75,7 @@ impl Default for RunConfig {
             reward_collision_m: 0.225,
             reward_near_m: 0.45,
             publish_truth: true,
+            truth_rate_hz: 30.0,
         }
     }
 }
@@ -113,6 +119,12 @@ impl ServerConfig {
             bail!(
                 "run.status_period_secs must be positive, got {}",
                 run.status_period_secs
+            );
+        }
+        if !(run.truth_rate_hz.is_finite() && run.truth_rate_hz >= 0.0) {
+            bail!(
+                "run.truth_rate_hz must be a rate >= 0 (0: every tick), got {}",
+                run.truth_rate_hz
             );
         }
         if run.flush_every_ticks == 0 || run.segment_ticks == 0 {

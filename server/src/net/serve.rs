@@ -15,6 +15,7 @@ use arena_transport::ConnectArgs;
 
 use super::clock::{SystemClock, TickClock};
 use super::link::{Event, Link};
+use super::truth::Watch;
 use crate::config::{ClockMode, ServerConfig};
 use crate::records::{Records, RunSummary};
 use arena_records::RunStatus;
@@ -57,6 +58,8 @@ pub(super) struct Server {
     pub(super) commands: Vec<Option<Command>>,
     /// Telemetry of the current tick per robot, with its self-identification score.
     pub(super) telemetry: Vec<Option<(Telemetry, Option<bool>)>>,
+    /// What watchers are sent, and when.
+    pub(super) watch: Watch,
     pub(super) paused: bool,
     pub(super) stop_requested: bool,
     pub(super) started: Instant,
@@ -91,6 +94,7 @@ pub fn listen(opts: ServeOptions) -> Result<Listening> {
     let records = Records::create(&opts.out_dir, &opts.config)?;
     let link = Link::open(&opts.config, &opts.connect)?;
     let robot_count = opts.config.sim.robot_count;
+    let truth_rate_hz = opts.config.run.truth_rate_hz;
     let now = Instant::now();
     let listening = Listening {
         server: Server {
@@ -104,6 +108,7 @@ pub fn listen(opts: ServeOptions) -> Result<Listening> {
             obs_bytes: vec![Vec::new(); robot_count],
             commands: vec![None; robot_count],
             telemetry: vec![None; robot_count],
+            watch: Watch::new(robot_count, truth_rate_hz),
             paused: false,
             stop_requested: false,
             started: now,

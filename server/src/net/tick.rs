@@ -9,7 +9,6 @@ use arena_sim::{Command, RobotTruth};
 use arena_transport::put_logged;
 
 use super::serve::Server;
-use super::truth::truth_message;
 use crate::observe;
 
 impl Server {
@@ -21,9 +20,6 @@ impl Server {
             buf.clear();
             observe::observation(&self.world, robot).encode_into(buf);
             put_logged(&self.link.obs[robot], buf.clone());
-            if let Some(copy) = self.link.truth_obs.get(robot) {
-                put_logged(copy, buf.clone());
-            }
         }
     }
 
@@ -32,6 +28,15 @@ impl Server {
     /// off the lockstep critical path.
     pub(super) fn advance(&mut self, commands: &[Command]) -> Result<()> {
         let tick = self.world.tick();
+        let watched =
+            self.config.run.publish_truth && self.watch.due(tick + 1 == self.config.run.ticks);
+        if watched {
+            // This tick's observations, beside this tick's truth: a viewer draws a scan at the
+            // pose it was taken from.
+            for (copy, bytes) in self.link.truth_obs.iter().zip(&self.obs_bytes) {
+                put_logged(copy, bytes.clone());
+            }
+        }
         let before: Vec<RobotTruth> = (0..self.robot_count())
             .map(|r| *self.world.truth(r))
             .collect();
@@ -43,11 +48,10 @@ impl Server {
         if !self.done() {
             self.publish_observations();
         }
-        if self.config.run.publish_truth {
-            put_logged(
-                &self.link.truth,
-                truth_message(&self.config.sim, tick, &before, &events).encode(),
-            );
+        self.watch.count(tick, &events);
+        if watched {
+            let truth = self.watch.message(&self.config.sim, tick, &before, &events);
+            put_logged(&self.link.truth, truth.encode());
         }
         // The same reward function the agents use, on the noiseless ground truth.
         let reward = arena_core::RewardConfig {

@@ -1,48 +1,128 @@
-//! The ground truth published on `<arena>/truth` each tick ([`arena_protocol::truth::Truth`]):
-//! poses, reflex states and reflex triggers with robot ids, for viewers and recorders, never for
-//! agents (the secure profile denies it to them).
+//! What watchers read (`<arena>/truth`, [`arena_protocol::truth::Truth`], and the observation
+//! copies `<arena>/truth/robot_<k>/obs`): poses, reflex states and reflex-trigger counts with
+//! robot ids, for viewers and recorders — never for agents (the secure profile denies it to
+//! them). Published at most `run.truth_rate_hz` times per wall-clock second: a watcher sees the
+//! latest state, and the counts make up for the ticks it did not see; the records have every
+//! tick.
+
+use std::time::{Duration, Instant};
 
 use arena_protocol::truth::{Truth, TruthRobot};
 use arena_sim::{Body, RobotTruth, SimConfig, StepEvents};
 
-/// Ground truth of one tick: the state at `tick` (`before` the step, indexed by robot) and the
-/// events of the period that followed; a non-finite `min_robot_distance_m` (no pair of robots)
-/// is written as −1.
-pub(super) fn truth_message(
-    sim: &SimConfig,
-    tick: u64,
-    before: &[RobotTruth],
-    events: &StepEvents,
-) -> Truth {
-    let robots = before
-        .iter()
-        .enumerate()
-        .map(|(r, t)| TruthRobot {
-            x_m: t.pose.x_m,
-            y_m: t.pose.y_m,
-            heading_rad: t.pose.heading_rad,
-            reflex: t.reflex.as_str().to_string(),
-            trigger: events
-                .reflex_triggers
-                .iter()
-                .find(|trigger| trigger.robot == r)
-                .map(|trigger| match trigger.cause {
-                    Body::Robot(_) => "robot".to_string(),
-                    Body::Wall => "wall".to_string(),
-                }),
-        })
-        .collect();
-    Truth {
-        tick,
-        arena_side_m: sim.arena_side_m,
-        robot_radius_m: sim.robot_radius_m,
-        robots,
-        reflex_triggers: events.reflex_triggers.len(),
-        contacts: events.contacts.len(),
-        min_robot_distance_m: if events.min_robot_distance_m.is_finite() {
-            events.min_robot_distance_m
-        } else {
-            -1.0
-        },
+/// Reflex triggers of one robot so far.
+#[derive(Clone, Debug, Default)]
+struct Counts {
+    collisions: u64,
+    wall_triggers: u64,
+    last: Option<(u64, &'static str)>,
+}
+
+/// The watchers' side of the loop: trigger counts of every tick and when to publish next.
+pub(super) struct Watch {
+    /// Wall time between publications; zero: every tick.
+    period: Duration,
+    last_published: Option<Instant>,
+    counts: Vec<Counts>,
+}
+
+impl Watch {
+    /// For `robot_count` robots, publishing at most `rate_hz` times a second (0: every tick).
+    pub(super) fn new(robot_count: usize, rate_hz: f64) -> Watch {
+        Watch {
+            period: if rate_hz > 0.0 {
+                Duration::from_secs_f64(1.0 / rate_hz)
+            } else {
+                Duration::ZERO
+            },
+            last_published: None,
+            counts: vec![Counts::default(); robot_count],
+        }
+    }
+
+    /// Whether this tick is published: the first, any after a period has passed, the last.
+    pub(super) fn due(&mut self, last_tick: bool) -> bool {
+        let now = Instant::now();
+        let due = last_tick
+            || self
+                .last_published
+                .is_none_or(|t| now.duration_since(t) >= self.period);
+        if due {
+            self.last_published = Some(now);
+        }
+        due
+    }
+
+    /// Counts the reflex triggers of the period after `tick`.
+    pub(super) fn count(&mut self, tick: u64, events: &StepEvents) {
+        for trigger in &events.reflex_triggers {
+            let counts = &mut self.counts[trigger.robot];
+            let cause = match trigger.cause {
+                Body::Robot(_) => {
+                    counts.collisions += 1;
+                    "robot"
+                }
+                Body::Wall => {
+                    counts.wall_triggers += 1;
+                    "wall"
+                }
+            };
+            counts.last = Some((tick, cause));
+        }
+    }
+
+    /// Ground truth of one tick: the state at `tick` (`before` the step, indexed by robot),
+    /// the counts up to the period that followed it (call [`Watch::count`] first) and that
+    /// period's events; a non-finite `min_robot_distance_m` (no pair of robots) is written
+    /// as −1.
+    pub(super) fn message(
+        &self,
+        sim: &SimConfig,
+        tick: u64,
+        before: &[RobotTruth],
+        events: &StepEvents,
+    ) -> Truth {
+        let robots = before
+            .iter()
+            .zip(&self.counts)
+            .map(|(t, counts)| TruthRobot {
+                x_m: t.pose.x_m,
+                y_m: t.pose.y_m,
+                heading_rad: t.pose.heading_rad,
+                reflex: t.reflex.as_str().to_string(),
+                collisions: counts.collisions,
+                wall_triggers: counts.wall_triggers,
+                last_trigger_tick: counts.last.map(|(tick, _)| tick),
+                last_trigger: counts.last.map(|(_, cause)| cause.to_string()),
+            })
+            .collect();
+        Truth {
+            tick,
+            arena_side_m: sim.arena_side_m,
+            robot_radius_m: sim.robot_radius_m,
+            robots,
+            reflex_triggers: events.reflex_triggers.len(),
+            contacts: events.contacts.len(),
+            min_robot_distance_m: if events.min_robot_distance_m.is_finite() {
+                events.min_robot_distance_m
+            } else {
+                -1.0
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn publishes_the_first_tick_the_last_and_at_most_the_rate_in_between() {
+        let mut watch = Watch::new(1, 1.0);
+        assert!(watch.due(false));
+        assert!(!watch.due(false));
+        assert!(watch.due(true));
+        let mut every = Watch::new(1, 0.0);
+        assert!((0..10).all(|_| every.due(false)));
     }
 }

@@ -122,43 +122,40 @@ impl ScanFrame {
 #[derive(Clone, Debug, Default)]
 pub struct RobotTrack {
     frame: Option<RobotFrame>,
-    trail: VecDeque<[f32; 2]>,
+    /// (tick, x, y) of the truths received, oldest first.
+    trail: VecDeque<(u64, [f32; 2])>,
     rewards: VecDeque<f64>,
     reward_sum: f64,
 }
 
 impl RobotTrack {
-    /// Adds the truth of one tick: pose, reflex, and the trigger of the period after it.
+    /// Adds the truth of one tick: pose, reflex and the trigger counts so far.
     pub fn on_truth(&mut self, id: usize, tick: u64, robot: &arena_protocol::truth::TruthRobot) {
-        if self.trail.len() == TRAIL_TICKS {
+        while self
+            .trail
+            .front()
+            .is_some_and(|(t, _)| t + TRAIL_TICKS as u64 <= tick)
+            || self.trail.len() >= TRAIL_TICKS
+        {
             self.trail.pop_front();
         }
-        self.trail.push_back([robot.x_m as f32, robot.y_m as f32]);
+        self.trail
+            .push_back((tick, [robot.x_m as f32, robot.y_m as f32]));
         let previous = self.frame.take();
-        let mut frame = RobotFrame {
+        self.frame = Some(RobotFrame {
             id,
             x_m: robot.x_m,
             y_m: robot.y_m,
             heading_rad: robot.heading_rad,
             reflex: robot.reflex.clone(),
-            collisions: previous.as_ref().map_or(0, |f| f.collisions),
-            wall_triggers: previous.as_ref().map_or(0, |f| f.wall_triggers),
-            last_trigger_tick: previous.as_ref().and_then(|f| f.last_trigger_tick),
-            last_trigger: previous.as_ref().and_then(|f| f.last_trigger.clone()),
+            collisions: robot.collisions,
+            wall_triggers: robot.wall_triggers,
+            last_trigger_tick: robot.last_trigger_tick,
+            last_trigger: robot.last_trigger.clone(),
             trail: Vec::new(),
             reward_mean: previous.as_ref().and_then(|f| f.reward_mean),
             cr: previous.as_ref().and_then(|f| f.cr),
-        };
-        match robot.trigger.as_deref() {
-            Some("robot") => frame.collisions += 1,
-            Some("wall") => frame.wall_triggers += 1,
-            _ => {}
-        }
-        if robot.trigger.is_some() {
-            frame.last_trigger_tick = Some(tick);
-            frame.last_trigger = robot.trigger.clone();
-        }
-        self.frame = Some(frame);
+        });
     }
 
     /// Adds one telemetry message's reward and Cr.
@@ -188,7 +185,7 @@ impl RobotTrack {
     /// The robot as drawn now, with its trail; `None` before its first truth.
     pub fn frame(&self) -> Option<RobotFrame> {
         let mut frame = self.frame.clone()?;
-        frame.trail = self.trail.iter().copied().collect();
+        frame.trail = self.trail.iter().map(|(_, p)| *p).collect();
         Some(frame)
     }
 }
@@ -198,40 +195,44 @@ mod tests {
     use super::*;
     use arena_protocol::truth::TruthRobot;
 
-    fn at(x: f64, trigger: Option<&str>) -> TruthRobot {
+    fn at(x: f64, collisions: u64, last: Option<u64>) -> TruthRobot {
         TruthRobot {
             x_m: x,
             y_m: 1.0,
             heading_rad: 0.0,
             reflex: "drive".into(),
-            trigger: trigger.map(str::to_string),
+            collisions,
+            wall_triggers: 1,
+            last_trigger_tick: last,
+            last_trigger: last.map(|_| "robot".to_string()),
         }
     }
 
     #[test]
-    fn counts_triggers_and_bounds_the_trail() {
+    fn takes_the_counts_and_bounds_the_trail_in_ticks() {
         let mut track = RobotTrack::default();
         assert!(track.frame().is_none());
         for tick in 0..100u64 {
-            let trigger = match tick {
-                10 | 30 => Some("robot"),
-                20 => Some("wall"),
-                _ => None,
-            };
-            track.on_truth(3, tick, &at(tick as f64 * 0.01, trigger));
+            track.on_truth(
+                3,
+                tick,
+                &at(tick as f64 * 0.01, tick / 10, Some(tick - tick % 10)),
+            );
         }
         let f = track.frame().unwrap();
-        assert_eq!((f.id, f.collisions, f.wall_triggers), (3, 2, 1));
-        assert_eq!(f.last_trigger_tick, Some(30));
-        assert_eq!(f.last_trigger.as_deref(), Some("robot"));
+        assert_eq!((f.id, f.collisions, f.wall_triggers), (3, 9, 1));
+        assert_eq!(f.last_trigger_tick, Some(90));
         assert_eq!(f.trail.len(), TRAIL_TICKS);
         assert_eq!(f.trail.last().unwrap()[0], 0.99f32);
+        // Sampled truths (a fast lockstep run): only the last TRAIL_TICKS ticks stay.
+        track.on_truth(3, 1000, &at(2.0, 50, None));
+        assert_eq!(track.frame().unwrap().trail, vec![[2.0f32, 1.0]]);
     }
 
     #[test]
     fn rolling_reward_is_the_mean_of_the_last_window() {
         let mut track = RobotTrack::default();
-        track.on_truth(0, 0, &at(1.0, None));
+        track.on_truth(0, 0, &at(1.0, 0, None));
         for i in 0..250 {
             track.on_telemetry(Some(i as f64), Some(-0.2));
         }

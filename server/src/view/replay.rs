@@ -195,26 +195,59 @@ impl Replay {
 
 /// Arena side and robot radius from a run's `config.toml` (its `[sim]` table; the defaults of
 /// today's world where a key is missing, as the server would have used).
+///
+/// Read line by line, not as TOML: the server writes 64-bit seeds as bare integers, which a
+/// TOML reader refuses above 2^63 − 1 (so does `toml` itself), and only two numbers are needed.
 fn geometry(path: &Path) -> Result<(f64, f64)> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read {} (is this a run directory?)", path.display()))?;
-    let value: toml::Value =
-        toml::from_str(&text).with_context(|| format!("invalid {}", path.display()))?;
     let defaults = arena_sim::SimConfig::default();
-    let get = |key: &str, default: f64| -> Result<f64> {
-        match value.get("sim").and_then(|sim| sim.get(key)) {
-            None => Ok(default),
-            Some(v) => v
-                .as_float()
-                .or_else(|| v.as_integer().map(|i| i as f64))
-                .filter(|x| x.is_finite() && *x > 0.0)
-                .with_context(|| {
-                    format!("{}: sim.{key} must be a positive number", path.display())
-                }),
+    let (mut side, mut radius) = (defaults.arena_side_m, defaults.robot_radius_m);
+    let mut in_sim = false;
+    for line in text.lines().map(str::trim) {
+        if line.starts_with('[') {
+            in_sim = line == "[sim]";
+            continue;
         }
-    };
-    Ok((
-        get("arena_side_m", defaults.arena_side_m)?,
-        get("robot_radius_m", defaults.robot_radius_m)?,
-    ))
+        let Some((key, value)) = line.split_once('=') else {
+            continue;
+        };
+        let target = match key.trim() {
+            "arena_side_m" if in_sim => &mut side,
+            "robot_radius_m" if in_sim => &mut radius,
+            _ => continue,
+        };
+        *target = value
+            .trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite() && *x > 0.0)
+            .with_context(|| {
+                format!("{}: sim.{} must be a positive number", path.display(), key.trim())
+            })?;
+    }
+    Ok((side, radius))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn geometry_reads_the_sim_table_of_a_recorded_config() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("config.toml");
+        std::fs::write(
+            &path,
+            "[versions]\narena = \"0.1.0\"\n[run]\narena_side_m = 9.0\n\
+             [sim]\nseed = 16774252387080269448\narena_side_m = 3.0\nrobot_radius_m = 0.2\n",
+        )
+        .unwrap();
+        assert_eq!(geometry(&path).unwrap(), (3.0, 0.2));
+        std::fs::write(&path, "[sim]\nseed = 1\n").unwrap();
+        assert_eq!(geometry(&path).unwrap(), (2.5, 0.105));
+        std::fs::write(&path, "[sim]\narena_side_m = -1\n").unwrap();
+        assert!(geometry(&path).is_err());
+        assert!(geometry(&dir.path().join("none.toml")).is_err());
+    }
 }
