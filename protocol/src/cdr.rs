@@ -10,13 +10,14 @@
 //!
 //! Encoding is infallible and never validates; decoding never panics, never allocates more than
 //! the input can justify, and validates every value ([`DecodeError`]): floats must be finite,
-//! lengths are capped ([`MAX_STRING_LEN`], [`MAX_SCAN_LEN`], [`MAX_POSES`]), strings are UTF-8
+//! lengths are capped ([`MAX_STRING_LEN`], [`MAX_SCAN_LEN`], [`MAX_POSES`],
+//! [`MAX_TRANSFORMS`]), strings are UTF-8
 //! without interior NUL, `nanosec` < 10⁹, `intensities` is empty or as long as `ranges`.
 //! So a value that breaks these rules encodes fine but does not decode: peers reject it.
 
 use crate::msg::{
-    Covariance, Header, LaserScan, Observation, Odometry, Pose, PoseArray, Time, Twist,
-    TwistStamped,
+    Clock, Covariance, Header, LaserScan, Observation, Odometry, Pose, PoseArray, TFMessage, Time,
+    Transform, TransformStamped, Twist, TwistStamped,
 };
 
 /// The encapsulation header we write: CDR little-endian (`CDR_LE`), options 0.
@@ -30,6 +31,9 @@ pub const MAX_SCAN_LEN: usize = 65_536;
 
 /// Maximum number of poses of a decoded `PoseArray`.
 pub const MAX_POSES: usize = 4_096;
+
+/// Maximum number of transforms of a decoded `TFMessage`.
+pub const MAX_TRANSFORMS: usize = 4_096;
 
 /// Maximum number of zero bytes accepted after the end of a message (padding to 4 bytes that
 /// some ROS serializers append); any other trailing byte is [`DecodeError::TrailingBytes`].
@@ -241,6 +245,20 @@ fn write_odometry(w: &mut Writer, m: &Odometry) {
     w.f64s(&m.twist.covariance);
 }
 
+fn write_transform_stamped(w: &mut Writer, m: &TransformStamped) {
+    write_header(w, &m.header);
+    w.string(&m.child_frame_id);
+    let (t, q) = (&m.transform.translation, &m.transform.rotation);
+    w.f64s(&[t.x, t.y, t.z, q.x, q.y, q.z, q.w]);
+}
+
+fn write_tf_message(w: &mut Writer, m: &TFMessage) {
+    w.len_u32(m.transforms.len());
+    for t in &m.transforms {
+        write_transform_stamped(w, t);
+    }
+}
+
 fn write_observation(w: &mut Writer, m: &Observation) {
     write_header(w, &m.header);
     w.u64(m.tick);
@@ -270,6 +288,18 @@ fn laser_scan_size(m: &LaserScan) -> usize {
 
 fn odometry_size(m: &Odometry) -> usize {
     header_size(&m.header) + 4 + m.child_frame_id.len() + 1 + (7 + 36 + 6 + 36) * 8 + ALIGN_SLACK
+}
+
+fn transform_stamped_size(m: &TransformStamped) -> usize {
+    header_size(&m.header) + 4 + m.child_frame_id.len() + 1 + 56 + ALIGN_SLACK
+}
+
+fn tf_message_size(m: &TFMessage) -> usize {
+    4 + m
+        .transforms
+        .iter()
+        .map(transform_stamped_size)
+        .sum::<usize>()
 }
 
 fn observation_size(m: &Observation) -> usize {
@@ -594,6 +624,34 @@ macro_rules! pose_array_names {
     };
 }
 
+struct TransformStampedNames {
+    header: HeaderNames,
+    child_frame_id: &'static str,
+    transform: [&'static str; 7],
+}
+
+macro_rules! transform_stamped_names {
+    ($p:literal) => {
+        TransformStampedNames {
+            header: header_names!($p),
+            child_frame_id: concat!($p, "child_frame_id"),
+            transform: [
+                concat!($p, "transform.translation.x"),
+                concat!($p, "transform.translation.y"),
+                concat!($p, "transform.translation.z"),
+                concat!($p, "transform.rotation.x"),
+                concat!($p, "transform.rotation.y"),
+                concat!($p, "transform.rotation.z"),
+                concat!($p, "transform.rotation.w"),
+            ],
+        }
+    };
+}
+
+/// The fewest bytes a `TransformStamped` takes (empty strings, no padding), to bound a
+/// `TFMessage`'s declared count by the bytes left.
+const MIN_TRANSFORM_STAMPED_SIZE: usize = 8 + 5 + 5 + 56;
+
 fn read_time(r: &mut Reader, nanosec_name: &'static str) -> Result<Time, DecodeError> {
     let sec = r.i32()?;
     let nanosec = r.u32()?;
@@ -716,6 +774,42 @@ fn read_odometry(r: &mut Reader, n: &OdomNames) -> Result<Odometry, DecodeError>
     })
 }
 
+fn read_transform_stamped(
+    r: &mut Reader,
+    n: &TransformStampedNames,
+) -> Result<TransformStamped, DecodeError> {
+    let header = read_header(r, &n.header)?;
+    let child_frame_id = r.string(n.child_frame_id)?;
+    let [tx, ty, tz, qx, qy, qz, qw] = r.f64s::<7>(&n.transform)?;
+    Ok(TransformStamped {
+        header,
+        child_frame_id,
+        transform: Transform {
+            translation: crate::msg::Vector3 {
+                x: tx,
+                y: ty,
+                z: tz,
+            },
+            rotation: crate::msg::Quaternion {
+                x: qx,
+                y: qy,
+                z: qz,
+                w: qw,
+            },
+        },
+    })
+}
+
+fn read_tf_message(r: &mut Reader) -> Result<TFMessage, DecodeError> {
+    let names = transform_stamped_names!("transforms[].");
+    let count = r.seq_len("transforms", MAX_TRANSFORMS, MIN_TRANSFORM_STAMPED_SIZE)?;
+    let mut transforms = Vec::with_capacity(count);
+    for _ in 0..count {
+        transforms.push(read_transform_stamped(r, &names)?);
+    }
+    Ok(TFMessage { transforms })
+}
+
 fn read_observation(r: &mut Reader) -> Result<Observation, DecodeError> {
     Ok(Observation {
         header: read_header(r, &header_names!(""))?,
@@ -776,6 +870,50 @@ impl CdrMessage for Odometry {
 
     fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
         decode_with(bytes, |r| read_odometry(r, &odom_names!("")))
+    }
+}
+
+impl CdrMessage for TransformStamped {
+    const TYPE_NAME: &'static str = "geometry_msgs/msg/TransformStamped";
+
+    fn encode_into(&self, out: &mut Vec<u8>) {
+        encode_with(out, transform_stamped_size(self), |w| {
+            write_transform_stamped(w, self)
+        });
+    }
+
+    fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
+        decode_with(bytes, |r| {
+            read_transform_stamped(r, &transform_stamped_names!(""))
+        })
+    }
+}
+
+impl CdrMessage for TFMessage {
+    const TYPE_NAME: &'static str = "tf2_msgs/msg/TFMessage";
+
+    fn encode_into(&self, out: &mut Vec<u8>) {
+        encode_with(out, tf_message_size(self), |w| write_tf_message(w, self));
+    }
+
+    fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
+        decode_with(bytes, read_tf_message)
+    }
+}
+
+impl CdrMessage for Clock {
+    const TYPE_NAME: &'static str = "rosgraph_msgs/msg/Clock";
+
+    fn encode_into(&self, out: &mut Vec<u8>) {
+        encode_with(out, 8, |w| write_time(w, &self.clock));
+    }
+
+    fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
+        decode_with(bytes, |r| {
+            Ok(Clock {
+                clock: read_time(r, "clock.nanosec")?,
+            })
+        })
     }
 }
 
@@ -909,6 +1047,70 @@ mod tests {
             o.odom.child_frame_id = frame.repeat(3);
             round_trip(&o);
         }
+    }
+
+    fn tf_message(n: usize) -> TFMessage {
+        TFMessage {
+            transforms: (0..n)
+                .map(|i| TransformStamped {
+                    header: Header::new(Time::new(4, 5), "arena"),
+                    child_frame_id: format!("robot_{i}/base_link"),
+                    transform: Transform {
+                        translation: Vector3 {
+                            x: 0.5 + i as f64,
+                            y: 1.25,
+                            z: 0.0,
+                        },
+                        rotation: Quaternion::from_yaw(0.2 * i as f64),
+                    },
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn transforms_and_clock_round_trip() {
+        for n in [0, 1, 2, 5] {
+            round_trip(&tf_message(n));
+            let bytes = tf_message(n).encode();
+            assert!(4 + tf_message_size(&tf_message(n)) >= bytes.len());
+        }
+        round_trip(&tf_message(1).transforms[0]);
+        round_trip(&TransformStamped::default());
+        round_trip(&Clock::default());
+        round_trip(&Clock {
+            clock: Time::new(-3, 999_999_999),
+        });
+        let mut m = tf_message(3);
+        m.transforms[2].transform.rotation.z = f64::NAN;
+        assert_eq!(
+            TFMessage::decode(&m.encode()),
+            Err(DecodeError::NonFinite {
+                field: "transforms[].transform.rotation.z"
+            })
+        );
+        let bad = Clock {
+            clock: Time::new(1, 1_000_000_000),
+        };
+        assert_eq!(
+            Clock::decode(&bad.encode()),
+            Err(DecodeError::Invalid {
+                field: "clock.nanosec",
+                reason: "nanosec must be below 1 000 000 000"
+            })
+        );
+        // a declared count the remaining bytes cannot hold is refused before allocating
+        let mut b = tf_message(0).encode();
+        b[4..8].copy_from_slice(&(MAX_TRANSFORMS as u32).to_le_bytes());
+        assert!(matches!(
+            TFMessage::decode(&b),
+            Err(DecodeError::Truncated { .. })
+        ));
+        b[4..8].copy_from_slice(&(MAX_TRANSFORMS as u32 + 1).to_le_bytes());
+        assert!(matches!(
+            TFMessage::decode(&b),
+            Err(DecodeError::TooLong { .. })
+        ));
     }
 
     #[test]

@@ -4,10 +4,13 @@
 //! server and its agents (docs/design.md §4):
 //!
 //! * [`msg`]: the ROS 2 Jazzy message types we use (`TwistStamped`, `PoseArray`, `LaserScan`,
-//!   `Odometry`) and our one custom type, [`msg::Observation`] (`arena_msgs/msg/Observation`,
-//!   whose `.msg` definition is [`OBSERVATION_MSG`]);
+//!   `Odometry`; `TFMessage` and `Clock` for the recording) and our one custom type,
+//!   [`msg::Observation`] (`arena_msgs/msg/Observation`, whose `.msg` definition is
+//!   [`OBSERVATION_MSG`]);
 //! * [`cdr`]: their CDR encoding (little-endian, XCDR1 alignment) and a decoder that never
 //!   panics and validates what it reads ([`cdr::DecodeError`]);
+//! * [`schema`]: the `ros2msg` definitions of the types recorded in `run.mcap` (with their
+//!   dependencies, as rosbag2 writes them);
 //! * [`keys`]: every Zenoh key expression of the protocol;
 //! * [`telemetry`]: the agents' JSON telemetry.
 //!
@@ -32,6 +35,7 @@
 pub mod cdr;
 pub mod keys;
 pub mod msg;
+pub mod schema;
 pub mod telemetry;
 
 pub use cdr::{CdrMessage, DecodeError};

@@ -288,6 +288,40 @@ pub struct Odometry {
     pub twist: TwistWithCovariance,
 }
 
+/// `geometry_msgs/msg/Transform`: a rigid transform, translation then rotation.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Transform {
+    /// Translation (m).
+    pub translation: Vector3,
+    /// Rotation.
+    pub rotation: Quaternion,
+}
+
+/// `geometry_msgs/msg/TransformStamped`: the pose of `child_frame_id` in `header.frame_id`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct TransformStamped {
+    /// Stamp and parent frame.
+    pub header: Header,
+    /// The frame whose pose this is.
+    pub child_frame_id: String,
+    /// `parent_from_child`.
+    pub transform: Transform,
+}
+
+/// `tf2_msgs/msg/TFMessage`: the transforms of one instant (the `/tf` topic).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct TFMessage {
+    /// The transforms.
+    pub transforms: Vec<TransformStamped>,
+}
+
+/// `rosgraph_msgs/msg/Clock`: the simulated time (the `/clock` topic).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Clock {
+    /// The current simulated time.
+    pub clock: Time,
+}
+
 /// `arena_msgs/msg/Observation`: everything robot k senses at one tick (server → agent k on
 /// `obs`). Its ROS definition is [`crate::OBSERVATION_MSG`].
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]

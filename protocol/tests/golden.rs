@@ -2,7 +2,9 @@
 //! store): `fixtures/<name>.cdr` are its bytes, `fixtures/<name>.json` the values it encoded
 //! (both written by `fixtures/make_fixtures.py`). Checked both ways.
 
-use arena_protocol::msg::{LaserScan, Observation, Odometry, PoseArray, TwistStamped};
+use arena_protocol::msg::{
+    Clock, LaserScan, Observation, Odometry, PoseArray, TFMessage, TransformStamped, TwistStamped,
+};
 use arena_protocol::CdrMessage;
 use serde::de::DeserializeOwned;
 use std::path::PathBuf;
@@ -84,6 +86,49 @@ fn observation() {
     assert_eq!(m.tick, 17);
     assert_eq!(m.scan.ranges.len(), 360);
     assert_eq!(m.poses.poses.len(), 3);
+}
+
+#[test]
+fn transform_stamped() {
+    let m: TransformStamped = golden("transform_stamped");
+    assert_eq!(m.child_frame_id, "robot_0/base_link");
+    assert!((m.transform.rotation.yaw_rad() - 2.0).abs() < 1e-12);
+}
+
+#[test]
+fn tf_message() {
+    let m: TFMessage = golden("tf_message");
+    assert_eq!(m.transforms.len(), 2);
+    assert_eq!(m.transforms[1].transform.translation.y, 2.125);
+}
+
+#[test]
+fn clock() {
+    let m: Clock = golden("clock");
+    assert_eq!(m.clock.as_nanos(), 1_234_500_000_000);
+}
+
+/// `schemas.json`: the `ros2msg` text rosbags generates for every recorded type.
+#[test]
+fn ros2msg_schemas() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    let json = std::fs::read_to_string(dir.join("schemas.json")).expect("read schemas.json");
+    let theirs: std::collections::BTreeMap<String, String> =
+        serde_json::from_str(&json).expect("parse schemas.json");
+    let recorded = arena_protocol::schema::RECORDED_TYPES;
+    assert_eq!(
+        theirs.keys().collect::<Vec<_>>(),
+        {
+            let mut r: Vec<&str> = recorded.to_vec();
+            r.sort();
+            r
+        },
+        "schemas.json lists the recorded types"
+    );
+    for ty in recorded {
+        let ours = arena_protocol::schema::ros2msg(ty).expect("defined");
+        assert_eq!(ours, theirs[ty], "{ty}");
+    }
 }
 
 #[test]

@@ -2,18 +2,22 @@
 
 use arena_protocol::cdr::DecodeError;
 use arena_protocol::msg::{
-    Header, LaserScan, Observation, Odometry, Pose, PoseArray, Time, Twist, TwistStamped, Vector3,
+    Clock, Header, LaserScan, Observation, Odometry, Pose, PoseArray, Quaternion, TFMessage, Time,
+    Transform, TransformStamped, Twist, TwistStamped, Vector3,
 };
 use arena_protocol::CdrMessage;
 use proptest::prelude::*;
 
-fn decode_all(bytes: &[u8]) -> [bool; 5] {
+fn decode_all(bytes: &[u8]) -> [bool; 8] {
     [
         TwistStamped::decode(bytes).is_ok(),
         PoseArray::decode(bytes).is_ok(),
         LaserScan::decode(bytes).is_ok(),
         Odometry::decode(bytes).is_ok(),
         Observation::decode(bytes).is_ok(),
+        TransformStamped::decode(bytes).is_ok(),
+        TFMessage::decode(bytes).is_ok(),
+        Clock::decode(bytes).is_ok(),
     ]
 }
 
@@ -55,12 +59,33 @@ fn samples() -> Vec<Vec<u8>> {
         odom: odom.clone(),
         poses: poses.clone(),
     };
+    let tf = TransformStamped {
+        header: header("arena"),
+        child_frame_id: "robot_2/base_link".into(),
+        transform: Transform {
+            translation: Vector3 {
+                x: 1.0,
+                y: 2.0,
+                z: 0.0,
+            },
+            rotation: Quaternion::from_yaw(0.5),
+        },
+    };
+    let tf_message = TFMessage {
+        transforms: vec![tf.clone(), tf.clone()],
+    };
     vec![
         cmd.encode(),
         poses.encode(),
         scan.encode(),
         odom.encode(),
         obs.encode(),
+        tf.encode(),
+        tf_message.encode(),
+        Clock {
+            clock: Time::new(5, 123),
+        }
+        .encode(),
     ]
 }
 
@@ -93,6 +118,9 @@ fn every_truncation_is_an_error() {
     check::<LaserScan>("laser_scan_intensities");
     check::<Odometry>("odometry");
     check::<Observation>("observation");
+    check::<TransformStamped>("transform_stamped");
+    check::<TFMessage>("tf_message");
+    check::<Clock>("clock");
 }
 
 #[test]
@@ -131,7 +159,7 @@ proptest! {
 
     #[test]
     fn random_overwrite_of_valid_encodings_never_panics(
-        which in 0usize..5,
+        which in 0usize..8,
         pos in any::<prop::sample::Index>(),
         patch in proptest::collection::vec(any::<u8>(), 1..8),
         cut in any::<prop::sample::Index>(),
