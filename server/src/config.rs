@@ -54,6 +54,8 @@ pub struct RunConfig {
     pub reward_near_m: f64,
     /// Publish the per-tick ground truth on `<arena>/truth` (never read by agents).
     pub publish_truth: bool,
+    /// Write the run as a ROS 2 bag, `run.mcap` (`--no-mcap`: not).
+    pub mcap: bool,
 }
 
 impl Default for RunConfig {
@@ -70,6 +72,7 @@ impl Default for RunConfig {
             reward_collision_m: 0.225,
             reward_near_m: 0.45,
             publish_truth: true,
+            mcap: true,
         }
     }
 }

@@ -1,11 +1,13 @@
 //! The Arena server: the simulated world ([`sim`], re-exported from `arena-sim`) served over Zenoh
-//! ([`net`]), its records on disk ([`records`]) and the one-command experiment runner ([`run`]).
+//! ([`net`]), its records on disk ([`records`], and the ROS 2 bag [`mod@mcap`]) and the
+//! one-command experiment runner ([`run`]).
 
 #![warn(missing_docs)]
 
 pub use arena_sim as sim;
 
 pub mod config;
+pub mod mcap;
 pub mod metrics;
 pub mod net;
 pub mod observe;

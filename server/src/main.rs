@@ -105,6 +105,10 @@ struct StudyFlags {
     /// Python interpreter with `arena_agent` installed (default: <repo>/.venv/bin/python).
     #[arg(long, value_name = "FILE")]
     python: Option<PathBuf>,
+    /// Write each run's run.mcap (the run as a ROS 2 bag): off by default in a study, where
+    /// 100 000-tick runs would take hundreds of MB each.
+    #[arg(long)]
+    mcap: bool,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -143,6 +147,9 @@ struct ConfigArgs {
     /// Run directory (default: runs/<id>).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Do not write run.mcap (the run as a ROS 2 bag; `run.mcap = false`).
+    #[arg(long)]
+    no_mcap: bool,
     /// Print the resolved configuration as TOML and exit.
     #[arg(long)]
     print_config: bool,
@@ -175,6 +182,9 @@ impl ConfigArgs {
         }
         if let Some(sigma) = self.lidar_noise_std_m {
             config.sim.lidar_noise_std_m = sigma;
+        }
+        if self.no_mcap {
+            config.run.mcap = false;
         }
         config.validate()?;
         Ok(config)
@@ -381,10 +391,12 @@ fn run_study(
     if turn_radps.is_some_and(|t| !(t.is_finite() && t >= 0.0)) {
         anyhow::bail!("--turn-radps must be a finite rate >= 0");
     }
-    let base = match &args.config {
+    let mut base = match &args.config {
         Some(path) => ServerConfig::from_file(path)?,
         None => ServerConfig::default(),
     };
+    // A study's runs write no run.mcap unless asked (`--mcap`, or `--set run.mcap=true`).
+    base.run.mcap = args.mcap;
     let config = overrides::apply(&base, &args.set)?;
     config.validate()?;
     // The launch's kind is only a default: each variant's language is in the plan.

@@ -153,6 +153,9 @@ fn a_study_runs_shared_stages_once_pairs_its_variants_and_reports_them() {
         .unwrap()
         .contains("lidar_noise_std_m = 0.02"));
     assert!(!config("base").unwrap().contains("lidar_noise_std_m = 0.02"));
+    // A study writes no run.mcap unless given --mcap.
+    assert!(config("base").unwrap().contains("mcap = false"));
+    assert!(!out.join("seed_0/base/run.mcap").exists());
 
     // The report: every variant against its baseline, Holm-corrected, with Cr shares.
     let report: serde_json::Value =

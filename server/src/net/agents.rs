@@ -20,6 +20,9 @@ impl Server {
                     counters.duplicates += 1;
                 } else {
                     self.commands[robot] = Some(command);
+                    if self.mcap.is_some() {
+                        self.command_bytes[robot] = Some(payload.to_vec());
+                    }
                 }
             }
             Err(reject) => {

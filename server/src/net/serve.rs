@@ -9,6 +9,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
+use arena_protocol::msg::Observation;
 use arena_protocol::telemetry::Telemetry;
 use arena_sim::{Command, World};
 use arena_transport::ConnectArgs;
@@ -16,6 +17,7 @@ use arena_transport::ConnectArgs;
 use super::clock::{SystemClock, TickClock};
 use super::link::{Event, Link};
 use crate::config::{ClockMode, ServerConfig};
+use crate::mcap::McapRecorder;
 use crate::records::{Records, RunSummary};
 use arena_records::RunStatus;
 
@@ -47,6 +49,8 @@ pub(super) struct Server {
     pub(super) config: ServerConfig,
     pub(super) world: World,
     pub(super) records: Records,
+    /// The writer of `run.mcap` (`run.mcap = false`: none).
+    pub(super) mcap: Option<McapRecorder>,
     pub(super) link: Link,
     /// When real-time ticks are due (lockstep: never consulted, never late).
     pub(super) clock: TickClock<SystemClock>,
@@ -54,7 +58,12 @@ pub(super) struct Server {
     pub(super) attached: Vec<bool>,
     /// Encoded observations of the current tick, kept for re-sending to a (re)joining agent.
     pub(super) obs_bytes: Vec<Vec<u8>>,
+    /// The current tick's observations, kept for `run.mcap` (empty without it).
+    pub(super) observations: Vec<Observation>,
     pub(super) commands: Vec<Option<Command>>,
+    /// The bytes of each robot's valid command for the current tick, as received, kept for
+    /// `run.mcap` (always `None` without it).
+    pub(super) command_bytes: Vec<Option<Vec<u8>>>,
     /// Telemetry of the current tick per robot, with its self-identification score.
     pub(super) telemetry: Vec<Option<(Telemetry, Option<bool>)>>,
     pub(super) paused: bool,
@@ -89,6 +98,14 @@ pub fn listen(opts: ServeOptions) -> Result<Listening> {
     let world = World::new(opts.config.sim.clone()).context("cannot build the world")?;
     let clock = TickClock::for_run(&opts.config.run, SystemClock)?;
     let records = Records::create(&opts.out_dir, &opts.config)?;
+    let mcap = if opts.config.run.mcap {
+        Some(McapRecorder::create(
+            &opts.out_dir,
+            opts.config.sim.robot_count,
+        )?)
+    } else {
+        None
+    };
     let link = Link::open(&opts.config, &opts.connect)?;
     let robot_count = opts.config.sim.robot_count;
     let now = Instant::now();
@@ -98,11 +115,14 @@ pub fn listen(opts: ServeOptions) -> Result<Listening> {
             config: opts.config,
             world,
             records,
+            mcap,
             link,
             clock,
             attached: vec![false; robot_count],
             obs_bytes: vec![Vec::new(); robot_count],
+            observations: Vec::with_capacity(robot_count),
             commands: vec![None; robot_count],
+            command_bytes: vec![None; robot_count],
             telemetry: vec![None; robot_count],
             paused: false,
             stop_requested: false,
@@ -152,7 +172,10 @@ impl Listening {
             Ok(()) => (RunStatus::Completed, None),
             Err(e) => (RunStatus::Failed, Some(format!("{e:#}"))),
         };
+        // run.mcap first: a summary.json that says the run ended means run.mcap is complete.
+        let mcap = server.mcap.take().map(McapRecorder::finish).transpose();
         server.records.finish(status, error, wall_secs)?;
+        mcap?;
         server.publish_status(status.as_str());
         let summary = server.records.summary.clone();
         let dir = server.records.dir().to_path_buf();

@@ -1,5 +1,5 @@
 //! The work of one tick, shared by both loops: step the world, publish the next observations and
-//! the ground truth, record.
+//! the ground truth, record (`ticks.csv` and the rest, and `run.mcap`).
 
 use std::sync::atomic::Ordering;
 
@@ -10,17 +10,23 @@ use arena_transport::put_logged;
 
 use super::serve::Server;
 use super::truth::truth_json;
+use crate::mcap::TickRecord;
 use crate::observe;
 
 impl Server {
     /// Encodes and publishes the current tick's observation of every robot, keeping the bytes
-    /// for re-sending to an agent that (re)joins.
+    /// for re-sending to an agent that (re)joins (and the observations, for `run.mcap`).
     pub(super) fn publish_observations(&mut self) {
+        self.observations.clear();
         for robot in 0..self.robot_count() {
             let buf = &mut self.obs_bytes[robot];
             buf.clear();
-            observe::observation(&self.world, robot).encode_into(buf);
+            let observation = observe::observation(&self.world, robot);
+            observation.encode_into(buf);
             put_logged(&self.link.obs[robot], buf.clone());
+            if self.mcap.is_some() {
+                self.observations.push(observation);
+            }
         }
     }
 
@@ -29,6 +35,7 @@ impl Server {
     /// off the lockstep critical path.
     pub(super) fn advance(&mut self, commands: &[Command]) -> Result<()> {
         let tick = self.world.tick();
+        let stamp = observe::tick_stamp(tick, self.config.sim.period_secs);
         let before: Vec<RobotTruth> = (0..self.robot_count())
             .map(|r| *self.world.truth(r))
             .collect();
@@ -37,6 +44,9 @@ impl Server {
             .step(commands)
             .context("simulation step failed")?;
         self.commands.iter_mut().for_each(|c| *c = None);
+        let command_bytes: Vec<Option<Vec<u8>>> =
+            self.command_bytes.iter_mut().map(Option::take).collect();
+        let observations = std::mem::take(&mut self.observations);
         if !self.done() {
             self.publish_observations();
         }
@@ -58,6 +68,15 @@ impl Server {
         let telemetry: Vec<_> = self.telemetry.iter_mut().map(Option::take).collect();
         self.records
             .record_tick(tick, &before, commands, &events, &truth_rewards, &telemetry)?;
+        if let Some(mcap) = &mut self.mcap {
+            mcap.record_tick(&TickRecord {
+                tick,
+                stamp,
+                observations: &observations,
+                commands: &command_bytes,
+                truth: &before,
+            })?;
+        }
         let completed = tick + 1;
         if completed == 1 {
             self.records
@@ -65,6 +84,10 @@ impl Server {
         }
         self.opts_progress.store(completed, Ordering::Relaxed);
         if completed.is_multiple_of(self.config.run.flush_every_ticks) {
+            // run.mcap first, so that it always holds at least the ticks of ticks.csv.
+            if let Some(mcap) = &mut self.mcap {
+                mcap.flush()?;
+            }
             self.records.flush(self.started.elapsed().as_secs_f64())?;
         }
         Ok(())
