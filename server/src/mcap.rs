@@ -9,7 +9,9 @@
 //! in nanoseconds, every channel with the `offered_qos_profiles` metadata rosbag2 (Jazzy)
 //! expects.
 //!
-//! Chunks are zstd-compressed. [`McapRecorder::flush`] ends the open chunk and flushes the file:
+//! Chunks are zstd-compressed, by a writer thread that owns the file (the tick thread only
+//! encodes: compression on it cost about 40 % of lockstep ticks/s). [`McapRecorder::flush`]
+//! waits for it, ends the open chunk and flushes the file:
 //! the server calls it at every records flush, before `ticks.csv` is appended, so a killed
 //! server leaves an MCAP file that a streaming reader recovers at least up to the ticks
 //! `ticks.csv` holds. [`McapRecorder::finish`] writes the summary and footer.
@@ -18,6 +20,8 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
+use std::sync::mpsc;
+use std::thread::JoinHandle;
 
 use anyhow::{Context, Result};
 use arena_protocol::cdr::CdrMessage;
@@ -61,9 +65,36 @@ struct RobotChannels {
     cmd_vel: u16,
 }
 
-/// The writer of `run.mcap`.
+/// Ticks handed to the writer thread at once (one wake-up per batch, not per tick).
+const TICKS_PER_HANDOFF: usize = 32;
+
+/// Handoffs the writer thread may lag behind before `record_tick` waits for it.
+const BACKLOG_HANDOFFS: usize = 64;
+
+/// One tick's messages, encoded, on their way to the writer thread.
+struct Batch {
+    sequence: u32,
+    time_ns: u64,
+    /// Every message's bytes, one after the other.
+    data: Vec<u8>,
+    /// Each message's channel and the end of its bytes in `data`.
+    parts: Vec<(u16, usize)>,
+}
+
+enum Job {
+    Ticks(Vec<Batch>),
+    /// End the open chunk and flush the file, then answer.
+    Flush(mpsc::SyncSender<std::result::Result<(), String>>),
+}
+
+/// The writer of `run.mcap`: the tick thread encodes each tick's messages (CDR) and hands them,
+/// `TICKS_PER_HANDOFF` ticks at a time, to a writer thread, which owns the file and does the
+/// compression and writing, so that zstd is off the lockstep critical path.
 pub struct McapRecorder {
-    writer: mcap::Writer<BufWriter<File>>,
+    jobs: Option<mpsc::SyncSender<Job>>,
+    thread: Option<JoinHandle<Result<()>>>,
+    /// Ticks encoded but not yet handed to the writer thread.
+    pending: Vec<Batch>,
     robots: Vec<RobotChannels>,
     tf: u16,
     clock: u16,
@@ -89,7 +120,8 @@ pub struct TickRecord<'a> {
 }
 
 impl McapRecorder {
-    /// Creates `dir/run.mcap` for `robot_count` robots, with every schema and channel.
+    /// Creates `dir/run.mcap` for `robot_count` robots, with every schema and channel, and
+    /// starts its writer thread.
     pub fn create(dir: &Path, robot_count: usize) -> Result<McapRecorder> {
         let path = dir.join(FILE_NAME);
         let file =
@@ -97,7 +129,10 @@ impl McapRecorder {
         let options = mcap::WriteOptions::new()
             .profile("ros2")
             .compression(Some(mcap::Compression::Zstd))
-            // One thread: the run's own; zstd's workers would compete with the agents.
+            // zstd's fastest level: scans of noisy floats compress little better at its
+            // default (3), for about twice the time.
+            .compression_level(1)
+            // zstd's own workers would add threads to the writer's one.
             .compression_threads(0);
         let mut writer = options
             .create(BufWriter::with_capacity(1 << 20, file))
@@ -123,8 +158,15 @@ impl McapRecorder {
         }
         let tf = channel("/tf", TFMessage::TYPE_NAME)?;
         let clock = channel("/clock", Clock::TYPE_NAME)?;
+        let (jobs, queue) = mpsc::sync_channel(BACKLOG_HANDOFFS);
+        let thread = std::thread::Builder::new()
+            .name("run.mcap".into())
+            .spawn(move || write_jobs(writer, queue))
+            .context("cannot start the run.mcap writer thread")?;
         Ok(McapRecorder {
-            writer,
+            jobs: Some(jobs),
+            thread: Some(thread),
+            pending: Vec::with_capacity(TICKS_PER_HANDOFF),
             robots,
             tf,
             clock,
@@ -135,33 +177,31 @@ impl McapRecorder {
         })
     }
 
-    /// Writes one tick: each robot's scan, odometry, pose list and command, then `/tf` and
-    /// `/clock`, all at the tick's simulated time.
+    /// Records one tick: each robot's scan, odometry, pose list and command, then `/tf` and
+    /// `/clock`, all at the tick's simulated time (encoded here, written by the writer thread).
     pub fn record_tick(&mut self, t: &TickRecord) -> Result<()> {
-        let time_ns = u64::try_from(t.stamp.as_nanos()).unwrap_or(0);
-        // The tick, as the message's sequence number (it wraps after 2³² ticks).
-        let sequence = t.tick as u32;
-        let header = |channel_id| MessageHeader {
-            channel_id,
-            sequence,
-            log_time: time_ns,
-            publish_time: time_ns,
+        let mut batch = Batch {
+            // The tick, as the messages' sequence number (it wraps after 2³² ticks).
+            sequence: t.tick as u32,
+            time_ns: u64::try_from(t.stamp.as_nanos()).unwrap_or(0),
+            data: Vec::with_capacity(8192),
+            parts: Vec::with_capacity(4 * self.robots.len() + 2),
+        };
+        let push = |batch: &mut Batch, channel: u16, bytes: &[u8]| {
+            batch.data.extend_from_slice(bytes);
+            batch.parts.push((channel, batch.data.len()));
         };
         for (robot, channels) in self.robots.iter().enumerate() {
             if let Some(obs) = t.observations.get(robot) {
                 obs.scan.encode_into(&mut self.buf);
-                self.writer
-                    .write_to_known_channel(&header(channels.scan), &self.buf)?;
+                push(&mut batch, channels.scan, &self.buf);
                 obs.odom.encode_into(&mut self.buf);
-                self.writer
-                    .write_to_known_channel(&header(channels.odom), &self.buf)?;
+                push(&mut batch, channels.odom, &self.buf);
                 obs.poses.encode_into(&mut self.buf);
-                self.writer
-                    .write_to_known_channel(&header(channels.poses), &self.buf)?;
+                push(&mut batch, channels.poses, &self.buf);
             }
             if let Some(Some(bytes)) = t.commands.get(robot) {
-                self.writer
-                    .write_to_known_channel(&header(channels.cmd_vel), bytes)?;
+                push(&mut batch, channels.cmd_vel, bytes);
             }
         }
         let tf = TFMessage {
@@ -184,32 +224,108 @@ impl McapRecorder {
                 .collect(),
         };
         tf.encode_into(&mut self.buf);
-        self.writer
-            .write_to_known_channel(&header(self.tf), &self.buf)?;
+        push(&mut batch, self.tf, &self.buf);
         Clock { clock: t.stamp }.encode_into(&mut self.buf);
-        self.writer
-            .write_to_known_channel(&header(self.clock), &self.buf)?;
+        push(&mut batch, self.clock, &self.buf);
+        self.pending.push(batch);
+        if self.pending.len() >= TICKS_PER_HANDOFF {
+            self.hand_off()?;
+        }
         Ok(())
     }
 
-    /// Ends the open chunk and flushes the file: everything recorded so far is readable even
-    /// if the process dies now.
-    pub fn flush(&mut self) -> Result<()> {
-        self.writer.flush().context("cannot flush run.mcap")
+    /// Hands the pending ticks to the writer thread.
+    fn hand_off(&mut self) -> Result<()> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let ticks = std::mem::replace(&mut self.pending, Vec::with_capacity(TICKS_PER_HANDOFF));
+        self.send(Job::Ticks(ticks))
     }
 
-    /// Writes the last chunk, the summary (schemas, channels, statistics, indexes) and the
-    /// footer, and syncs the file.
-    pub fn finish(mut self) -> Result<()> {
-        self.writer.finish().context("cannot finish run.mcap")?;
-        let file = self
-            .writer
-            .into_inner()
-            .into_inner()
-            .map_err(|e| e.into_error())
-            .context("cannot flush run.mcap")?;
-        file.sync_all().context("cannot sync run.mcap")
+    /// Waits until every tick recorded so far is written, ends the open chunk and flushes the
+    /// file: all of it is readable even if the process dies now.
+    pub fn flush(&mut self) -> Result<()> {
+        self.hand_off()?;
+        let (reply, answer) = mpsc::sync_channel(1);
+        self.send(Job::Flush(reply))?;
+        match answer.recv() {
+            Ok(result) => result.map_err(anyhow::Error::msg),
+            Err(_) => Err(self.stopped()),
+        }
     }
+
+    /// Writes what is left, the summary (schemas, channels, statistics, indexes) and the
+    /// footer, syncs the file and stops the writer thread.
+    pub fn finish(mut self) -> Result<()> {
+        self.hand_off()?;
+        self.jobs = None;
+        match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(result)) => result,
+            Some(Err(_)) => Err(anyhow::anyhow!("the run.mcap writer thread panicked")),
+            None => Ok(()),
+        }
+    }
+
+    fn send(&mut self, job: Job) -> Result<()> {
+        let sent = self.jobs.as_ref().map(|jobs| jobs.send(job).is_ok());
+        if sent == Some(true) {
+            Ok(())
+        } else {
+            Err(self.stopped())
+        }
+    }
+
+    /// The writer thread's error, once it has stopped on one.
+    fn stopped(&mut self) -> anyhow::Error {
+        self.jobs = None;
+        match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(Err(e))) => e,
+            Some(Err(_)) => anyhow::anyhow!("the run.mcap writer thread panicked"),
+            _ => anyhow::anyhow!("the run.mcap writer has stopped"),
+        }
+    }
+}
+
+/// The writer thread: writes every job until the recorder is dropped or finished, then
+/// finishes the file. Returns at the first error (the recorder then reports it).
+fn write_jobs(mut writer: mcap::Writer<BufWriter<File>>, jobs: mpsc::Receiver<Job>) -> Result<()> {
+    for job in jobs {
+        match job {
+            Job::Ticks(ticks) => {
+                for batch in &ticks {
+                    let mut start = 0;
+                    for &(channel_id, end) in &batch.parts {
+                        let header = MessageHeader {
+                            channel_id,
+                            sequence: batch.sequence,
+                            log_time: batch.time_ns,
+                            publish_time: batch.time_ns,
+                        };
+                        writer
+                            .write_to_known_channel(&header, &batch.data[start..end])
+                            .context("cannot write to run.mcap")?;
+                        start = end;
+                    }
+                }
+            }
+            Job::Flush(reply) => {
+                let result = writer
+                    .flush()
+                    .map_err(|e| format!("cannot flush run.mcap: {e}"));
+                // The recorder waits for the answer (it is only gone if it was dropped).
+                let _ = reply.send(result.clone());
+                result.map_err(anyhow::Error::msg)?;
+            }
+        }
+    }
+    writer.finish().context("cannot finish run.mcap")?;
+    let file = writer
+        .into_inner()
+        .into_inner()
+        .map_err(|e| e.into_error())
+        .context("cannot flush run.mcap")?;
+    file.sync_all().context("cannot sync run.mcap")
 }
 
 #[cfg(test)]
@@ -358,7 +474,7 @@ mod tests {
         let flushed = std::fs::read(&path).unwrap();
         record(&mut recorder, 3);
         // What a killed process leaves: the bytes of the last flush, no summary, no footer
-        // (forget: no drop, which would finish the file).
+        // (forget: no drop, which would let the writer thread finish the file).
         std::mem::forget(recorder);
         assert!(!matches!(mcap::Summary::read(&flushed), Ok(Some(_))));
         let mut messages = 0;
