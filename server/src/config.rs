@@ -59,6 +59,8 @@ pub struct RunConfig {
     /// Watchers see the latest state (a page draws about 30 frames a second); the records
     /// have every tick whatever this is.
     pub truth_rate_hz: f64,
+    /// Write the run as a ROS 2 bag, `run.mcap` (`--no-mcap`: not).
+    pub mcap: bool,
 }
 
 impl Default for RunConfig {
@@ -76,6 +78,7 @@ impl Default for RunConfig {
             reward_near_m: 0.45,
             publish_truth: true,
             truth_rate_hz: 30.0,
+            mcap: true,
         }
     }
 }
