@@ -31,6 +31,12 @@ pub struct TruthRobot {
     /// What caused it: `robot` or `wall`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub last_trigger: Option<String>,
+    /// Mean of the last 100 rewards the robot's agent reported (telemetry), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reward_mean: Option<f64>,
+    /// The last Cr the agent reported, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cr: Option<f64>,
 }
 
 /// The ground truth of one tick: the state at `tick`, before the step, and the events of the
@@ -114,6 +120,8 @@ mod tests {
                     wall_triggers: 0,
                     last_trigger_tick: None,
                     last_trigger: None,
+                    reward_mean: None,
+                    cr: None,
                 },
                 TruthRobot {
                     x_m: 2.0,
@@ -124,6 +132,8 @@ mod tests {
                     wall_triggers: 1,
                     last_trigger_tick: Some(7),
                     last_trigger: Some("robot".into()),
+                    reward_mean: Some(0.5),
+                    cr: Some(-0.2),
                 },
             ],
             reflex_triggers: 1,

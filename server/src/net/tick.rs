@@ -58,7 +58,8 @@ impl Server {
         if !self.done() {
             self.publish_observations();
         }
-        self.watch.count(tick, &events);
+        let telemetry: Vec<_> = self.telemetry.iter_mut().map(Option::take).collect();
+        self.watch.count(tick, &events, &telemetry);
         if watched {
             let truth = self.watch.message(&self.config.sim, tick, &before, &events);
             put_logged(&self.link.truth, truth.encode());
@@ -72,7 +73,6 @@ impl Server {
         let truth_rewards: Vec<f64> = (0..self.robot_count())
             .map(|r| reward.reward(self.world.truth(r).frontal_min_m))
             .collect();
-        let telemetry: Vec<_> = self.telemetry.iter_mut().map(Option::take).collect();
         self.records
             .record_tick(tick, &before, commands, &events, &truth_rewards, &telemetry)?;
         if let Some(mcap) = &mut self.mcap {

@@ -5,17 +5,31 @@
 //! latest state, and the counts make up for the ticks it did not see; the records have every
 //! tick.
 
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
+
+use arena_protocol::telemetry::Telemetry;
 
 use arena_protocol::truth::{Truth, TruthRobot};
 use arena_sim::{Body, RobotTruth, SimConfig, StepEvents};
 
-/// Reflex triggers of one robot so far.
+use crate::view::frame::REWARD_WINDOW_TICKS;
+
+/// Reflex triggers of one robot so far, and what its agent reported lately.
 #[derive(Clone, Debug, Default)]
 struct Counts {
     collisions: u64,
     wall_triggers: u64,
     last: Option<(u64, &'static str)>,
+    rewards: VecDeque<f64>,
+    cr: Option<f64>,
+}
+
+impl Counts {
+    fn reward_mean(&self) -> Option<f64> {
+        (!self.rewards.is_empty())
+            .then(|| self.rewards.iter().sum::<f64>() / self.rewards.len() as f64)
+    }
 }
 
 /// The watchers' side of the loop: trigger counts of every tick and when to publish next.
@@ -53,8 +67,26 @@ impl Watch {
         due
     }
 
-    /// Counts the reflex triggers of the period after `tick`.
-    pub(super) fn count(&mut self, tick: u64, events: &StepEvents) {
+    /// Counts the reflex triggers of the period after `tick` and keeps each agent's reported
+    /// reward (the last [`REWARD_WINDOW_TICKS`]) and Cr of the tick.
+    pub(super) fn count(
+        &mut self,
+        tick: u64,
+        events: &StepEvents,
+        telemetry: &[Option<(Telemetry, Option<bool>)>],
+    ) {
+        for (counts, entry) in self.counts.iter_mut().zip(telemetry) {
+            let Some((t, _)) = entry else { continue };
+            if let Some(reward) = t.reward {
+                if counts.rewards.len() == REWARD_WINDOW_TICKS {
+                    counts.rewards.pop_front();
+                }
+                counts.rewards.push_back(reward);
+            }
+            if t.cr.is_some() {
+                counts.cr = t.cr;
+            }
+        }
         for trigger in &events.reflex_triggers {
             let counts = &mut self.counts[trigger.robot];
             let cause = match trigger.cause {
@@ -94,6 +126,8 @@ impl Watch {
                 wall_triggers: counts.wall_triggers,
                 last_trigger_tick: counts.last.map(|(tick, _)| tick),
                 last_trigger: counts.last.map(|(_, cause)| cause.to_string()),
+                reward_mean: counts.reward_mean(),
+                cr: counts.cr,
             })
             .collect();
         Truth {
@@ -124,5 +158,25 @@ mod tests {
         assert!(watch.due(true));
         let mut every = Watch::new(1, 0.0);
         assert!((0..10).all(|_| every.due(false)));
+    }
+
+    #[test]
+    fn keeps_the_rolling_reward_and_the_last_cr() {
+        let mut watch = Watch::new(2, 0.0);
+        let events = StepEvents::default();
+        for i in 0..250u64 {
+            let t = Telemetry {
+                tick: i,
+                reward: Some(i as f64),
+                cr: (i < 200).then_some(-0.2),
+                ..Telemetry::default()
+            };
+            watch.count(i, &events, &[Some((t, None)), None]);
+        }
+        let robot = |r: usize| watch.counts[r].clone();
+        // Mean of 150..=249; the Cr of the last tick that had one.
+        assert_eq!(robot(0).reward_mean(), Some(199.5));
+        assert_eq!(robot(0).cr, Some(-0.2));
+        assert_eq!((robot(1).reward_mean(), robot(1).cr), (None, None));
     }
 }

@@ -9,7 +9,8 @@ use serde::Serialize;
 
 /// Positions kept in a robot's trail (one per tick).
 pub const TRAIL_TICKS: usize = 60;
-/// Telemetry rewards in a robot's rolling mean (the report's rolling window).
+/// Telemetry rewards in a robot's rolling mean (the report's rolling window): the server's
+/// truth carries this mean for a live run, a replay computes it from `telemetry.csv`.
 pub const REWARD_WINDOW_TICKS: usize = 100;
 
 /// The state of the arena at one tick, as the page draws it.
@@ -118,18 +119,17 @@ impl ScanFrame {
     }
 }
 
-/// A robot's running state for a live viewer: what each truth and telemetry message adds.
+/// A robot's running state for a live viewer: what each truth message adds.
 #[derive(Clone, Debug, Default)]
 pub struct RobotTrack {
     frame: Option<RobotFrame>,
     /// (tick, x, y) of the truths received, oldest first.
     trail: VecDeque<(u64, [f32; 2])>,
-    rewards: VecDeque<f64>,
-    reward_sum: f64,
 }
 
 impl RobotTrack {
-    /// Adds the truth of one tick: pose, reflex and the trigger counts so far.
+    /// Adds the truth of one tick: pose, reflex, the trigger counts so far, the agent's
+    /// rolling reward and last Cr.
     pub fn on_truth(&mut self, id: usize, tick: u64, robot: &arena_protocol::truth::TruthRobot) {
         while self
             .trail
@@ -141,7 +141,6 @@ impl RobotTrack {
         }
         self.trail
             .push_back((tick, [robot.x_m as f32, robot.y_m as f32]));
-        let previous = self.frame.take();
         self.frame = Some(RobotFrame {
             id,
             x_m: robot.x_m,
@@ -153,33 +152,9 @@ impl RobotTrack {
             last_trigger_tick: robot.last_trigger_tick,
             last_trigger: robot.last_trigger.clone(),
             trail: Vec::new(),
-            reward_mean: previous.as_ref().and_then(|f| f.reward_mean),
-            cr: previous.as_ref().and_then(|f| f.cr),
+            reward_mean: robot.reward_mean,
+            cr: robot.cr,
         });
-    }
-
-    /// Adds one telemetry message's reward and Cr.
-    pub fn on_telemetry(&mut self, reward: Option<f64>, cr: Option<f64>) {
-        if let Some(reward) = reward {
-            if self.rewards.len() == REWARD_WINDOW_TICKS {
-                self.reward_sum -= self.rewards.pop_front().unwrap_or(0.0);
-            }
-            self.rewards.push_back(reward);
-            // Once the window is full it is summed afresh: no drift from adding and removing.
-            self.reward_sum = if self.rewards.len() == REWARD_WINDOW_TICKS {
-                self.rewards.iter().sum()
-            } else {
-                self.reward_sum + reward
-            };
-        }
-        if let Some(frame) = &mut self.frame {
-            if !self.rewards.is_empty() {
-                frame.reward_mean = Some(self.reward_sum / self.rewards.len() as f64);
-            }
-            if cr.is_some() {
-                frame.cr = cr;
-            }
-        }
     }
 
     /// The robot as drawn now, with its trail; `None` before its first truth.
@@ -205,6 +180,8 @@ mod tests {
             wall_triggers: 1,
             last_trigger_tick: last,
             last_trigger: last.map(|_| "robot".to_string()),
+            reward_mean: Some(0.25),
+            cr: None,
         }
     }
 
@@ -227,20 +204,5 @@ mod tests {
         // Sampled truths (a fast lockstep run): only the last TRAIL_TICKS ticks stay.
         track.on_truth(3, 1000, &at(2.0, 50, None));
         assert_eq!(track.frame().unwrap().trail, vec![[2.0f32, 1.0]]);
-    }
-
-    #[test]
-    fn rolling_reward_is_the_mean_of_the_last_window() {
-        let mut track = RobotTrack::default();
-        track.on_truth(0, 0, &at(1.0, 0, None));
-        for i in 0..250 {
-            track.on_telemetry(Some(i as f64), Some(-0.2));
-        }
-        let f = track.frame().unwrap();
-        // Mean of 150..=249.
-        assert!((f.reward_mean.unwrap() - 199.5).abs() < 1e-9);
-        assert_eq!(f.cr, Some(-0.2));
-        track.on_telemetry(None, None);
-        assert_eq!(track.frame().unwrap().cr, Some(-0.2));
     }
 }

@@ -344,7 +344,7 @@ mod tests {
         let _silent = TcpStream::connect(addr).unwrap();
         let head = get(addr, b"HEAD / HTTP/1.1\r\n\r\n");
         assert!(
-            head.contains("Content-Length: 7") && !head.ends_with("path /"),
+            head.contains("Content-Length: 6") && !head.ends_with("path /"),
             "{head}"
         );
     }

@@ -1,7 +1,8 @@
 //! A live viewer: a Zenoh node like any other, subscribed to what a watcher may read — the
-//! ground truth (`<arena>/truth`), the selected robot's observation copy
-//! (`<arena>/truth/robot_<k>/obs`, for its scan), the server's status and every agent's
-//! telemetry. Callbacks only update one shared state under a mutex; the page asks for it at its
+//! ground truth (`<arena>/truth`, which carries each agent's rolling reward and Cr: telemetry
+//! goes from agent to server, and a peer does not forward it to another), the selected robot's
+//! observation copy (`<arena>/truth/robot_<k>/obs`, for its scan) and the server's status.
+//! Callbacks only update one shared state under a mutex; the page asks for it at its
 //! own rate, so the run never waits for the viewer (and the truth's publishers drop, rather
 //! than block, when a viewer is slow).
 
@@ -12,7 +13,6 @@ use std::time::Instant;
 use anyhow::{anyhow, Result};
 use arena_protocol::keys;
 use arena_protocol::msg::{LaserScan, Observation};
-use arena_protocol::telemetry::Telemetry;
 use arena_protocol::truth::Truth;
 use arena_protocol::CdrMessage;
 use arena_transport::{ConnectArgs, Role};
@@ -108,7 +108,7 @@ pub struct Live {
 
 impl Live {
     /// Opens a session with `connect` (it connects to the server unless told otherwise) and
-    /// subscribes to the truth, the status and every agent's telemetry.
+    /// subscribes to the truth and the status.
     pub fn open(connect: &ConnectArgs) -> Result<Live> {
         let session = connect.open(Role::Agent)?;
         let prefix = connect.prefix.clone();
@@ -134,7 +134,6 @@ impl Live {
                 None => state.rejected += 1,
             }
         })?);
-        for_each_telemetry(&session, &prefix, &state, &mut subscribers)?;
         Ok(Live {
             state,
             session,
@@ -204,35 +203,6 @@ impl Live {
         drop(self._subscribers);
         let _ = self.session.close().wait();
     }
-}
-
-fn for_each_telemetry(
-    session: &Session,
-    prefix: &str,
-    state: &Arc<Mutex<State>>,
-    subscribers: &mut Vec<Subscriber<()>>,
-) -> Result<()> {
-    let s = state.clone();
-    let owned_prefix = prefix.to_string();
-    let sub = session
-        .declare_subscriber(keys::telemetry_all(prefix))
-        .callback(move |sample| {
-            let robot = keys::robot_of(&owned_prefix, sample.key_expr().as_str());
-            let bytes = sample.payload().to_bytes();
-            let mut state = lock(&s);
-            match (robot, Telemetry::decode(&bytes)) {
-                (Some(robot), Ok(t)) => {
-                    if let Some(track) = state.robots.get_mut(robot) {
-                        track.on_telemetry(t.reward, t.cr);
-                    }
-                }
-                _ => state.rejected += 1,
-            }
-        })
-        .wait()
-        .map_err(|e| anyhow!("cannot subscribe to telemetry: {e}"))?;
-    subscribers.push(sub);
-    Ok(())
 }
 
 fn subscribe(

@@ -223,7 +223,11 @@ fn geometry(path: &Path) -> Result<(f64, f64)> {
             .ok()
             .filter(|x| x.is_finite() && *x > 0.0)
             .with_context(|| {
-                format!("{}: sim.{} must be a positive number", path.display(), key.trim())
+                format!(
+                    "{}: sim.{} must be a positive number",
+                    path.display(),
+                    key.trim()
+                )
             })?;
     }
     Ok((side, radius))
