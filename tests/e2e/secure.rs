@@ -19,6 +19,26 @@ fn credentials_cfg(user: &str, password: &str) -> Vec<String> {
     ]
 }
 
+/// Counts the samples on `key` whose payload passes `keep`, as long as the subscriber lives.
+fn count_samples(
+    session: &zenoh::Session,
+    key: String,
+    keep: impl Fn(&[u8]) -> bool + Send + Sync + 'static,
+) -> (Arc<AtomicU64>, zenoh::pubsub::Subscriber<()>) {
+    let count = Arc::new(AtomicU64::new(0));
+    let seen = count.clone();
+    let sub = session
+        .declare_subscriber(key)
+        .callback(move |sample| {
+            if keep(&sample.payload().to_bytes()) {
+                seen.fetch_add(1, Ordering::Relaxed);
+            }
+        })
+        .wait()
+        .unwrap();
+    (count, sub)
+}
+
 fn secure_agent(
     endpoint: &str,
     robot: usize,
@@ -157,18 +177,7 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
 
     // A rogue node with robot 0's credentials: it may read robot 0's observations and write
     // robot 0's commands, but neither robot 1's keys nor the ground truth.
-    let counter = |key: String| {
-        let count = Arc::new(AtomicU64::new(0));
-        let seen = count.clone();
-        let sub = session
-            .declare_subscriber(key)
-            .callback(move |_| {
-                seen.fetch_add(1, Ordering::Relaxed);
-            })
-            .wait()
-            .unwrap();
-        (count, sub)
-    };
+    let counter = |key: String| count_samples(&session, key, |_| true);
     let (own_obs, _s0) = counter(keys::obs(keys::DEFAULT_PREFIX, 0));
     let (other_obs, _s1) = counter(keys::obs(keys::DEFAULT_PREFIX, 1));
     let (truth, _s2) = counter(keys::truth(keys::DEFAULT_PREFIX));
@@ -179,36 +188,15 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
     let viewer = with_password("viewer", "view-secret")
         .open(Role::Agent)
         .unwrap();
-    let viewer_counter = |key: String| {
-        let count = Arc::new(AtomicU64::new(0));
-        let seen = count.clone();
-        let sub = viewer
-            .declare_subscriber(key)
-            .callback(move |_| {
-                seen.fetch_add(1, Ordering::Relaxed);
-            })
-            .wait()
-            .unwrap();
-        (count, sub)
-    };
+    let viewer_counter = |key: String| count_samples(&viewer, key, |_| true);
     let (viewer_truth, _v0) = viewer_counter(keys::truth(keys::DEFAULT_PREFIX));
     let (viewer_scan, _v1) = viewer_counter(keys::truth_obs(keys::DEFAULT_PREFIX, 1));
     let (viewer_status, _v2) = viewer_counter(keys::status(keys::DEFAULT_PREFIX));
     let (viewer_obs, _v3) = viewer_counter(keys::obs(keys::DEFAULT_PREFIX, 0));
     // Commands from anyone but the viewer itself (its own puts are delivered to it locally).
-    let viewer_cmd = Arc::new(AtomicU64::new(0));
-    let _v4 = {
-        let seen = viewer_cmd.clone();
-        viewer
-            .declare_subscriber(keys::cmd_vel_all(keys::DEFAULT_PREFIX))
-            .callback(move |sample| {
-                if sample.payload().to_bytes().as_ref() != [0xbe, 0xef] {
-                    seen.fetch_add(1, Ordering::Relaxed);
-                }
-            })
-            .wait()
-            .unwrap()
-    };
+    let (viewer_cmd, _v4) = count_samples(&viewer, keys::cmd_vel_all(keys::DEFAULT_PREFIX), |p| {
+        p != [0xbe, 0xef]
+    });
     let stop = Arc::new(AtomicBool::new(false));
     let garbage = {
         let session = session.clone();

@@ -5,6 +5,7 @@
 use std::collections::VecDeque;
 
 use arena_protocol::msg::LaserScan;
+use arena_protocol::truth::TruthRobot;
 use serde::Serialize;
 
 /// Positions kept in a robot's trail (one per tick).
@@ -39,33 +40,18 @@ pub struct Frame {
     pub scan: Option<ScanFrame>,
 }
 
-/// One robot in a [`Frame`].
+/// One robot in a [`Frame`]: its state as the ground truth gives it (pose, reflex, trigger
+/// totals, the agent's rolling reward and Cr), its id and its trail.
 #[derive(Clone, Debug, Serialize)]
 pub struct RobotFrame {
     /// Robot id.
     pub id: usize,
-    /// Arena x in metres.
-    pub x_m: f64,
-    /// Arena y in metres.
-    pub y_m: f64,
-    /// Heading in radians.
-    pub heading_rad: f64,
-    /// Reflex state: `drive`, `stopped`, `turning`.
-    pub reflex: String,
-    /// Robot-caused reflex triggers (collisions) so far.
-    pub collisions: u64,
-    /// Wall-caused reflex triggers so far.
-    pub wall_triggers: u64,
-    /// Tick of the last reflex trigger of either cause.
-    pub last_trigger_tick: Option<u64>,
-    /// Cause of that trigger: `robot` or `wall`.
-    pub last_trigger: Option<String>,
+    /// The robot at the frame's tick (the rolling reward over the last
+    /// [`REWARD_WINDOW_TICKS`] rewards its agent reported).
+    #[serde(flatten)]
+    pub state: TruthRobot,
     /// Oldest first, the current position last: `[x_m, y_m]`.
     pub trail: Vec<[f32; 2]>,
-    /// Mean of the agent's last [`REWARD_WINDOW_TICKS`] rewards (telemetry).
-    pub reward_mean: Option<f64>,
-    /// The agent's latest Cr (telemetry).
-    pub cr: Option<f64>,
 }
 
 /// A lidar scan in the robot's own frame, with the robot's arena pose at the scan's tick (the
@@ -130,7 +116,7 @@ pub struct RobotTrack {
 impl RobotTrack {
     /// Adds the truth of one tick: pose, reflex, the trigger counts so far, the agent's
     /// rolling reward and last Cr.
-    pub fn on_truth(&mut self, id: usize, tick: u64, robot: &arena_protocol::truth::TruthRobot) {
+    pub fn on_truth(&mut self, id: usize, tick: u64, robot: &TruthRobot) {
         while self
             .trail
             .front()
@@ -143,17 +129,8 @@ impl RobotTrack {
             .push_back((tick, [robot.x_m as f32, robot.y_m as f32]));
         self.frame = Some(RobotFrame {
             id,
-            x_m: robot.x_m,
-            y_m: robot.y_m,
-            heading_rad: robot.heading_rad,
-            reflex: robot.reflex.clone(),
-            collisions: robot.collisions,
-            wall_triggers: robot.wall_triggers,
-            last_trigger_tick: robot.last_trigger_tick,
-            last_trigger: robot.last_trigger.clone(),
+            state: robot.clone(),
             trail: Vec::new(),
-            reward_mean: robot.reward_mean,
-            cr: robot.cr,
         });
     }
 
@@ -168,7 +145,6 @@ impl RobotTrack {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use arena_protocol::truth::TruthRobot;
 
     fn at(x: f64, collisions: u64, last: Option<u64>) -> TruthRobot {
         TruthRobot {
@@ -197,8 +173,8 @@ mod tests {
             );
         }
         let f = track.frame().unwrap();
-        assert_eq!((f.id, f.collisions, f.wall_triggers), (3, 9, 1));
-        assert_eq!(f.last_trigger_tick, Some(90));
+        assert_eq!((f.id, f.state.collisions, f.state.wall_triggers), (3, 9, 1));
+        assert_eq!(f.state.last_trigger_tick, Some(90));
         assert_eq!(f.trail.len(), TRAIL_TICKS);
         assert_eq!(f.trail.last().unwrap()[0], 0.99f32);
         // Sampled truths (a fast lockstep run): only the last TRAIL_TICKS ticks stay.

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use arena_protocol::truth::TruthRobot;
 use arena_records::{read_csv, Body, TelemetryRow, TickRow};
 
 use super::frame::{Frame, RobotFrame, REWARD_WINDOW_TICKS, TRAIL_TICKS};
@@ -163,18 +164,20 @@ impl Replay {
                     .map(|i| series.crs[i].1);
                 Some(RobotFrame {
                     id,
-                    x_m: pose.x_m,
-                    y_m: pose.y_m,
-                    heading_rad: pose.heading_rad,
-                    reflex: pose.reflex.to_string(),
-                    collisions: last.map_or(0, |t| t.collisions),
-                    wall_triggers: last.map_or(0, |t| t.wall_triggers),
-                    last_trigger_tick: last.map(|t| t.tick),
-                    last_trigger: last
-                        .map(|t| if t.robot_caused { "robot" } else { "wall" }.to_string()),
+                    state: TruthRobot {
+                        x_m: pose.x_m,
+                        y_m: pose.y_m,
+                        heading_rad: pose.heading_rad,
+                        reflex: pose.reflex.to_string(),
+                        collisions: last.map_or(0, |t| t.collisions),
+                        wall_triggers: last.map_or(0, |t| t.wall_triggers),
+                        last_trigger_tick: last.map(|t| t.tick),
+                        last_trigger: last
+                            .map(|t| if t.robot_caused { "robot" } else { "wall" }.to_string()),
+                        reward_mean,
+                        cr,
+                    },
                     trail,
-                    reward_mean,
-                    cr,
                 })
             })
             .collect();
