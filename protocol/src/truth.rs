@@ -9,6 +9,45 @@ use serde::{Deserialize, Serialize};
 /// Largest truth payload a reader accepts (4 096 robots fit easily).
 pub const MAX_TRUTH_BYTES: usize = 1 << 20;
 
+/// Rewards in [`TruthRobot::reward_mean`]: the last this many its agent reported (the report's
+/// rolling window).
+pub const REWARD_WINDOW_TICKS: usize = 100;
+
+/// A robot's reflex triggers so far, as [`TruthRobot`] reports them: the one rule for counting
+/// them, from the server's events or from a run's `ticks.csv`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TriggerTally {
+    /// Robot-caused triggers (collisions).
+    pub collisions: u64,
+    /// Wall-caused triggers.
+    pub wall_triggers: u64,
+    /// The tick of the last trigger and whether a robot caused it.
+    pub last: Option<(u64, bool)>,
+}
+
+impl TriggerTally {
+    /// Counts a trigger in the period after `tick`.
+    pub fn add(&mut self, tick: u64, robot_caused: bool) {
+        if robot_caused {
+            self.collisions += 1;
+        } else {
+            self.wall_triggers += 1;
+        }
+        self.last = Some((tick, robot_caused));
+    }
+
+    /// [`TruthRobot::last_trigger_tick`].
+    pub fn last_trigger_tick(&self) -> Option<u64> {
+        self.last.map(|(tick, _)| tick)
+    }
+
+    /// [`TruthRobot::last_trigger`]: `robot` or `wall`.
+    pub fn last_trigger(&self) -> Option<String> {
+        self.last
+            .map(|(_, robot)| if robot { "robot" } else { "wall" }.to_string())
+    }
+}
+
 /// One robot in a [`Truth`] message.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TruthRobot {
@@ -140,6 +179,23 @@ mod tests {
             contacts: 0,
             min_robot_distance_m: 1.6,
         }
+    }
+
+    #[test]
+    fn tally_counts_by_cause_and_keeps_the_last() {
+        let mut tally = TriggerTally::default();
+        assert_eq!(
+            (tally.last_trigger_tick(), tally.last_trigger()),
+            (None, None)
+        );
+        tally.add(3, true);
+        tally.add(9, false);
+        tally.add(12, true);
+        assert_eq!((tally.collisions, tally.wall_triggers), (2, 1));
+        assert_eq!(tally.last_trigger_tick(), Some(12));
+        assert_eq!(tally.last_trigger().as_deref(), Some("robot"));
+        tally.add(13, false);
+        assert_eq!(tally.last_trigger().as_deref(), Some("wall"));
     }
 
     #[test]

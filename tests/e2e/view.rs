@@ -180,7 +180,8 @@ fn assert_drawn_at_truth(page: &Value, rows: &[TickRow]) {
 fn live_view_of_a_run_draws_the_truth_and_advances() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    // Real time at 10 ticks/s: the page is watched while the run goes.
+    // Real time at 10 ticks/s: the page is watched while the run goes. DQN agents report a
+    // reward in their telemetry, which the page must show (through the server's truth).
     let mut run = Proc::start(
         "arena run --view",
         &bin("arena"),
@@ -194,7 +195,7 @@ fn live_view_of_a_run_draws_the_truth_and_advances() {
             "--seed",
             "5",
             "--policy",
-            "random",
+            "dqn",
             "--quiet",
             "--view",
             "--http",
@@ -228,6 +229,14 @@ fn live_view_of_a_run_draws_the_truth_and_advances() {
         second["scan_rays_drawn"].as_u64().unwrap() > 300,
         "{second}"
     );
+    let (_, body) = http_get(&url, "/api/state").unwrap();
+    let state: Value = serde_json::from_str(&body).unwrap();
+    for robot in state["robots"].as_array().unwrap() {
+        assert!(
+            robot["reward_mean"].is_f64(),
+            "no rolling reward reached the viewer: {robot}"
+        );
+    }
     run.expect_success(Duration::from_secs(60));
     let rows: Vec<TickRow> = read_csv(&out.join("ticks.csv")).unwrap().unwrap();
     assert_drawn_at_truth(&first, &rows);

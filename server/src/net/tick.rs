@@ -59,7 +59,9 @@ impl Server {
             self.publish_observations();
         }
         let telemetry: Vec<_> = self.telemetry.iter_mut().map(Option::take).collect();
-        self.watch.count(tick, &events, &telemetry);
+        if self.config.run.publish_truth {
+            self.watch.count(tick, &events, &telemetry);
+        }
         if watched {
             let truth = self.watch.message(&self.config.sim, tick, &before, &events);
             put_logged(&self.link.truth, truth.encode());

@@ -9,18 +9,13 @@ use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use arena_protocol::telemetry::Telemetry;
-
-use arena_protocol::truth::{Truth, TruthRobot};
+use arena_protocol::truth::{TriggerTally, Truth, TruthRobot, REWARD_WINDOW_TICKS};
 use arena_sim::{Body, RobotTruth, SimConfig, StepEvents};
-
-use crate::view::frame::REWARD_WINDOW_TICKS;
 
 /// Reflex triggers of one robot so far, and what its agent reported lately.
 #[derive(Clone, Debug, Default)]
 struct Counts {
-    collisions: u64,
-    wall_triggers: u64,
-    last: Option<(u64, &'static str)>,
+    triggers: TriggerTally,
     rewards: VecDeque<f64>,
     cr: Option<f64>,
 }
@@ -88,18 +83,9 @@ impl Watch {
             }
         }
         for trigger in &events.reflex_triggers {
-            let counts = &mut self.counts[trigger.robot];
-            let cause = match trigger.cause {
-                Body::Robot(_) => {
-                    counts.collisions += 1;
-                    "robot"
-                }
-                Body::Wall => {
-                    counts.wall_triggers += 1;
-                    "wall"
-                }
-            };
-            counts.last = Some((tick, cause));
+            self.counts[trigger.robot]
+                .triggers
+                .add(tick, matches!(trigger.cause, Body::Robot(_)));
         }
     }
 
@@ -122,10 +108,10 @@ impl Watch {
                 y_m: t.pose.y_m,
                 heading_rad: t.pose.heading_rad,
                 reflex: t.reflex.as_str().to_string(),
-                collisions: counts.collisions,
-                wall_triggers: counts.wall_triggers,
-                last_trigger_tick: counts.last.map(|(tick, _)| tick),
-                last_trigger: counts.last.map(|(_, cause)| cause.to_string()),
+                collisions: counts.triggers.collisions,
+                wall_triggers: counts.triggers.wall_triggers,
+                last_trigger_tick: counts.triggers.last_trigger_tick(),
+                last_trigger: counts.triggers.last_trigger(),
                 reward_mean: counts.reward_mean(),
                 cr: counts.cr,
             })

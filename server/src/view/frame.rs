@@ -10,9 +10,6 @@ use serde::Serialize;
 
 /// Positions kept in a robot's trail (one per tick).
 pub const TRAIL_TICKS: usize = 60;
-/// Telemetry rewards in a robot's rolling mean (the report's rolling window): the server's
-/// truth carries this mean for a live run, a replay computes it from `telemetry.csv`.
-pub const REWARD_WINDOW_TICKS: usize = 100;
 
 /// The state of the arena at one tick, as the page draws it.
 #[derive(Clone, Debug, Serialize)]
@@ -47,7 +44,8 @@ pub struct RobotFrame {
     /// Robot id.
     pub id: usize,
     /// The robot at the frame's tick (the rolling reward over the last
-    /// [`REWARD_WINDOW_TICKS`] rewards its agent reported).
+    /// [`arena_protocol::truth::REWARD_WINDOW_TICKS`] rewards its agent reported: the server's
+    /// truth carries it live, a replay computes it from `telemetry.csv`).
     #[serde(flatten)]
     pub state: TruthRobot,
     /// Oldest first, the current position last: `[x_m, y_m]`.

@@ -2,13 +2,13 @@
 //! geometry, `ticks.csv` for the poses, reflex states and triggers, `telemetry.csv` for rewards
 //! and Cr — and any tick of it drawn on request.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::{bail, Context, Result};
-use arena_protocol::truth::TruthRobot;
+use arena_protocol::truth::{TriggerTally, TruthRobot, REWARD_WINDOW_TICKS};
 use arena_records::{read_csv, Body, TelemetryRow, TickRow};
 
-use super::frame::{Frame, RobotFrame, REWARD_WINDOW_TICKS, TRAIL_TICKS};
+use super::frame::{Frame, RobotFrame, TRAIL_TICKS};
 
 /// One robot at one tick.
 #[derive(Clone, Copy, Debug)]
@@ -19,18 +19,10 @@ struct Pose {
     reflex: arena_records::Reflex,
 }
 
-/// A reflex trigger with the counts so far, its own included.
-#[derive(Clone, Copy, Debug)]
-struct Trigger {
-    tick: u64,
-    robot_caused: bool,
-    collisions: u64,
-    wall_triggers: u64,
-}
-
 #[derive(Default)]
 struct RobotSeries {
-    triggers: Vec<Trigger>,
+    /// The tally after each reflex trigger of the robot, in tick order.
+    triggers: Vec<TriggerTally>,
     /// (tick, reward) of every telemetry row with a reward, in tick order, and the running sum
     /// of rewards before each.
     rewards: Vec<(u64, f64)>,
@@ -41,7 +33,6 @@ struct RobotSeries {
 
 /// A recorded run, loaded.
 pub struct Replay {
-    dir: PathBuf,
     arena_side_m: f64,
     robot_radius_m: f64,
     first_tick: u64,
@@ -75,17 +66,9 @@ impl Replay {
             });
             if let Some(cause) = row.reflex_trigger {
                 let series = &mut robots[row.robot];
-                let (collisions, walls) = series
-                    .triggers
-                    .last()
-                    .map_or((0, 0), |t| (t.collisions, t.wall_triggers));
-                let robot_caused = matches!(cause, Body::Robot(_));
-                series.triggers.push(Trigger {
-                    tick: row.tick,
-                    robot_caused,
-                    collisions: collisions + u64::from(robot_caused),
-                    wall_triggers: walls + u64::from(!robot_caused),
-                });
+                let mut tally = series.triggers.last().copied().unwrap_or_default();
+                tally.add(row.tick, matches!(cause, Body::Robot(_)));
+                series.triggers.push(tally);
             }
         }
         let telemetry: Vec<TelemetryRow> =
@@ -113,18 +96,12 @@ impl Replay {
                 .collect();
         }
         Ok(Replay {
-            dir: dir.to_path_buf(),
             arena_side_m,
             robot_radius_m,
             first_tick,
             poses,
             robots,
         })
-    }
-
-    /// The run directory.
-    pub fn dir(&self) -> &Path {
-        &self.dir
     }
 
     /// The last recorded tick.
@@ -149,8 +126,12 @@ impl Replay {
                     .filter_map(|tick| tick[id])
                     .map(|p| [p.x_m as f32, p.y_m as f32])
                     .collect();
-                let seen = series.triggers.partition_point(|t| t.tick <= tick);
-                let last = seen.checked_sub(1).map(|i| series.triggers[i]);
+                let seen = series
+                    .triggers
+                    .partition_point(|t| t.last_trigger_tick().is_some_and(|at| at <= tick));
+                let tally = seen
+                    .checked_sub(1)
+                    .map_or_else(TriggerTally::default, |i| series.triggers[i]);
                 let rewarded = series.rewards.partition_point(|(t, _)| *t <= tick);
                 let from = rewarded.saturating_sub(REWARD_WINDOW_TICKS);
                 let reward_mean = (rewarded > from).then(|| {
@@ -169,11 +150,10 @@ impl Replay {
                         y_m: pose.y_m,
                         heading_rad: pose.heading_rad,
                         reflex: pose.reflex.to_string(),
-                        collisions: last.map_or(0, |t| t.collisions),
-                        wall_triggers: last.map_or(0, |t| t.wall_triggers),
-                        last_trigger_tick: last.map(|t| t.tick),
-                        last_trigger: last
-                            .map(|t| if t.robot_caused { "robot" } else { "wall" }.to_string()),
+                        collisions: tally.collisions,
+                        wall_triggers: tally.wall_triggers,
+                        last_trigger_tick: tally.last_trigger_tick(),
+                        last_trigger: tally.last_trigger(),
                         reward_mean,
                         cr,
                     },
