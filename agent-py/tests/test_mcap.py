@@ -67,12 +67,18 @@ def test_run_mcap_decodes_with_mcap_ros2_and_matches_ticks_csv(run_dir: Path) ->
         summary = reader.get_summary()
         assert summary is not None, "a finished file has a summary"
         topics = {c.topic for c in summary.channels.values()}
-        assert topics == {t for k in range(ROBOTS) for t in robot_topics(k)} | {"/tf", "/clock"}
+        assert topics == {t for k in range(ROBOTS) for t in robot_topics(k)} | {
+            "/tf", "/tf_static", "/clock"}
+        [arena] = [m for m in reader.iter_metadata() if m.name == "arena"]
+        assert float(arena.metadata["arena_side_m"]) == 2.5
+        assert int(arena.metadata["robot_count"]) == ROBOTS
         for channel in summary.channels.values():
             assert channel.message_encoding == "cdr"
             assert summary.schemas[channel.schema_id].encoding == "ros2msg"
             qos = yaml.load(channel.metadata["offered_qos_profiles"])
             assert qos[0]["reliability"] == "reliable" and qos[0]["history"] == "keep_last"
+            durability = "transient_local" if channel.topic == "/tf_static" else "volatile"
+            assert qos[0]["durability"] == durability
         counts: dict[str, int] = defaultdict(int)
         for schema, channel, message, decoded in reader.iter_decoded_messages():
             counts[channel.topic] += 1
@@ -83,6 +89,12 @@ def test_run_mcap_decodes_with_mcap_ros2_and_matches_ticks_csv(run_dir: Path) ->
             topic = channel.topic
             if topic == "/clock":
                 assert decoded.clock.sec == tick and decoded.clock.nanosec == 0
+            elif topic == "/tf_static":
+                # once, at the first tick: each robot's scan and footprint frames on its base
+                assert tick == 0
+                assert [(t.header.frame_id, t.child_frame_id) for t in decoded.transforms] == [
+                    (f"robot_{k}/base_link", f"robot_{k}/base_{child}")
+                    for k in range(ROBOTS) for child in ("scan", "footprint")]
             elif topic == "/tf":
                 assert len(decoded.transforms) == ROBOTS
                 for k, t in enumerate(decoded.transforms):
@@ -111,8 +123,8 @@ def test_run_mcap_decodes_with_mcap_ros2_and_matches_ticks_csv(run_dir: Path) ->
                     assert len(decoded.poses) == ROBOTS
     # lockstep: every robot drove every tick with a command it sent
     assert dict(counts) == {t: TICKS for k in range(ROBOTS) for t in robot_topics(k)} | {
-        "/tf": TICKS, "/clock": TICKS}
-    assert summary.statistics.message_count == TICKS * (4 * ROBOTS + 2)
+        "/tf": TICKS, "/tf_static": 1, "/clock": TICKS}
+    assert summary.statistics.message_count == TICKS * (4 * ROBOTS + 2) + 1
 
 
 def test_run_mcap_decodes_with_rosbags(run_dir: Path) -> None:
@@ -131,7 +143,10 @@ def test_run_mcap_decodes_with_rosbags(run_dir: Path) -> None:
             ours = typestore.deserialize_cdr(message.data, schema.name)
             counts[channel.topic] += 1
             tick = message.log_time // NS
-            if channel.topic == "/tf":
+            if channel.topic == "/tf_static":
+                assert [t.child_frame_id for t in ours.transforms] == [
+                    t.child_frame_id for t in theirs.transforms]
+            elif channel.topic == "/tf":
                 for k, t in enumerate(ours.transforms):
                     assert t.transform.translation.x == float(rows[(tick, k)]["x_m"])
                     assert t.transform.rotation.w == theirs.transforms[k].transform.rotation.w
@@ -148,7 +163,7 @@ def test_run_mcap_decodes_with_rosbags(run_dir: Path) -> None:
             else:
                 k = int(channel.topic.split("/")[1].removeprefix("robot_"))
                 assert ours.twist.angular.z == float(rows[(tick, k)]["cmd_angular_radps"])
-    assert sum(counts.values()) == TICKS * (4 * ROBOTS + 2)
+    assert sum(counts.values()) == TICKS * (4 * ROBOTS + 2) + 1
     assert len(registered) == 6
 
 
@@ -193,5 +208,6 @@ def test_killed_server_leaves_an_mcap_recoverable_to_its_last_chunk(tmp_path: Pa
     topics = {t for k in range(ROBOTS) for t in robot_topics(k)} | {"/tf", "/clock"}
     # every tick that ticks.csv holds is in run.mcap, complete: one message per topic
     for tick in range(recorded):
-        assert per_tick[tick] == {t: 1 for t in topics}, (tick, dict(per_tick[tick]))
-    assert recovered >= recorded * len(topics)
+        expected = {t: 1 for t in topics} | ({"/tf_static": 1} if tick == 0 else {})
+        assert per_tick[tick] == expected, (tick, dict(per_tick[tick]))
+    assert recovered >= recorded * len(topics) + 1

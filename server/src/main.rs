@@ -118,8 +118,9 @@ struct StudyFlags {
 
 #[derive(Args)]
 struct ViewArgs {
-    /// A run directory to replay; without it, watch the arena live.
-    #[arg(value_name = "RUN_DIR")]
+    /// A run directory to replay (its records, and the scans of its run.mcap), or a bare
+    /// run.mcap file; without it, watch the arena live.
+    #[arg(value_name = "RUN_DIR|FILE.mcap")]
     run_dir: Option<PathBuf>,
     /// Address of the page (never all interfaces); port 0 picks a free port.
     #[arg(long, value_name = "HOST:PORT", default_value = arena_server::view::DEFAULT_HTTP)]

@@ -30,7 +30,7 @@ use arena_protocol::msg::{
     Transform, TransformStamped, TwistStamped, Vector3,
 };
 use arena_protocol::schema;
-use arena_sim::RobotTruth;
+use arena_sim::{RobotTruth, SimConfig};
 use mcap::records::MessageHeader;
 
 /// The file name in the run directory.
@@ -39,23 +39,29 @@ pub const FILE_NAME: &str = "run.mcap";
 /// The frame of the ground truth (`/tf`'s parent frame, the frame of `poses`).
 pub const ARENA_FRAME: &str = "arena";
 
-/// The QoS profile rosbag2 (Jazzy, metadata version 9) records for a publisher that offers the
-/// ROS 2 defaults: keep last 10, reliable, volatile, no deadline, lifespan or lease.
-pub const OFFERED_QOS_PROFILES: &str = "- history: keep_last
-  depth: 10
-  reliability: reliable
-  durability: volatile
-  deadline:
-    sec: 9223372036
-    nsec: 854775807
-  lifespan:
-    sec: 9223372036
-    nsec: 854775807
-  liveliness: automatic
-  liveliness_lease_duration:
-    sec: 9223372036
-    nsec: 854775807
-  avoid_ros_namespace_conventions: false";
+/// Name of the metadata record with the arena's geometry (`arena_side_m`, `robot_radius_m`,
+/// `period_secs`, `robot_count`, `seed`): what a replay of the bare file needs besides the
+/// messages.
+pub const ARENA_METADATA: &str = "arena";
+
+/// The `offered_qos_profiles` rosbag2 (Jazzy, metadata version 9) records for a publisher of
+/// `topic`: the ROS 2 defaults — keep last 10, reliable, volatile, no deadline, lifespan or
+/// lease — except `/tf_static`, whose publishers (tf2's static broadcaster) keep last 1,
+/// transient local (a late subscriber still gets the static frames).
+pub fn offered_qos_profiles(topic: &str) -> String {
+    let (depth, durability) = if topic == "/tf_static" {
+        (1, "transient_local")
+    } else {
+        (10, "volatile")
+    };
+    let infinite = "\n    sec: 9223372036\n    nsec: 854775807";
+    format!(
+        "- history: keep_last\n  depth: {depth}\n  reliability: reliable\n  \
+         durability: {durability}\n  deadline:{infinite}\n  lifespan:{infinite}\n  \
+         liveliness: automatic\n  liveliness_lease_duration:{infinite}\n  \
+         avoid_ros_namespace_conventions: false"
+    )
+}
 
 /// The channels of one robot.
 struct RobotChannels {
@@ -97,6 +103,8 @@ pub struct McapRecorder {
     pending: Vec<Batch>,
     robots: Vec<RobotChannels>,
     tf: u16,
+    /// `/tf_static`, written once, with the first tick; `None` once written.
+    tf_static: Option<u16>,
     clock: u16,
     /// Child frame of each robot's ground-truth transform (`robot_<k>/base_link`).
     child_frames: Vec<String>,
@@ -120,9 +128,10 @@ pub struct TickRecord<'a> {
 }
 
 impl McapRecorder {
-    /// Creates `dir/run.mcap` for `robot_count` robots, with every schema and channel, and
-    /// starts its writer thread.
-    pub fn create(dir: &Path, robot_count: usize) -> Result<McapRecorder> {
+    /// Creates `dir/run.mcap` for the world `sim` describes, with the [`ARENA_METADATA`]
+    /// record, every schema and channel, and starts its writer thread.
+    pub fn create(dir: &Path, sim: &SimConfig) -> Result<McapRecorder> {
+        let robot_count = sim.robot_count;
         let path = dir.join(FILE_NAME);
         let file =
             File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
@@ -137,14 +146,24 @@ impl McapRecorder {
         let mut writer = options
             .create(BufWriter::with_capacity(1 << 20, file))
             .with_context(|| format!("cannot write {}", path.display()))?;
-        let metadata = BTreeMap::from([(
-            "offered_qos_profiles".to_string(),
-            OFFERED_QOS_PROFILES.to_string(),
-        )]);
+        writer.write_metadata(&mcap::records::Metadata {
+            name: ARENA_METADATA.to_string(),
+            metadata: BTreeMap::from([
+                ("arena_side_m".to_string(), sim.arena_side_m.to_string()),
+                ("robot_radius_m".to_string(), sim.robot_radius_m.to_string()),
+                ("period_secs".to_string(), sim.period_secs.to_string()),
+                ("robot_count".to_string(), robot_count.to_string()),
+                ("seed".to_string(), sim.seed.to_string()),
+            ]),
+        })?;
         let mut channel = |topic: &str, type_name: &str| -> Result<u16> {
             let text = schema::ros2msg(type_name)
                 .with_context(|| format!("no ros2msg schema for {type_name}"))?;
             let schema_id = writer.add_schema(type_name, "ros2msg", text.as_bytes())?;
+            let metadata = BTreeMap::from([(
+                "offered_qos_profiles".to_string(),
+                offered_qos_profiles(topic),
+            )]);
             Ok(writer.add_channel(schema_id, topic, "cdr", &metadata)?)
         };
         let mut robots = Vec::with_capacity(robot_count);
@@ -157,6 +176,7 @@ impl McapRecorder {
             });
         }
         let tf = channel("/tf", TFMessage::TYPE_NAME)?;
+        let tf_static = channel("/tf_static", TFMessage::TYPE_NAME)?;
         let clock = channel("/clock", Clock::TYPE_NAME)?;
         let (jobs, queue) = mpsc::sync_channel(BACKLOG_HANDOFFS);
         let thread = std::thread::Builder::new()
@@ -169,6 +189,7 @@ impl McapRecorder {
             pending: Vec::with_capacity(TICKS_PER_HANDOFF),
             robots,
             tf,
+            tf_static: Some(tf_static),
             clock,
             child_frames: (0..robot_count)
                 .map(|k| format!("robot_{k}/base_link"))
@@ -225,6 +246,10 @@ impl McapRecorder {
         };
         tf.encode_into(&mut self.buf);
         push(&mut batch, self.tf, &self.buf);
+        if let Some(channel) = self.tf_static.take() {
+            static_frames(t.stamp, t.truth.len()).encode_into(&mut self.buf);
+            push(&mut batch, channel, &self.buf);
+        }
         Clock { clock: t.stamp }.encode_into(&mut self.buf);
         push(&mut batch, self.clock, &self.buf);
         self.pending.push(batch);
@@ -287,6 +312,35 @@ impl McapRecorder {
     }
 }
 
+/// Each robot's fixed frames, for `/tf_static`: `robot_<k>/base_link` → `robot_<k>/base_scan`
+/// (the frame of its scans: the simulated lidar is at the centre of the robot) and →
+/// `robot_<k>/base_footprint` (the child frame of its odometry), both the identity.
+fn static_frames(stamp: Time, robot_count: usize) -> TFMessage {
+    let identity = |parent: String, child: String| TransformStamped {
+        header: Header::new(stamp, &parent),
+        child_frame_id: child,
+        transform: Transform {
+            translation: Vector3 {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+            },
+            rotation: Quaternion::from_yaw(0.0),
+        },
+    };
+    TFMessage {
+        transforms: (0..robot_count)
+            .flat_map(|k| {
+                let base = format!("robot_{k}/base_link");
+                [
+                    identity(base.clone(), format!("robot_{k}/base_scan")),
+                    identity(base, format!("robot_{k}/base_footprint")),
+                ]
+            })
+            .collect(),
+    }
+}
+
 /// The writer thread: writes every job until the recorder is dropped or finished, then
 /// finishes the file. Returns at the first error (the recorder then reports it).
 fn write_jobs(mut writer: mcap::Writer<BufWriter<File>>, jobs: mpsc::Receiver<Job>) -> Result<()> {
@@ -329,17 +383,17 @@ fn write_jobs(mut writer: mcap::Writer<BufWriter<File>>, jobs: mpsc::Receiver<Jo
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use arena_sim::{Pose2, World};
 
     /// A real world's observations and truth for `ticks` ticks, with commands as an agent
     /// would send them.
-    fn record(dir: &Path, ticks: u64) -> Vec<(Vec<Observation>, Vec<RobotTruth>)> {
+    pub(crate) fn record(dir: &Path, ticks: u64) -> Vec<(Vec<Observation>, Vec<RobotTruth>)> {
         let mut world = World::new(arena_sim::SimConfig::default()).unwrap();
         let n = world.config().robot_count;
         let period = world.config().period_secs;
-        let mut recorder = McapRecorder::create(dir, n).unwrap();
+        let mut recorder = McapRecorder::create(dir, world.config()).unwrap();
         let mut out = Vec::new();
         for tick in 0..ticks {
             let observations: Vec<Observation> = (0..n)
@@ -378,6 +432,31 @@ mod tests {
     }
 
     #[test]
+    fn qos_profiles_are_rosbag2s_text() {
+        // What rosbag2 Jazzy writes for a publisher with the default QoS, to the byte.
+        assert_eq!(
+            offered_qos_profiles("/robot_0/scan"),
+            "- history: keep_last
+  depth: 10
+  reliability: reliable
+  durability: volatile
+  deadline:
+    sec: 9223372036
+    nsec: 854775807
+  lifespan:
+    sec: 9223372036
+    nsec: 854775807
+  liveliness: automatic
+  liveliness_lease_duration:
+    sec: 9223372036
+    nsec: 854775807
+  avoid_ros_namespace_conventions: false"
+        );
+        let tf_static = offered_qos_profiles("/tf_static");
+        assert!(tf_static.contains("depth: 1\n") && tf_static.contains("transient_local"));
+    }
+
+    #[test]
     fn reads_back_with_the_mcap_reader() {
         let dir = tempfile::tempdir().unwrap();
         let ticks = 5;
@@ -385,16 +464,26 @@ mod tests {
         let bytes = std::fs::read(dir.path().join(FILE_NAME)).unwrap();
         let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
         let stats = summary.stats.expect("statistics");
-        // 2 robots × (scan, odom, poses) × 5 + cmd_vel 5 + 3 + tf 5 + clock 5
-        assert_eq!(stats.message_count, 2 * 3 * 5 + 8 + 5 + 5);
-        assert_eq!(stats.channel_count, 10);
+        // 2 robots × (scan, odom, poses) × 5 + cmd_vel 5 + 3 + tf 5 + tf_static 1 + clock 5
+        assert_eq!(stats.message_count, 2 * 3 * 5 + 8 + 5 + 1 + 5);
+        assert_eq!(stats.channel_count, 11);
+        let [index] = &summary.metadata_indexes[..] else {
+            panic!("one metadata record: {:?}", summary.metadata_indexes);
+        };
+        let arena = mcap::read::metadata(&bytes, index).unwrap();
+        assert_eq!(arena.name, ARENA_METADATA);
+        assert_eq!(arena.metadata["arena_side_m"], "2.5");
+        assert_eq!(arena.metadata["robot_count"], "2");
         assert!(summary.chunk_indexes.len() >= 2, "the flush ended a chunk");
         let mut counts: BTreeMap<String, u64> = BTreeMap::new();
         for message in mcap::MessageStream::new(&bytes).unwrap() {
             let m = message.unwrap();
             let ch = &m.channel;
             assert_eq!(ch.message_encoding, "cdr");
-            assert_eq!(ch.metadata["offered_qos_profiles"], OFFERED_QOS_PROFILES);
+            assert_eq!(
+                ch.metadata["offered_qos_profiles"],
+                offered_qos_profiles(&ch.topic)
+            );
             let schema = ch.schema.as_ref().unwrap();
             assert_eq!(schema.encoding, "ros2msg");
             assert_eq!(
@@ -414,6 +503,18 @@ mod tests {
                     let cmd = TwistStamped::decode(&m.data).unwrap();
                     assert_eq!(cmd.twist.linear.x, 0.1);
                     assert_eq!(cmd.header.stamp, obs[1].header.stamp);
+                }
+                "/tf_static" => {
+                    assert_eq!(tick, 0, "written once, with the first tick");
+                    let tf = TFMessage::decode(&m.data).unwrap();
+                    let frames: Vec<_> = tf
+                        .transforms
+                        .iter()
+                        .map(|t| (t.header.frame_id.as_str(), t.child_frame_id.as_str()))
+                        .collect();
+                    assert_eq!(frames[0], ("robot_0/base_link", "robot_0/base_scan"));
+                    assert_eq!(frames[3], ("robot_1/base_link", "robot_1/base_footprint"));
+                    assert_eq!(frames.len(), 4);
                 }
                 "/tf" => {
                     let tf = TFMessage::decode(&m.data).unwrap();
@@ -443,7 +544,7 @@ mod tests {
         assert_eq!(counts["/robot_0/cmd_vel"], 5);
         assert_eq!(counts["/robot_1/cmd_vel"], 3);
         assert_eq!(counts["/robot_1/scan"], 5);
-        assert_eq!(counts.len(), 10);
+        assert_eq!(counts.len(), 11);
     }
 
     #[test]
@@ -451,7 +552,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join(FILE_NAME);
         let world = World::new(arena_sim::SimConfig::default()).unwrap();
-        let mut recorder = McapRecorder::create(dir.path(), 2).unwrap();
+        let mut recorder =
+            McapRecorder::create(dir.path(), &arena_sim::SimConfig::default()).unwrap();
         let observations: Vec<Observation> = (0..2)
             .map(|r| crate::observe::observation(&world, r))
             .collect();
@@ -484,7 +586,7 @@ mod tests {
                 Err(_) => break,
             }
         }
-        // 3 ticks × (2 robots × 3 + tf + clock)
-        assert_eq!(messages, 3 * 8);
+        // 3 ticks × (2 robots × 3 + tf + clock), and /tf_static once
+        assert_eq!(messages, 3 * 8 + 1);
     }
 }

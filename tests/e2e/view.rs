@@ -155,8 +155,15 @@ fn truth_at(rows: &[TickRow], tick: u64) -> Vec<&TickRow> {
     at
 }
 
-/// Checks that every robot of the read-back is drawn at its truth of the read-back's tick.
+/// Checks that every robot of the read-back is drawn at its truth of the read-back's tick, in
+/// its reflex state.
 fn assert_drawn_at_truth(page: &Value, rows: &[TickRow]) {
+    assert_drawn_at(page, rows, true)
+}
+
+/// Checks that every robot of the read-back is drawn at its truth of the read-back's tick (and
+/// shown in its reflex state if `reflex`).
+fn assert_drawn_at(page: &Value, rows: &[TickRow], reflex: bool) {
     let tick = page["tick"].as_u64().expect("a tick");
     let truth = truth_at(rows, tick);
     let drawn = page["robots"].as_array().unwrap();
@@ -172,8 +179,23 @@ fn assert_drawn_at_truth(page: &Value, rows: &[TickRow]) {
             "robot {} drawn at ({px}, {py}), its truth at tick {tick} is at ({x}, {y})",
             row.robot
         );
-        assert_eq!(robot["reflex"].as_str().unwrap(), row.reflex.to_string());
+        if reflex {
+            assert_eq!(robot["reflex"].as_str().unwrap(), row.reflex.to_string());
+        }
     }
+}
+
+/// Checks a frame's scan: robot `robot`'s of the frame's tick, 360 rays, drawn at the robot's
+/// truth pose of that tick.
+fn assert_scan_of(frame: &Value, robot: usize, rows: &[TickRow]) {
+    let tick = frame["tick"].as_u64().unwrap();
+    let scan = &frame["scan"];
+    assert_eq!(scan["robot"].as_u64(), Some(robot as u64), "{frame}");
+    assert_eq!(scan["tick"].as_u64(), Some(tick));
+    assert_eq!(scan["ranges_m"].as_array().unwrap().len(), 360);
+    let row = truth_at(rows, tick)[robot];
+    assert_eq!(scan["x_m"].as_f64().unwrap(), row.x_m);
+    assert_eq!(scan["y_m"].as_f64().unwrap(), row.y_m);
 }
 
 #[test]
@@ -243,35 +265,45 @@ fn live_view_of_a_run_draws_the_truth_and_advances() {
     assert_drawn_at_truth(&second, &rows);
 }
 
-#[test]
-fn replay_draws_the_records_and_plays() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
+/// A finished lockstep `arena run` of `ticks` ticks in `out` (random policy, with `run.mcap`).
+fn record_run(out: &Path, ticks: u64, seed: u64, robots: usize) {
     let status = Command::new(bin("arena"))
-        .args([
-            "run", "--ticks", "300", "--seed", "7", "--robots", "3", "--quiet",
-        ])
+        .args(["run", "--quiet", "--ticks", &ticks.to_string()])
+        .args(["--seed", &seed.to_string(), "--robots", &robots.to_string()])
         .arg("--out")
-        .arg(&out)
+        .arg(out)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .status()
         .unwrap();
     assert!(status.success());
+}
+
+/// `arena view PATH` on a free port, logging to `log`: the process and the page's URL.
+fn replay_view(path: &Path, log: &Path) -> (Proc, String) {
     let mut view = Proc::start(
         "arena view",
         &bin("arena"),
         &[
             "view".to_string(),
-            out.display().to_string(),
+            path.display().to_string(),
             "--http".into(),
             "127.0.0.1:0".into(),
         ],
-        &dir.path().join("view.log"),
+        log,
     )
     .unwrap();
     let url = printed_url(&mut view, "replay of ").unwrap();
     let url = url[url.find("http://").unwrap()..].to_string();
+    (view, url)
+}
+
+#[test]
+fn replay_draws_the_records_and_plays() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    record_run(&out, 300, 7, 3);
+    let (mut view, url) = replay_view(&out, &dir.path().join("view.log"));
     let rows: Vec<TickRow> = read_csv(&out.join("ticks.csv")).unwrap().unwrap();
 
     // The API: tick 150 is the records' tick 150, to the bit; bad parameters are refused.
@@ -292,6 +324,8 @@ fn replay_draws_the_records_and_plays() {
         assert_eq!(robot["y_m"].as_f64().unwrap(), row.y_m);
         assert_eq!(robot["heading_rad"].as_f64().unwrap(), row.heading_rad);
     }
+    // The scan of robot 1 at tick 150, from the run's run.mcap.
+    assert_scan_of(&frame, 1, &rows);
     assert_eq!(http_get(&url, "/api/state?tick=abc").unwrap().0, 400);
     assert_eq!(http_get(&url, "/nothing").unwrap().0, 404);
 
@@ -341,6 +375,22 @@ fn replay_draws_the_records_and_plays() {
     .unwrap();
     assert_eq!(paused["tick"].as_u64(), Some(150));
     assert_drawn_at_truth(&paused, &rows);
+    // Robot 2 selected: the page draws its scan of tick 150.
+    let selected = readback(
+        &chromium(
+            dir.path(),
+            &format!("{url}?tick=150&paused=1&robot=2"),
+            "--dump-dom",
+            1500,
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(selected["scan_tick"].as_u64(), Some(150), "{selected}");
+    assert!(
+        selected["scan_rays_drawn"].as_u64().unwrap() > 300,
+        "{selected}"
+    );
     // Playing at 100 ticks/s from tick 100: the page moves on by itself.
     let playing = readback(
         &chromium(
@@ -355,6 +405,95 @@ fn replay_draws_the_records_and_plays() {
     assert!(playing["tick"].as_u64().unwrap() > 110, "{playing}");
     assert_drawn_at_truth(&playing, &rows);
     view.kill();
+}
+
+/// `arena view FILE.mcap`: a bare run.mcap (no records beside it) replays its poses and scans;
+/// a copy cut short (what a killed server leaves) replays up to its last whole chunk.
+#[test]
+fn replay_of_a_bare_mcap_file_draws_its_truth_and_scans() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    record_run(&out, 3000, 8, 2);
+    let rows: Vec<TickRow> = read_csv(&out.join("ticks.csv")).unwrap().unwrap();
+    let bare = dir.path().join("bare");
+    std::fs::create_dir(&bare).unwrap();
+    let whole = std::fs::read(out.join("run.mcap")).unwrap();
+    std::fs::write(bare.join("run.mcap"), &whole).unwrap();
+    // Cut in the middle of the data: no summary, no footer, a torn last chunk.
+    std::fs::write(bare.join("cut.mcap"), &whole[..whole.len() / 2]).unwrap();
+    let view = |file: &str| replay_view(&bare.join(file), &dir.path().join(format!("{file}.log")));
+
+    let (mut whole_view, url) = view("run.mcap");
+    let (status, body) = http_get(&url, "/api/state?tick=1234&robot=0").unwrap();
+    assert_eq!(status, 200, "{body}");
+    let frame: Value = serde_json::from_str(&body).unwrap();
+    assert_eq!(
+        (frame["first_tick"].as_u64(), frame["last_tick"].as_u64()),
+        (Some(0), Some(2999))
+    );
+    assert!(
+        frame["status"].as_str().unwrap().contains("run.mcap"),
+        "{frame}"
+    );
+    for (robot, row) in frame["robots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(truth_at(&rows, 1234))
+    {
+        assert_eq!(robot["x_m"].as_f64().unwrap(), row.x_m);
+        assert_eq!(robot["y_m"].as_f64().unwrap(), row.y_m);
+        let heading = robot["heading_rad"].as_f64().unwrap();
+        assert!(
+            (heading - row.heading_rad).abs() < 1e-9,
+            "{heading} {}",
+            row.heading_rad
+        );
+    }
+    assert_scan_of(&frame, 0, &rows);
+    let page = readback(
+        &chromium(
+            dir.path(),
+            &format!("{url}?tick=2500&paused=1&robot=1"),
+            "--dump-dom",
+            1500,
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(page["tick"].as_u64(), Some(2500));
+    assert_drawn_at(&page, &rows, false);
+    assert_eq!(page["scan_tick"].as_u64(), Some(2500), "{page}");
+    assert!(page["scan_rays_drawn"].as_u64().unwrap() > 300, "{page}");
+    whole_view.kill();
+
+    let (mut cut_view, url) = view("cut.mcap");
+    let frame: Value =
+        serde_json::from_str(&http_get(&url, "/api/state?tick=999999&robot=1").unwrap().1).unwrap();
+    let last = frame["last_tick"].as_u64().unwrap();
+    assert!(
+        (500..2999).contains(&last),
+        "the cut file replays to {last}"
+    );
+    assert_eq!(
+        frame["tick"].as_u64(),
+        Some(last),
+        "a tick past the end is the last"
+    );
+    assert!(
+        frame["status"].as_str().unwrap().contains("cut short"),
+        "{frame}"
+    );
+    for (robot, row) in frame["robots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(truth_at(&rows, last))
+    {
+        assert_eq!(robot["x_m"].as_f64().unwrap(), row.x_m);
+    }
+    assert_scan_of(&frame, 1, &rows);
+    cut_view.kill();
 }
 
 struct Image {

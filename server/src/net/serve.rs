@@ -102,10 +102,7 @@ pub fn listen(opts: ServeOptions) -> Result<Listening> {
     let clock = TickClock::for_run(&opts.config.run, SystemClock)?;
     let records = Records::create(&opts.out_dir, &opts.config)?;
     let mcap = if opts.config.run.mcap {
-        Some(McapRecorder::create(
-            &opts.out_dir,
-            opts.config.sim.robot_count,
-        )?)
+        Some(McapRecorder::create(&opts.out_dir, &opts.config.sim)?)
     } else {
         None
     };

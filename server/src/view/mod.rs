@@ -11,6 +11,7 @@
 //! The page asks for a frame, draws it, and asks again (about 30 times a second): it draws the
 //! latest state at its own rate, and nothing it does reaches the simulation's loop.
 
+pub mod bag;
 pub mod frame;
 pub mod http;
 pub mod live;
@@ -43,7 +44,7 @@ impl Source {
     fn frame(&self, tick: Option<u64>, robot: Option<usize>) -> Frame {
         match self {
             Source::Live(live) => live.frame(robot),
-            Source::Replay(replay) => replay.frame(tick),
+            Source::Replay(replay) => replay.frame(tick, robot),
         }
     }
 }

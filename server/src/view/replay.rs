@@ -1,6 +1,8 @@
 //! A replay: a finished (or interrupted) run read from its records — `config.toml` for the
 //! geometry, `ticks.csv` for the poses, reflex states and triggers, `telemetry.csv` for rewards
-//! and Cr — and any tick of it drawn on request.
+//! and Cr, `run.mcap` (when the run wrote one) for the scans — and any tick of it drawn on
+//! request. A bare `run.mcap` replays too: poses from its `/tf`, scans, the geometry from its
+//! `arena` metadata; it holds no reflex states, triggers or rewards.
 
 use std::path::Path;
 
@@ -8,7 +10,8 @@ use anyhow::{bail, Context, Result};
 use arena_protocol::truth::{TriggerTally, TruthRobot, REWARD_WINDOW_TICKS};
 use arena_records::{read_csv, Body, TelemetryRow, TickRow};
 
-use super::frame::{Frame, RobotFrame, TRAIL_TICKS};
+use super::bag::Bag;
+use super::frame::{Frame, RobotFrame, ScanFrame, TRAIL_TICKS};
 
 /// One robot at one tick.
 #[derive(Clone, Copy, Debug)]
@@ -16,7 +19,8 @@ struct Pose {
     x_m: f64,
     y_m: f64,
     heading_rad: f64,
-    reflex: arena_records::Reflex,
+    /// `None` in a bare MCAP file, which does not record it.
+    reflex: Option<arena_records::Reflex>,
 }
 
 #[derive(Default)]
@@ -39,12 +43,27 @@ pub struct Replay {
     /// `poses[t - first_tick][robot]`.
     poses: Vec<Vec<Option<Pose>>>,
     robots: Vec<RobotSeries>,
+    /// Where the scans come from.
+    bag: Option<Bag>,
+    /// `recorded`, or what a bare MCAP file lacks.
+    status: &'static str,
 }
 
 impl Replay {
+    /// Loads a run directory or a bare MCAP file (see [`Replay::load_dir`],
+    /// [`Replay::load_mcap`]).
+    pub fn load(path: &Path) -> Result<Replay> {
+        if path.is_dir() {
+            Replay::load_dir(path)
+        } else {
+            Replay::load_mcap(path)
+        }
+    }
+
     /// Loads the run in `dir`; fails with a message naming the file if a record is missing or
-    /// malformed.
-    pub fn load(dir: &Path) -> Result<Replay> {
+    /// malformed. Its `run.mcap`, if any, gives the scans; one that cannot be read is reported
+    /// on stderr and the replay goes on without scans.
+    pub fn load_dir(dir: &Path) -> Result<Replay> {
         let (arena_side_m, robot_radius_m) = geometry(&dir.join("config.toml"))?;
         let ticks_path = dir.join("ticks.csv");
         let rows: Vec<TickRow> = read_csv(&ticks_path)?
@@ -62,7 +81,7 @@ impl Replay {
                 x_m: row.x_m,
                 y_m: row.y_m,
                 heading_rad: row.heading_rad,
-                reflex: row.reflex,
+                reflex: Some(row.reflex),
             });
             if let Some(cause) = row.reflex_trigger {
                 let series = &mut robots[row.robot];
@@ -95,12 +114,70 @@ impl Replay {
                 }))
                 .collect();
         }
+        let mcap_path = dir.join(crate::mcap::FILE_NAME);
+        let bag = match mcap_path.exists().then(|| Bag::open(&mcap_path)) {
+            None => None,
+            Some(Ok((bag, _))) => Some(bag),
+            Some(Err(e)) => {
+                eprintln!("arena view: no scans in this replay: {e:#}");
+                None
+            }
+        };
         Ok(Replay {
             arena_side_m,
             robot_radius_m,
             first_tick,
             poses,
             robots,
+            bag,
+            status: "recorded",
+        })
+    }
+
+    /// Loads a bare `run.mcap`: the poses of its `/tf`, its scans, the arena side and robot
+    /// radius of its `arena` metadata record (today's defaults if it has none); no reflex
+    /// states, trigger counts or rewards (the file does not hold them). A file cut short
+    /// replays up to its last complete chunk.
+    pub fn load_mcap(path: &Path) -> Result<Replay> {
+        let (bag, truth) = Bag::open(path)?;
+        let defaults = arena_sim::SimConfig::default();
+        let number = |key: &str, default: f64| {
+            truth
+                .metadata
+                .get(key)
+                .and_then(|v| v.parse::<f64>().ok())
+                .filter(|x| x.is_finite() && *x > 0.0)
+                .unwrap_or(default)
+        };
+        let robot_count = truth.poses.iter().map(Vec::len).max().unwrap_or(0);
+        let poses = truth
+            .poses
+            .iter()
+            .map(|tick| {
+                tick.iter()
+                    .map(|pose| {
+                        pose.map(|p| Pose {
+                            x_m: p.x_m,
+                            y_m: p.y_m,
+                            heading_rad: p.heading_rad,
+                            reflex: None,
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
+        Ok(Replay {
+            arena_side_m: number("arena_side_m", defaults.arena_side_m),
+            robot_radius_m: number("robot_radius_m", defaults.robot_radius_m),
+            first_tick: truth.first_tick,
+            poses,
+            robots: (0..robot_count).map(|_| RobotSeries::default()).collect(),
+            status: if bag.cut_short {
+                "recorded (run.mcap, cut short: no reflex states, triggers or rewards)"
+            } else {
+                "recorded (run.mcap: no reflex states, triggers or rewards)"
+            },
+            bag: Some(bag),
         })
     }
 
@@ -109,8 +186,9 @@ impl Replay {
         self.first_tick + self.poses.len() as u64 - 1
     }
 
-    /// The frame of `tick` (clamped to the recorded ticks; the first when `None`).
-    pub fn frame(&self, tick: Option<u64>) -> Frame {
+    /// The frame of `tick` (clamped to the recorded ticks; the first when `None`), with robot
+    /// `scan_robot`'s scan of that tick if the run's MCAP file has it.
+    pub fn frame(&self, tick: Option<u64>, scan_robot: Option<usize>) -> Frame {
         let tick = tick
             .unwrap_or(self.first_tick)
             .clamp(self.first_tick, self.last_tick());
@@ -149,7 +227,9 @@ impl Replay {
                         x_m: pose.x_m,
                         y_m: pose.y_m,
                         heading_rad: pose.heading_rad,
-                        reflex: pose.reflex.to_string(),
+                        reflex: pose
+                            .reflex
+                            .map_or_else(|| "unknown".to_string(), |r| r.to_string()),
                         collisions: tally.collisions,
                         wall_triggers: tally.wall_triggers,
                         last_trigger_tick: tally.last_trigger_tick(),
@@ -161,6 +241,12 @@ impl Replay {
                 })
             })
             .collect();
+        let scan = scan_robot.and_then(|robot| {
+            let pose = self.poses[index].get(robot).copied().flatten()?;
+            let scan = self.bag.as_ref()?.scan(robot, tick)?;
+            let at = (pose.x_m, pose.y_m, pose.heading_rad);
+            Some(ScanFrame::from_scan(robot, tick, at, &scan))
+        });
         Frame {
             mode: "replay",
             arena_side_m: Some(self.arena_side_m),
@@ -169,9 +255,9 @@ impl Replay {
             first_tick: Some(self.first_tick),
             last_tick: Some(self.last_tick()),
             ticks_per_sec: None,
-            status: "recorded".to_string(),
+            status: self.status.to_string(),
             robots,
-            scan: None,
+            scan,
         }
     }
 }
