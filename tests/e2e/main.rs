@@ -7,6 +7,7 @@ mod learning;
 mod lockstep;
 mod paper;
 mod records;
+mod scale;
 mod secure;
 mod study;
 mod support;

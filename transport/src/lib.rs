@@ -47,7 +47,7 @@ impl Mode {
 /// What a process does on the network, which decides its default endpoints.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Role {
-    /// Listens on [`DEFAULT_ENDPOINT`] unless told otherwise.
+    /// Listens on [`DEFAULT_ENDPOINT`] unless told otherwise (nowhere with `--mode client`).
     Server,
     /// Connects to [`DEFAULT_ENDPOINT`] unless told otherwise and listens nowhere.
     Agent,
@@ -61,7 +61,8 @@ pub struct ConnectArgs {
     pub mode: Option<Mode>,
     /// Endpoint to listen on (repeatable), e.g. `tcp/127.0.0.1:7447`; port 0 lets the kernel
     /// pick a free one (the server logs `listening on …`). Default: `arena serve` listens on
-    /// tcp/127.0.0.1:7447, `arena run` on tcp/127.0.0.1:0, an agent nowhere.
+    /// tcp/127.0.0.1:7447 (nowhere with `--mode client`), `arena run` on tcp/127.0.0.1:0, an
+    /// agent nowhere.
     #[arg(long = "listen", value_name = "ENDPOINT")]
     pub listen: Vec<String>,
     /// Endpoint to connect to (repeatable). Default: an agent connects to tcp/127.0.0.1:7447.
@@ -131,6 +132,9 @@ impl ConnectArgs {
             insert(&mut config, "mode", &json_string(mode.as_str()))?;
         }
         let (default_listen, default_connect): (&[&str], &[&str]) = match role {
+            // A server that is a client of a router (`--mode client`) reaches its agents
+            // through it: it listens nowhere unless told.
+            Role::Server if self.mode == Some(Mode::Client) => (&[], &[]),
             Role::Server => (&[DEFAULT_ENDPOINT], &[]),
             Role::Agent => (&[], &[DEFAULT_ENDPOINT]),
         };

@@ -97,7 +97,10 @@ class ConnectArgs:
 
         if self.mode is not None:
             config.insert_json5("mode", json.dumps(self.mode))
-        if role is Role.SERVER:
+        if role is Role.SERVER and self.mode == "client":
+            # A server that is a client of a router reaches its agents through it.
+            default_listen, default_connect = [], []
+        elif role is Role.SERVER:
             default_listen, default_connect = [DEFAULT_ENDPOINT], []
         else:
             default_listen, default_connect = [], [DEFAULT_ENDPOINT]
