@@ -8,7 +8,12 @@
 //! * the session never listens on all interfaces (`0.0.0.0`, `[::]`): such an endpoint is an error.
 //!
 //! Transport settings measured to matter for lockstep latency are applied by default:
-//! `transport/unicast/lowlatency = true` with `transport/unicast/qos/enabled = false`.
+//! `transport/unicast/lowlatency = true` with `transport/unicast/qos/enabled = false`. Gossip
+//! scouting is off by default too (`scouting/gossip/enabled = false`): every session here has
+//! explicit endpoints, so it discovers nothing, and with the low-latency transport zenoh 1.10's
+//! gossip can deadlock a session when many peers join at once (its link-state handler sends on
+//! a low-latency link while it holds the routing tables' locks: seen with 8 agents attaching on
+//! a loaded machine, the server stuck in `route_data`).
 
 #![warn(missing_docs)]
 
@@ -157,6 +162,9 @@ impl ConnectArgs {
         if unchanged(&config, "transport/unicast/lowlatency") {
             insert(&mut config, "transport/unicast/lowlatency", "true")?;
             insert(&mut config, "transport/unicast/qos/enabled", "false")?;
+        }
+        if unchanged(&config, "scouting/gossip/enabled") {
+            insert(&mut config, "scouting/gossip/enabled", "false")?;
         }
         for item in &self.cfg {
             let (key, value) = item

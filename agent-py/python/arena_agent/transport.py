@@ -119,6 +119,10 @@ class ConnectArgs:
         if unchanged("transport/unicast/lowlatency"):
             config.insert_json5("transport/unicast/lowlatency", "true")
             config.insert_json5("transport/unicast/qos/enabled", "false")
+        if unchanged("scouting/gossip/enabled"):
+            # Explicit endpoints discover nothing by gossip, and zenoh 1.10's gossip can
+            # deadlock a low-latency session when many peers join at once (transport/src/lib.rs).
+            config.insert_json5("scouting/gossip/enabled", "false")
         for item in self.cfg:
             key, sep, value = item.partition(":")
             if not sep:
