@@ -104,6 +104,21 @@ impl PyObservation {
         array2(py, flat, poses.len(), 3)
     }
 
+    /// Pickling (and `copy.deepcopy`): `(Observation.decode, (CDR bytes,))`, so an observation
+    /// in an environment's `info` crosses process boundaries (`AsyncVectorEnv`) as its wire bytes.
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+        let py = slf.py();
+        let decode = slf.get_type().getattr("decode")?;
+        Ok((decode, (PyBytes::new(py, &slf.get().inner.encode()),)))
+    }
+
+    /// Equal when their messages are equal, field for field.
+    fn __eq__(&self, other: &Self) -> bool {
+        self.inner == other.inner
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Observation(tick={}, frame_id={:?}, rays={}, poses={})",

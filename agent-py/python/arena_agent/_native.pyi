@@ -5,7 +5,7 @@ Poses are ``(x_m, y_m, heading_rad)`` tuples or ``[N, 3]`` float64 arrays (arena
 pose list, the robot's odom frame for odometry). Scans, states and features are float32. Errors
 of the Rust code raise ``ValueError`` (``OSError`` for file errors)."""
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from os import PathLike
 from pathlib import Path
 from typing import Any, Literal, final
@@ -42,6 +42,10 @@ class Observation:
         """CDR bytes (the server's encoder)."""
     def to_json(self) -> str:
         """The whole message as JSON with ROS field names."""
+    def __reduce__(self) -> tuple[Callable[[bytes], Observation], tuple[bytes]]:
+        """Pickles (and deep-copies) as ``(Observation.decode, (CDR bytes,))``."""
+    def __eq__(self, other: object) -> bool:
+        """Equal messages, field for field."""
     @property
     def tick(self) -> int: ...
     @property

@@ -13,8 +13,29 @@ itself. Over the Zenoh link of :mod:`arena_agent.link`:
 
 The observation is the DQN's 11-variable normalised state, and the reward the paper's R, both
 computed by the Rust core (self-identification in the anonymous pose list included), exactly as
-the Rust agent computes them. ``info`` holds the tick, the identification and the raw
-:class:`~arena_agent._native.Observation`.
+the Rust agent computes them.
+
+``info`` holds only values that deep-copy and pickle (vector environments copy it, and
+``AsyncVectorEnv`` sends it between processes): ``tick`` (int), ``self_index`` (int, my index in
+the anonymous pose list), ``self_pose`` (``(x_m, y_m, heading_rad)`` floats, arena frame),
+``identification`` (str, how the index was found) and ``observation``, the raw
+:class:`~arena_agent._native.Observation`, which pickles and deep-copies as its CDR bytes
+(``Observation.decode(obs.encode())``, an equal message) — the wire form, so nothing of the
+message is lost or written again in Python.
+
+**Vector environments.** One sub-environment per robot of one arena works with
+``gymnasium.vector.AsyncVectorEnv`` (one process per robot, as the paper's agents; use
+``context="spawn"`` or ``"forkserver"`` if the parent has a Zenoh session open, since a fork
+does not copy Zenoh's threads). ``SyncVectorEnv`` steps its sub-environments one after the other,
+so in lockstep it must not hold two robots of one arena (the first would wait for a tick that
+waits for the second's command): it vectorises over arenas (one robot of each). See
+``tests/test_env_vector.py``.
+
+**Closing.** :meth:`RobotEnv.close` is idempotent, and a forgotten one happens by itself: the
+link's Zenoh session is closed when the environment is garbage collected or, at the latest, when
+the interpreter exits, and it starts no Python thread that could keep the interpreter alive
+(:mod:`arena_agent.link`). An exception in user code, Ctrl-C or the end of a script without
+``close()`` therefore ends the process at once, and the server sees the agent's token go.
 
 The environment is registered as ``arena_agent/Robot-v0`` with ``nondeterministic=True``: what it
 returns depends on the other agents and on when the call is made, not only on the seed.
@@ -172,10 +193,12 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
         return state.copy(), float(reward), False, False, {**info, "observation": nxt}
 
     def close(self) -> None:
-        if self._link is not None:
-            self._link.close()
-            self._link = None
+        """Withdraws this robot's agent token and closes the Zenoh session (idempotent; a later
+        :meth:`reset` attaches again)."""
+        link, self._link = self._link, None
         self._pending = None
+        if link is not None:
+            link.close()
 
 
 gym.register(ENV_ID, entry_point="arena_agent.env:RobotEnv", nondeterministic=True)

@@ -12,6 +12,14 @@ says the run is over (a client whose router is the server never sees the token g
   tick n when it has every tick-n command);
 * answer a re-sent observation of a tick already decided with the same command, never deciding
   (or training) twice.
+
+A :class:`Link` never keeps a process alive. zenoh-python runs a Python callback, by default, in a
+non-daemon Python thread of its own that lives until its subscriber is undeclared, and the
+interpreter's exit joins such threads *before* it runs ``atexit`` hooks: a process that forgot
+to close its session (or died of an exception while it was open) would then never end. So every
+callback here runs on Zenoh's own thread (:func:`direct`; they only put bytes on a queue), no
+Python thread is started, and a link that is not closed by hand is closed when it is garbage
+collected or, at the latest, when the interpreter exits (``weakref.finalize``).
 """
 
 from __future__ import annotations
@@ -20,11 +28,14 @@ import json
 import logging
 import queue
 import time
+import weakref
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 import zenoh
+from zenoh.handlers import Callback
 
 from arena_agent import keys
 from arena_agent._native import Observation, encode_cmd_vel
@@ -99,6 +110,23 @@ class LinkOptions:
     """How long to wait for the server to appear before giving up."""
 
 
+def direct(callback: Callable[[zenoh.Sample], object]) -> Callback[zenoh.Sample]:
+    """``callback`` as a Zenoh handler run on Zenoh's own receiving thread (``indirect=False``),
+    not in a Python thread of its own, which would keep the interpreter from exiting while the
+    subscriber is declared (module docs). It must be quick and must not block: ours put on a
+    queue."""
+    return Callback(callback, indirect=False)
+
+
+def _release(token: zenoh.LivelinessToken, session: zenoh.Session) -> None:
+    """Withdraws the agent's token and closes its session (a link's finalizer: it must not refer
+    to the link itself)."""
+    try:
+        token.undeclare()
+    finally:
+        session.close()
+
+
 def open_before(connect: ConnectArgs, deadline: float, robot: int) -> zenoh.Session:
     """Opens the agent's session, retrying (0.1 s, doubling up to 1 s) until the monotonic
     ``deadline``: a client's open fails at once while its router (possibly the server itself) is
@@ -154,32 +182,34 @@ class Link:
             wait_for_token(self.session, server, max(deadline - time.monotonic(), 0.0))
             put = self._queue.put
             self._obs_sub = self.session.declare_subscriber(
-                keys.obs(self.prefix, robot), lambda sample: put(sample.payload.to_bytes())
+                keys.obs(self.prefix, robot), direct(lambda sample: put(sample.payload.to_bytes()))
             )
 
             def on_server(sample: zenoh.Sample) -> None:
                 if sample.kind == zenoh.SampleKind.DELETE:
                     put(SERVER_GONE)
 
-            self._server_sub = self.session.liveliness().declare_subscriber(server, on_server)
+            self._server_sub = self.session.liveliness().declare_subscriber(
+                server, direct(on_server)
+            )
 
             def on_status(sample: zenoh.Sample) -> None:
                 if run_is_over(sample.payload.to_bytes()):
                     put(SERVER_GONE)
 
             self._status_sub = self.session.declare_subscriber(
-                keys.status(self.prefix), on_status
+                keys.status(self.prefix), direct(on_status)
             )
             self._cmd_pub = declare_publisher(self.session, keys.cmd_vel(self.prefix, robot))
             self._telemetry_pub = declare_publisher(
                 self.session, keys.telemetry(self.prefix, robot)
             )
-            self._token: zenoh.LivelinessToken | None = self.session.liveliness().declare_token(
-                keys.agent_token(self.prefix, robot)
-            )
+            token = self.session.liveliness().declare_token(keys.agent_token(self.prefix, robot))
         except BaseException:
             self.session.close()
             raise
+        # Closes the session once: by close(), when the link is collected, or at exit.
+        self._finalizer = weakref.finalize(self, _release, token, self.session)
         log.info("robot %d: attached", robot)
 
     def recv(self, timeout_secs: float) -> bytes | ServerGone | None:
@@ -202,12 +232,15 @@ class Link:
         """Publishes an already sent command again."""
         self._cmd_pub.put(cmd)
 
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` (or the finalizer) has run."""
+        return not self._finalizer.alive
+
     def close(self) -> None:
-        """Withdraws the agent's token and closes the session (idempotent)."""
-        if self._token is not None:
-            self._token.undeclare()
-            self._token = None
-            self.session.close()
+        """Withdraws the agent's token and closes the session (idempotent; also done when the
+        link is garbage collected or the interpreter exits)."""
+        self._finalizer()
 
     def __enter__(self) -> Link:
         return self

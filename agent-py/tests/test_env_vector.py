@@ -1,0 +1,120 @@
+"""``RobotEnv`` in Gymnasium's vector environments, against real servers: ``AsyncVectorEnv`` with
+one sub-environment per robot of one arena, ``SyncVectorEnv`` over two arenas; and ``info``
+deep-copies and pickles."""
+
+from __future__ import annotations
+
+import copy
+import json
+import pickle
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from arena_agent import Observation
+from arena_agent.env import RobotEnv
+from arena_agent.transport import ConnectArgs, Role
+from harness import endpoint, free_port, read_csv, rust_agent, serve
+
+TICKS = 40
+
+
+def robot_env(robot: int, ep: str) -> RobotEnv:
+    return RobotEnv(robot=robot, connect=ConnectArgs.loopback(Role.AGENT, ep), wait_server_secs=20)
+
+
+def run_to_the_end(envs: gym.vector.VectorEnv) -> dict:
+    """Steps every sub-environment until all are truncated (the servers finished); returns the
+    last info of a step that was not."""
+    obs, info = envs.reset(seed=0)
+    assert obs.shape == (envs.num_envs, 11) and obs.dtype == np.float32
+    last = info
+    for i in range(TICKS + 5):
+        actions = np.array([(i + k) % 3 for k in range(envs.num_envs)])
+        obs, rewards, terminated, truncated, info = envs.step(actions)
+        assert not terminated.any()
+        if truncated.all():
+            return last
+        assert not truncated.any(), "the sub-environments' servers end together"
+        assert obs in envs.observation_space
+        assert set(rewards.tolist()) <= {-1.0, -0.2, 1.0}
+        last = info
+    raise AssertionError(f"not truncated after {TICKS + 5} steps")
+
+
+def check_vector_info(info: dict, num_envs: int) -> None:
+    """The merged info of a vector step: every sub-environment's values, observations that
+    crossed (Async) or were copied into (Sync) object arrays, and the whole deep-copies and
+    pickles."""
+    assert info["_tick"].all() and info["tick"].shape == (num_envs,)
+    assert all(isinstance(o, Observation) for o in info["observation"])
+    assert [o.tick for o in info["observation"]] == info["tick"].tolist()
+    again = pickle.loads(pickle.dumps(info))
+    assert list(again["observation"]) == list(info["observation"])
+    copied = copy.deepcopy(info)
+    assert copied["observation"][0] == info["observation"][0]
+    assert copied["observation"][0] is not info["observation"][0]
+
+
+def test_info_deep_copies_and_pickles(procs, tmp_path: Path) -> None:
+    ep = endpoint(free_port())
+    server = serve(ep, tmp_path / "run", TICKS, 3, tmp_path / "serve.log")
+    procs += [server, rust_agent(0, ep, tmp_path / "agent0.log", "--policy", "random")]
+    env = robot_env(1, ep)
+    try:
+        _, info = env.reset()
+        *_, info = env.step(0)
+        for other in (copy.deepcopy(info), pickle.loads(pickle.dumps(info))):
+            assert other.keys() == info.keys()
+            assert other["observation"] == info["observation"]
+            assert other["observation"].encode() == info["observation"].encode()
+            assert {k: v for k, v in other.items() if k != "observation"} == {
+                k: v for k, v in info.items() if k != "observation"
+            }
+        assert info["observation"].tick == info["tick"]
+        assert type(info["tick"]) is int and type(info["self_index"]) is int
+        assert type(info["identification"]) is str
+        assert all(type(v) is float for v in info["self_pose"])
+        for i in range(TICKS + 5):  # on to the end of the run
+            if env.step(i % 3)[3]:
+                break
+    finally:
+        env.close()
+    assert server.wait(30) == 0, server.log_text()
+
+
+def test_async_vector_env_one_sub_environment_per_robot(procs, tmp_path: Path) -> None:
+    ep = endpoint(free_port())
+    server = serve(ep, tmp_path / "run", TICKS, 4, tmp_path / "serve.log", "--robots", 2)
+    procs.append(server)
+    # spawn: this process may hold Zenoh sessions (other tests), whose threads a fork loses.
+    envs = gym.vector.AsyncVectorEnv(
+        [lambda k=k: robot_env(k, ep) for k in range(2)], context="spawn"
+    )
+    try:
+        check_vector_info(run_to_the_end(envs), 2)
+    finally:
+        envs.close()
+    assert server.wait(30) == 0, server.log_text()
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["ticks_completed"] == TICKS
+    rows = read_csv(tmp_path / "run" / "ticks.csv")
+    assert {r["robot"] for r in rows} == {"0", "1"} and len(rows) == 2 * TICKS
+
+
+def test_sync_vector_env_over_two_arenas(procs, tmp_path: Path) -> None:
+    eps = [endpoint(free_port()) for _ in range(2)]
+    servers = []
+    for i, ep in enumerate(eps):
+        servers.append(serve(ep, tmp_path / f"run{i}", TICKS, 5 + i, tmp_path / f"serve{i}.log"))
+        procs += [servers[-1], rust_agent(0, ep, tmp_path / f"agent{i}.log", "--policy", "avoid")]
+    envs = gym.vector.SyncVectorEnv([lambda ep=ep: robot_env(1, ep) for ep in eps])
+    try:
+        check_vector_info(run_to_the_end(envs), 2)
+    finally:
+        envs.close()
+    for i, server in enumerate(servers):
+        assert server.wait(30) == 0, server.log_text()
+        rows = read_csv(tmp_path / f"run{i}" / "ticks.csv")
+        assert len([r for r in rows if r["robot"] == "1"]) == TICKS
