@@ -13,3 +13,6 @@ cargo test --release --workspace --no-fail-fast "$@"
 # done), then its pytest suite, which starts the release binaries built above.
 ./scripts/setup-python.sh
 (cd agent-py && ../.venv/bin/python -m pytest)
+# The wheel: built from the artefacts above, installed into a fresh virtual environment outside
+# the checkout and run from there (third-party packages borrowed from .venv; see the script).
+./scripts/test-wheel.sh

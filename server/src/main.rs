@@ -104,7 +104,8 @@ struct StudyFlags {
     /// The `arena-agent` executable (default: next to `arena`).
     #[arg(long, value_name = "FILE")]
     agent_bin: Option<PathBuf>,
-    /// Python interpreter with `arena_agent` installed (default: <repo>/.venv/bin/python).
+    /// Python interpreter with `arena_agent` installed (default: the `python` beside `arena`, as
+    /// in the virtual environment the wheel installed it in, else <repo>/.venv/bin/python).
     #[arg(long, value_name = "FILE")]
     python: Option<PathBuf>,
     /// Write each run's run.mcap (the run as a ROS 2 bag): off by default in a study, where
@@ -274,7 +275,8 @@ struct RunArgs {
     /// Agents' language: rust, python, or mixed (robot 0 Rust, robot 1 Python, …).
     #[arg(long, value_enum, default_value = "rust")]
     agents: run::AgentKind,
-    /// Python interpreter with `arena_agent` installed (default: <repo>/.venv/bin/python).
+    /// Python interpreter with `arena_agent` installed (default: the `python` beside `arena`, as
+    /// in the virtual environment the wheel installed it in, else <repo>/.venv/bin/python).
     #[arg(long, value_name = "FILE")]
     python: Option<PathBuf>,
     /// Extra argument passed to every agent (repeatable), e.g. `--agent-arg=--speed-mps=0.2`.

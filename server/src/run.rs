@@ -148,12 +148,18 @@ impl AgentLaunch {
     }
 }
 
-/// The repository's Python environment (`<repo>/.venv/bin/python`), found from the `arena`
-/// executable's place in `<repo>/target/<profile>/`.
+/// The Python environment the agents run in: the one `arena` is installed in (the wheel puts it
+/// beside that environment's `python`), else the repository's (`<repo>/.venv/bin/python`, found
+/// from the executable's place in `<repo>/target/<profile>/`).
 pub fn default_python() -> PathBuf {
-    std::env::current_exe()
-        .ok()
-        .and_then(|exe| exe.ancestors().nth(3).map(Path::to_path_buf))
+    let exe = std::env::current_exe().unwrap_or_default();
+    let beside = exe.with_file_name("python");
+    if beside.is_file() {
+        return beside;
+    }
+    exe.ancestors()
+        .nth(3)
+        .map(Path::to_path_buf)
         .unwrap_or_default()
         .join(".venv/bin/python")
 }
