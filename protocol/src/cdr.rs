@@ -262,6 +262,8 @@ fn write_tf_message(w: &mut Writer, m: &TFMessage) {
 fn write_observation(w: &mut Writer, m: &Observation) {
     write_header(w, &m.header);
     w.u64(m.tick);
+    w.u32(m.episode);
+    w.out.push(u8::from(m.truncated));
     write_laser_scan(w, &m.scan);
     write_odometry(w, &m.odom);
     write_pose_array(w, &m.poses);
@@ -305,6 +307,8 @@ fn tf_message_size(m: &TFMessage) -> usize {
 fn observation_size(m: &Observation) -> usize {
     header_size(&m.header)
         + 8
+        + 4
+        + 1
         + ALIGN_SLACK
         + laser_scan_size(&m.scan)
         + odometry_size(&m.odom)
@@ -384,6 +388,18 @@ impl<'a> Reader<'a> {
     fn u64(&mut self) -> Result<u64, DecodeError> {
         self.align(8)?;
         self.array().map(u64::from_le_bytes)
+    }
+
+    /// A ROS `bool`: one byte, 0 or 1 (anything else is refused).
+    fn bool(&mut self, field: &'static str) -> Result<bool, DecodeError> {
+        match self.array::<1>()? {
+            [0] => Ok(false),
+            [1] => Ok(true),
+            _ => Err(DecodeError::Invalid {
+                field,
+                reason: "a bool must be 0 or 1",
+            }),
+        }
     }
 
     fn f32(&mut self, field: &'static str) -> Result<f32, DecodeError> {
@@ -814,6 +830,8 @@ fn read_observation(r: &mut Reader) -> Result<Observation, DecodeError> {
     Ok(Observation {
         header: read_header(r, &header_names!(""))?,
         tick: r.u64()?,
+        episode: r.u32()?,
+        truncated: r.bool("truncated")?,
         scan: read_laser_scan(r, &scan_names!("scan."))?,
         odom: read_odometry(r, &odom_names!("odom."))?,
         poses: read_pose_array(r, &pose_array_names!("poses."))?,
@@ -1010,6 +1028,8 @@ mod tests {
         Observation {
             header: Header::new(Time::new(1, 700_000_000), "robot_12"),
             tick: 17,
+            episode: 3,
+            truncated: true,
             scan: laser_scan(n, false),
             odom: odometry(),
             poses: pose_array(3),
@@ -1025,6 +1045,28 @@ mod tests {
         v.encode_into(&mut buf);
         assert_eq!(buf, bytes);
         bytes
+    }
+
+    #[test]
+    fn observation_truncated_flag_is_a_strict_bool() {
+        let mut o = observation(4);
+        o.truncated = false;
+        let bytes = o.encode();
+        // after the encapsulation: stamp 8, frame "robot_12" 4 + 9 = 21 → pad to 24, tick 8,
+        // episode 4
+        let at = 4 + 24 + 8 + 4;
+        assert_eq!(bytes[at], 0);
+        let mut bad = bytes.clone();
+        bad[at] = 1;
+        assert!(Observation::decode(&bad).unwrap().truncated);
+        bad[at] = 2;
+        assert_eq!(
+            Observation::decode(&bad),
+            Err(DecodeError::Invalid {
+                field: "truncated",
+                reason: "a bool must be 0 or 1"
+            })
+        );
     }
 
     #[test]

@@ -45,8 +45,9 @@ pub use keys::{ControlOp, KeyError, DEFAULT_PREFIX};
 
 /// Version of the Arena protocol (message layouts, keys, control-plane JSON).
 ///
-/// Reported by the server on `<prefix>/control/info`; bump it on any incompatible change.
-pub const PROTOCOL_VERSION: u32 = 1;
+/// Reported by the server on `<prefix>/control/info`; bump it on any incompatible change
+/// (2: `Observation` gained `episode` and `truncated`, and `control/reset` works).
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// The ROS 2 `.msg` definition of `arena_msgs/msg/Observation`, exactly as shipped in
 /// `protocol/msg/Observation.msg` (register it with a ROS 2 type store, e.g. `rosbags`, to

@@ -328,8 +328,16 @@ pub struct Clock {
 pub struct Observation {
     /// `stamp` = simulated time of the tick; `frame_id` = `"robot_<k>"`.
     pub header: Header,
-    /// Tick number n (the stamp is n·period).
+    /// Tick number n (the stamp is n·period). Ticks keep increasing across episodes.
     pub tick: u64,
+    /// The episode this observation belongs to: 0 from the start of the run, one more at each
+    /// new episode (`control/reset`, `run.episode_ticks`; docs/design.md §4.9). An agent stores
+    /// no transition between observations of different episodes.
+    pub episode: u32,
+    /// True on the final observation of an episode cut by the time limit
+    /// (`run.episode_ticks`): the command answering it is not applied, and the next tick is the
+    /// first of the next episode (Gymnasium's `truncated`). Never true in a continuing run.
+    pub truncated: bool,
     /// The robot's own lidar.
     pub scan: LaserScan,
     /// Its own wheel odometry: pose integrated in its own odom frame from its spawn point

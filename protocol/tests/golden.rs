@@ -84,6 +84,7 @@ fn observation() {
     // odd-length frame_id: 9 bytes with the NUL, so `tick` needs alignment padding
     assert_eq!(m.header.frame_id.len() + 1, 9);
     assert_eq!(m.tick, 17);
+    assert_eq!((m.episode, m.truncated), (4, true));
     assert_eq!(m.scan.ranges.len(), 360);
     assert_eq!(m.poses.poses.len(), 3);
 }
@@ -146,6 +147,8 @@ fn shipped_msg_definition() {
         [
             ("std_msgs/Header", "header"),
             ("uint64", "tick"),
+            ("uint32", "episode"),
+            ("bool", "truncated"),
             ("sensor_msgs/LaserScan", "scan"),
             ("nav_msgs/Odometry", "odom"),
             ("geometry_msgs/PoseArray", "poses"),

@@ -55,6 +55,8 @@ fn samples() -> Vec<Vec<u8>> {
     let obs = Observation {
         header: header("robot_2"),
         tick: 5,
+        episode: 2,
+        truncated: true,
         scan: scan.clone(),
         odom: odom.clone(),
         poses: poses.clone(),

@@ -128,7 +128,7 @@ SEED_PURPOSES: list[str]
 """Every seed purpose of :func:`derive_seed`, in the order of their tags."""
 
 _SeedPurpose = Literal[
-    "world", "agent", "lstm", "dqn_weights", "policy", "lstm_weights", "lstm_batches"
+    "world", "agent", "lstm", "dqn_weights", "policy", "lstm_weights", "lstm_batches", "episode"
 ]
 
 def derive_seed(parent: int, purpose: _SeedPurpose, index: int) -> int:
