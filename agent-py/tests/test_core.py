@@ -183,11 +183,13 @@ def test_derive_seed_is_the_core_function() -> None:
     assert aa.derive_seed(0, "agent", 1) == 0x1B25_59AB_C702_CD15
     assert aa.derive_seed(42, "policy", 0) == 0xFCD3_D134_45AF_C5FD
     assert aa.derive_seed(2**64 - 1, "lstm_batches", 0) == 0x0DB3_DE97_D188_8B77
+    assert aa.derive_seed(5, "episode", 1) == 0x22E2_7A18_983E_3124
     assert aa.SEED_PURPOSES == [
-        "world", "agent", "lstm", "dqn_weights", "policy", "lstm_weights", "lstm_batches"
+        "world", "agent", "lstm", "dqn_weights", "policy", "lstm_weights", "lstm_batches",
+        "episode",
     ]
     seeds = {aa.derive_seed(7, p, i) for p in aa.SEED_PURPOSES for i in range(16)}
-    assert len(seeds) == 7 * 16
+    assert len(seeds) == 8 * 16
     with pytest.raises(ValueError, match="unknown seed purpose"):
         aa.derive_seed(0, "weights", 0)
     with pytest.raises(OverflowError):

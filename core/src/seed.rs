@@ -7,9 +7,12 @@
 //! experiment seed s (arena paper --seeds)
 //! ├── World, draws d     → run seed of the tests with draws d (`arena paper`: tests 1–3 d = 1,
 //! │                        test 4 d = 4; = the world's seed, `sim.seed`)
-//! │   └── Agent, robot k → seed of robot k's agent process (`arena run` passes it as --seed)
-//! │       ├── DqnWeights, 0 → the DQN's initial weights
-//! │       └── Policy, 0     → the policy's draws and the replay batches (`dqn`, `random`)
+//! │   ├── Agent, robot k → seed of robot k's agent process (`arena run` passes it as --seed)
+//! │   │   ├── DqnWeights, 0 → the DQN's initial weights
+//! │   │   └── Policy, 0     → the policy's draws and the replay batches (`dqn`, `random`)
+//! │   └── Episode, e     → the world seed of episode e ≥ 1 when no seed is asked for
+//! │                        (`run.episode_ticks`, `control/reset` without a seed; episode 0
+//! │                        is the run seed itself)
 //! └── Lstm, robot k      → seed of robot k's `train-lstm` (--seed)
 //!     ├── LstmWeights, 0 → the LSTM's initial weights
 //!     └── LstmBatches, 0 → the batch order (and, in Rust, the dropout masks)
@@ -73,11 +76,14 @@ pub enum SeedPurpose {
     /// From a `train-lstm` seed, index 0: the order of the training batches (and, in Rust, the
     /// dropout masks, drawn from the same generator).
     LstmBatches = 7,
+    /// From a run seed, index = episode (≥ 1): the world seed of that episode when none is
+    /// asked for (docs/design.md §4.9; episode 0 is the run seed itself).
+    Episode = 8,
 }
 
 impl SeedPurpose {
     /// Every purpose.
-    pub const ALL: [SeedPurpose; 7] = [
+    pub const ALL: [SeedPurpose; 8] = [
         SeedPurpose::World,
         SeedPurpose::Agent,
         SeedPurpose::Lstm,
@@ -85,6 +91,7 @@ impl SeedPurpose {
         SeedPurpose::Policy,
         SeedPurpose::LstmWeights,
         SeedPurpose::LstmBatches,
+        SeedPurpose::Episode,
     ];
 
     /// Its fixed tag, mixed into the derivation (never reuse or renumber one).
@@ -102,6 +109,7 @@ impl SeedPurpose {
             SeedPurpose::Policy => "policy",
             SeedPurpose::LstmWeights => "lstm_weights",
             SeedPurpose::LstmBatches => "lstm_batches",
+            SeedPurpose::Episode => "episode",
         }
     }
 }
@@ -116,7 +124,7 @@ impl fmt::Display for SeedPurpose {
 #[derive(Debug, Error, Clone, PartialEq, Eq)]
 #[error(
     "unknown seed purpose {0:?} (expected world, agent, lstm, dqn_weights, policy, \
-     lstm_weights or lstm_batches)"
+     lstm_weights, lstm_batches or episode)"
 )]
 pub struct ParseSeedPurposeError(pub String);
 
@@ -186,6 +194,7 @@ mod tests {
             (42, SeedPurpose::Policy, 0, 0xfcd3_d134_45af_c5fd),
             (u64::MAX, SeedPurpose::LstmWeights, 0, 0xe4ba_83c4_36db_292d),
             (u64::MAX, SeedPurpose::LstmBatches, 0, 0x0db3_de97_d188_8b77),
+            (5, SeedPurpose::Episode, 1, 0x22e2_7a18_983e_3124),
         ];
         for (parent, purpose, index, expected) in cases {
             assert_eq!(
@@ -244,7 +253,7 @@ mod tests {
     #[test]
     fn purposes_parse_back_and_keep_their_tags() {
         let tags: Vec<u8> = SeedPurpose::ALL.iter().map(|p| p.tag()).collect();
-        assert_eq!(tags, [1, 2, 3, 4, 5, 6, 7], "tags are fixed forever");
+        assert_eq!(tags, [1, 2, 3, 4, 5, 6, 7, 8], "tags are fixed forever");
         for purpose in SeedPurpose::ALL {
             assert_eq!(purpose.as_str().parse::<SeedPurpose>(), Ok(purpose));
         }

@@ -485,6 +485,81 @@ impl CsvRecord for SegmentRow {
     }
 }
 
+/// Why an episode ended (`episodes.csv`'s `end`, docs/design.md §4.9).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EpisodeEnd {
+    /// Cut by the time limit `run.episode_ticks`: its last tick's observation said `truncated`
+    /// (Gymnasium's `truncated`).
+    Truncated,
+    /// Ended by a `control/reset` query: its last tick's answer was not applied.
+    Reset,
+    /// The run ended during it (completed, stopped or failed: `summary.json` says which).
+    RunEnd,
+}
+
+impl Display for EpisodeEnd {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            EpisodeEnd::Truncated => "truncated",
+            EpisodeEnd::Reset => "reset",
+            EpisodeEnd::RunEnd => "run_end",
+        })
+    }
+}
+
+impl FromStr for EpisodeEnd {
+    type Err = ();
+    fn from_str(s: &str) -> Result<Self, ()> {
+        match s {
+            "truncated" => Ok(EpisodeEnd::Truncated),
+            "reset" => Ok(EpisodeEnd::Reset),
+            "run_end" => Ok(EpisodeEnd::RunEnd),
+            _ => Err(()),
+        }
+    }
+}
+
+/// One row of `episodes.csv`: one episode of a run that has more than one, or fixed-length
+/// ones (a continuing run without `control/reset` writes no such file). Every tick of
+/// `ticks.csv` and `telemetry.csv` belongs to the episode whose `[first_tick, last_tick]`
+/// holds it; episodes follow each other without a gap.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct EpisodeRow {
+    /// Episode number, from 0 (the `episode` of its observations).
+    pub episode: u32,
+    /// The world seed it was spawned from (episode 0: the run's `sim.seed`).
+    pub seed: u64,
+    /// Its first tick: its first observation.
+    pub first_tick: u64,
+    /// Its last tick: its final observation, whose answer was not applied (the world then
+    /// respawned) unless the run ended there.
+    pub last_tick: u64,
+    /// Why it ended.
+    pub end: EpisodeEnd,
+}
+
+impl CsvRecord for EpisodeRow {
+    const COLUMNS: &'static [&'static str] = &["episode", "seed", "first_tick", "last_tick", "end"];
+
+    fn write_csv(&self, out: &mut Vec<u8>) {
+        let _ = writeln!(
+            out,
+            "{},{},{},{},{}",
+            self.episode, self.seed, self.first_tick, self.last_tick, self.end
+        );
+    }
+
+    fn parse(c: &Cells<'_>) -> Result<Self, CellError> {
+        Ok(EpisodeRow {
+            episode: c.get(0)?,
+            seed: c.get(1)?,
+            first_tick: c.get(2)?,
+            last_tick: c.get(3)?,
+            end: c.get(4)?,
+        })
+    }
+}
+
 impl CsvRecord for crate::EpochLoss {
     const COLUMNS: &'static [&'static str] = &["epoch", "train_loss", "val_loss", "val_rmse_m"];
 
@@ -597,6 +672,42 @@ mod tests {
             read_csv::<TelemetryRow>(file.path()).unwrap().unwrap(),
             rows
         );
+    }
+
+    #[test]
+    fn episode_rows_round_trip() {
+        let rows = vec![
+            EpisodeRow {
+                episode: 0,
+                seed: 5,
+                first_tick: 0,
+                last_tick: 9,
+                end: EpisodeEnd::Truncated,
+            },
+            EpisodeRow {
+                episode: 1,
+                seed: u64::MAX,
+                first_tick: 10,
+                last_tick: 12,
+                end: EpisodeEnd::Reset,
+            },
+            EpisodeRow {
+                episode: 2,
+                seed: 7,
+                first_tick: 13,
+                last_tick: 13,
+                end: EpisodeEnd::RunEnd,
+            },
+        ];
+        let file = write_file(&rows, "");
+        assert_eq!(read_csv::<EpisodeRow>(file.path()).unwrap().unwrap(), rows);
+        assert_eq!(
+            EpisodeRow::header(),
+            "episode,seed,first_tick,last_tick,end\n"
+        );
+        let bad = write_file(&rows[..1], "0,5,0,9,ended\n");
+        let err = read_csv::<EpisodeRow>(bad.path()).unwrap_err().to_string();
+        assert!(err.contains("end"), "{err}");
     }
 
     #[test]

@@ -2,8 +2,9 @@
 //!
 //! A run directory (`arena run`, `arena serve`, each stage of `arena paper`) holds
 //! `summary.json` ([`RunSummary`]), `ticks.csv` ([`TickRow`]), `telemetry.csv`
-//! ([`TelemetryRow`]), `segments.csv` ([`SegmentRow`]) and `robot_<k>/agent.json`
-//! ([`AgentRecord`]); an `arena study` (or `arena paper`) directory adds `study.json`
+//! ([`TelemetryRow`]), `segments.csv` ([`SegmentRow`]), `robot_<k>/agent.json`
+//! ([`AgentRecord`]) and, in a run with several or fixed-length episodes, `episodes.csv`
+//! ([`EpisodeRow`]); an `arena study` (or `arena paper`) directory adds `study.json`
 //! ([`StudyPlan`]), `stages.json` ([`StagesFile`]) and, per LSTM, `<model>.json`
 //! ([`LstmOutcome`]) beside `<model>.losses.csv` ([`EpochLoss`]). Every writer (the server,
 //! both agents' `train-lstm`, `arena study`) and every reader (`arena-report`, the tests) uses
@@ -26,8 +27,8 @@ mod study;
 
 pub use agent::{AgentLanguage, AgentRecord};
 pub use csv::{
-    read_csv, Body, CellError, Cells, CsvRecord, Reflex, SegmentRow, TelemetryRow, TickRow,
-    LOSSES_FILE_SUFFIX,
+    read_csv, Body, CellError, Cells, CsvRecord, EpisodeEnd, EpisodeRow, Reflex, SegmentRow,
+    TelemetryRow, TickRow, LOSSES_FILE_SUFFIX,
 };
 pub use error::RecordError;
 pub use json::{parse_json, read_json, read_json_optional, write_json_atomic, JsonRecord};

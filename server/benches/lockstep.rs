@@ -152,7 +152,7 @@ fn main() {
     let ticks: u64 = args.first().and_then(|s| s.parse().ok()).unwrap_or(20_000);
     let rounds: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(3);
     let world = World::new(ServerConfig::default().sim).unwrap();
-    let obs_len = observe::observation(&world, 0).encode().len();
+    let obs_len = observe::observation(&world, 0, 0, false).encode().len();
     let cmd_len = 76; // an encoded TwistStamped with frame_id "robot_0"
     println!("lockstep bench: {ROBOTS} robots, {ticks} ticks per round, {rounds} rounds");
     println!("message sizes: observation {obs_len} B, command {cmd_len} B");

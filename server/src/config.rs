@@ -61,6 +61,11 @@ pub struct RunConfig {
     pub truth_rate_hz: f64,
     /// Write the run as a ROS 2 bag, `run.mcap` (`--no-mcap`: not).
     pub mcap: bool,
+    /// Fixed-length episodes of this many ticks each (docs/design.md §4.9): the last tick of
+    /// every episode is its final observation (`truncated`), whose answer is not applied; the
+    /// world then respawns from the next episode's seed. 0 (the default, the paper's
+    /// protocol): one continuing episode, ended only by `control/reset` or the run's end.
+    pub episode_ticks: u64,
 }
 
 impl Default for RunConfig {
@@ -79,6 +84,7 @@ impl Default for RunConfig {
             publish_truth: true,
             truth_rate_hz: 30.0,
             mcap: true,
+            episode_ticks: 0,
         }
     }
 }
@@ -128,6 +134,12 @@ impl ServerConfig {
             bail!(
                 "run.truth_rate_hz must be a rate >= 0 (0: every tick), got {}",
                 run.truth_rate_hz
+            );
+        }
+        if run.episode_ticks == 1 {
+            bail!(
+                "run.episode_ticks must be 0 (one continuing episode) or at least 2 (a first \
+                 and a final observation), got 1"
             );
         }
         if run.flush_every_ticks == 0 || run.segment_ticks == 0 {

@@ -161,6 +161,11 @@ struct ConfigArgs {
     /// Seed of every random draw of the world (and of the agents, in `arena run`).
     #[arg(long)]
     seed: Option<u64>,
+    /// Fixed-length episodes of N ticks (the last one each episode's final, truncated
+    /// observation; every episode's seed derived from --seed); default 0: one continuing
+    /// episode, the paper's protocol (`run.episode_ticks`).
+    #[arg(long, value_name = "N")]
+    episode_ticks: Option<u64>,
     /// Number of robots.
     #[arg(long)]
     robots: Option<usize>,
@@ -202,6 +207,9 @@ impl ConfigArgs {
         }
         if let Some(seed) = self.seed {
             config.sim.seed = seed;
+        }
+        if let Some(n) = self.episode_ticks {
+            config.run.episode_ticks = n;
         }
         if let Some(robots) = self.robots {
             config.sim.robot_count = robots;

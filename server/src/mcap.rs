@@ -397,7 +397,7 @@ pub(crate) mod tests {
         let mut out = Vec::new();
         for tick in 0..ticks {
             let observations: Vec<Observation> = (0..n)
-                .map(|r| crate::observe::observation(&world, r))
+                .map(|r| crate::observe::observation(&world, r, 0, false))
                 .collect();
             let truth: Vec<RobotTruth> = (0..n).map(|r| *world.truth(r)).collect();
             let stamp = crate::observe::tick_stamp(tick, period);
@@ -555,7 +555,7 @@ pub(crate) mod tests {
         let mut recorder =
             McapRecorder::create(dir.path(), &arena_sim::SimConfig::default()).unwrap();
         let observations: Vec<Observation> = (0..2)
-            .map(|r| crate::observe::observation(&world, r))
+            .map(|r| crate::observe::observation(&world, r, 0, false))
             .collect();
         let truth: Vec<RobotTruth> = (0..2).map(|r| *world.truth(r)).collect();
         let record = |recorder: &mut McapRecorder, tick| {

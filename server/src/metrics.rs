@@ -86,13 +86,14 @@ impl Metrics {
         })
     }
 
-    /// Adds tick `tick`: its events, each robot's ground-truth reward after the action, and the
-    /// reward each agent reported (if it did).
+    /// Adds tick `tick`: its events, each robot's ground-truth reward after the action (none at
+    /// an episode's last tick, whose action was not applied), and the reward each agent
+    /// reported (if it did).
     pub fn record_tick(
         &mut self,
         tick: u64,
         events: &StepEvents,
-        truth_rewards: &[f64],
+        truth_rewards: Option<&[f64]>,
         agent_rewards: &[Option<f64>],
     ) -> Result<()> {
         for trigger in &events.reflex_triggers {
@@ -114,7 +115,9 @@ impl Metrics {
             }
         }
         for (robot, seg) in self.current.iter_mut().enumerate() {
-            seg.reward.push(truth_rewards[robot]);
+            if let Some(rewards) = truth_rewards {
+                seg.reward.push(rewards[robot]);
+            }
             if let Some(r) = agent_rewards[robot] {
                 seg.agent_reward.push(r);
             }
@@ -213,7 +216,7 @@ mod tests {
                 None => StepEvents::default(),
             };
             let reward = if tick % 2 == 0 { 1.0 } else { -1.0 };
-            m.record_tick(tick, &events, &[reward, 1.0], &[Some(reward), None])
+            m.record_tick(tick, &events, Some(&[reward, 1.0]), &[Some(reward), None])
                 .unwrap();
         }
         let summary = m.finish().unwrap();
@@ -261,7 +264,7 @@ mod tests {
             } else {
                 StepEvents::default()
             };
-            m.record_tick(tick, &events, &[1.0], &[None]).unwrap();
+            m.record_tick(tick, &events, Some(&[1.0]), &[None]).unwrap();
         }
         let s = m.finish().unwrap();
         assert_eq!(

@@ -23,8 +23,9 @@ fn pose(p: &Pose2) -> Pose {
     }
 }
 
-/// Robot `robot`'s observation of the world's current tick.
-pub fn observation(world: &World, robot: usize) -> Observation {
+/// Robot `robot`'s observation of the world's current tick, which belongs to episode `episode`
+/// and is that episode's final, `truncated` one if so (docs/design.md §4.9).
+pub fn observation(world: &World, robot: usize, episode: u32, truncated: bool) -> Observation {
     let config = world.config();
     let tick = world.tick();
     let stamp = tick_stamp(tick, config.period_secs);
@@ -38,6 +39,8 @@ pub fn observation(world: &World, robot: usize) -> Observation {
     Observation {
         header: header(&frame_id),
         tick,
+        episode,
+        truncated,
         scan: LaserScan {
             header: header(&format!("{frame_id}/base_scan")),
             angle_min: 0.0,

@@ -12,7 +12,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use arena_protocol::telemetry::Telemetry;
-use arena_records::{CsvRecord, Reflex, RobotCounters, RunStatus, TelemetryRow, TickRow};
+use arena_records::{
+    CsvRecord, EpisodeRow, Reflex, RobotCounters, RunStatus, TelemetryRow, TickRow,
+};
 use arena_sim::{Body, Command, ReflexState, RobotTruth, StepEvents};
 
 pub use arena_records::{write_json_atomic, RunSummary};
@@ -27,6 +29,9 @@ pub struct Records {
     pending: Vec<u8>,
     telemetry: File,
     telemetry_pending: Vec<u8>,
+    /// `episodes.csv`, created with a run of fixed-length episodes or at the first reset (a
+    /// continuing run without reset has none).
+    episodes: Option<File>,
     metrics: Metrics,
     /// Totals so far; the server updates the counters directly.
     pub summary: RunSummary,
@@ -58,11 +63,12 @@ impl Records {
             config.run.segment_ticks,
             config.run.window_start_tick,
         )?;
-        let records = Records {
+        let mut records = Records {
             dir: dir.to_path_buf(),
             ticks,
             telemetry,
             telemetry_pending: Vec::new(),
+            episodes: None,
             metrics,
             pending: Vec::with_capacity(256 * robot_count * config.run.flush_every_ticks as usize),
             summary: RunSummary::new(
@@ -72,8 +78,34 @@ impl Records {
                 config.run.clock.as_str(),
             ),
         };
+        if config.run.episode_ticks > 0 {
+            records.episodes_file()?;
+        }
         records.write_summary()?;
         Ok(records)
+    }
+
+    /// `episodes.csv`, created (with its header) the first time.
+    fn episodes_file(&mut self) -> Result<&mut File> {
+        if self.episodes.is_none() {
+            let path = self.dir.join("episodes.csv");
+            let mut file = File::create(&path)
+                .with_context(|| format!("cannot create {}", path.display()))?;
+            file.write_all(EpisodeRow::header().as_bytes())?;
+            self.episodes = Some(file);
+        }
+        Ok(self.episodes.as_mut().expect("just created"))
+    }
+
+    /// Appends an ended episode's row to `episodes.csv` at once (episodes are few; a reader
+    /// of a killed run sees every episode that ended).
+    pub fn record_episode(&mut self, row: &EpisodeRow) -> Result<()> {
+        let mut line = Vec::with_capacity(64);
+        row.write_csv(&mut line);
+        let file = self.episodes_file()?;
+        file.write_all(&line)
+            .and_then(|()| file.flush())
+            .context("cannot append to episodes.csv")
     }
 
     /// The run directory.
@@ -82,14 +114,16 @@ impl Records {
     }
 
     /// Records tick `tick`: `before[r]` is robot r's truth at the tick, `commands[r]` what it
-    /// drove with, `events` what happened during the period that followed.
+    /// drove with (at an episode's last tick: what it answered, not applied), `events` what
+    /// happened during the period that followed, `truth_rewards` the server's reward of each
+    /// robot's command (`None` at an episode's last tick).
     pub fn record_tick(
         &mut self,
         tick: u64,
         before: &[RobotTruth],
         commands: &[Command],
         events: &StepEvents,
-        truth_rewards: &[f64],
+        truth_rewards: Option<&[f64]>,
         telemetry: &[Option<(Telemetry, Option<bool>)>],
     ) -> Result<()> {
         let totals = &mut self.summary.events;

@@ -86,7 +86,7 @@ pub struct World {
     touching: Vec<bool>,
     touching_now: Vec<bool>,
     /// Triggers at tick 0 (spawn), reported with the first step.
-    pending_triggers: Vec<ReflexTrigger>,
+    pub(crate) pending_triggers: Vec<ReflexTrigger>,
 }
 
 impl World {
@@ -204,6 +204,29 @@ impl World {
         }
         self.tick += 1;
         self.finish_tick();
+        Ok(events)
+    }
+
+    /// Ends tick `n` with a respawn instead of a step (an episode boundary, docs/design.md
+    /// §4.9): the world becomes exactly what [`World::new`] builds from this world's
+    /// configuration with `seed` (spawn poses, odometry frames, firmware, scans, the RNG
+    /// stream, rapier's state), except that it is at tick `n + 1`. Nothing is simulated in
+    /// `[n, n+1)`: the events returned have no contact and no distance (`f64::INFINITY`), and
+    /// only the triggers still pending from this world's own spawn (a world respawned before
+    /// its first step). On error (a spawn that fails) nothing changes.
+    pub fn respawn(&mut self, seed: u64) -> Result<StepEvents, SimError> {
+        let mut fresh = World::new(SimConfig {
+            seed,
+            ..self.config.clone()
+        })?;
+        fresh.tick = self.tick + 1;
+        let events = StepEvents {
+            tick: self.tick,
+            reflex_triggers: std::mem::take(&mut self.pending_triggers),
+            contacts: Vec::new(),
+            min_robot_distance_m: f64::INFINITY,
+        };
+        *self = fresh;
         Ok(events)
     }
 

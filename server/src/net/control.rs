@@ -27,14 +27,64 @@ impl Server {
                 self.stop_requested = true;
                 r#"{"ok":true,"stopping":true}"#.to_string()
             }
-            ControlOp::Reset => {
-                let _ = query.reply_err("reset is not supported yet").wait();
-                return;
-            }
+            ControlOp::Reset => match self.on_reset(&query) {
+                Ok(reply) => reply,
+                Err(message) => {
+                    tracing::warn!("control/reset refused: {message}");
+                    if let Err(e) = query.reply_err(message).wait() {
+                        tracing::warn!("cannot answer control/reset: {e}");
+                    }
+                    return;
+                }
+            },
         };
         if let Err(e) = query.reply(query.key_expr().clone(), reply).wait() {
             tracing::warn!("cannot answer control/{}: {e}", op.as_str());
         }
+    }
+
+    /// `control/reset` (docs/design.md §4.9): the payload is empty or a JSON object with an
+    /// optional `seed` (a `u64`); the episode ends at the tick being served and the next one
+    /// starts at the next tick. The reply names it, or the error says what is wrong.
+    fn on_reset(&mut self, query: &Query) -> Result<String, String> {
+        #[derive(serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct ResetRequest {
+            seed: Option<u64>,
+        }
+        let payload = query
+            .payload()
+            .map(|p| p.to_bytes().into_owned())
+            .unwrap_or_default();
+        let seed = if payload.iter().all(u8::is_ascii_whitespace) {
+            None
+        } else {
+            serde_json::from_slice::<ResetRequest>(&payload)
+                .map_err(|e| {
+                    format!(
+                        "control/reset: the payload must be empty or JSON like {{\"seed\": 7}} \
+                         (seed an integer in 0..2^64): {e}"
+                    )
+                })?
+                .seed
+        };
+        let tick = self.world.tick();
+        let sim = &self.config.sim;
+        let reply = self.episodes.request_reset(tick, seed, |seed| {
+            arena_sim::World::new(arena_sim::SimConfig {
+                seed,
+                ..sim.clone()
+            })
+            .map(drop)
+            .map_err(|e| format!("seed {seed} cannot spawn: {e}"))
+        })?;
+        tracing::info!(
+            "control/reset: episode {} ends at tick {tick}; episode {} from seed {}",
+            reply.episode - 1,
+            reply.episode,
+            reply.seed
+        );
+        Ok(serde_json::to_string(&reply).expect("a reset reply serialises"))
     }
 
     /// The reply to `control/info`.
@@ -50,6 +100,10 @@ impl Server {
             "clock": self.config.run.clock.as_str(),
             "tick": self.world.tick(),
             "ticks_requested": self.config.run.ticks,
+            "episode": self.episodes.episode,
+            "episode_seed": self.episodes.seed,
+            "episode_first_tick": self.episodes.first_tick,
+            "episode_ticks": self.config.run.episode_ticks,
             "paused": self.paused,
             "attached": self.attached_list(),
             "out_dir": self.records.dir().display().to_string(),

@@ -15,12 +15,14 @@
 //! | `agents` | commands, telemetry and liveliness tokens from agents |
 //! | `command` | [`check_command`]: validation of a command's bytes |
 //! | `control` | the control queryables and `<arena>/status` |
+//! | `episodes` | the current episode, its time limit, the reset asked for (docs/design.md §4.9) |
 //! | `truth` | the ground-truth JSON of `<arena>/truth` |
 
 mod agents;
 pub mod clock;
 mod command;
 mod control;
+mod episodes;
 mod link;
 mod lockstep;
 mod realtime;

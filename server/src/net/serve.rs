@@ -15,6 +15,7 @@ use arena_sim::{Command, World};
 use arena_transport::ConnectArgs;
 
 use super::clock::{SystemClock, TickClock};
+use super::episodes::Episodes;
 use super::link::{Event, Link};
 use super::truth::Watch;
 use crate::config::{ClockMode, ServerConfig};
@@ -69,6 +70,8 @@ pub(super) struct Server {
     pub(super) telemetry: Vec<Option<(Telemetry, Option<bool>)>>,
     /// What watchers are sent, and when.
     pub(super) watch: Watch,
+    /// The current episode, the time limit and any reset asked for.
+    pub(super) episodes: Episodes,
     pub(super) paused: bool,
     pub(super) stop_requested: bool,
     pub(super) started: Instant,
@@ -109,6 +112,11 @@ pub fn listen(opts: ServeOptions) -> Result<Listening> {
     let link = Link::open(&opts.config, &opts.connect)?;
     let robot_count = opts.config.sim.robot_count;
     let truth_rate_hz = opts.config.run.truth_rate_hz;
+    let episodes = Episodes::new(
+        opts.config.sim.seed,
+        opts.config.run.episode_ticks,
+        opts.config.run.ticks,
+    );
     let now = Instant::now();
     let listening = Listening {
         server: Server {
@@ -126,6 +134,7 @@ pub fn listen(opts: ServeOptions) -> Result<Listening> {
             command_bytes: vec![None; robot_count],
             telemetry: vec![None; robot_count],
             watch: Watch::new(robot_count, truth_rate_hz),
+            episodes,
             paused: false,
             stop_requested: false,
             started: now,
@@ -176,6 +185,14 @@ impl Listening {
         };
         // run.mcap first: a summary.json that says the run ended means run.mcap is complete.
         let mcap = server.mcap.take().map(McapRecorder::finish).transpose();
+        if let Some(row) = server
+            .episodes
+            .final_row(server.records.summary.ticks_completed)
+        {
+            if server.episodes.fixed_length() || row.episode > 0 {
+                server.records.record_episode(&row)?;
+            }
+        }
         server.records.finish(status, error, wall_secs)?;
         mcap?;
         server.publish_status(status.as_str());

@@ -20,7 +20,12 @@ impl Server {
         for robot in 0..self.robot_count() {
             let buf = &mut self.obs_bytes[robot];
             buf.clear();
-            let observation = observe::observation(&self.world, robot);
+            let observation = observe::observation(
+                &self.world,
+                robot,
+                self.episodes.episode,
+                self.episodes.truncates_at(self.world.tick()),
+            );
             observation.encode_into(buf);
             put_logged(&self.link.obs[robot], buf.clone());
             if self.mcap.is_some() {
@@ -29,9 +34,10 @@ impl Server {
         }
     }
 
-    /// Steps the world with `commands`, publishes the next tick's observations, then records
-    /// the tick: recording and ground truth happen while the agents compute their next answer,
-    /// off the lockstep critical path.
+    /// Steps the world with `commands` — or, at an episode's last tick, respawns it for the
+    /// next episode without applying them (docs/design.md §4.9) — publishes the next tick's
+    /// observations, then records the tick: recording and ground truth happen while the agents
+    /// compute their next answer, off the lockstep critical path.
     pub(super) fn advance(&mut self, commands: &[Command]) -> Result<()> {
         let tick = self.world.tick();
         let stamp = observe::tick_stamp(tick, self.config.sim.period_secs);
@@ -47,10 +53,27 @@ impl Server {
         let before: Vec<RobotTruth> = (0..self.robot_count())
             .map(|r| *self.world.truth(r))
             .collect();
-        let events = self
-            .world
-            .step(commands)
-            .context("simulation step failed")?;
+        let boundary = self.episodes.boundary(tick);
+        let events = match boundary {
+            None => self
+                .world
+                .step(commands)
+                .context("simulation step failed")?,
+            Some((end, seed)) => {
+                let events = self
+                    .world
+                    .respawn(seed)
+                    .with_context(|| format!("cannot respawn the world from seed {seed}"))?;
+                let ended = self.episodes.begin_next(tick, end, seed);
+                tracing::info!(
+                    "episode {} ended at tick {tick} ({end}); episode {} from seed {seed}",
+                    ended.episode,
+                    self.episodes.episode
+                );
+                self.records.record_episode(&ended)?;
+                events
+            }
+        };
         self.commands.iter_mut().for_each(|c| *c = None);
         let command_bytes: Vec<Option<Vec<u8>>> =
             self.command_bytes.iter_mut().map(Option::take).collect();
@@ -66,17 +89,26 @@ impl Server {
             let truth = self.watch.message(&self.config.sim, tick, &before, &events);
             put_logged(&self.link.truth, truth.encode());
         }
-        // The same reward function the agents use, on the noiseless ground truth.
+        // The same reward function the agents use, on the noiseless ground truth; none at an
+        // episode's last tick, whose command was not applied.
         let reward = arena_core::RewardConfig {
             collision_threshold_m: self.config.run.reward_collision_m,
             near_threshold_m: self.config.run.reward_near_m,
             ..arena_core::RewardConfig::default()
         };
-        let truth_rewards: Vec<f64> = (0..self.robot_count())
-            .map(|r| reward.reward(self.world.truth(r).frontal_min_m))
-            .collect();
-        self.records
-            .record_tick(tick, &before, commands, &events, &truth_rewards, &telemetry)?;
+        let truth_rewards: Option<Vec<f64>> = boundary.is_none().then(|| {
+            (0..self.robot_count())
+                .map(|r| reward.reward(self.world.truth(r).frontal_min_m))
+                .collect()
+        });
+        self.records.record_tick(
+            tick,
+            &before,
+            commands,
+            &events,
+            truth_rewards.as_deref(),
+            &telemetry,
+        )?;
         if let Some(mcap) = &mut self.mcap {
             mcap.record_tick(&TickRecord {
                 tick,
