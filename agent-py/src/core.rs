@@ -533,6 +533,11 @@ impl PyCrLedger {
     fn after_action(&mut self, cr: Option<f64>) {
         self.inner.after_action(cr);
     }
+
+    /// At an episode boundary: drops what is held or pending (`CrLedger::end_episode`).
+    fn end_episode(&mut self) {
+        self.inner.end_episode();
+    }
 }
 
 /// `arena_core::condition_on_action`: a copy of `window` (float32 `[n, 8]`) whose rows but the last take

@@ -54,6 +54,20 @@ impl PyObservation {
         self.inner.tick
     }
 
+    /// The episode this observation belongs to (0 from the run's start, one more at each new
+    /// episode).
+    #[getter]
+    fn episode(&self) -> u32 {
+        self.inner.episode
+    }
+
+    /// Whether this is the final observation of an episode cut by its time limit (its answer
+    /// is not applied; the next tick starts the next episode).
+    #[getter]
+    fn truncated(&self) -> bool {
+        self.inner.truncated
+    }
+
     /// Header stamp as `(sec, nanosec)`.
     #[getter]
     fn stamp(&self) -> (i32, u32) {

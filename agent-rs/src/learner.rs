@@ -122,6 +122,8 @@ pub struct Learner {
     last_draw: f64,
     decisions: u64,
     last_tick: Option<u64>,
+    /// The episode of the last observation (docs/design.md §4.9).
+    episode: Option<u32>,
 }
 
 /// `value` as the JSON a record holds: through its text, so that an `f32` is the number it
@@ -230,10 +232,29 @@ impl Learner {
             last_draw: 0.0,
             decisions: 0,
             last_tick: None,
+            episode: None,
         })
     }
 
+    /// At the first observation of a new episode (the world respawned): no transition spans
+    /// the boundary, self-identification bootstraps again (the odometry restarted), the LSTM
+    /// window starts empty and the Cr held or pending is dropped. The weights, the replay
+    /// buffer and k_t's count carry on. Returns whether this observation starts an episode
+    /// after another.
+    fn begin_episode_if_new(&mut self, obs: &Observation) -> bool {
+        let new = self.episode.is_some_and(|e| e != obs.episode);
+        if new {
+            self.previous = None;
+            self.identifier.reset();
+            self.history.clear();
+            self.ledger.end_episode();
+        }
+        self.episode = Some(obs.episode);
+        new
+    }
+
     fn decide(&mut self, obs: &Observation) -> Result<Decision> {
+        let episode_start = self.begin_episode_if_new(obs);
         let scan = &obs.scan.ranges;
         let odom = pose2(&obs.odom.pose.pose);
         let twist = &obs.odom.twist.twist;
@@ -261,7 +282,9 @@ impl Learner {
         }
         self.last_tick = Some(obs.tick);
         self.history.push(&row);
-        if let Some(recorder) = &mut self.recorder {
+        // No row at an episode's first tick (after the first episode): the dataset's windows
+        // never span a tick gap, so none spans a respawn.
+        if let (Some(recorder), false) = (&mut self.recorder, episode_start) {
             recorder.write_row(&row)?;
         }
         let mut telemetry = Telemetry {

@@ -372,6 +372,13 @@ impl<T> CrLedger<T> {
         }
     }
 
+    /// At an episode boundary (docs/design.md §4.9): drops what is held or pending, as at the
+    /// end of a run — its Cr would come from the next episode's respawned positions.
+    pub fn end_episode(&mut self) {
+        self.held = None;
+        self.pending_cr = None;
+    }
+
     /// At tick t, after choosing a_t: the Cr predicted for a_t (`lstm` + `chosen_action`; `None`
     /// without a full window, then that transition gets 0). Ignored for the other combinations.
     pub fn after_action(&mut self, cr: Option<f64>) {

@@ -45,6 +45,12 @@ class Observation:
     @property
     def tick(self) -> int: ...
     @property
+    def episode(self) -> int:
+        """The episode (0 from the run's start, +1 at each new episode)."""
+    @property
+    def truncated(self) -> bool:
+        """The final observation of an episode cut by its time limit (answer not applied)."""
+    @property
     def stamp(self) -> tuple[int, int]:
         """Header stamp ``(sec, nanosec)``."""
     @property
@@ -288,6 +294,8 @@ class CrLedger:
     def settle(self, cr_now: float | None, formed: object | None) -> tuple[Any, float] | None:
         """At tick t before the action: (transition, Cr) to store now, or None."""
     def after_action(self, cr: float | None) -> None: ...
+    def end_episode(self) -> None:
+        """At an episode boundary: drops what is held or pending."""
 
 def condition_on_action(window: _F32, v_mps: float, omega_radps: float) -> _F32:
     """A copy of a float32 window [n, 8]: rows but the last take the next row's (v, ω), the

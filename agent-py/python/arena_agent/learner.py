@@ -173,8 +173,23 @@ class Learner:
         self.last_draw = 0.0
         self.decisions = 0
         self.last_tick: int | None = None
+        self.episode: int | None = None
+
+    def _begin_episode_if_new(self, obs: Observation) -> bool:
+        """``Learner::begin_episode_if_new``: at the first observation of a new episode, no
+        transition spans the boundary, identification bootstraps again, the LSTM window starts
+        empty and the Cr held or pending is dropped."""
+        new = self.episode is not None and self.episode != obs.episode
+        if new:
+            self.previous = None
+            self.identifier.reset()
+            self.history.clear()
+            self.ledger.end_episode()
+        self.episode = obs.episode
+        return new
 
     def decide(self, obs: Observation) -> Decision:
+        episode_start = self._begin_episode_if_new(obs)
         scan = obs.ranges
         odom = obs.odom_pose
         v_mps, omega_radps = obs.odom_twist
@@ -188,7 +203,8 @@ class Learner:
             self.history.clear()
         self.last_tick = obs.tick
         self.history.push(row)
-        if self.recorder is not None:
+        # No row at an episode's first tick (after the first): no LSTM window spans a respawn.
+        if self.recorder is not None and not episode_start:
             self.recorder.write_row(row)
         telemetry: dict = {"self_index": me.self_index}
         # Cr before the action: the LSTM's (lstm + previous_action) or this tick's observed
