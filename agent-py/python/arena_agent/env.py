@@ -1,20 +1,32 @@
 """``RobotEnv``: a Gymnasium environment for *one* robot of a live Arena server.
 
 The other robots are other processes (Rust or Python agents), as in the paper; the server runs
-the world in lockstep and waits for this robot's command every tick, so an episode is the run
-itself. Over the Zenoh link of :mod:`arena_agent.link`:
+the world in lockstep and waits for this robot's command every tick. Over the Zenoh link of
+:mod:`arena_agent.link`:
 
 * ``reset()`` attaches (the first time) and returns the observation of the tick that awaits a
-  command — the same tick again if no step was made since;
-* ``step(action)`` answers that tick with angular speed ``ACTIONS_RADPS[action]`` at the linear
-  speed, waits for the next tick and returns its state, the reward R of the action (from the new
-  scan), ``terminated=False`` (a robot never leaves the arena) and ``truncated=True`` once the
-  server has finished.
+  command — the same tick again if no step was made since: in the paper's continuing protocol
+  the episode is the run, and one robot cannot end the arena's episode by itself;
+* ``reset(seed=s)`` (or ``options={"reset_arena": True}``, with the seed the server derives)
+  asks the server for a new episode of the **whole arena** (:func:`arena_agent.control.reset`:
+  every robot respawns) and returns its first observation; with the same seed and the same
+  actions of every robot the episode is the same, observation for observation, in lockstep;
+* ``reset(options={"episode": info})`` waits for an episode someone else asked for (``info``, an
+  :class:`~arena_agent.control.EpisodeInfo`: a ParallelEnv asks once for every robot);
+* after a ``step`` that returned ``truncated=True`` at the end of a fixed-length episode
+  (``arena serve --episode-ticks N``), ``reset()`` returns the first observation of the next
+  episode (the server's seed for it, unless a seed is given);
+* ``step(action)`` answers the current tick with angular speed ``ACTIONS_RADPS[action]`` at the
+  linear speed, waits for the next tick and returns its state, the reward R of the action (from
+  the new scan), ``terminated=False`` (nothing inside this MDP ends it: a robot never leaves the
+  arena, a collision only fires its reflex) and ``truncated=True`` when that observation is the
+  final one of a fixed-length episode (its time limit) or the server has finished; then call
+  ``reset()``.
 
 The observation is the DQN's 11-variable normalised state, and the reward the paper's R, both
 computed by the Rust core (self-identification in the anonymous pose list included), exactly as
-the Rust agent computes them. ``info`` holds the tick, the identification and the raw
-:class:`~arena_agent._native.Observation`.
+the Rust agent computes them. ``info`` holds the tick, the episode, the identification and the
+raw :class:`~arena_agent._native.Observation`.
 
 The environment is registered as ``arena_agent/Robot-v0`` with ``nondeterministic=True``: what it
 returns depends on the other agents and on when the call is made, not only on the seed.
@@ -40,6 +52,8 @@ from arena_agent._native import (
     action_angular_radps,
     build_state,
 )
+from arena_agent import control
+from arena_agent.control import EpisodeInfo
 from arena_agent.link import Action, Link, ServerGone
 from arena_agent.transport import ConnectArgs
 
@@ -96,16 +110,25 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
         self._pending: tuple[Observation, np.ndarray, dict[str, Any]] | None = None
         self._last_cmd: tuple[int, bytes] | None = None
         self._server_gone = False
+        self._episode: int | None = None
+        # The episode that ended (its final observation was returned by step()): step() is
+        # refused until reset() returns the first observation of the next one.
+        self._ended_episode: int | None = None
 
     # ------------------------------------------------------------------------------ internals
 
     def _perceive(self, obs: Observation) -> tuple[np.ndarray, dict[str, Any]]:
+        if self._episode is not None and obs.episode != self._episode:
+            # A respawn: the odometry restarted from the new spawn pose.
+            self._identifier.reset()
+        self._episode = obs.episode
         scan, poses = obs.ranges, obs.poses
         me = self._identifier.identify(obs.odom_pose, scan, poses)
         v_mps, _ = obs.odom_twist
         state = build_state(self._state_config, v_mps, scan, poses, me.self_index)
         info = {
             "tick": obs.tick,
+            "episode": obs.episode,
             "self_index": me.self_index,
             "self_pose": me.self_pose,
             "identification": me.method,
@@ -137,10 +160,41 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
 
     # -------------------------------------------------------------------------------- the API
 
+    def _answer_unapplied(self, obs: Observation) -> None:
+        """Answers ``obs`` with a standstill: an observation whose episode is ending (its answer
+        is not applied) still needs one, as every tick does in lockstep."""
+        assert self._link is not None
+        cmd = self._link.send(obs, Action(0.0, 0.0))
+        self._last_cmd = (obs.tick, cmd)
+
+    def _await_episode(self, episode: int) -> Observation:
+        """Answers the pending observation and those of earlier episodes with standstills until
+        the first observation of ``episode`` (or a later one) arrives, and returns it."""
+        assert self._pending is not None
+        obs = self._pending[0]
+        while obs.episode < episode:
+            self._answer_unapplied(obs)
+            nxt = self._next_observation(obs.tick)
+            if nxt is None:
+                raise RuntimeError(
+                    f"robot {self.robot}: the server finished before episode {episode} began"
+                )
+            obs = nxt
+        return obs
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """See the module docs. ``options``: ``reset_arena`` (bool, default ``seed is not
+        None``): ask the server for a new episode of the whole arena; ``episode``
+        (:class:`~arena_agent.control.EpisodeInfo`, or its number): wait for that one, asked by
+        someone else.
+        """
         super().reset(seed=seed)
+        options = options or {}
+        unknown = set(options) - {"reset_arena", "episode"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)} (reset_arena, episode)")
         if self._link is None:
             self._link = Link(self.robot, self.connect, self.wait_server_secs)
         if self._pending is None:
@@ -149,12 +203,30 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
                 raise RuntimeError(f"robot {self.robot}: the server finished before reset")
             state, info = self._perceive(obs)
             self._pending = (obs, state, info)
+        target: int | None = None
+        if "episode" in options:
+            asked_for = options["episode"]
+            target = asked_for.episode if isinstance(asked_for, EpisodeInfo) else int(asked_for)
+        elif options.get("reset_arena", seed is not None):
+            asked = control.reset(seed=seed, session=self._link.session, prefix=self.connect.prefix)
+            target = asked.episode
+        elif self._ended_episode is not None:
+            target = self._ended_episode + 1
+        if target is not None and self._pending[0].episode < target:
+            obs = self._await_episode(target)
+            state, info = self._perceive(obs)
+            self._pending = (obs, state, info)
+        self._ended_episode = None
         obs, state, info = self._pending
         return state.copy(), {**info, "observation": obs}
 
     def step(self, action: np.int64 | int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._pending is None or self._link is None:
             raise RuntimeError("call reset() before step()")
+        if self._ended_episode is not None:
+            raise RuntimeError(
+                f"robot {self.robot}: the episode ended (truncated); call reset() before step()"
+            )
         obs, state, info = self._pending
         if self._server_gone:
             return state.copy(), 0.0, False, True, {**info, "observation": obs}
@@ -166,16 +238,28 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
         nxt = self._next_observation(obs.tick)
         if nxt is None:
             return state.copy(), 0.0, False, True, {**info, "observation": obs}
+        if nxt.episode != obs.episode:
+            # The arena was reset by someone else at this tick: obs was the final observation of
+            # its episode (our action was not applied) and nxt is the first of the next one,
+            # which reset() returns.
+            nxt_state, nxt_info = self._perceive(nxt)
+            self._pending = (nxt, nxt_state, nxt_info)
+            self._ended_episode = obs.episode
+            return state.copy(), 0.0, False, True, {**info, "observation": obs}
         reward = self._reward.reward_for_scan(nxt.ranges)
         state, info = self._perceive(nxt)
         self._pending = (nxt, state, info)
-        return state.copy(), float(reward), False, False, {**info, "observation": nxt}
+        # The final observation of a fixed-length episode: Gymnasium's time-limit truncation.
+        if nxt.truncated:
+            self._ended_episode = nxt.episode
+        return state.copy(), float(reward), False, nxt.truncated, {**info, "observation": nxt}
 
     def close(self) -> None:
         if self._link is not None:
             self._link.close()
             self._link = None
         self._pending = None
+        self._ended_episode = None
 
 
 gym.register(ENV_ID, entry_point="arena_agent.env:RobotEnv", nondeterministic=True)
