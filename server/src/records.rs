@@ -89,8 +89,8 @@ impl Records {
     fn episodes_file(&mut self) -> Result<&mut File> {
         if self.episodes.is_none() {
             let path = self.dir.join("episodes.csv");
-            let mut file = File::create(&path)
-                .with_context(|| format!("cannot create {}", path.display()))?;
+            let mut file =
+                File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
             file.write_all(EpisodeRow::header().as_bytes())?;
             self.episodes = Some(file);
         }

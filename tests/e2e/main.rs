@@ -2,6 +2,7 @@
 //! on loopback. Every wait is bounded; every process is killed by PID if a test fails.
 
 mod distributed;
+mod episodes;
 mod faults;
 mod learning;
 mod lockstep;

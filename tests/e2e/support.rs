@@ -62,8 +62,19 @@ pub fn start_agent(port: u16, robot: usize, seed: u64, log_dir: &Path, tag: &str
 
 /// Sends a control query and returns the JSON reply.
 pub fn control(session: &zenoh::Session, op: ControlOp) -> Result<serde_json::Value> {
+    control_with(session, op, "")
+}
+
+/// Sends a control query with `payload` and returns the JSON reply; an error reply is an `Err`
+/// carrying the server's message.
+pub fn control_with(
+    session: &zenoh::Session,
+    op: ControlOp,
+    payload: &str,
+) -> Result<serde_json::Value> {
     let replies = session
         .get(keys::control(keys::DEFAULT_PREFIX, op))
+        .payload(payload)
         .timeout(Duration::from_secs(5))
         .wait()
         .map_err(|e| anyhow!("control query: {e}"))?;
@@ -72,9 +83,9 @@ pub fn control(session: &zenoh::Session, op: ControlOp) -> Result<serde_json::Va
         .map_err(|e| anyhow!("no reply to control/{}: {e}", op.as_str()))?;
     let sample = reply.result().map_err(|e| {
         anyhow!(
-            "control/{} failed: {:?}",
+            "control/{} failed: {}",
             op.as_str(),
-            e.payload().to_bytes()
+            String::from_utf8_lossy(&e.payload().to_bytes())
         )
     })?;
     Ok(serde_json::from_slice(&sample.payload().to_bytes())?)

@@ -189,17 +189,26 @@ mod tests {
         // Joined by a request without a seed or with the same one; another seed is refused.
         assert_eq!(e.request_reset(10, None, spawns), Ok(reply));
         assert_eq!(e.request_reset(10, Some(7), spawns), Ok(reply));
-        assert!(e.request_reset(10, Some(8), spawns).unwrap_err().contains("seed 8"));
+        assert!(e
+            .request_reset(10, Some(8), spawns)
+            .unwrap_err()
+            .contains("seed 8"));
         assert_eq!(e.boundary(10), Some((EpisodeEnd::Reset, 7)));
         let row = e.begin_next(10, EpisodeEnd::Reset, 7);
-        assert_eq!((row.episode, row.seed, row.first_tick, row.last_tick), (0, 5, 0, 10));
+        assert_eq!(
+            (row.episode, row.seed, row.first_tick, row.last_tick),
+            (0, 5, 0, 10)
+        );
         assert_eq!((e.episode, e.seed, e.first_tick), (1, 7, 11));
         assert_eq!(e.boundary(11), None);
         // Without a seed: derived from the run seed and the episode number.
         let reply = e.request_reset(20, None, spawns).unwrap();
         assert_eq!(reply.seed, derive_seed(5, SeedPurpose::Episode, 2));
         let row = e.final_row(30).unwrap();
-        assert_eq!((row.episode, row.last_tick, row.end), (1, 29, EpisodeEnd::RunEnd));
+        assert_eq!(
+            (row.episode, row.last_tick, row.end),
+            (1, 29, EpisodeEnd::RunEnd)
+        );
     }
 
     #[test]
@@ -209,7 +218,10 @@ mod tests {
         for tick in 0..10 {
             if let Some((end, seed)) = e.boundary(tick) {
                 assert_eq!(end, EpisodeEnd::Truncated);
-                assert_eq!(seed, derive_seed(5, SeedPurpose::Episode, u64::from(e.episode) + 1));
+                assert_eq!(
+                    seed,
+                    derive_seed(5, SeedPurpose::Episode, u64::from(e.episode) + 1)
+                );
                 ends.push(e.begin_next(tick, end, seed).last_tick);
             }
         }
@@ -229,7 +241,10 @@ mod tests {
     #[test]
     fn bad_requests_are_refused_and_change_nothing() {
         let mut e = Episodes::new(5, 0, 100);
-        assert!(e.request_reset(99, None, spawns).unwrap_err().contains("last"));
+        assert!(e
+            .request_reset(99, None, spawns)
+            .unwrap_err()
+            .contains("last"));
         assert!(e
             .request_reset(3, Some(1), |_| Err("no room".into()))
             .unwrap_err()

@@ -5,7 +5,7 @@ mod determinism;
 mod lidar_world;
 mod odometry;
 mod reflex_robots;
-mod respawn;
 mod reflex_wall;
+mod respawn;
 mod shuffle;
 mod support;

@@ -41,7 +41,11 @@ fn respawn_is_a_fresh_world_of_that_seed_at_the_next_tick() {
     assert_eq!(world.config().seed, 7);
 
     let mut fresh = World::new(config(7)).unwrap();
-    assert_eq!(state(&world), state(&fresh), "state right after the respawn");
+    assert_eq!(
+        state(&world),
+        state(&fresh),
+        "state right after the respawn"
+    );
     assert_eq!(world.shuffled_ids(), fresh.shuffled_ids());
     // And it stays the same world under the same commands (contacts and reflexes included).
     let mut triggers = 0;
@@ -51,7 +55,11 @@ fn respawn_is_a_fresh_world_of_that_seed_at_the_next_tick() {
         let b = fresh.step(&cmds).unwrap();
         a.tick -= 151;
         assert_eq!(a, b, "events {tick} ticks after the respawn");
-        assert_eq!(state(&world), state(&fresh), "{tick} ticks after the respawn");
+        assert_eq!(
+            state(&world),
+            state(&fresh),
+            "{tick} ticks after the respawn"
+        );
         triggers += b.reflex_triggers.len();
     }
     assert!(triggers > 0, "a trivial comparison: no reflex fired");
