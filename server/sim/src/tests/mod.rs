@@ -6,5 +6,6 @@ mod lidar_world;
 mod odometry;
 mod reflex_robots;
 mod reflex_wall;
+mod respawn;
 mod shuffle;
 mod support;
