@@ -108,7 +108,7 @@ def test_rosbags_messages_decode_with_ours(store) -> None:
         twist=t["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)),
     )
     obs = t["arena_msgs/msg/Observation"](
-        header=header, tick=41, scan=scan, odom=odom,
+        header=header, tick=41, episode=6, truncated=True, scan=scan, odom=odom,
         poses=t["geometry_msgs/msg/PoseArray"](header=header, poses=poses),
     )
     cases = [
@@ -121,6 +121,7 @@ def test_rosbags_messages_decode_with_ours(store) -> None:
         assert aa.encode_from_json(typename, aa.decode_to_json(typename, raw)) == raw
     decoded = aa.Observation.decode(bytes(store.serialize_cdr(obs, "arena_msgs/msg/Observation")))
     assert decoded.tick == 41 and decoded.stamp == (41, 123_456_789)
+    assert (decoded.episode, decoded.truncated) == (6, True)
     assert decoded.ranges.dtype == np.float32
     assert np.array_equal(decoded.ranges, scan.ranges)
     assert decoded.odom_twist == (0.21, -0.15)
@@ -180,7 +181,7 @@ def test_keys_are_the_rust_keys() -> None:
     assert keys.robot_of("arena", "arena/robot_01/obs") is None
     with pytest.raises(ValueError):
         keys.validate_prefix("a//b")
-    assert aa.PROTOCOL_VERSION == 1
+    assert aa.PROTOCOL_VERSION == 2
 
 
 def test_the_stub_declares_every_native_name() -> None:
