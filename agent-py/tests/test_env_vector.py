@@ -24,10 +24,10 @@ def robot_env(robot: int, ep: str) -> RobotEnv:
     return RobotEnv(robot=robot, connect=ConnectArgs.loopback(Role.AGENT, ep), wait_server_secs=20)
 
 
-def run_to_the_end(envs: gym.vector.VectorEnv) -> dict:
-    """Steps every sub-environment until all are truncated (the servers finished); returns the
-    last info of a step that was not."""
-    obs, info = envs.reset(seed=0)
+def run_to_the_end(envs: gym.vector.VectorEnv, seed: int | list[int]) -> dict:
+    """Resets with ``seed`` (a new episode of each arena), then steps every sub-environment until
+    all are truncated (the servers finished); returns the last info of a step that was not."""
+    obs, info = envs.reset(seed=seed)
     assert obs.shape == (envs.num_envs, 11) and obs.dtype == np.float32
     last = info
     for i in range(TICKS + 5):
@@ -93,7 +93,9 @@ def test_async_vector_env_one_sub_environment_per_robot(procs, tmp_path: Path) -
         [lambda k=k: robot_env(k, ep) for k in range(2)], context="spawn"
     )
     try:
-        check_vector_info(run_to_the_end(envs), 2)
+        # One arena: every robot asks for the same episode (an int seed would give sub-env i
+        # the seed s + i, two requests for one tick that the server refuses as conflicting).
+        check_vector_info(run_to_the_end(envs, [7, 7]), 2)
     finally:
         envs.close()
     assert server.wait(30) == 0, server.log_text()
@@ -111,7 +113,7 @@ def test_sync_vector_env_over_two_arenas(procs, tmp_path: Path) -> None:
         procs += [servers[-1], rust_agent(0, ep, tmp_path / f"agent{i}.log", "--policy", "avoid")]
     envs = gym.vector.SyncVectorEnv([lambda ep=ep: robot_env(1, ep) for ep in eps])
     try:
-        check_vector_info(run_to_the_end(envs), 2)
+        check_vector_info(run_to_the_end(envs, 0), 2)
     finally:
         envs.close()
     for i, server in enumerate(servers):

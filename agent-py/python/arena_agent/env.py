@@ -40,8 +40,10 @@ message is lost or written again in Python.
 ``context="spawn"`` or ``"forkserver"`` if the parent has a Zenoh session open, since a fork
 does not copy Zenoh's threads). ``SyncVectorEnv`` steps its sub-environments one after the other,
 so in lockstep it must not hold two robots of one arena (the first would wait for a tick that
-waits for the second's command): it vectorises over arenas (one robot of each). See
-``tests/test_env_vector.py``.
+waits for the second's command): it vectorises over arenas (one robot of each). A vector env
+over robots of one arena resets it with one seed for every robot, ``envs.reset(seed=[s] * n)``:
+an int seed gives sub-environment i the seed s + i, and the server refuses two seeds for one
+tick. See ``tests/test_env_vector.py``.
 
 **Closing.** :meth:`RobotEnv.close` is idempotent, and a forgotten one happens by itself: the
 link's Zenoh session is closed when the environment is garbage collected or, at the latest, when

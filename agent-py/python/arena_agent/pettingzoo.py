@@ -1,0 +1,190 @@
+"""A PettingZoo ``ParallelEnv`` over every robot of one arena.
+
+    from arena_agent.pettingzoo import parallel_env
+    env = parallel_env(robots=2, seed=0)                 # starts its own `arena serve`
+    observations, infos = env.reset(seed=42)
+    while env.agents:
+        actions = {agent: env.action_space(agent).sample() for agent in env.agents}
+        observations, rewards, terminations, truncations, infos = env.step(actions)
+    env.close()
+
+Each agent (``robot_0`` …) is one :class:`~arena_agent.env.RobotEnv`, with **its own Zenoh
+session and keys**: it receives only its own robot's observation, and the no-communication rule
+of the paper holds on the wire as it does between separate agent processes. The robots step in
+parallel, one thread each (in lockstep the server waits for every robot's command before it
+sends anyone the next tick, so they cannot be stepped one after the other).
+
+* ``parallel_env(robots, seed, episode_ticks=…)`` starts its own lockstep ``arena serve`` on a
+  free loopback port (:class:`arena_agent.serve.LocalServer`; its records in ``out_dir``, a
+  temporary directory by default, removed by ``close()``), or, given ``connect``, attaches to a
+  running arena (its robot count from ``control/info``).
+* ``reset(seed=s)`` asks the arena once (:func:`arena_agent.control.reset`) for a new episode
+  from ``s`` (every robot respawns) and has every robot wait for it: two environments reset with
+  the same seed and given the same actions return the same observations, rewards and infos, step
+  for step. ``reset()`` without a seed continues the episode in progress, or, once an episode
+  has ended, returns the first observation of the next one (the server's seed for it).
+  ``options`` other than ``episode`` are ignored.
+* ``step`` returns ``truncated`` for every agent at the end of a fixed-length episode
+  (``episode_ticks``) — then ``agents`` is empty until the next ``reset`` — and ``terminated``
+  never (nothing in this MDP ends an episode). Without ``episode_ticks``, the episode is the
+  paper's continuing run.
+* ``infos[agent]``: the episode, the tick within it, the robot's place in the anonymous pose list
+  and how it was identified — plain values, the same in two environments of the same seed (the
+  arena's absolute tick and the raw observation are not in them).
+"""
+
+from __future__ import annotations
+
+import functools
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from arena_agent import control
+from arena_agent.control import EpisodeInfo
+from arena_agent.env import RobotEnv
+from arena_agent.serve import LocalServer
+from arena_agent.transport import ConnectArgs
+
+
+class ArenaParallelEnv(ParallelEnv[str, np.ndarray, np.int64]):
+    """Every robot of one arena as a PettingZoo ``ParallelEnv`` (see the module docs)."""
+
+    metadata: dict[str, Any] = {"name": "arena_v0", "render_modes": [], "is_parallelizable": True}
+
+    def __init__(
+        self,
+        robots: int = 2,
+        seed: int = 0,
+        *,
+        episode_ticks: int | None = None,
+        connect: ConnectArgs | None = None,
+        out_dir: Path | None = None,
+        ticks: int = 10_000_000,
+        obs_timeout_secs: float = 60.0,
+    ):
+        self._server: LocalServer | None = None
+        self._closed = False
+        if connect is None:
+            self._server = LocalServer(robots, seed, ticks=ticks, episode_ticks=episode_ticks,
+                                       out_dir=out_dir)
+            connect = self._server.connect
+        else:
+            robots = int(control.info(connect)["robot_count"])
+        self.connect = connect
+        self.possible_agents = [f"robot_{k}" for k in range(robots)]
+        self.agents = list(self.possible_agents)
+        self._envs = {
+            agent: RobotEnv(robot=k, connect=connect, obs_timeout_secs=obs_timeout_secs)
+            for k, agent in enumerate(self.possible_agents)
+        }
+        self._pool = ThreadPoolExecutor(max_workers=robots, thread_name_prefix="arena-robot")
+        self._episode_ended = False
+
+    # ------------------------------------------------------------------------- server, spaces
+
+    @functools.lru_cache(maxsize=None)
+    def observation_space(self, agent: str) -> spaces.Space[Any]:
+        return self._envs[agent].observation_space
+
+    @functools.lru_cache(maxsize=None)
+    def action_space(self, agent: str) -> spaces.Space[Any]:
+        return self._envs[agent].action_space
+
+    # -------------------------------------------------------------------------------- the API
+
+    @staticmethod
+    def _info(info: dict[str, Any], first_tick: int) -> dict[str, Any]:
+        return {
+            "episode": int(info["episode"]),
+            "episode_tick": int(info["tick"]) - first_tick,
+            "self_index": int(info["self_index"]),
+            "identification": str(info["identification"]),
+        }
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        options = options or {}
+        episode: EpisodeInfo | int | None = options.get("episode")
+        if seed is not None:
+            # One request for the whole arena; every robot then waits for that episode.
+            episode = control.reset(self.connect, seed=seed)
+        # (No seed after an episode ended: each robot's reset() moves on to the next one.)
+        robot_options = {} if episode is None else {"episode": episode}
+        envs = [self._envs[a] for a in self.possible_agents]
+        results = list(self._pool.map(lambda env: env.reset(options=robot_options), envs))
+        self.agents = list(self.possible_agents)
+        self._episode_ended = False
+        self._first_ticks = {}
+        observations, infos = {}, {}
+        for agent, (state, info) in zip(self.possible_agents, results):
+            self._first_ticks[agent] = self._episode_first_tick(info)
+            observations[agent] = state
+            infos[agent] = self._info(info, self._first_ticks[agent])
+        return observations, infos
+
+    @staticmethod
+    def _episode_first_tick(info: dict[str, Any]) -> int:
+        """The tick the episode of ``info`` began at, as far as this robot saw (its first
+        observation of the episode)."""
+        return int(info["tick"])
+
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        if not self.agents:
+            raise RuntimeError("the episode ended: call reset() before step()")
+        missing = set(self.agents) - set(actions)
+        if missing:
+            raise ValueError(f"no action for {sorted(missing)}: in lockstep every robot acts")
+        envs = [self._envs[a] for a in self.agents]
+        results = list(self._pool.map(lambda e, a: e.step(actions[a]), envs, self.agents))
+        observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
+        for agent, (state, reward, terminated, truncated, info) in zip(self.agents, results):
+            observations[agent] = state
+            rewards[agent] = float(reward)
+            terminations[agent] = bool(terminated)
+            truncations[agent] = bool(truncated)
+            infos[agent] = self._info(info, self._first_ticks[agent])
+        if any(terminations.values()) or any(truncations.values()):
+            self.agents = []
+            self._episode_ended = True
+        return observations, rewards, terminations, truncations, infos
+
+    def close(self) -> None:
+        """Closes every robot's session, then stops the server this environment started (by its
+        PID) and removes its temporary records. Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        for env in getattr(self, "_envs", {}).values():
+            env.close()
+        pool = getattr(self, "_pool", None)
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+        if self._server is not None:
+            self._server.stop()
+            self._server = None
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+def parallel_env(robots: int = 2, seed: int = 0, **kwargs: Any) -> ArenaParallelEnv:
+    """An :class:`ArenaParallelEnv` of ``robots`` robots (see the module docs for ``kwargs``:
+    ``episode_ticks``, ``connect``, ``out_dir``, ``ticks``, ``obs_timeout_secs``)."""
+    return ArenaParallelEnv(robots, seed, **kwargs)

@@ -1,0 +1,121 @@
+"""A local ``arena serve`` for Python programs: started on a free loopback port, stopped (by its
+PID, with Ctrl-C's signal, so its records are complete) when done; optionally with Rust agents
+(``arena-agent`` processes) driving some of its robots.
+
+    with LocalServer(robots=2, seed=0, episode_ticks=200, agents={1: "random"}) as server:
+        env = RobotEnv(robot=0, connect=server.connect)   # robot 1 is driven by arena-agent
+
+The executables are found by :func:`arena_agent.binaries.find`.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+from types import TracebackType
+
+from arena_agent import binaries
+from arena_agent.transport import ConnectArgs
+
+#: The most a started server may take to say where it listens.
+START_SECS = 30.0
+
+
+class LocalServer:
+    """A lockstep ``arena serve`` of ``robots`` robots on ``tcp/127.0.0.1:<free port>``.
+
+    ``out_dir``: its records (default: a temporary directory, removed by :meth:`stop`);
+    ``episode_ticks``: fixed-length episodes (``--episode-ticks``); ``agents``: robots driven
+    by an ``arena-agent`` process of the given policy (``random``, ``straight``, ``avoid``,
+    ``dqn``), seeded ``seed + robot``; ``extra_args``: more flags of ``arena serve``.
+    :attr:`connect` is what a client passes to reach it."""
+
+    def __init__(
+        self,
+        robots: int = 2,
+        seed: int = 0,
+        *,
+        ticks: int = 10_000_000,
+        episode_ticks: int | None = None,
+        out_dir: Path | None = None,
+        agents: dict[int, str] | None = None,
+        extra_args: tuple[str, ...] = (),
+    ):
+        self.agents: list[subprocess.Popen[bytes]] = []
+        self._tmp: tempfile.TemporaryDirectory[str] | None = None
+        if out_dir is None:
+            self._tmp = tempfile.TemporaryDirectory(prefix="arena-serve-")
+            out_dir = Path(self._tmp.name) / "run"
+        self.out_dir = out_dir
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        self.log_path = out_dir.parent / f"{out_dir.name}.serve.log"
+        args = [str(binaries.find("arena")), "serve", "--robots", str(robots), "--seed",
+                str(seed), "--ticks", str(ticks), "--listen", "tcp/127.0.0.1:0", "--no-mcap",
+                "--out", str(out_dir), *extra_args]
+        if episode_ticks is not None:
+            args += ["--episode-ticks", str(episode_ticks)]
+        self._log = open(self.log_path, "wb")
+        self.process: subprocess.Popen[bytes] | None = subprocess.Popen(
+            args, stdout=self._log, stderr=subprocess.STDOUT)
+        endpoint = self._endpoint()
+        self.connect = ConnectArgs(connect=[endpoint])
+        for robot, policy in sorted((agents or {}).items()):
+            self.agents.append(subprocess.Popen(
+                [str(binaries.find("arena-agent")), "--robot", str(robot), "--policy", policy,
+                 "--seed", str(seed + robot), "--connect", endpoint],
+                stdout=self._log, stderr=subprocess.STDOUT))
+
+    def _endpoint(self) -> str:
+        deadline = time.monotonic() + START_SECS
+        text = ""
+        while time.monotonic() < deadline:
+            text = self.log_path.read_text(errors="replace")
+            for line in text.splitlines():
+                if "listening on " in line:
+                    return line.split("listening on ", 1)[1].split(",")[0].strip()
+            if self.process is not None and self.process.poll() is not None:
+                break
+            time.sleep(0.02)
+        self.stop()
+        raise RuntimeError(f"arena serve did not start ({self.log_path}):\n{text[-2000:]}")
+
+    def stop(self, timeout_secs: float = 10.0) -> None:
+        """Stops the server (SIGINT, then SIGKILL after ``timeout_secs``) and the agents it
+        started (which leave when the server's final status says so, else are killed), and
+        removes a temporary records directory. Idempotent."""
+        if self.process is not None:
+            if self.process.poll() is None:
+                self.process.send_signal(signal.SIGINT)
+                try:
+                    self.process.wait(timeout=timeout_secs)
+                except subprocess.TimeoutExpired:
+                    self.process.kill()
+                    self.process.wait(timeout=timeout_secs)
+            self.process = None
+            for agent in self.agents:
+                try:
+                    agent.wait(timeout=timeout_secs)
+                except subprocess.TimeoutExpired:
+                    agent.kill()
+                    agent.wait(timeout=timeout_secs)
+            self.agents = []
+            self._log.close()
+        if self._tmp is not None:
+            self._tmp.cleanup()
+            self._tmp = None
+
+    def __enter__(self) -> LocalServer:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, value: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.stop()
+
+    def __del__(self) -> None:
+        try:
+            self.stop()
+        except Exception:
+            pass
