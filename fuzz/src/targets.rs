@@ -1,6 +1,7 @@
 //! The decoders the network reaches, each with its seeds (real messages).
 
 use arena_protocol::cdr::CdrMessage;
+use arena_protocol::control::ResetRequest;
 use arena_protocol::msg::{
     Clock, LaserScan, Observation, Odometry, PoseArray, TFMessage, TransformStamped, TwistStamped,
 };
@@ -122,6 +123,25 @@ pub const TARGETS: &[Target] = &[
         name: "telemetry",
         seeds: telemetry_seeds,
         run: |bytes| Telemetry::decode(bytes).is_ok(),
+        json: true,
+    },
+    Target {
+        name: "control_reset",
+        seeds: || {
+            vec![
+                ResetRequest { seed: Some(7) }.encode(),
+                ResetRequest::default().encode(),
+                Vec::new(),
+            ]
+        },
+        run: |bytes| match ResetRequest::decode(bytes) {
+            Ok(request) => {
+                let again = ResetRequest::decode(&request.encode()).expect("re-encodes");
+                assert_eq!(again, request, "a decoded reset request round-trips");
+                true
+            }
+            Err(_) => false,
+        },
         json: true,
     },
     Target {

@@ -34,6 +34,7 @@
 #![warn(missing_docs)]
 
 pub mod cdr;
+pub mod control;
 pub mod keys;
 pub mod msg;
 pub mod schema;

@@ -47,27 +47,13 @@ impl Server {
     /// optional `seed` (a `u64`); the episode ends at the tick being served and the next one
     /// starts at the next tick. The reply names it, or the error says what is wrong.
     fn on_reset(&mut self, query: &Query) -> Result<String, String> {
-        #[derive(serde::Deserialize)]
-        #[serde(deny_unknown_fields)]
-        struct ResetRequest {
-            seed: Option<u64>,
-        }
         let payload = query
             .payload()
             .map(|p| p.to_bytes().into_owned())
             .unwrap_or_default();
-        let seed = if payload.iter().all(u8::is_ascii_whitespace) {
-            None
-        } else {
-            serde_json::from_slice::<ResetRequest>(&payload)
-                .map_err(|e| {
-                    format!(
-                        "control/reset: the payload must be empty or JSON like {{\"seed\": 7}} \
-                         (seed an integer in 0..2^64): {e}"
-                    )
-                })?
-                .seed
-        };
+        let seed = arena_protocol::control::ResetRequest::decode(&payload)
+            .map_err(|e| format!("control/reset: {e}"))?
+            .seed;
         let tick = self.world.tick();
         let sim = &self.config.sim;
         let reply = self.episodes.request_reset(tick, seed, |seed| {
