@@ -296,7 +296,11 @@ pub fn agent_seed(seed: u64, robot: usize) -> u64 {
     derive_seed(seed, SeedPurpose::Agent, robot as u64)
 }
 
-/// Runs the experiment; returns when the server is done and the agents have exited.
+/// How long `run` waits for the server to stop once asked to before it gives up on it.
+const STOP_GRACE: Duration = Duration::from_secs(30);
+
+/// Runs the experiment; returns when the server is done and the agents have exited (or fails
+/// [`STOP_GRACE`] after it was asked to stop, if the server does not).
 pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
     if opts.connect.listen.is_empty() {
         opts.connect.listen = vec![LOOPBACK_ANY_PORT.to_string()];
@@ -341,6 +345,7 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
         .expect("valid template"),
     );
     let mut agent_failure = None;
+    let mut stopping_since: Option<Instant> = None;
     while !server.is_finished() {
         bar.set_position(progress.load(Ordering::Relaxed));
         if agent_failure.is_none() {
@@ -348,6 +353,21 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
                 tracing::error!("{failure}; stopping the run");
                 agent_failure = Some(failure);
                 cancel.store(true, Ordering::Relaxed);
+            }
+        }
+        if cancel.load(Ordering::Relaxed) {
+            // Asked to stop (an agent failed, or Ctrl-C): the server stops within a tick; if
+            // its thread is stuck (seen once inside Zenoh), the run must still end.
+            let since = *stopping_since.get_or_insert_with(Instant::now);
+            if since.elapsed() > STOP_GRACE {
+                bar.finish_and_clear();
+                agents.reap(Duration::from_secs(1));
+                let why = agent_failure.unwrap_or_else(|| "asked to stop".to_string());
+                bail!(
+                    "{why}, and the server did not stop within {} s: its records in {} may                      lack the last ticks",
+                    STOP_GRACE.as_secs(),
+                    dir.display()
+                );
             }
         }
         std::thread::sleep(Duration::from_millis(100));
