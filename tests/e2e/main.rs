@@ -8,6 +8,7 @@ mod learning;
 mod lockstep;
 mod paper;
 mod records;
+mod relay;
 mod scale;
 mod secure;
 mod study;
