@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use arena_records::RunStatus;
-use arena_tests::{bin, summary, tick_rows, Proc};
+use arena_tests::{bin, strings, summary, tick_rows, Proc};
 
 const SERVER_ADDR: &str = "10.213.0.1";
 const AGENT_ADDR: &str = "10.213.0.2";
@@ -93,10 +93,6 @@ impl Drop for TwoHosts {
         let _ = ip(&["netns", "del", &self.server_ns]);
         let _ = ip(&["netns", "del", &self.agent_ns]);
     }
-}
-
-fn strings(args: &[&str]) -> Vec<String> {
-    args.iter().map(|s| s.to_string()).collect()
 }
 
 /// One 300-tick run with the server listening on `SERVER_ADDR` in its namespace (with `mode`)

@@ -11,7 +11,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use arena_records::RunStatus;
-use arena_tests::{bin, endpoint, free_port, summary, Proc};
+use arena_tests::{free_port, summary, Proc};
+
+use crate::support::{start_agent, start_server};
 
 /// What the relay does to the bytes it forwards.
 struct Faults {
@@ -68,50 +70,14 @@ fn start_relay(port: u16, upstream: u16, faults: Arc<Faults>) {
     });
 }
 
-/// `arena serve` on `server_port` and two random-policy agents connecting to `agent_port`
-/// (the server's own port, or a relay in front of it). Returns them, started.
+/// `arena serve` on `server_port` (120 ticks, seed 21, records in `dir/name`) and two
+/// random-policy agents connecting to `agent_port` (the server's own port, or a relay in front
+/// of it). Returns them, started.
 fn arena(dir: &Path, name: &str, server_port: u16, agent_port: u16) -> Vec<Proc> {
-    let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
-    let out = dir.join(name).display().to_string();
-    let mut procs = vec![Proc::start(
-        &format!("server {name}"),
-        &bin("arena"),
-        &s(&[
-            "serve",
-            "--ticks",
-            "120",
-            "--seed",
-            "21",
-            "--no-mcap",
-            "--out",
-            &out,
-            "--listen",
-            &endpoint(server_port),
-        ]),
-        &dir.join(format!("{name}-server.log")),
-    )
-    .unwrap()];
+    let out = dir.join(name);
+    let mut procs = vec![start_server(server_port, &out, 120, 21, &["--no-mcap"]).unwrap()];
     for robot in 0..2 {
-        procs.push(
-            Proc::start(
-                &format!("agent {robot} {name}"),
-                &bin("arena-agent"),
-                &s(&[
-                    "--robot",
-                    &robot.to_string(),
-                    "--policy",
-                    "random",
-                    "--seed",
-                    &(70 + robot).to_string(),
-                    "--connect",
-                    &endpoint(agent_port),
-                    "--wait-server-secs",
-                    "60",
-                ]),
-                &dir.join(format!("{name}-agent{robot}.log")),
-            )
-            .unwrap(),
-        );
+        procs.push(start_agent(agent_port, robot, 70 + robot as u64, dir, name).unwrap());
     }
     procs
 }

@@ -4,11 +4,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use arena_records::RunStatus;
-use arena_tests::{bin, endpoint, free_port, summary, tick_rows, Proc};
-
-fn strings(args: &[&str]) -> Vec<String> {
-    args.iter().map(|s| s.to_string()).collect()
-}
+use arena_tests::{bin, endpoint, free_port, strings, summary, tick_rows, Proc};
 
 /// 32 robots, each driven by its own DQN agent process, complete a lockstep run. The paper has
 /// two robots; its state's "other robot" is the nearest one here (docs/design.md §6.3). The

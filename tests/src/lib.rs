@@ -27,6 +27,11 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
+/// Owned arguments for [`Proc::start`] from string slices.
+pub fn strings(args: &[&str]) -> Vec<String> {
+    args.iter().map(|s| s.to_string()).collect()
+}
+
 /// A free TCP port on 127.0.0.1 (bound then released; tests use a fresh one each). Another
 /// process may take it before it is used: prefer [`LOOPBACK_ANY_PORT`] for a server.
 pub fn free_port() -> u16 {

@@ -123,16 +123,10 @@ class ArenaParallelEnv(ParallelEnv[str, np.ndarray, np.int64]):
         self._first_ticks = {}
         observations, infos = {}, {}
         for agent, (state, info) in zip(self.possible_agents, results):
-            self._first_ticks[agent] = self._episode_first_tick(info)
+            self._first_ticks[agent] = int(info["tick"])  # the episode's first, as seen here
             observations[agent] = state
             infos[agent] = self._info(info, self._first_ticks[agent])
         return observations, infos
-
-    @staticmethod
-    def _episode_first_tick(info: dict[str, Any]) -> int:
-        """The tick the episode of ``info`` began at, as far as this robot saw (its first
-        observation of the episode)."""
-        return int(info["tick"])
 
     def step(
         self, actions: dict[str, Any]

@@ -153,10 +153,11 @@ impl Bag {
 
     /// Robot `robot`'s scan at `tick`, if the file has it.
     pub fn scan(&self, robot: usize, tick: u64) -> Option<LaserScan> {
-        let index = self
-            .chunks
-            .iter()
-            .position(|c| (c.first_tick..=c.last_tick).contains(&tick))?;
+        // Chunks are in file order, which is tick order.
+        let index = self.chunks.partition_point(|c| c.last_tick < tick);
+        if !(self.chunks.get(index)?.first_tick..=self.chunks[index].last_tick).contains(&tick) {
+            return None;
+        }
         let mut cache = self.cache.lock().expect("the bag's cache lock");
         if cache.as_ref().map(|(i, _)| *i) != Some(index) {
             *cache = Some((index, self.scans_of(self.chunks[index]).ok()?));
