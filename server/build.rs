@@ -2,10 +2,11 @@
 //! of the build (`+dirty` if tracked files differed from it) for run records.
 
 fn main() {
-    arena_build_info::emit_git_commit(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
-    let lock_path = concat!(env!("CARGO_MANIFEST_DIR"), "/../Cargo.lock");
-    println!("cargo:rerun-if-changed={lock_path}");
-    let lock = std::fs::read_to_string(lock_path).unwrap_or_default();
+    let root = arena_build_info::repository_root();
+    arena_build_info::emit_git_commit(&root);
+    let lock_path = root.join("Cargo.lock");
+    println!("cargo:rerun-if-changed={}", lock_path.display());
+    let lock = std::fs::read_to_string(&lock_path).unwrap_or_default();
     for (name, var) in [
         ("zenoh", "ARENA_ZENOH_VERSION"),
         ("rapier2d", "ARENA_RAPIER_VERSION"),

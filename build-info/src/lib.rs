@@ -13,7 +13,11 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn git(root: &Path, args: &[&str]) -> Option<String> {
+    // `--no-optional-locks`: `git status` must not rewrite the index it is watched by (it
+    // refreshes the index's stat data when it may): with the write, every build ran this build
+    // script again and recompiled its crate (a minute for `arena-server`).
     let out = Command::new("git")
+        .arg("--no-optional-locks")
         .arg("-C")
         .arg(root)
         .args(args)
@@ -55,9 +59,18 @@ pub fn watched_files(root: &Path) -> Vec<PathBuf> {
         .collect()
 }
 
+/// The repository's root for a build script of a crate one directory below it: the parent of
+/// `CARGO_MANIFEST_DIR`, read when the build script *runs*. (`concat!(env!(…))` would bake in the
+/// path the build script was compiled at: a target directory copied from another worktree then
+/// watched and read that worktree's files.)
+pub fn repository_root() -> PathBuf {
+    let manifest = std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| ".".into());
+    PathBuf::from(manifest).join("..")
+}
+
 /// Prints, for cargo, `ARENA_GIT_COMMIT` = [`git_commit`] of the checkout at `root` and a
 /// `rerun-if-changed` line per [`watched_files`]. Call it from a build script with the
-/// repository's root (e.g. `concat!(env!("CARGO_MANIFEST_DIR"), "/..")`).
+/// repository's root ([`repository_root`]).
 pub fn emit_git_commit(root: impl AsRef<Path>) {
     let root = root.as_ref();
     for file in watched_files(root) {
