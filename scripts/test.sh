@@ -6,12 +6,14 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo fmt --all -- --check
 # The end-to-end tests start the real binaries: build them first (same profile, so nothing is
-# compiled twice), then run every test binary even if one fails.
+# compiled twice).
 cargo build --release --workspace
-cargo test --release --workspace --no-fail-fast "$@"
 # The Python agent (agent-py/): its virtual environment and native module (idempotent, fast when
-# done), then its pytest suite, which starts the release binaries built above.
+# done). Before the Rust tests: some of their cells run Python agents (tests/e2e/topology.rs).
 ./scripts/setup-python.sh
+# Every Rust test binary, even if one fails, then the Python agent's pytest suite (which starts
+# the release binaries built above).
+cargo test --release --workspace --no-fail-fast "$@"
 (cd agent-py && ../.venv/bin/python -m pytest)
 # The wheel: built from the artefacts above, installed into a fresh virtual environment outside
 # the checkout and run from there (third-party packages borrowed from .venv; see the script).

@@ -117,7 +117,7 @@ def record_observations(d: Path, ticks: int, seed: int = 1) -> list[bytes]:
     seed ``seed``; robot 0: a Rust agent, random; robot 1: ``RandomTurns`` in this process),
     CDR bytes in tick order. Lockstep and seeded: the same bytes every time."""
     from arena_agent import Observation
-    from arena_agent.learner import RandomTurns
+    from arena_agent.scripted import RandomTurns
     from arena_agent.link import Link
 
     ep = endpoint(free_port())

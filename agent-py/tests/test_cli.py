@@ -99,6 +99,30 @@ def test_variant_defaults() -> None:
     assert train_parser("x").parse_args(["--data", "x", "--out", "m"]).inputs == "observed"
 
 
+def test_a_scripted_agent_starts_without_pytorch(tmp_path: Path) -> None:
+    """`--policy avoid|random|straight` never imports torch (seconds of start-up per process):
+    the agent's record is written, it waits for a server that is not there, and torch is still
+    not loaded; `--policy dqn` does load it."""
+    script = (
+        "import sys\n"
+        "from arena_agent.cli import main\n"
+        "code = main(sys.argv[1:])\n"
+        "print('torch loaded' if 'torch' in sys.modules else 'torch not loaded')\n"
+        "sys.exit(code)\n"
+    )
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    for policy, expected in [("avoid", "torch not loaded"), ("dqn", "torch loaded")]:
+        record = tmp_path / f"{policy}.json"
+        out = subprocess.run(
+            [PYTHON, "-c", script, "--robot", "0", "--policy", policy, "--connect", ep,
+             "--wait-server-secs", "0.2", "--agent-record", record],
+            capture_output=True, text=True, timeout=60, check=False,
+        )
+        assert out.returncode == 1 and "gave up after" in out.stderr, out.stderr
+        assert out.stdout.strip() == expected, (policy, out.stdout)
+        assert json.loads(record.read_text())["options"]["policy"] == policy
+
+
 def test_agent_without_server_gives_up_in_time() -> None:
     out = subprocess.run(
         [PYTHON, "-m", "arena_agent", "--robot", "0", "--connect", "tcp/127.0.0.1:9",

@@ -128,7 +128,7 @@ def test_action_set_and_turn_rate() -> None:
 
 def test_avoid_turns_towards_the_open_side() -> None:
     """policy.rs `avoid_turns_towards_the_open_side`, and the same zones as the Rust agent."""
-    from arena_agent.learner import Avoid
+    from arena_agent.scripted import Avoid
 
     p = Avoid()
     assert p.turn_radps_for((0.3, 1.0, 2.0)) == 0.15

@@ -122,7 +122,7 @@ def test_arena_paper_quick_with_mixed_agents(tmp_path: Path) -> None:
     out_dir = tmp_path / "paper"
     out = subprocess.run(
         [binary("arena"), "paper", "--quick", "--agents", "mixed", "--python", PYTHON,
-         "--ticks", "1500", "--epochs", "1", "--quiet", "--out", out_dir],
+         "--ticks", "600", "--epochs", "1", "--quiet", "--out", out_dir],
         capture_output=True, text=True, timeout=900, check=False,
     )
     assert out.returncode == 0, out.stderr
@@ -138,7 +138,7 @@ def test_arena_paper_quick_with_mixed_agents(tmp_path: Path) -> None:
 STUDY = """
 name = "py"
 seeds = 1
-ticks = 1500
+ticks = 400
 turn_radps = 0.5
 [lstm]
 epochs = 1

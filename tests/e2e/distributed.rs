@@ -11,13 +11,13 @@ use anyhow::{bail, Context, Result};
 use arena_records::RunStatus;
 use arena_tests::{bin, strings, summary, tick_rows, Proc};
 
-const SERVER_ADDR: &str = "10.213.0.1";
+pub(crate) const SERVER_ADDR: &str = "10.213.0.1";
 const AGENT_ADDR: &str = "10.213.0.2";
 
 /// Two network namespaces ("hosts") joined by a veth pair; deleted on drop.
-struct TwoHosts {
-    server_ns: String,
-    agent_ns: String,
+pub(crate) struct TwoHosts {
+    pub(crate) server_ns: String,
+    pub(crate) agent_ns: String,
 }
 
 fn ip(args: &[&str]) -> Result<()> {
@@ -43,7 +43,7 @@ fn euid() -> Option<u32> {
 
 impl TwoHosts {
     /// `None` when this machine cannot make namespaces (not root, or no `ip`).
-    fn create(tag: &str) -> Result<Option<TwoHosts>> {
+    pub(crate) fn create(tag: &str) -> Result<Option<TwoHosts>> {
         let has_ip = Command::new("ip").arg("-V").output().is_ok();
         if euid() != Some(0) || !has_ip {
             return Ok(None);
@@ -74,7 +74,14 @@ impl TwoHosts {
     }
 
     /// Starts `program args` inside namespace `ns`.
-    fn start(&self, ns: &str, name: &str, program: &Path, args: &[String], log: &Path) -> Proc {
+    pub(crate) fn start(
+        &self,
+        ns: &str,
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log: &Path,
+    ) -> Proc {
         let mut all: Vec<String> = vec![
             "netns".into(),
             "exec".into(),

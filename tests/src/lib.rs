@@ -27,6 +27,24 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
+/// The Python interpreter of the repository's virtual environment (`<repo>/.venv/bin/python`,
+/// made by `scripts/setup-python.sh`), or `$ARENA_PYTHON`: the one whose `arena_agent` the tests
+/// run as Python agents. An error says how to make it when it is missing.
+pub fn python() -> Result<PathBuf> {
+    let path = match std::env::var_os("ARENA_PYTHON") {
+        Some(python) => PathBuf::from(python),
+        None => Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python"),
+    };
+    if !path.is_file() {
+        bail!(
+            "{} is missing: the Python agents' tests need scripts/setup-python.sh (scripts/test.sh \
+             runs it before the Rust tests), or ARENA_PYTHON=<python with arena_agent>",
+            path.display()
+        );
+    }
+    Ok(path)
+}
+
 /// Owned arguments for [`Proc::start`] from string slices.
 pub fn strings(args: &[&str]) -> Vec<String> {
     args.iter().map(|s| s.to_string()).collect()

@@ -21,7 +21,6 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from arena_agent import __version__, twin
 from arena_agent._native import (
@@ -35,9 +34,8 @@ from arena_agent._native import (
     TURN_RADPS,
     write_agent_record,
 )
-from arena_agent.learner import Avoid, Learner, LearnerConfig, RandomTurns, Straight
 from arena_agent.link import LinkOptions, Policy, run
-from arena_agent.models import DqnConfig, set_threads
+from arena_agent.scripted import Avoid, RandomTurns, Straight
 from arena_agent.transport import MODES, ConnectArgs
 
 log = logging.getLogger("arena_agent")
@@ -45,12 +43,23 @@ log = logging.getLogger("arena_agent")
 SUBCOMMANDS = ("run", "train-lstm")
 
 
-def seed_everything(seed: int) -> None:
+def seed_everything(seed: int, torch_too: bool = True) -> None:
     """Seeds every Python-side generator in one place (the core's draws take their own seeded
-    ``Rng``)."""
+    ``Rng``). ``torch_too=False`` (a scripted policy) leaves PyTorch unimported."""
     random.seed(seed)
     np.random.seed(seed % 2**32)
-    torch.manual_seed(seed)
+    if torch_too:
+        import torch
+
+        torch.manual_seed(seed)
+
+
+def use_torch() -> None:
+    """Imports PyTorch and sets its threads (``models.set_threads``): only the commands and
+    policies that use it pay its start-up (seconds)."""
+    from arena_agent.models import set_threads
+
+    set_threads()
 
 
 def add_connect_args(p: argparse.ArgumentParser) -> None:
@@ -237,6 +246,9 @@ def make_policy(a: argparse.Namespace) -> Policy:
     elif a.policy == "avoid":
         policy = Avoid(a.speed_mps, a.turn_radps)
     elif a.policy == "dqn":
+        from arena_agent.learner import Learner, LearnerConfig
+        from arena_agent.models import DqnConfig
+
         policy = Learner(
             LearnerConfig(
                 seed=a.seed,
@@ -280,7 +292,9 @@ def check_run_args(a: argparse.Namespace) -> None:
 def cmd_run(argv: Sequence[str], prog: str) -> int:
     a = run_parser(prog).parse_args(argv)
     check_run_args(a)
-    seed_everything(a.seed)
+    if a.policy == "dqn":
+        use_torch()
+    seed_everything(a.seed, torch_too=a.policy == "dqn")
     connect = ConnectArgs(
         mode=a.mode,
         listen=a.listen,
@@ -302,6 +316,7 @@ def cmd_twin(argv: Sequence[str], prog: str) -> int:
     a = p.parse_args(argv)
     check_run_args(a)
     observations = twin.read_observations(a.observations)
+    use_torch()
     seed_everything(a.seed)
     policy = make_policy(a)
     record_agent(a, policy)
@@ -323,6 +338,7 @@ def cmd_train(argv: Sequence[str], prog: str) -> int:
         seed=a.seed,
         inputs=a.inputs,
     )
+    use_torch()
     seed_everything(a.seed)
 
     def progress(e) -> None:  # noqa: ANN001
@@ -356,7 +372,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )
-    set_threads()
     prog = "python -m arena_agent"
     if argv and argv[0] in ("-h", "--help"):
         print(__doc__.strip())
