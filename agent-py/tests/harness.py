@@ -184,6 +184,7 @@ class FakeServer:
             ),
         ]
         self._obs_pub = declare_publisher(self.session, keys.obs(self.prefix, self.robot))
+        self._status_pub = declare_publisher(self.session, keys.status(self.prefix))
         self._token: zenoh.LivelinessToken | None = self.session.liveliness().declare_token(
             keys.server_token(self.prefix)
         )
@@ -221,8 +222,10 @@ class FakeServer:
                 return Reply(cmd, telemetry)
 
     def close(self) -> None:
-        """Withdraws the server's token (the agent then leaves) and closes the session."""
+        """Says the run is over (the agent then leaves, as from a real server), withdraws the
+        server's token and closes the session."""
         if self._token is not None:
+            self._status_pub.put(json.dumps({"tick": 0, "state": "completed"}))
             self._token.undeclare()
             self._token = None
             time.sleep(0.2)
@@ -231,7 +234,7 @@ class FakeServer:
 
 def replay(agent: Proc, ep: str, robot: int, observations: list[bytes]) -> list[Reply]:
     """Replays ``observations`` (CDR bytes of consecutive ticks) to ``agent`` (started on ``ep``)
-    and returns its answers; waits (bounded) for the agent to exit when the token goes."""
+    and returns its answers; waits (bounded) for the agent to exit when the run is over."""
     server = FakeServer(ep, robot)
     try:
         server.wait_agent()

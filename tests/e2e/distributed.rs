@@ -11,13 +11,18 @@ use anyhow::{bail, Context, Result};
 use arena_records::RunStatus;
 use arena_tests::{bin, strings, summary, tick_rows, Proc};
 
-const SERVER_ADDR: &str = "10.213.0.1";
+/// The server's host's address on the veth (inside its namespace only).
+pub const SERVER_ADDR: &str = "10.213.0.1";
 const AGENT_ADDR: &str = "10.213.0.2";
 
 /// Two network namespaces ("hosts") joined by a veth pair; deleted on drop.
-struct TwoHosts {
-    server_ns: String,
-    agent_ns: String,
+pub struct TwoHosts {
+    /// The server's namespace.
+    pub server_ns: String,
+    /// The agents' namespace.
+    pub agent_ns: String,
+    /// The server's end of the veth pair (in `server_ns`).
+    veth_server: String,
 }
 
 fn ip(args: &[&str]) -> Result<()> {
@@ -43,18 +48,19 @@ fn euid() -> Option<u32> {
 
 impl TwoHosts {
     /// `None` when this machine cannot make namespaces (not root, or no `ip`).
-    fn create(tag: &str) -> Result<Option<TwoHosts>> {
+    pub fn create(tag: &str) -> Result<Option<TwoHosts>> {
         let has_ip = Command::new("ip").arg("-V").output().is_ok();
         if euid() != Some(0) || !has_ip {
             return Ok(None);
         }
         let pid = std::process::id();
+        // Interface names are at most 15 bytes and live in the root namespace until moved.
+        let (veth_s, veth_a) = (format!("ar{pid}{tag}s"), format!("ar{pid}{tag}a"));
         let hosts = TwoHosts {
             server_ns: format!("arena-{pid}-{tag}-srv"),
             agent_ns: format!("arena-{pid}-{tag}-agt"),
+            veth_server: veth_s.clone(),
         };
-        // Interface names are at most 15 bytes and live in the root namespace until moved.
-        let (veth_s, veth_a) = (format!("ar{pid}{tag}s"), format!("ar{pid}{tag}a"));
         ip(&["netns", "add", &hosts.server_ns])?;
         ip(&["netns", "add", &hosts.agent_ns])?;
         ip(&[
@@ -73,8 +79,22 @@ impl TwoHosts {
         Ok(Some(hosts))
     }
 
+    /// Takes the link between the hosts down (`ip link set <veth> down`: both ends lose their
+    /// carrier, packets are dropped, sockets stay open) or brings it back up.
+    pub fn set_link(&self, up: bool) -> Result<()> {
+        let state = if up { "up" } else { "down" };
+        ip(&[
+            "-n",
+            &self.server_ns,
+            "link",
+            "set",
+            &self.veth_server,
+            state,
+        ])
+    }
+
     /// Starts `program args` inside namespace `ns`.
-    fn start(&self, ns: &str, name: &str, program: &Path, args: &[String], log: &Path) -> Proc {
+    pub fn start(&self, ns: &str, name: &str, program: &Path, args: &[String], log: &Path) -> Proc {
         let mut all: Vec<String> = vec![
             "netns".into(),
             "exec".into(),

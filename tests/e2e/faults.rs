@@ -10,7 +10,7 @@ use arena_records::RunStatus;
 use arena_tests::{bin, free_port, summary, test_session, tick_rows, wait_until, Proc};
 use zenoh::Wait;
 
-use crate::support::{control, plain_run, start_agent, start_server};
+use crate::support::{control, plain_run, start_agent, start_agent_waiting, start_server};
 
 const INJECTED_PER_KIND: u64 = 50;
 
@@ -270,8 +270,10 @@ fn stop_query_ends_the_run_cleanly_and_a_killed_server_leaves_readable_records()
     let mut agents = vec![
         start_agent(port_stop, 0, 1, dir, "s0").unwrap(),
         start_agent(port_stop, 1, 2, dir, "s1").unwrap(),
-        start_agent(port_kill, 0, 1, dir, "k0").unwrap(),
-        start_agent(port_kill, 1, 2, dir, "k1").unwrap(),
+        // A killed server's token goes without a final status, as a lost link's does: its
+        // agents wait this long for it to come back before they leave.
+        start_agent_waiting(port_kill, 0, 1, dir, "k0", 3).unwrap(),
+        start_agent_waiting(port_kill, 1, 2, dir, "k1", 3).unwrap(),
     ];
     let session = test_session(port_stop).unwrap();
     wait_until(Duration::from_secs(30), "both runs past tick 500", || {
@@ -309,13 +311,20 @@ fn stop_query_ends_the_run_cleanly_and_a_killed_server_leaves_readable_records()
         rows.len()
     );
     assert_eq!(rows.len() % 200, 0, "whole flushes of 100 ticks × 2 robots");
-    for agent in &mut agents {
-        // Agents leave when their server's token goes, whether it stopped or died.
+    for (k, agent) in agents.iter_mut().enumerate() {
+        // Agents leave when their server says the run is over, or, when it died, once they
+        // waited `--wait-server-secs` for it to come back.
         assert!(
             agent.wait(Duration::from_secs(30)).unwrap().success(),
             "{}",
             agent.log_text()
         );
+        let why = if k < 2 {
+            "the run is over"
+        } else {
+            "the server is gone"
+        };
+        assert!(agent.log_text().contains(why), "{}", agent.log_text());
     }
 }
 

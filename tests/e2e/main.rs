@@ -6,6 +6,7 @@ mod episodes;
 mod faults;
 mod learning;
 mod lockstep;
+mod outage;
 mod paper;
 mod records;
 mod relay;

@@ -1,17 +1,19 @@
 //! Network faults through a fault-injecting TCP relay (the kernels here have no netem): the
 //! agents reach the server only through a relay that delays every chunk it forwards and, in
-//! the middle of the run, stalls both directions for 2 s. A lockstep run through it completes
+//! the middle of the run, stalls both directions for 2 s; or one that drops every connection
+//! after so many bytes, so that the agents lose the server mid-run, again and again, and
+//! re-connect through it (Zenoh's own `connect/retry`). A lockstep run through either completes
 //! and its records are byte for byte those of the same run on a clean link.
 
 use std::io::{Read, Write};
 use std::net::{Shutdown, TcpListener, TcpStream};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use arena_records::RunStatus;
-use arena_tests::{free_port, summary, Proc};
+use arena_tests::{endpoint, free_port, summary, Proc};
 
 use crate::support::{start_agent, start_server};
 
@@ -23,10 +25,28 @@ struct Faults {
     stalled: AtomicBool,
     /// Bytes forwarded, both directions.
     forwarded: AtomicU64,
+    /// A connection is closed (both directions, both sides) once it forwarded this many bytes.
+    drop_after_bytes: Option<u64>,
+    /// Connections accepted.
+    connections: AtomicU64,
 }
 
-/// Copies `from` to `to` chunk by chunk, each after `faults.delay`, holding while stalled.
-fn pump(mut from: TcpStream, mut to: TcpStream, faults: Arc<Faults>) {
+impl Faults {
+    fn new(delay: Duration, drop_after_bytes: Option<u64>) -> Arc<Faults> {
+        Arc::new(Faults {
+            delay,
+            stalled: AtomicBool::new(false),
+            forwarded: AtomicU64::new(0),
+            drop_after_bytes,
+            connections: AtomicU64::new(0),
+        })
+    }
+}
+
+/// Copies `from` to `to` chunk by chunk, each after `faults.delay`, holding while stalled, until
+/// either side closes or the connection (`carried`: both directions) reaches
+/// `faults.drop_after_bytes`.
+fn pump(mut from: TcpStream, mut to: TcpStream, faults: Arc<Faults>, carried: Arc<AtomicU64>) {
     let mut buf = vec![0u8; 64 * 1024];
     loop {
         let n = match from.read(&mut buf) {
@@ -45,6 +65,10 @@ fn pump(mut from: TcpStream, mut to: TcpStream, faults: Arc<Faults>) {
             break;
         }
         faults.forwarded.fetch_add(n as u64, Ordering::Relaxed);
+        let total = carried.fetch_add(n as u64, Ordering::Relaxed) + n as u64;
+        if faults.drop_after_bytes.is_some_and(|limit| total >= limit) {
+            break;
+        }
     }
     let _ = to.shutdown(Shutdown::Both);
     let _ = from.shutdown(Shutdown::Both);
@@ -60,41 +84,120 @@ fn start_relay(port: u16, upstream: u16, faults: Arc<Faults>) {
             let Ok(server) = TcpStream::connect(("127.0.0.1", upstream)) else {
                 continue;
             };
+            faults.connections.fetch_add(1, Ordering::Relaxed);
             let _ = client.set_nodelay(true);
             let _ = server.set_nodelay(true);
             let (c2, s2) = (client.try_clone().unwrap(), server.try_clone().unwrap());
             let (f1, f2) = (faults.clone(), faults.clone());
-            std::thread::spawn(move || pump(client, server, f1));
-            std::thread::spawn(move || pump(s2, c2, f2));
+            let carried = Arc::new(AtomicU64::new(0));
+            let c1 = carried.clone();
+            std::thread::spawn(move || pump(client, server, f1, c1));
+            std::thread::spawn(move || pump(s2, c2, f2, carried));
         }
     });
 }
 
-/// `arena serve` on `server_port` (120 ticks, seed 21, records in `dir/name`) and two
+/// `arena serve` on `server_port` (`ticks` ticks, seed 21, records in `dir/name`) and two
 /// random-policy agents connecting to `agent_port` (the server's own port, or a relay in front
-/// of it). Returns them, started.
-fn arena(dir: &Path, name: &str, server_port: u16, agent_port: u16) -> Vec<Proc> {
+/// of it): both Rust, or with `python` robot 1 is the Python agent run by that interpreter.
+/// Returns them, started.
+fn arena(
+    dir: &Path,
+    name: &str,
+    (server_port, agent_port): (u16, u16),
+    ticks: u64,
+    python: Option<&Path>,
+) -> Vec<Proc> {
     let out = dir.join(name);
-    let mut procs = vec![start_server(server_port, &out, 120, 21, &["--no-mcap"]).unwrap()];
+    let mut procs = vec![start_server(server_port, &out, ticks, 21, &["--no-mcap"]).unwrap()];
     for robot in 0..2 {
-        procs.push(start_agent(agent_port, robot, 70 + robot as u64, dir, name).unwrap());
+        let seed = 70 + robot as u64;
+        procs.push(match python {
+            Some(python) if robot == 1 => {
+                start_python_agent(python, agent_port, robot, seed, dir, name)
+            }
+            _ => start_agent(agent_port, robot, seed, dir, name).unwrap(),
+        });
     }
     procs
+}
+
+/// `python -m arena_agent run` for `robot` (random policy), as `start_agent` starts the Rust one.
+fn start_python_agent(
+    python: &Path,
+    port: u16,
+    robot: usize,
+    seed: u64,
+    log_dir: &Path,
+    tag: &str,
+) -> Proc {
+    let mut args = arena_tests::strings(&["-m", "arena_agent", "run"]);
+    args.extend(arena_tests::strings(&[
+        "--robot",
+        &robot.to_string(),
+        "--policy",
+        "random",
+        "--seed",
+        &seed.to_string(),
+        "--connect",
+        &endpoint(port),
+        "--wait-server-secs",
+        "30",
+    ]));
+    let log = log_dir.join(format!("agent_{robot}_{tag}.log"));
+    Proc::start(
+        &format!("python agent {robot} ({tag})"),
+        python,
+        &args,
+        &log,
+    )
+    .unwrap()
+}
+
+/// The repository's Python environment (`scripts/setup-python.sh` makes it), if there is one.
+fn repo_python() -> Option<PathBuf> {
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python");
+    python.is_file().then_some(python)
+}
+
+/// Waits for every process (bounded), each must succeed; then `dir/faulty`'s run completed
+/// `ticks` ticks and its records are those of `dir/clean`.
+fn expect_same_records(dir: &Path, procs: &mut [Proc], ticks: u64) {
+    for k in 0..procs.len() {
+        let status = procs[k].wait(Duration::from_secs(180)).unwrap();
+        if !status.success() {
+            let logs: Vec<String> = procs
+                .iter()
+                .map(|p| format!("--- {}:\n{}", p.name, p.log_text()))
+                .collect();
+            panic!("{} failed; logs:\n{}", procs[k].name, logs.join("\n"));
+        }
+    }
+    let s = summary(&dir.join("faulty")).unwrap();
+    assert_eq!(s.status, RunStatus::Completed);
+    assert_eq!(s.ticks_completed, ticks);
+    for file in ["ticks.csv", "telemetry.csv", "segments.csv"] {
+        let through = std::fs::read(dir.join("faulty").join(file)).unwrap();
+        let clean = std::fs::read(dir.join("clean").join(file)).unwrap();
+        assert!(through == clean, "{file} differs through the faulty link");
+    }
 }
 
 #[test]
 fn a_slow_and_stalling_link_leaves_the_records_unchanged() {
     let tmp = tempfile::tempdir().unwrap();
-    let faults = Arc::new(Faults {
-        delay: Duration::from_millis(50),
-        stalled: AtomicBool::new(false),
-        forwarded: AtomicU64::new(0),
-    });
+    let faults = Faults::new(Duration::from_millis(50), None);
     let (server_port, relay_port) = (free_port(), free_port());
     start_relay(relay_port, server_port, faults.clone());
     let clean_port = free_port();
-    let mut faulty = arena(tmp.path(), "faulty", server_port, relay_port);
-    let mut clean = arena(tmp.path(), "clean", clean_port, clean_port);
+    let mut procs = arena(tmp.path(), "faulty", (server_port, relay_port), 120, None);
+    procs.extend(arena(
+        tmp.path(),
+        "clean",
+        (clean_port, clean_port),
+        120,
+        None,
+    ));
     // Once the faulty run is under way, stall the link for 2 s.
     let started = Instant::now();
     while faults.forwarded.load(Ordering::Relaxed) < 20_000 {
@@ -113,16 +216,61 @@ fn a_slow_and_stalling_link_leaves_the_records_unchanged() {
         "the stall held everything"
     );
     faults.stalled.store(false, Ordering::Relaxed);
-    for p in faulty.iter_mut().chain(clean.iter_mut()) {
-        let status = p.wait(Duration::from_secs(180)).unwrap();
-        assert!(status.success(), "{} failed:\n{}", p.name, p.log_text());
+    expect_same_records(tmp.path(), &mut procs, 120);
+}
+
+/// Every connection through the relay is closed after `DROP_AFTER_BYTES`: each agent's session
+/// breaks several times in the run (the server's token goes, the server sees the agent's go),
+/// Zenoh re-connects it through the relay, the agent waits for the server's token to come back
+/// and goes on. Rust agents, then a Rust and a Python agent.
+#[test]
+fn dropped_connections_are_reconnected_and_leave_the_records_unchanged() {
+    const TICKS: u64 = 300;
+    const DROP_AFTER_BYTES: u64 = 200_000;
+    let mut variants = vec![None];
+    match repo_python() {
+        Some(python) => variants.push(Some(python)),
+        None => {
+            eprintln!("SKIPPED (the Python agent's half): no .venv, see scripts/setup-python.sh")
+        }
     }
-    let s = summary(&tmp.path().join("faulty")).unwrap();
-    assert_eq!(s.status, RunStatus::Completed);
-    assert_eq!(s.ticks_completed, 120);
-    for file in ["ticks.csv", "telemetry.csv", "segments.csv"] {
-        let through = std::fs::read(tmp.path().join("faulty").join(file)).unwrap();
-        let clean = std::fs::read(tmp.path().join("clean").join(file)).unwrap();
-        assert!(through == clean, "{file} differs through the faulty link");
+    for python in variants.iter().map(Option::as_deref) {
+        let tmp = tempfile::tempdir().unwrap();
+        let faults = Faults::new(Duration::ZERO, Some(DROP_AFTER_BYTES));
+        let (server_port, relay_port, clean_port) = (free_port(), free_port(), free_port());
+        start_relay(relay_port, server_port, faults.clone());
+        let mut procs = arena(
+            tmp.path(),
+            "faulty",
+            (server_port, relay_port),
+            TICKS,
+            python,
+        );
+        procs.extend(arena(
+            tmp.path(),
+            "clean",
+            (clean_port, clean_port),
+            TICKS,
+            python,
+        ));
+        expect_same_records(tmp.path(), &mut procs, TICKS);
+        let connections = faults.connections.load(Ordering::Relaxed);
+        let losses = procs
+            .iter()
+            .filter(|p| p.log_text().contains("lost the server"))
+            .count();
+        eprintln!(
+            "{}: {connections} connections, {} bytes through the relay",
+            if python.is_some() { "mixed" } else { "rust" },
+            faults.forwarded.load(Ordering::Relaxed)
+        );
+        assert!(
+            connections >= 6,
+            "the relay dropped too little: {connections} connections"
+        );
+        assert_eq!(
+            losses, 2,
+            "both agents of the faulty run lost the server and stayed"
+        );
     }
 }

@@ -37,8 +37,22 @@ pub fn start_server(port: u16, out: &Path, ticks: u64, seed: u64, extra: &[&str]
     )
 }
 
-/// Starts `arena-agent --robot robot`.
+/// Starts `arena-agent --robot robot`, which waits up to 30 s for its server.
 pub fn start_agent(port: u16, robot: usize, seed: u64, log_dir: &Path, tag: &str) -> Result<Proc> {
+    start_agent_waiting(port, robot, seed, log_dir, tag, 30)
+}
+
+/// Starts `arena-agent --robot robot --wait-server-secs wait_server_secs`: how long it waits
+/// for its server at the start, and again whenever the server's token goes before the run is
+/// over.
+pub fn start_agent_waiting(
+    port: u16,
+    robot: usize,
+    seed: u64,
+    log_dir: &Path,
+    tag: &str,
+    wait_server_secs: u64,
+) -> Result<Proc> {
     let args: Vec<String> = vec![
         "--robot".into(),
         robot.to_string(),
@@ -49,7 +63,7 @@ pub fn start_agent(port: u16, robot: usize, seed: u64, log_dir: &Path, tag: &str
         "--connect".into(),
         endpoint(port),
         "--wait-server-secs".into(),
-        "30".into(),
+        wait_server_secs.to_string(),
     ];
     let log = log_dir.join(format!("agent_{robot}_{tag}.log"));
     Proc::start(

@@ -14,6 +14,14 @@
 //! gossip can deadlock a session when many peers join at once (its link-state handler sends on
 //! a low-latency link while it holds the routing tables' locks: seen with 8 agents attaching on
 //! a loaded machine, the server stuck in `route_data`).
+//!
+//! A session whose link breaks (a dropped connection, a lease expired during an outage) is
+//! re-connected by Zenoh itself: zenoh 1.10 retries a closed session's `connect` endpoints with
+//! `connect/retry` for as long as the session is open, whatever the mode, and
+//! `connect/timeout_ms`/`connect/exit_on_failure` only govern the first `open` (a client's fails
+//! at once; the agent retries it, `agent-rs/src/link.rs`). So the only setting applied for it is
+//! the agents' `connect/retry` below; the lease stays Zenoh's (10 s: an outage shorter than that
+//! closes nothing).
 
 #![warn(missing_docs)]
 

@@ -1,8 +1,7 @@
 """The agent's Zenoh client loop, as ``agent-rs/src/link.rs`` runs it.
 
 Subscribe to robot k's observations, answer each with a ``cmd_vel`` stamped like the
-observation it answers, and leave when the server's liveliness token goes away or its status
-says the run is over (a client whose router is the server never sees the token go):
+observation it answers, and leave when the server's status says the run is over:
 
 * wait (bounded) for the server's token ``<prefix>/server``;
 * declare the observation subscriber **before** the agent's token ``<prefix>/robot_<k>/agent``:
@@ -11,7 +10,18 @@ says the run is over (a client whose router is the server never sees the token g
 * publish tick n's telemetry before tick n's command, on the same session (the server records
   tick n when it has every tick-n command);
 * answer a re-sent observation of a tick already decided with the same command, never deciding
-  (or training) twice.
+  (or training) twice;
+* when the server's token goes away before the run is over, wait for it to come back, for at
+  most ``wait_server_secs``, and go on where it was.
+
+The last point is how a broken link is survived (a dropped TCP connection, a lease expired while a
+cable was out): Zenoh re-connects a session to its ``connect`` endpoints by itself (``connect/retry``:
+every 0.1 s, doubling up to 1 s, for as long as the session is open, peer and client alike), and on
+the new transport each side declares its subscribers before its tokens, so the server's "token
+seen: re-send the current tick" holds as on the first attach. The server matches commands to ticks
+by their stamp, so a command lost in the gap is re-sent when the tick is, and a late or duplicate
+one changes nothing. Only a server that does not come back within ``wait_server_secs`` (it was
+killed, say) ends the link without a final status (``agent-rs/src/link.rs`` says the same).
 
 A :class:`Link` never keeps a process alive. zenoh-python runs a Python callback, by default, in a
 non-daemon Python thread of its own that lives until its subscriber is undeclared, and the
@@ -96,6 +106,8 @@ class LinkStats:
     """Re-sent observations of a tick already decided (answered with the same command)."""
     undecodable: int = 0
     """Observations that failed to decode (dropped)."""
+    server_losses: int = 0
+    """Times the server's token went away before the run was over, each waited for."""
 
 
 @dataclass
@@ -107,7 +119,8 @@ class LinkOptions:
     connect: ConnectArgs = field(default_factory=ConnectArgs)
     """Zenoh connection flags."""
     wait_server_secs: float = 30.0
-    """How long to wait for the server to appear before giving up."""
+    """How long to wait for the server to appear before giving up, at the start and again
+    whenever its token goes away before the run is over."""
 
 
 def direct(callback: Callable[[zenoh.Sample], object]) -> Callback[zenoh.Sample]:
@@ -158,11 +171,46 @@ def run_is_over(status_json: bytes) -> bool:
 
 
 class ServerGone:
-    """Marker returned by :meth:`Link.recv` once the server's token is deleted or its status says
-    the run is over."""
+    """Marker returned by :meth:`Link.recv` once the server's status says the run is over, or its
+    token has been gone for ``wait_server_secs``."""
 
 
 SERVER_GONE = ServerGone()
+
+
+class _Token:
+    """What the server-token watcher queues: the token appeared (``alive``) or went away."""
+
+    def __init__(self, alive: bool):
+        self.alive = alive
+
+
+class LostServer:
+    """The server's token while the run is not over: since when it has been gone, if it is
+    (``link.rs`` ``LostServer``)."""
+
+    def __init__(self) -> None:
+        self.since: float | None = None
+        self.count = 0
+        """How many times it went away."""
+
+    def token(self, alive: bool, robot: int, wait_server_secs: float) -> None:
+        """The server's token appeared (``alive``) or went away."""
+        if not alive and self.since is None:
+            self.since = time.monotonic()
+            self.count += 1
+            log.warning(
+                "robot %d: lost the server before the run was over; waiting up to %.0f s for it "
+                "to come back", robot, wait_server_secs,
+            )
+        elif alive and self.since is not None:
+            log.info("robot %d: the server is back after %.1f s; re-attached", robot,
+                     time.monotonic() - self.since)
+            self.since = None
+
+    def given_up(self, wait_server_secs: float) -> bool:
+        """Whether the server has been gone for longer than ``wait_server_secs``."""
+        return self.since is not None and time.monotonic() - self.since > wait_server_secs
 
 
 class Link:
@@ -173,7 +221,11 @@ class Link:
         self.robot = robot
         self.prefix = connect.prefix
         self.frame_id = f"robot_{robot}"
-        self._queue: queue.SimpleQueue[bytes | ServerGone] = queue.SimpleQueue()
+        self.wait_server_secs = wait_server_secs
+        self.lost = LostServer()
+        """The server's token, watched by :meth:`recv` (``lost.count``: times it went away)."""
+        self._over = False
+        self._queue: queue.SimpleQueue[bytes | ServerGone | _Token] = queue.SimpleQueue()
         deadline = time.monotonic() + wait_server_secs
         self.session = open_before(connect, deadline, robot)
         try:
@@ -186,8 +238,7 @@ class Link:
             )
 
             def on_server(sample: zenoh.Sample) -> None:
-                if sample.kind == zenoh.SampleKind.DELETE:
-                    put(SERVER_GONE)
+                put(_Token(sample.kind == zenoh.SampleKind.PUT))
 
             self._server_sub = self.session.liveliness().declare_subscriber(
                 server, direct(on_server)
@@ -213,11 +264,27 @@ class Link:
         log.info("robot %d: attached", robot)
 
     def recv(self, timeout_secs: float) -> bytes | ServerGone | None:
-        """The next observation's bytes, :data:`SERVER_GONE`, or None after ``timeout_secs``."""
-        try:
-            return self._queue.get(timeout=timeout_secs)
-        except queue.Empty:
-            return None
+        """The next observation's bytes, :data:`SERVER_GONE` (the run is over, or the server has
+        been gone for ``wait_server_secs``: module docs), or None after ``timeout_secs``."""
+        if self._over:
+            return SERVER_GONE
+        deadline = time.monotonic() + timeout_secs
+        while True:
+            left = deadline - time.monotonic()
+            try:
+                item = self._queue.get(timeout=max(0.0, min(left, 0.2)))
+            except queue.Empty:
+                item = None
+            if isinstance(item, _Token):
+                self.lost.token(item.alive, self.robot, self.wait_server_secs)
+                continue
+            if item is None and self.lost.given_up(self.wait_server_secs):
+                item = SERVER_GONE
+            if isinstance(item, ServerGone):
+                self._over = True
+                return item
+            if item is not None or left <= 0:
+                return item
 
     def send(self, obs: Observation, action: Action, telemetry: bytes | None = None) -> bytes:
         """Publishes the telemetry (if any), then the command answering ``obs``; returns the
@@ -250,8 +317,9 @@ class Link:
 
 
 def run(opts: LinkOptions, policy: Policy) -> LinkStats:
-    """Runs ``policy`` for robot ``opts.robot`` until the server's liveliness token disappears
-    (the server finished or stopped). Waits at most ``opts.wait_server_secs`` for the server."""
+    """Runs ``policy`` for robot ``opts.robot`` until the server's status says the run is over
+    (the server finished or stopped), or its token has been gone for ``opts.wait_server_secs``
+    (module docs). Waits at most ``opts.wait_server_secs`` for the server to appear."""
     robot = opts.robot
     stats = LinkStats()
     with Link(robot, opts.connect, opts.wait_server_secs) as link:
@@ -281,12 +349,16 @@ def run(opts: LinkOptions, policy: Policy) -> LinkStats:
             cmd = link.send(obs, decision.action, decision.telemetry)
             stats.decisions += 1
             last = (obs.tick, cmd)
+        stats.server_losses = link.lost.count
+        why = "the server is gone" if link.lost.since is not None else "the run is over"
         log.info(
-            "robot %d: server gone; %d decisions, %d repeats, %d undecodable",
+            "robot %d: %s; %d decisions, %d repeats, %d undecodable, %d server losses",
             robot,
+            why,
             stats.decisions,
             stats.repeats,
             stats.undecodable,
+            stats.server_losses,
         )
     policy.finish()
     return stats

@@ -7,6 +7,11 @@ say, every session opened here has multicast scouting **off** and never listens 
 interfaces (``0.0.0.0``/``[::]`` is an error). Agents connect to ``tcp/127.0.0.1:7447`` and
 listen nowhere unless told otherwise; ``transport/unicast/lowlatency = true`` with
 ``transport/unicast/qos/enabled = false`` is applied unless the file set it.
+
+A session whose link breaks is re-connected by Zenoh itself (its closed session's ``connect``
+endpoints are retried with ``connect/retry`` for as long as it is open, in every mode): the only
+setting applied for it is the agents' ``connect/retry``; the lease stays Zenoh's 10 s
+(``transport/src/lib.rs`` says more).
 """
 
 from __future__ import annotations
