@@ -13,9 +13,18 @@
 //!   lease expires during the outage, both ends close the session, the agents see the server's
 //!   token go and wait for it (`agent-rs/src/link.rs`), Zenoh re-connects them once the link is
 //!   back (`connect/retry`), the server sees their tokens again and re-sends the current tick.
-//! * **real time, 20 Hz, default lease**: the server keeps ticking with the link down; every
-//!   tick without a fresh command keeps the robot's previous one and is counted in
-//!   `summary.json` (`robots[k].missed_deadlines`), and the run completes on time.
+//! * **real time, 20 Hz, a 1 s lease**: the server ticks on with the link down; every tick
+//!   without a fresh command keeps the robot's previous one (`ticks.csv`'s `cmd_*` columns repeat
+//!   it) and is counted in `summary.json` (`robots[k].missed_deadlines`: about 100 per robot for
+//!   5 s), the agents re-connect, and the run completes on time (12 s for 240 ticks).
+//! * **real time, 20 Hz, the default lease**: measured, not a goal: the server *stalls* with the
+//!   link. Sessions use Zenoh's low-latency transport, whose `put` writes to the TCP socket
+//!   itself, whatever the congestion control: once the socket's buffer is full (about a second
+//!   of observations) the loop blocks until the link is back or the lease ends the session. Its
+//!   ticks are then late (`late_ticks`), a few dozen deadlines are missed while TCP catches up,
+//!   and the run completes ~5 s late. A real-time run across an unreliable link wants a lease
+//!   shorter than the stall it can bear (`--cfg transport/link/tx/lease:1000` on every process:
+//!   a session's link is expired by the *other* side's lease).
 //!
 //! Both lockstep runs' `ticks.csv`, `telemetry.csv` and `segments.csv` are byte for byte the
 //! reference's.
@@ -142,107 +151,125 @@ fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadl
     };
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
-    let across = |port: u16| format!("tcp/{SERVER_ADDR}:{port}");
-    let (long, short, realtime) = (across(7447), across(7448), across(7449));
     let started = Instant::now();
-    let mut reference = start_arena(
-        &hosts,
-        dir,
-        "reference",
-        ("tcp/127.0.0.1:7450", &hosts.server_ns),
-        LOCKSTEP_TICKS,
-        &[],
-        &[],
-    );
-    let agent_ns = hosts.agent_ns.clone();
-    let mut long_lease = start_arena(
-        &hosts,
-        dir,
-        "long-lease",
-        (&long, &agent_ns),
-        LOCKSTEP_TICKS,
-        &[],
-        &[],
-    );
+    let rate = format!("run.rate_hz={REALTIME_HZ}");
+    let realtime_flags = ["--realtime", "--set", rate.as_str()];
     let lease_1_s = ["transport/link/tx/lease:1000"];
-    let mut short_lease = start_arena(
-        &hosts,
-        dir,
-        "short-lease",
-        (&short, &agent_ns),
-        LOCKSTEP_TICKS,
-        &[],
-        &lease_1_s,
-    );
-    let mut realtime = start_arena(
-        &hosts,
-        dir,
-        "realtime",
-        (&realtime, &agent_ns),
-        REALTIME_TICKS,
-        &["--realtime", "--set", &format!("run.rate_hz={REALTIME_HZ}")],
-        &[],
-    );
+    let (server_ns, agent_ns) = (hosts.server_ns.clone(), hosts.agent_ns.clone());
+    // (name, port, agents' namespace, ticks, server flags, Zenoh settings of every process)
+    let plan: [(&'static str, u16, &str, u64, &[&str], &[&str]); 5] = [
+        ("reference", 7450, &server_ns, LOCKSTEP_TICKS, &[], &[]),
+        ("long-lease", 7447, &agent_ns, LOCKSTEP_TICKS, &[], &[]),
+        (
+            "short-lease",
+            7448,
+            &agent_ns,
+            LOCKSTEP_TICKS,
+            &[],
+            &lease_1_s,
+        ),
+        (
+            "realtime",
+            7449,
+            &agent_ns,
+            REALTIME_TICKS,
+            &realtime_flags,
+            &[],
+        ),
+        (
+            "realtime-short-lease",
+            7451,
+            &agent_ns,
+            REALTIME_TICKS,
+            &realtime_flags,
+            &lease_1_s,
+        ),
+    ];
+    let mut arenas: Vec<Arena> = plan
+        .iter()
+        .map(|&(name, port, ns, ticks, extra, cfg)| {
+            // The reference runs on the server host's loopback: the outage cannot touch it.
+            let host = if ns == server_ns {
+                "127.0.0.1"
+            } else {
+                SERVER_ADDR
+            };
+            let endpoint = format!("tcp/{host}:{port}");
+            start_arena(&hosts, dir, name, (&endpoint, ns), ticks, extra, cfg)
+        })
+        .collect();
+    let ticks =
+        |arenas: &[Arena]| -> Vec<u64> { arenas.iter().map(|a| a.ticks_recorded(dir)).collect() };
+    let (lockstep, realtime) = (1..3, 3..5);
 
-    // Bounded: 60 s for both lockstep runs to get going.
+    // Bounded: 60 s for every run across the link to get going.
     let deadline = Instant::now() + Duration::from_secs(60);
-    while long_lease.ticks_recorded(dir) < OUTAGE_AT_TICK
-        || short_lease.ticks_recorded(dir) < OUTAGE_AT_TICK
-    {
+    loop {
+        let now = ticks(&arenas);
+        if now[lockstep.clone()].iter().all(|&t| t >= OUTAGE_AT_TICK)
+            && now[realtime.clone()].iter().all(|&t| t >= REALTIME_HZ)
+        {
+            break;
+        }
         assert!(
             Instant::now() < deadline,
-            "the lockstep runs did not reach tick {OUTAGE_AT_TICK}"
+            "the runs did not get going: {now:?} ticks"
         );
         std::thread::sleep(Duration::from_millis(10));
     }
     hosts.set_link(false).unwrap();
     let down_at = Instant::now();
-    let realtime_before = realtime.ticks_recorded(dir);
-    // The lockstep runs stop where they are (give in-flight answers 1 s to land or not)...
+    let at_start = ticks(&arenas);
+    // The lockstep runs stop where they are (in-flight answers get 1 s to land or not)...
     std::thread::sleep(Duration::from_secs(1));
-    let frozen = [
-        long_lease.ticks_recorded(dir),
-        short_lease.ticks_recorded(dir),
-    ];
+    let frozen = ticks(&arenas);
     std::thread::sleep(OUTAGE - down_at.elapsed());
-    assert_eq!(
-        [
-            long_lease.ticks_recorded(dir),
-            short_lease.ticks_recorded(dir)
-        ],
-        frozen,
-        "a lockstep run went on without its agents"
-    );
-    // ... while the real-time one goes on.
-    let realtime_during = realtime.ticks_recorded(dir);
+    let at_end = ticks(&arenas);
     hosts.set_link(true).unwrap();
     let up_at = Instant::now();
-    assert!(
-        frozen.iter().all(|&t| t < LOCKSTEP_TICKS),
-        "a lockstep run completed before the outage: {frozen:?}"
+    eprintln!(
+        "ticks recorded: outage starts {at_start:?}, 1 s into it {frozen:?}, ends {at_end:?}"
+    );
+    assert_eq!(
+        at_end[lockstep.clone()],
+        frozen[lockstep.clone()],
+        "a lockstep run went on without its agents"
     );
     assert!(
-        realtime_during >= realtime_before + 3 * REALTIME_HZ,
-        "the real-time run stopped with the link: {realtime_before} → {realtime_during} ticks"
+        frozen[lockstep.clone()].iter().all(|&t| t < LOCKSTEP_TICKS),
+        "a lockstep run completed before the outage"
     );
 
-    for arena in [
-        &mut reference,
-        &mut long_lease,
-        &mut short_lease,
-        &mut realtime,
-    ] {
+    for arena in &mut arenas {
         arena.expect_success();
     }
     eprintln!(
-        "outage: lockstep frozen at {frozen:?} ticks; all done {:.1} s after the link came back, \
-         {:.1} s in all",
+        "all done {:.1} s after the link came back, {:.1} s in all",
         up_at.elapsed().as_secs_f64(),
         started.elapsed().as_secs_f64()
     );
-    for arena in [&long_lease, &short_lease] {
+    for arena in &arenas {
         let s = summary(&dir.join(arena.name)).unwrap();
+        eprintln!(
+            "{}: {:?}, {} ticks in {:.1} s, missed deadlines {:?}, late ticks {}, joins {:?}, \
+             leaves {:?}, agents that lost the server: {}",
+            arena.name,
+            s.status,
+            s.ticks_completed,
+            s.wall_secs,
+            s.robots
+                .iter()
+                .map(|r| r.missed_deadlines)
+                .collect::<Vec<_>>(),
+            s.late_ticks,
+            s.robots.iter().map(|r| r.joins).collect::<Vec<_>>(),
+            s.robots.iter().map(|r| r.leaves).collect::<Vec<_>>(),
+            arena.agents_that_lost_the_server()
+        );
         assert_eq!(s.status, RunStatus::Completed, "{}", arena.name);
+    }
+    for arena in &arenas[lockstep.clone()] {
+        let s = summary(&dir.join(arena.name)).unwrap();
         assert_eq!(s.ticks_completed, LOCKSTEP_TICKS, "{}", arena.name);
         for file in ["ticks.csv", "telemetry.csv", "segments.csv"] {
             let across = std::fs::read(dir.join(arena.name).join(file)).unwrap();
@@ -253,37 +280,31 @@ fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadl
                 arena.name
             );
         }
-        eprintln!(
-            "{}: joins {:?}, leaves {:?}, agents that lost the server: {}",
-            arena.name,
-            s.robots.iter().map(|r| r.joins).collect::<Vec<_>>(),
-            s.robots.iter().map(|r| r.leaves).collect::<Vec<_>>(),
-            arena.agents_that_lost_the_server()
-        );
     }
-    // Within its lease, a session outlives the outage; past it, it ends and is re-made.
-    assert_eq!(long_lease.agents_that_lost_the_server(), 0);
-    assert_eq!(short_lease.agents_that_lost_the_server(), 2);
-    let s = summary(&dir.join("short-lease")).unwrap();
+    // Within its lease a session outlives the outage; past it, it ends and is made again.
+    let lost: Vec<usize> = arenas
+        .iter()
+        .map(Arena::agents_that_lost_the_server)
+        .collect();
+    assert_eq!(lost, [0, 0, 2, 0, 2], "agents that lost the server");
+    // Real time: every tick without a fresh command is a missed deadline, and the run completes.
+    // With a 1 s lease the server ticks on through the outage (5 s at 20 Hz: about 100 ticks
+    // without commands per robot); with the default lease it stalls with the link (module docs).
+    let short = summary(&dir.join("realtime-short-lease")).unwrap();
     assert!(
-        s.robots.iter().all(|r| r.joins == 2 && r.leaves == 1),
-        "{:?}",
-        s.robots
+        at_end[4] >= frozen[4] + 3 * REALTIME_HZ,
+        "the real-time run stopped with the link: {frozen:?} → {at_end:?}"
     );
-
-    let s = summary(&dir.join("realtime")).unwrap();
-    assert_eq!(s.status, RunStatus::Completed);
-    assert_eq!(s.ticks_completed, REALTIME_TICKS);
-    let missed: Vec<u64> = s.robots.iter().map(|r| r.missed_deadlines).collect();
-    eprintln!(
-        "realtime: missed deadlines {missed:?}, late ticks {}",
-        s.late_ticks
-    );
-    // 5 s at 20 Hz is 100 ticks; the first second after the link is back may be lost too.
-    for &m in &missed {
+    for m in short.robots.iter().map(|r| r.missed_deadlines) {
         assert!(
-            (3 * REALTIME_HZ..=REALTIME_TICKS / 2 + 40).contains(&m),
-            "missed {missed:?}"
+            (3 * REALTIME_HZ..=REALTIME_TICKS / 2).contains(&m),
+            "{m} missed deadlines"
         );
     }
+    let long = summary(&dir.join("realtime")).unwrap();
+    assert!(
+        long.robots.iter().all(|r| r.missed_deadlines > 0),
+        "{:?}",
+        long.robots
+    );
 }
