@@ -124,6 +124,27 @@ def test_only_a_final_status_ends_the_link() -> None:
         assert not run_is_over(text.encode()), text
 
 
+def test_a_lost_server_is_waited_for_and_forgiven_when_it_comes_back() -> None:
+    """link.rs `a_lost_server_is_waited_for_and_forgiven_when_it_comes_back`."""
+    import time
+
+    from arena_agent.link import LostServer
+
+    lost, wait = LostServer(), 0.03
+    assert not lost.given_up(0.0), "never lost"
+    lost.token(False, 0, wait)
+    lost.token(False, 0, wait)
+    assert lost.count == 1, "one loss, however many deletes"
+    assert not lost.given_up(wait)
+    lost.token(True, 0, wait)
+    time.sleep(2 * wait)
+    assert not lost.given_up(wait), "it came back"
+    lost.token(False, 0, wait)
+    assert lost.count == 2
+    time.sleep(2 * wait)
+    assert lost.given_up(wait)
+
+
 # ------------------------------------------------------------------------ --agent-record
 
 

@@ -267,7 +267,7 @@ fn stop_query_ends_the_run_cleanly_and_a_killed_server_leaves_readable_records()
         &["--set", "run.flush_every_ticks=100"],
     )
     .unwrap();
-    let mut agents = vec![
+    let mut agents = [
         start_agent(port_stop, 0, 1, dir, "s0").unwrap(),
         start_agent(port_stop, 1, 2, dir, "s1").unwrap(),
         // A killed server's token goes without a final status, as a lost link's does: its

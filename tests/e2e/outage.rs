@@ -53,19 +53,41 @@ struct Arena {
     procs: Vec<Proc>,
 }
 
-/// Starts an arena named `name`: `arena serve` (seed 4, `ticks`, `extra` flags, records in
-/// `dir/name`) in the server's namespace listening on `endpoint`, and two random-policy agents in
-/// `agent_ns` connecting to it, every process with the Zenoh settings `cfg`.
-#[allow(clippy::too_many_arguments)]
-fn start_arena(
-    hosts: &TwoHosts,
-    dir: &Path,
+/// What one arena of the test runs.
+struct Plan<'a> {
+    /// Its name, the directory of its records.
     name: &'static str,
-    (endpoint, agent_ns): (&str, &str),
+    /// The server's port (on the veth address, or on loopback for agents in the server's host).
+    port: u16,
+    /// The namespace its agents run in.
+    agent_ns: &'a str,
+    /// Ticks of the run.
     ticks: u64,
-    extra: &[&str],
-    cfg: &[&str],
-) -> Arena {
+    /// More `arena serve` flags.
+    extra: &'a [&'a str],
+    /// Zenoh settings (`--cfg`) of every process of the arena.
+    cfg: &'a [&'a str],
+}
+
+/// Starts `plan`'s arena: `arena serve` (seed 4, records in `dir/<name>`) in the server's
+/// namespace, and two random-policy agents in `plan.agent_ns` connecting to it; agents in the
+/// server's own namespace use its loopback, the others the veth.
+fn start_arena(hosts: &TwoHosts, dir: &Path, plan: &Plan) -> Arena {
+    let Plan {
+        name,
+        port,
+        agent_ns,
+        ticks,
+        extra,
+        cfg,
+    } = *plan;
+    let host = if agent_ns == hosts.server_ns {
+        "127.0.0.1"
+    } else {
+        SERVER_ADDR
+    };
+    let endpoint = format!("tcp/{host}:{port}");
+    let endpoint = endpoint.as_str();
     let out = dir.join(name);
     let cfg_args: Vec<String> = cfg
         .iter()
@@ -156,11 +178,19 @@ fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadl
     let realtime_flags = ["--realtime", "--set", rate.as_str()];
     let lease_1_s = ["transport/link/tx/lease:1000"];
     let (server_ns, agent_ns) = (hosts.server_ns.clone(), hosts.agent_ns.clone());
-    // (name, port, agents' namespace, ticks, server flags, Zenoh settings of every process)
-    let plan: [(&'static str, u16, &str, u64, &[&str], &[&str]); 5] = [
-        ("reference", 7450, &server_ns, LOCKSTEP_TICKS, &[], &[]),
-        ("long-lease", 7447, &agent_ns, LOCKSTEP_TICKS, &[], &[]),
-        (
+    let plan = |name, port, agent_ns, ticks, extra, cfg| Plan {
+        name,
+        port,
+        agent_ns,
+        ticks,
+        extra,
+        cfg,
+    };
+    let arenas = [
+        // The reference runs on the server host's loopback: the outage cannot touch it.
+        plan("reference", 7450, &server_ns, LOCKSTEP_TICKS, &[], &[]),
+        plan("long-lease", 7447, &agent_ns, LOCKSTEP_TICKS, &[], &[]),
+        plan(
             "short-lease",
             7448,
             &agent_ns,
@@ -168,7 +198,7 @@ fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadl
             &[],
             &lease_1_s,
         ),
-        (
+        plan(
             "realtime",
             7449,
             &agent_ns,
@@ -176,7 +206,7 @@ fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadl
             &realtime_flags,
             &[],
         ),
-        (
+        plan(
             "realtime-short-lease",
             7451,
             &agent_ns,
@@ -185,19 +215,7 @@ fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadl
             &lease_1_s,
         ),
     ];
-    let mut arenas: Vec<Arena> = plan
-        .iter()
-        .map(|&(name, port, ns, ticks, extra, cfg)| {
-            // The reference runs on the server host's loopback: the outage cannot touch it.
-            let host = if ns == server_ns {
-                "127.0.0.1"
-            } else {
-                SERVER_ADDR
-            };
-            let endpoint = format!("tcp/{host}:{port}");
-            start_arena(&hosts, dir, name, (&endpoint, ns), ticks, extra, cfg)
-        })
-        .collect();
+    let mut arenas: Vec<Arena> = arenas.iter().map(|p| start_arena(&hosts, dir, p)).collect();
     let ticks =
         |arenas: &[Arena]| -> Vec<u64> { arenas.iter().map(|a| a.ticks_recorded(dir)).collect() };
     let (lockstep, realtime) = (1..3, 3..5);
