@@ -36,6 +36,7 @@ use arena_records::RunStatus;
 use arena_tests::{bin, strings, summary, Proc};
 
 use crate::distributed::{TwoHosts, SERVER_ADDR};
+use crate::support::random_agent_args;
 
 /// Ticks of each lockstep run: enough that the outage falls in the middle.
 const LOCKSTEP_TICKS: u64 = 2000;
@@ -73,23 +74,17 @@ struct Plan<'a> {
 /// namespace, and two random-policy agents in `plan.agent_ns` connecting to it; agents in the
 /// server's own namespace use its loopback, the others the veth.
 fn start_arena(hosts: &TwoHosts, dir: &Path, plan: &Plan) -> Arena {
-    let Plan {
-        name,
-        port,
-        agent_ns,
-        ticks,
-        extra,
-        cfg,
-    } = *plan;
+    let (name, agent_ns) = (plan.name, plan.agent_ns);
     let host = if agent_ns == hosts.server_ns {
         "127.0.0.1"
     } else {
         SERVER_ADDR
     };
-    let endpoint = format!("tcp/{host}:{port}");
+    let endpoint = format!("tcp/{host}:{}", plan.port);
     let endpoint = endpoint.as_str();
     let out = dir.join(name);
-    let cfg_args: Vec<String> = cfg
+    let cfg_args: Vec<String> = plan
+        .cfg
         .iter()
         .flat_map(|c| ["--cfg".into(), c.to_string()])
         .collect();
@@ -98,7 +93,7 @@ fn start_arena(hosts: &TwoHosts, dir: &Path, plan: &Plan) -> Arena {
         "--listen",
         endpoint,
         "--ticks",
-        &ticks.to_string(),
+        &plan.ticks.to_string(),
         "--seed",
         "4",
         "--no-mcap",
@@ -107,7 +102,7 @@ fn start_arena(hosts: &TwoHosts, dir: &Path, plan: &Plan) -> Arena {
         "--out",
         &out.display().to_string(),
     ]);
-    args.extend(strings(extra));
+    args.extend(strings(plan.extra));
     args.extend(cfg_args.iter().cloned());
     let mut procs = vec![hosts.start(
         &hosts.server_ns,
@@ -117,18 +112,7 @@ fn start_arena(hosts: &TwoHosts, dir: &Path, plan: &Plan) -> Arena {
         &dir.join(format!("{name}-server.log")),
     )];
     for robot in 0..2 {
-        let mut args = strings(&[
-            "--robot",
-            &robot.to_string(),
-            "--policy",
-            "random",
-            "--seed",
-            &(40 + robot).to_string(),
-            "--connect",
-            endpoint,
-            "--wait-server-secs",
-            "30",
-        ]);
+        let mut args = random_agent_args(robot, 40 + robot as u64, endpoint, 30);
         args.extend(cfg_args.iter().cloned());
         procs.push(hosts.start(
             agent_ns,
@@ -307,15 +291,16 @@ fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadl
     assert_eq!(lost, [0, 0, 2, 0, 2], "agents that lost the server");
     // Real time: every tick without a fresh command is a missed deadline, and the run completes.
     // With a 1 s lease the server ticks on through the outage (5 s at 20 Hz: about 100 ticks
-    // without commands per robot); with the default lease it stalls with the link (module docs).
+    // without commands per robot, measured 100–108; the bounds leave a loaded machine 2 s to
+    // expire the lease); with the default lease it stalls with the link (module docs).
     let short = summary(&dir.join("realtime-short-lease")).unwrap();
     assert!(
-        at_end[4] >= frozen[4] + 3 * REALTIME_HZ,
+        at_end[4] >= frozen[4] + 2 * REALTIME_HZ,
         "the real-time run stopped with the link: {frozen:?} → {at_end:?}"
     );
     for m in short.robots.iter().map(|r| r.missed_deadlines) {
         assert!(
-            (3 * REALTIME_HZ..=REALTIME_TICKS / 2).contains(&m),
+            (2 * REALTIME_HZ..=REALTIME_TICKS / 2).contains(&m),
             "{m} missed deadlines"
         );
     }

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use arena_records::RunStatus;
 use arena_tests::{endpoint, free_port, summary, Proc};
 
-use crate::support::{start_agent, start_server};
+use crate::support::{random_agent_args, start_agent, start_server};
 
 /// What the relay does to the bytes it forwards.
 struct Faults {
@@ -132,18 +132,7 @@ fn start_python_agent(
     tag: &str,
 ) -> Proc {
     let mut args = arena_tests::strings(&["-m", "arena_agent", "run"]);
-    args.extend(arena_tests::strings(&[
-        "--robot",
-        &robot.to_string(),
-        "--policy",
-        "random",
-        "--seed",
-        &seed.to_string(),
-        "--connect",
-        &endpoint(port),
-        "--wait-server-secs",
-        "30",
-    ]));
+    args.extend(random_agent_args(robot, seed, &endpoint(port), 30));
     let log = log_dir.join(format!("agent_{robot}_{tag}.log"));
     Proc::start(
         &format!("python agent {robot} ({tag})"),

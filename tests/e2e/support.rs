@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use arena_protocol::keys::{self, ControlOp};
-use arena_tests::{bin, endpoint, Proc};
+use arena_tests::{bin, endpoint, strings, Proc};
 use zenoh::Wait;
 
 /// Arguments of an `arena serve` on `port` writing to `out`.
@@ -53,18 +53,7 @@ pub fn start_agent_waiting(
     tag: &str,
     wait_server_secs: u64,
 ) -> Result<Proc> {
-    let args: Vec<String> = vec![
-        "--robot".into(),
-        robot.to_string(),
-        "--policy".into(),
-        "random".into(),
-        "--seed".into(),
-        seed.to_string(),
-        "--connect".into(),
-        endpoint(port),
-        "--wait-server-secs".into(),
-        wait_server_secs.to_string(),
-    ];
+    let args = random_agent_args(robot, seed, &endpoint(port), wait_server_secs);
     let log = log_dir.join(format!("agent_{robot}_{tag}.log"));
     Proc::start(
         &format!("agent {robot} ({tag})"),
@@ -72,6 +61,29 @@ pub fn start_agent_waiting(
         &args,
         &log,
     )
+}
+
+/// The arguments of a random-policy agent of `robot` (seed `seed`) connecting to `endpoint`,
+/// waiting `wait_server_secs` for its server: the same for `arena-agent` and
+/// `python -m arena_agent run`.
+pub fn random_agent_args(
+    robot: usize,
+    seed: u64,
+    endpoint: &str,
+    wait_server_secs: u64,
+) -> Vec<String> {
+    strings(&[
+        "--robot",
+        &robot.to_string(),
+        "--policy",
+        "random",
+        "--seed",
+        &seed.to_string(),
+        "--connect",
+        endpoint,
+        "--wait-server-secs",
+        &wait_server_secs.to_string(),
+    ])
 }
 
 /// Sends a control query and returns the JSON reply.
