@@ -13,18 +13,18 @@
 //!   lease expires during the outage, both ends close the session, the agents see the server's
 //!   token go and wait for it (`agent-rs/src/link.rs`), Zenoh re-connects them once the link is
 //!   back (`connect/retry`), the server sees their tokens again and re-sends the current tick.
-//! * **real time, 20 Hz, a 1 s lease**: the server ticks on with the link down; every tick
-//!   without a fresh command keeps the robot's previous one (`ticks.csv`'s `cmd_*` columns repeat
-//!   it) and is counted in `summary.json` (`robots[k].missed_deadlines`: about 100 per robot for
-//!   5 s), the agents re-connect, and the run completes on time (12 s for 240 ticks).
-//! * **real time, 20 Hz, the default lease**: measured, not a goal: the server *stalls* with the
-//!   link. Sessions use Zenoh's low-latency transport, whose `put` writes to the TCP socket
-//!   itself, whatever the congestion control: once the socket's buffer is full (about a second
-//!   of observations) the loop blocks until the link is back or the lease ends the session. Its
-//!   ticks are then late (`late_ticks`), a few dozen deadlines are missed while TCP catches up,
-//!   and the run completes ~5 s late. A real-time run across an unreliable link wants a lease
-//!   shorter than the stall it can bear (`--cfg transport/link/tx/lease:1000` on every process:
-//!   a session's link is expired by the *other* side's lease).
+//! * **real time, 20 Hz, the default lease and a 1 s lease**: the outage costs deadlines: every
+//!   tick without a fresh command keeps the robot's previous one (`ticks.csv`'s `cmd_*` columns
+//!   repeat it) and is counted in `summary.json` (`robots[k].missed_deadlines`), and the run
+//!   completes. Whether the server ticks on *while* the link is down is not up to it, though:
+//!   sessions use Zenoh's low-latency transport, whose `put` writes to the TCP socket itself,
+//!   whatever the congestion control, so once the socket's buffer is full (about a second of
+//!   observations here) the loop blocks, and a session closed by its lease does not unblock it.
+//!   Measured: with the default lease the server stalls with the link every time (240 ticks in
+//!   17.0–17.2 s instead of 12, 29–33 missed deadlines per robot, 1–2 late ticks); with a 1 s
+//!   lease the lease usually ends the session before the buffer is full and the server ticks on
+//!   (12.0 s, 100–108 missed deadlines per robot, 0 late ticks: every run on an idle machine),
+//!   but beside the 32-robot test it stalled in 2 of 4 runs (16.0 s, 35 missed, 2 late).
 //!
 //! Both lockstep runs' `ticks.csv`, `telemetry.csv` and `segments.csv` are byte for byte the
 //! reference's.
@@ -289,25 +289,28 @@ fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadl
         .map(Arena::agents_that_lost_the_server)
         .collect();
     assert_eq!(lost, [0, 0, 2, 0, 2], "agents that lost the server");
-    // Real time: every tick without a fresh command is a missed deadline, and the run completes.
-    // With a 1 s lease the server ticks on through the outage (5 s at 20 Hz: about 100 ticks
-    // without commands per robot, measured 100–108; the bounds leave a loaded machine 2 s to
-    // expire the lease); with the default lease it stalls with the link (module docs).
-    let short = summary(&dir.join("realtime-short-lease")).unwrap();
-    assert!(
-        at_end[4] >= frozen[4] + 2 * REALTIME_HZ,
-        "the real-time run stopped with the link: {frozen:?} → {at_end:?}"
-    );
-    for m in short.robots.iter().map(|r| r.missed_deadlines) {
+    // Real time: every tick without a fresh command is a missed deadline, and the run completes,
+    // at the latest about one outage late. Whether the server ticks on *during* the outage is
+    // a race the test does not pin (module docs): with the 1 s lease it did in every run on an
+    // idle machine (~100 missed deadlines per robot, done on time), and stalled like the default
+    // lease in 2 of 4 runs beside the 32-robot test.
+    for arena in &arenas[realtime] {
+        let s = summary(&dir.join(arena.name)).unwrap();
+        assert_eq!(s.ticks_completed, REALTIME_TICKS, "{}", arena.name);
+        let on_time_secs = (REALTIME_TICKS / REALTIME_HZ) as f64;
         assert!(
-            (2 * REALTIME_HZ..=REALTIME_TICKS / 2).contains(&m),
-            "{m} missed deadlines"
+            s.wall_secs < on_time_secs + OUTAGE.as_secs_f64() + 3.0,
+            "{} took {:.1} s",
+            arena.name,
+            s.wall_secs
         );
+        for r in &s.robots {
+            assert!(
+                (REALTIME_HZ..=REALTIME_TICKS / 2).contains(&r.missed_deadlines),
+                "{}: {} missed deadlines",
+                arena.name,
+                r.missed_deadlines
+            );
+        }
     }
-    let long = summary(&dir.join("realtime")).unwrap();
-    assert!(
-        long.robots.iter().all(|r| r.missed_deadlines > 0),
-        "{:?}",
-        long.robots
-    );
 }
