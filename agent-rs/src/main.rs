@@ -126,7 +126,8 @@ struct RunArgs {
     /// Replay buffer capacity.
     #[arg(long, default_value_t = 10_000)]
     buffer_capacity: usize,
-    /// Seconds to wait for the server before giving up.
+    /// Seconds to wait for the server before giving up: at the start, and again whenever its
+    /// token goes before the run is over (a lost link; the agent then re-attaches).
     #[arg(long, default_value_t = 30.0)]
     wait_server_secs: f64,
     /// Describe this agent (robot, version, commit, options, hyper-parameters) in this JSON

@@ -140,7 +140,11 @@ def run_parser(prog: str) -> argparse.ArgumentParser:
     )
     p.add_argument("--buffer-capacity", type=int, default=10_000, help="replay buffer capacity")
     p.add_argument(
-        "--wait-server-secs", type=float, default=30.0, help="seconds to wait for the server"
+        "--wait-server-secs",
+        type=float,
+        default=30.0,
+        help="seconds to wait for the server: at the start, and again whenever its token goes "
+        "before the run is over (a lost link; the agent then re-attaches)",
     )
     p.add_argument(
         "--agent-record",
