@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use arena_protocol::keys::{self, ControlOp};
-use arena_tests::{bin, endpoint, Proc};
+use arena_tests::{bin, endpoint, strings, Proc};
 use zenoh::Wait;
 
 /// Arguments of an `arena serve` on `port` writing to `out`.
@@ -37,20 +37,23 @@ pub fn start_server(port: u16, out: &Path, ticks: u64, seed: u64, extra: &[&str]
     )
 }
 
-/// Starts `arena-agent --robot robot`.
+/// Starts `arena-agent --robot robot`, which waits up to 30 s for its server.
 pub fn start_agent(port: u16, robot: usize, seed: u64, log_dir: &Path, tag: &str) -> Result<Proc> {
-    let args: Vec<String> = vec![
-        "--robot".into(),
-        robot.to_string(),
-        "--policy".into(),
-        "random".into(),
-        "--seed".into(),
-        seed.to_string(),
-        "--connect".into(),
-        endpoint(port),
-        "--wait-server-secs".into(),
-        "30".into(),
-    ];
+    start_agent_waiting(port, robot, seed, log_dir, tag, 30)
+}
+
+/// Starts `arena-agent --robot robot --wait-server-secs wait_server_secs`: how long it waits
+/// for its server at the start, and again whenever the server's token goes before the run is
+/// over.
+pub fn start_agent_waiting(
+    port: u16,
+    robot: usize,
+    seed: u64,
+    log_dir: &Path,
+    tag: &str,
+    wait_server_secs: u64,
+) -> Result<Proc> {
+    let args = random_agent_args(robot, seed, &endpoint(port), wait_server_secs);
     let log = log_dir.join(format!("agent_{robot}_{tag}.log"));
     Proc::start(
         &format!("agent {robot} ({tag})"),
@@ -58,6 +61,29 @@ pub fn start_agent(port: u16, robot: usize, seed: u64, log_dir: &Path, tag: &str
         &args,
         &log,
     )
+}
+
+/// The arguments of a random-policy agent of `robot` (seed `seed`) connecting to `endpoint`,
+/// waiting `wait_server_secs` for its server: the same for `arena-agent` and
+/// `python -m arena_agent run`.
+pub fn random_agent_args(
+    robot: usize,
+    seed: u64,
+    endpoint: &str,
+    wait_server_secs: u64,
+) -> Vec<String> {
+    strings(&[
+        "--robot",
+        &robot.to_string(),
+        "--policy",
+        "random",
+        "--seed",
+        &seed.to_string(),
+        "--connect",
+        endpoint,
+        "--wait-server-secs",
+        &wait_server_secs.to_string(),
+    ])
 }
 
 /// Sends a control query and returns the JSON reply.

@@ -1,0 +1,316 @@
+//! A cable pulled for 5 s (issue 14, item 2): the server on one "host", the agents on another
+//! (the network namespaces of [`crate::distributed`]), and in the middle of the runs the veth
+//! between them is taken down (`ip link set … down`) for 5 s, then brought back up. Needs root
+//! and iproute2's `ip`; without them the test says SKIPPED and passes, as the distributed one.
+//!
+//! Three arenas cross the link at once, and a fourth, the reference, runs on the server host's
+//! loopback, untouched:
+//!
+//! * **lockstep, Zenoh's default lease (10 s)**: the outage is shorter than the lease, so no
+//!   session ends: TCP holds the unsent bytes and retransmits them once the link is back. The
+//!   run pauses and resumes by itself; the agents never lose the server.
+//! * **lockstep, a 1 s lease** (`transport/link/tx/lease`, on every process of that arena): the
+//!   lease expires during the outage, both ends close the session, the agents see the server's
+//!   token go and wait for it (`agent-rs/src/link.rs`), Zenoh re-connects them once the link is
+//!   back (`connect/retry`), the server sees their tokens again and re-sends the current tick.
+//! * **real time, 20 Hz, the default lease and a 1 s lease**: the outage costs deadlines: every
+//!   tick without a fresh command keeps the robot's previous one (`ticks.csv`'s `cmd_*` columns
+//!   repeat it) and is counted in `summary.json` (`robots[k].missed_deadlines`), and the run
+//!   completes. Whether the server ticks on *while* the link is down is not up to it, though:
+//!   sessions use Zenoh's low-latency transport, whose `put` writes to the TCP socket itself,
+//!   whatever the congestion control, so once the socket's buffer is full (about a second of
+//!   observations here) the loop blocks, and a session closed by its lease does not unblock it.
+//!   Measured: with the default lease the server stalls with the link every time (240 ticks in
+//!   17.0–17.2 s instead of 12, 29–33 missed deadlines per robot, 1–2 late ticks); with a 1 s
+//!   lease the lease usually ends the session before the buffer is full and the server ticks on
+//!   (12.0 s, 100–108 missed deadlines per robot, 0 late ticks: every run on an idle machine),
+//!   but beside the 32-robot test it stalled in 2 of 4 runs (16.0 s, 35 missed, 2 late).
+//!
+//! Both lockstep runs' `ticks.csv`, `telemetry.csv` and `segments.csv` are byte for byte the
+//! reference's.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use arena_records::RunStatus;
+use arena_tests::{bin, strings, summary, Proc};
+
+use crate::distributed::{TwoHosts, SERVER_ADDR};
+use crate::support::random_agent_args;
+
+/// Ticks of each lockstep run: enough that the outage falls in the middle.
+const LOCKSTEP_TICKS: u64 = 2000;
+/// The outage starts once both lockstep runs recorded this many ticks.
+const OUTAGE_AT_TICK: u64 = 200;
+/// How long the link is down.
+const OUTAGE: Duration = Duration::from_secs(5);
+/// The real-time run: 20 Hz for 12 s.
+const REALTIME_HZ: u64 = 20;
+const REALTIME_TICKS: u64 = 240;
+
+/// One arena: its name (the directory of its records) and its processes (server first).
+struct Arena {
+    name: &'static str,
+    procs: Vec<Proc>,
+}
+
+/// What one arena of the test runs.
+struct Plan<'a> {
+    /// Its name, the directory of its records.
+    name: &'static str,
+    /// The server's port (on the veth address, or on loopback for agents in the server's host).
+    port: u16,
+    /// The namespace its agents run in.
+    agent_ns: &'a str,
+    /// Ticks of the run.
+    ticks: u64,
+    /// More `arena serve` flags.
+    extra: &'a [&'a str],
+    /// Zenoh settings (`--cfg`) of every process of the arena.
+    cfg: &'a [&'a str],
+}
+
+/// Starts `plan`'s arena: `arena serve` (seed 4, records in `dir/<name>`) in the server's
+/// namespace, and two random-policy agents in `plan.agent_ns` connecting to it; agents in the
+/// server's own namespace use its loopback, the others the veth.
+fn start_arena(hosts: &TwoHosts, dir: &Path, plan: &Plan) -> Arena {
+    let (name, agent_ns) = (plan.name, plan.agent_ns);
+    let host = if agent_ns == hosts.server_ns {
+        "127.0.0.1"
+    } else {
+        SERVER_ADDR
+    };
+    let endpoint = format!("tcp/{host}:{}", plan.port);
+    let endpoint = endpoint.as_str();
+    let out = dir.join(name);
+    let cfg_args: Vec<String> = plan
+        .cfg
+        .iter()
+        .flat_map(|c| ["--cfg".into(), c.to_string()])
+        .collect();
+    let mut args = strings(&[
+        "serve",
+        "--listen",
+        endpoint,
+        "--ticks",
+        &plan.ticks.to_string(),
+        "--seed",
+        "4",
+        "--no-mcap",
+        "--set",
+        "run.flush_every_ticks=20",
+        "--out",
+        &out.display().to_string(),
+    ]);
+    args.extend(strings(plan.extra));
+    args.extend(cfg_args.iter().cloned());
+    let mut procs = vec![hosts.start(
+        &hosts.server_ns,
+        &format!("server ({name})"),
+        &bin("arena"),
+        &args,
+        &dir.join(format!("{name}-server.log")),
+    )];
+    for robot in 0..2 {
+        let mut args = random_agent_args(robot, 40 + robot as u64, endpoint, 30);
+        args.extend(cfg_args.iter().cloned());
+        procs.push(hosts.start(
+            agent_ns,
+            &format!("agent {robot} ({name})"),
+            &bin("arena-agent"),
+            &args,
+            &dir.join(format!("{name}-agent-{robot}.log")),
+        ));
+    }
+    Arena { name, procs }
+}
+
+impl Arena {
+    /// Ticks recorded so far (`ticks.csv` is flushed every 20 ticks).
+    fn ticks_recorded(&self, dir: &Path) -> u64 {
+        let text =
+            std::fs::read_to_string(dir.join(self.name).join("ticks.csv")).unwrap_or_default();
+        (text.lines().count().saturating_sub(1) / 2) as u64
+    }
+
+    /// Waits (bounded) for every process, each must succeed.
+    fn expect_success(&mut self) {
+        for p in &mut self.procs {
+            p.expect_success(Duration::from_secs(60));
+        }
+    }
+
+    /// How many of its agents logged that they lost the server.
+    fn agents_that_lost_the_server(&self) -> usize {
+        self.procs[1..]
+            .iter()
+            .filter(|p| p.log_text().contains("lost the server"))
+            .count()
+    }
+}
+
+#[test]
+fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadlines() {
+    let Some(hosts) = TwoHosts::create("o").unwrap() else {
+        eprintln!("SKIPPED: network namespaces need root and iproute2's `ip`");
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let started = Instant::now();
+    let rate = format!("run.rate_hz={REALTIME_HZ}");
+    let realtime_flags = ["--realtime", "--set", rate.as_str()];
+    let lease_1_s = ["transport/link/tx/lease:1000"];
+    let (server_ns, agent_ns) = (hosts.server_ns.clone(), hosts.agent_ns.clone());
+    let plan = |name, port, agent_ns, ticks, extra, cfg| Plan {
+        name,
+        port,
+        agent_ns,
+        ticks,
+        extra,
+        cfg,
+    };
+    let arenas = [
+        // The reference runs on the server host's loopback: the outage cannot touch it.
+        plan("reference", 7450, &server_ns, LOCKSTEP_TICKS, &[], &[]),
+        plan("long-lease", 7447, &agent_ns, LOCKSTEP_TICKS, &[], &[]),
+        plan(
+            "short-lease",
+            7448,
+            &agent_ns,
+            LOCKSTEP_TICKS,
+            &[],
+            &lease_1_s,
+        ),
+        plan(
+            "realtime",
+            7449,
+            &agent_ns,
+            REALTIME_TICKS,
+            &realtime_flags,
+            &[],
+        ),
+        plan(
+            "realtime-short-lease",
+            7451,
+            &agent_ns,
+            REALTIME_TICKS,
+            &realtime_flags,
+            &lease_1_s,
+        ),
+    ];
+    let mut arenas: Vec<Arena> = arenas.iter().map(|p| start_arena(&hosts, dir, p)).collect();
+    let ticks =
+        |arenas: &[Arena]| -> Vec<u64> { arenas.iter().map(|a| a.ticks_recorded(dir)).collect() };
+    let (lockstep, realtime) = (1..3, 3..5);
+
+    // Bounded: 60 s for every run across the link to get going.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let now = ticks(&arenas);
+        if now[lockstep.clone()].iter().all(|&t| t >= OUTAGE_AT_TICK)
+            && now[realtime.clone()].iter().all(|&t| t >= REALTIME_HZ)
+        {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the runs did not get going: {now:?} ticks"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    hosts.set_link(false).unwrap();
+    let down_at = Instant::now();
+    let at_start = ticks(&arenas);
+    // The lockstep runs stop where they are (in-flight answers get 1 s to land or not)...
+    std::thread::sleep(Duration::from_secs(1));
+    let frozen = ticks(&arenas);
+    std::thread::sleep(OUTAGE - down_at.elapsed());
+    let at_end = ticks(&arenas);
+    hosts.set_link(true).unwrap();
+    let up_at = Instant::now();
+    eprintln!(
+        "ticks recorded: outage starts {at_start:?}, 1 s into it {frozen:?}, ends {at_end:?}"
+    );
+    assert_eq!(
+        at_end[lockstep.clone()],
+        frozen[lockstep.clone()],
+        "a lockstep run went on without its agents"
+    );
+    assert!(
+        frozen[lockstep.clone()].iter().all(|&t| t < LOCKSTEP_TICKS),
+        "a lockstep run completed before the outage"
+    );
+
+    for arena in &mut arenas {
+        arena.expect_success();
+    }
+    eprintln!(
+        "all done {:.1} s after the link came back, {:.1} s in all",
+        up_at.elapsed().as_secs_f64(),
+        started.elapsed().as_secs_f64()
+    );
+    for arena in &arenas {
+        let s = summary(&dir.join(arena.name)).unwrap();
+        eprintln!(
+            "{}: {:?}, {} ticks in {:.1} s, missed deadlines {:?}, late ticks {}, joins {:?}, \
+             leaves {:?}, agents that lost the server: {}",
+            arena.name,
+            s.status,
+            s.ticks_completed,
+            s.wall_secs,
+            s.robots
+                .iter()
+                .map(|r| r.missed_deadlines)
+                .collect::<Vec<_>>(),
+            s.late_ticks,
+            s.robots.iter().map(|r| r.joins).collect::<Vec<_>>(),
+            s.robots.iter().map(|r| r.leaves).collect::<Vec<_>>(),
+            arena.agents_that_lost_the_server()
+        );
+        assert_eq!(s.status, RunStatus::Completed, "{}", arena.name);
+    }
+    for arena in &arenas[lockstep.clone()] {
+        let s = summary(&dir.join(arena.name)).unwrap();
+        assert_eq!(s.ticks_completed, LOCKSTEP_TICKS, "{}", arena.name);
+        for file in ["ticks.csv", "telemetry.csv", "segments.csv"] {
+            let across = std::fs::read(dir.join(arena.name).join(file)).unwrap();
+            let clean = std::fs::read(dir.join("reference").join(file)).unwrap();
+            assert!(
+                across == clean,
+                "{file} of {} differs from the reference",
+                arena.name
+            );
+        }
+    }
+    // Within its lease a session outlives the outage; past it, it ends and is made again.
+    let lost: Vec<usize> = arenas
+        .iter()
+        .map(Arena::agents_that_lost_the_server)
+        .collect();
+    assert_eq!(lost, [0, 0, 2, 0, 2], "agents that lost the server");
+    // Real time: every tick without a fresh command is a missed deadline, and the run completes,
+    // at the latest about one outage late. Whether the server ticks on *during* the outage is
+    // a race the test does not pin (module docs): with the 1 s lease it did in every run on an
+    // idle machine (~100 missed deadlines per robot, done on time), and stalled like the default
+    // lease in 2 of 4 runs beside the 32-robot test.
+    for arena in &arenas[realtime] {
+        let s = summary(&dir.join(arena.name)).unwrap();
+        assert_eq!(s.ticks_completed, REALTIME_TICKS, "{}", arena.name);
+        let on_time_secs = (REALTIME_TICKS / REALTIME_HZ) as f64;
+        assert!(
+            s.wall_secs < on_time_secs + OUTAGE.as_secs_f64() + 3.0,
+            "{} took {:.1} s",
+            arena.name,
+            s.wall_secs
+        );
+        for r in &s.robots {
+            assert!(
+                (REALTIME_HZ..=REALTIME_TICKS / 2).contains(&r.missed_deadlines),
+                "{}: {} missed deadlines",
+                arena.name,
+                r.missed_deadlines
+            );
+        }
+    }
+}
