@@ -9,7 +9,8 @@ import time
 from pathlib import Path
 
 import arena_agent as aa
-from harness import PYTHON, binary, endpoint, free_port, python_agent, read_csv, rust_agent, serve
+from harness import (PYTHON, Proc, binary, endpoint, free_port, python_agent, read_csv,
+                     rust_agent, serve)
 
 
 def check_run(run: Path, ticks: int, warmup: int, anticipating: bool) -> list[dict[str, str]]:
@@ -219,30 +220,33 @@ def test_client_agents_started_before_their_router_server(procs, tmp_path: Path)
 
 
 def test_python_agent_in_the_secure_profile(procs, tmp_path: Path) -> None:
-    """`arena serve --secure`: the Python agent authenticates with its own credentials (the same
-    ``--cfg`` items as the Rust agent's) and drives robot 1; with robot 0's password it gets no
-    session at all."""
-    users = tmp_path / "users.txt"
-    users.write_text("robot_0:zero-secret\nrobot_1:one-secret\n")
-    ep = endpoint(free_port())
+    """`arena serve --secure … --tls DIR --mtls`: the Python agent connects over mutual TLS with
+    its own Zenoh configuration file (made by `arena certs`, the same as the Rust agent's) and
+    drives robot 1; with robot 0's password it gets no session at all."""
+    certs = tmp_path / "certs"
+    made = Proc("arena certs", [binary("arena"), "certs", "--robots", 2, certs],
+                tmp_path / "certs.log")
+    procs.append(made)
+    assert made.wait(30) == 0, made.log_text()
+    passwords = dict(line.split(":", 1) for line in (certs / "users.txt").read_text().split())
+    ep = f"tls/127.0.0.1:{free_port()}"
     run = tmp_path / "run"
 
-    def creds(user: str, password: str) -> list[str]:
-        return ["--mode", "client",
-                "--cfg", f'transport/auth/usrpwd/user:"{user}"',
-                "--cfg", f'transport/auth/usrpwd/password:"{password}"']
+    def creds(robot: int) -> list[str]:
+        return ["--mode", "client", "--zenoh-config", certs / f"robot_{robot}.json5"]
 
-    server = serve(ep, run, 200, 6, tmp_path / "serve.log", "--secure", users)
+    server = serve(ep, run, 200, 6, tmp_path / "serve.log", "--secure", certs / "users.txt",
+                   "--tls", certs, "--mtls")
     procs.append(server)
     impostor = python_agent(1, ep, tmp_path / "impostor.log", "--wait-server-secs", "3",
-                            *creds("robot_1", "zero-secret"))
+                            *creds(1), "--cfg",
+                            f'transport/auth/usrpwd/password:"{passwords["robot_0"]}"')
     procs.append(impostor)
     assert impostor.wait(60) != 0, impostor.log_text()
-    procs.append(python_agent(1, ep, tmp_path / "agent_1.log", "--policy", "avoid",
-                              *creds("robot_1", "one-secret")))
-    procs.append(rust_agent(0, ep, tmp_path / "agent_0.log", *creds("robot_0", "zero-secret")))
+    procs.append(python_agent(1, ep, tmp_path / "agent_1.log", "--policy", "avoid", *creds(1)))
+    procs.append(rust_agent(0, ep, tmp_path / "agent_0.log", *creds(0)))
     assert server.wait(120) == 0, server.log_text()
-    for p in procs[2:]:
+    for p in procs[3:]:
         assert p.wait(30) == 0, f"{p.name}:\n{p.log_text()}"
     s = json.loads((run / "summary.json").read_text())
     assert s["status"] == "completed" and s["ticks_completed"] == 200, s

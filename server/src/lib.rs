@@ -6,6 +6,7 @@
 
 pub use arena_sim as sim;
 
+pub mod certs;
 pub mod config;
 pub mod mcap;
 pub mod metrics;

@@ -40,6 +40,24 @@ enum Cmd {
         /// The `arena study` / `arena paper` output directory.
         dir: PathBuf,
     },
+    /// Make the secure profile's credentials in DIR: a certificate authority, the server's
+    /// certificate, and per user (robot_<k>, viewer) a random password, a client certificate and
+    /// a Zenoh configuration file (DIR/<user>.json5) for `--zenoh-config`.
+    Certs(CertsArgs),
+}
+
+#[derive(Args)]
+struct CertsArgs {
+    /// The directory (created, private; files of the same names are replaced).
+    #[arg(value_name = "DIR")]
+    dir: PathBuf,
+    /// Number of robots.
+    #[arg(long, default_value_t = 2)]
+    robots: usize,
+    /// A name (IP address or DNS name) agents reach the server by (repeatable; default
+    /// 127.0.0.1 and localhost): the server's certificate is valid for these only.
+    #[arg(long = "name", value_name = "HOST")]
+    names: Vec<String>,
 }
 
 #[derive(Args)]
@@ -115,6 +133,10 @@ struct StudyFlags {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Every run under the secure profile, with credentials made per run (see `arena run
+    /// --secure`).
+    #[arg(long)]
+    secure: bool,
 }
 
 #[derive(Args)]
@@ -241,12 +263,21 @@ struct ServeArgs {
     config: ConfigArgs,
     #[command(flatten)]
     connect: ConnectArgs,
-    /// The secure profile: be the experiment's Zenoh router, require a user and password
-    /// (`user:password` lines of FILE, one `robot_<k>` per robot) and let agent k touch only its
-    /// own keys. Agents then connect in client mode with
-    /// `--cfg 'transport/auth/usrpwd/user:"robot_<k>"' --cfg 'transport/auth/usrpwd/password:"…"'`.
+    /// The secure profile: be the experiment's Zenoh router over TLS (needs --tls), require a
+    /// user and password (`user:password` lines of FILE, one `robot_<k>` per robot) and let
+    /// agent k touch only its own keys. Agents then connect in client mode with
+    /// `--zenoh-config DIR/robot_<k>.json5` (as made by `arena certs DIR`).
     #[arg(long, value_name = "FILE")]
     secure: Option<PathBuf>,
+    /// With --secure: the TLS directory (ca.pem, server.pem, server.key: `arena certs DIR` or
+    /// scripts/make-certs.sh). The server listens on tls/… endpoints only (default
+    /// tls/127.0.0.1:7447).
+    #[arg(long, value_name = "DIR", requires = "secure")]
+    tls: Option<PathBuf>,
+    /// With --secure: mutual TLS. Every client shows a certificate signed by DIR/ca.pem whose
+    /// common name is its user (robot_<k>, viewer), checked by the access-control list.
+    #[arg(long, requires = "tls")]
+    mtls: bool,
     #[command(flatten)]
     view: ViewFlags,
 }
@@ -295,6 +326,11 @@ struct RunArgs {
     quiet: bool,
     #[command(flatten)]
     view: ViewFlags,
+    /// The secure profile with credentials made for this run (mutual TLS, a random password
+    /// per robot, the access-control list), in a private temporary directory removed at the
+    /// end: none of them goes into the run directory.
+    #[arg(long)]
+    secure: bool,
 }
 
 fn main() {
@@ -331,18 +367,32 @@ fn real_main() -> Result<()> {
             }
             let mut viewer_cfg = Vec::new();
             if let Some(credentials) = &args.secure {
+                let tls = arena_server::secure::Tls {
+                    dir: args.tls.clone().context(
+                        "--secure needs --tls DIR (the server's certificate and key and the \
+                         authority's certificate: `arena certs DIR` makes them)",
+                    )?,
+                    mutual: args.mtls,
+                };
+                if args.connect.listen.is_empty() {
+                    args.connect.listen =
+                        vec![arena_transport::DEFAULT_ENDPOINT.replacen("tcp/", "tls/", 1)];
+                }
+                arena_server::secure::check_tls_listen(&args.connect.listen)?;
                 // Appended after the user's --cfg items: nothing can loosen the profile.
                 let cfg = arena_server::secure::server_cfg(
                     credentials,
                     &args.connect.prefix,
                     config.sim.robot_count,
+                    &tls,
                 )?;
                 args.connect.cfg.extend(cfg);
                 if args.view.view {
-                    viewer_cfg = arena_server::secure::viewer_cfg(credentials)?;
+                    viewer_cfg = arena_server::secure::viewer_cfg(credentials, &tls)?;
                 }
                 tracing::info!(
-                    "secure profile: router with user/password authentication and per-robot access control"
+                    "secure profile: router over TLS{}, user/password authentication and per-robot access control",
+                    if tls.mutual { " (mutual)" } else { "" }
                 );
             }
             let out_dir = args
@@ -417,6 +467,7 @@ fn real_main() -> Result<()> {
                     progress_bar: !args.quiet,
                     progress: None,
                     view: args.view.address(),
+                    secure: args.secure,
                 },
                 cancel_on_ctrl_c(),
             )
@@ -449,6 +500,20 @@ fn real_main() -> Result<()> {
         Cmd::Report { dir } => {
             let report = arena_server::report::write(&dir)?;
             println!("report: {}", report.display());
+        }
+        Cmd::Certs(args) => {
+            let names: Vec<&str> = if args.names.is_empty() {
+                arena_server::certs::LOOPBACK_NAMES.to_vec()
+            } else {
+                args.names.iter().map(String::as_str).collect()
+            };
+            arena_server::certs::generate(&args.dir, args.robots, &names)?;
+            println!(
+                "credentials for {} robots and the viewer in {} (server certificate for {})",
+                args.robots,
+                args.dir.display(),
+                names.join(", ")
+            );
         }
     }
     Ok(())
@@ -533,6 +598,7 @@ fn run_study(
             agents,
             config,
             progress_bar: !args.quiet,
+            secure: args.secure,
         },
         cancel_on_ctrl_c(),
     )?;

@@ -37,6 +37,47 @@ pub struct RunOptions {
     pub progress: Option<Arc<AtomicU64>>,
     /// Serve a live viewer beside the run on this HTTP address (`--view`, `--http`).
     pub view: Option<String>,
+    /// The secure profile (`--secure`, docs/design.md §8.3) with credentials made for this run:
+    /// mutual TLS, a password per robot, the access-control list. They live in a private
+    /// temporary directory removed when the run ends; the run directory gets none of them.
+    pub secure: bool,
+}
+
+/// The credentials of one `arena run --secure` ([`crate::certs::generate`]), in a private
+/// temporary directory that is removed when this is dropped.
+struct RunCredentials {
+    dir: tempfile::TempDir,
+    tls: crate::secure::Tls,
+}
+
+impl RunCredentials {
+    /// Fresh credentials for `robot_count` robots, valid for a server on loopback.
+    fn new(robot_count: usize) -> Result<RunCredentials> {
+        let dir = tempfile::Builder::new()
+            .prefix("arena-secure-")
+            .tempdir()
+            .context("cannot make a private directory for the run's credentials")?;
+        crate::certs::generate(dir.path(), robot_count, &crate::certs::LOOPBACK_NAMES)?;
+        let tls = crate::secure::Tls {
+            dir: dir.path().to_path_buf(),
+            mutual: true,
+        };
+        Ok(RunCredentials { dir, tls })
+    }
+
+    fn credentials(&self) -> PathBuf {
+        self.dir.path().join(crate::certs::CREDENTIALS)
+    }
+
+    /// The server's `--cfg` items: the secure router over mutual TLS.
+    fn server_cfg(&self, prefix: &str, robot_count: usize) -> Result<Vec<String>> {
+        crate::secure::server_cfg(&self.credentials(), prefix, robot_count, &self.tls)
+    }
+
+    /// Robot `robot`'s Zenoh configuration file (client mode, password, certificates).
+    fn agent_config(&self, robot: usize) -> PathBuf {
+        crate::certs::client_config(self.dir.path(), &crate::secure::robot_user(robot))
+    }
 }
 
 /// Which language drives which robot.
@@ -221,7 +262,12 @@ struct Agents {
 }
 
 impl Agents {
-    fn spawn(opts: &RunOptions, dir: &Path, endpoint: &str) -> Result<Agents> {
+    fn spawn(
+        opts: &RunOptions,
+        dir: &Path,
+        endpoint: &str,
+        credentials: Option<&RunCredentials>,
+    ) -> Result<Agents> {
         let mut children = Vec::new();
         for robot in 0..opts.config.sim.robot_count {
             let log_path = dir.join(format!("agent_{robot}.log"));
@@ -231,6 +277,12 @@ impl Agents {
             connect.listen.clear();
             connect.connect = vec![endpoint.to_string()];
             connect.mode = None;
+            if let Some(credentials) = credentials {
+                // A file, not --cfg items: the password is not on a command line (`ps`), nor in
+                // the agent's record (robot_<k>/agent.json lists its options).
+                connect.mode = Some(arena_transport::Mode::Client);
+                connect.zenoh_config = Some(credentials.agent_config(robot));
+            }
             let child = opts
                 .agents
                 .command(robot)
@@ -303,7 +355,29 @@ const STOP_GRACE: Duration = Duration::from_secs(30);
 /// [`STOP_GRACE`] after it was asked to stop, if the server does not).
 pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
     if opts.connect.listen.is_empty() {
-        opts.connect.listen = vec![LOOPBACK_ANY_PORT.to_string()];
+        opts.connect.listen = vec![if opts.secure {
+            LOOPBACK_ANY_PORT.replacen("tcp/", "tls/", 1)
+        } else {
+            LOOPBACK_ANY_PORT.to_string()
+        }];
+    }
+    let credentials = if opts.secure {
+        if opts.connect.zenoh_config.is_some() {
+            bail!("--secure gives every agent its own Zenoh configuration: drop --zenoh-config");
+        }
+        crate::secure::check_tls_listen(&opts.connect.listen)?;
+        Some(RunCredentials::new(opts.config.sim.robot_count)?)
+    } else {
+        None
+    };
+    let mut server_connect = opts.connect.clone();
+    let mut viewer_cfg = Vec::new();
+    if let Some(credentials) = &credentials {
+        // After the user's --cfg items: nothing can loosen the profile.
+        server_connect
+            .cfg
+            .extend(credentials.server_cfg(&opts.connect.prefix, opts.config.sim.robot_count)?);
+        viewer_cfg = crate::secure::viewer_cfg(&credentials.credentials(), &credentials.tls)?;
     }
     let dir = opts
         .out_dir
@@ -313,7 +387,7 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
     let progress = opts.progress.clone().unwrap_or_default();
     let serve_opts = ServeOptions {
         config: opts.config.clone(),
-        connect: opts.connect.clone(),
+        connect: server_connect,
         out_dir: dir.clone(),
         progress: progress.clone(),
         cancel: cancel.clone(),
@@ -324,13 +398,18 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
     let endpoint = listening.endpoint(&opts.connect.listen[0])?;
     // Before the agents: the viewer sees the run from its first tick.
     let viewer = match &opts.view {
-        Some(http) => Some(crate::view::beside(&endpoint, &opts.connect, &[], http)?),
+        Some(http) => Some(crate::view::beside(
+            &endpoint,
+            &opts.connect,
+            &viewer_cfg,
+            http,
+        )?),
         None => None,
     };
     let server = std::thread::Builder::new()
         .name("arena-server".into())
         .spawn(move || listening.run())?;
-    let mut agents = Agents::spawn(&opts, &dir, &endpoint)?;
+    let mut agents = Agents::spawn(&opts, &dir, &endpoint, credentials.as_ref())?;
 
     let total = opts.config.run.ticks;
     let bar = if opts.progress_bar {

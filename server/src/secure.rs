@@ -4,12 +4,17 @@
 //! observations, the server's status and token: never another robot's keys, nor `<arena>/truth`.
 //! The no-communication rule of the experiment is then enforced by the transport, not by trust.
 //!
-//! `arena serve --secure CREDENTIALS` where CREDENTIALS holds one `user:password` per line with a
-//! `robot_<k>` for every robot. Agents connect in client mode with their credentials:
-//! `--cfg 'transport/auth/usrpwd/user:"robot_0"' --cfg 'transport/auth/usrpwd/password:"…"'`.
+//! `arena serve --secure CREDENTIALS --tls DIR [--mtls]` where CREDENTIALS holds one
+//! `user:password` per line with a `robot_<k>` for every robot, and DIR the server's TLS
+//! certificate and key and the authority that signed the clients' ([`crate::certs`]). Every link
+//! is Zenoh's TLS transport (the server listens on `tls/…` endpoints only): agents verify the
+//! server's certificate against the authority, and with `--mtls` the server verifies theirs and
+//! the access-control list requires, besides the password of `robot_<k>`, a client certificate
+//! whose common name is `robot_<k>`. Agents connect in client mode with their credentials, e.g.
+//! `--zenoh-config DIR/robot_0.json5` as made by `arena certs`.
 
 use std::collections::BTreeSet;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use arena_protocol::keys;
@@ -44,8 +49,94 @@ fn users(credentials: &Path) -> Result<BTreeSet<String>> {
     Ok(users)
 }
 
-/// The access-control list for `robot_count` robots under `prefix` (deny by default).
-pub fn access_control(prefix: &str, robot_count: usize) -> Value {
+/// The TLS side of the secure profile.
+#[derive(Clone, Debug)]
+pub struct Tls {
+    /// The directory with the server's certificate and key and the authority's certificate
+    /// ([`crate::certs::CA_CERT`], [`crate::certs::SERVER_CERT`], [`crate::certs::SERVER_KEY`]);
+    /// under mutual TLS also the viewer's ([`crate::certs::client_cert`]).
+    pub dir: PathBuf,
+    /// Mutual TLS: every client shows a certificate signed by the authority, and its common name
+    /// is its identity in the access-control list (with its user name).
+    pub mutual: bool,
+}
+
+impl Tls {
+    fn file(&self, path: PathBuf) -> Result<String> {
+        let path = path
+            .canonicalize()
+            .with_context(|| format!("TLS directory: cannot find {}", path.display()))?;
+        Ok(json!(path.display().to_string()).to_string())
+    }
+
+    /// The server's `--cfg` items: its certificate and key, the authority, mutual TLS or not.
+    fn server_cfg(&self) -> Result<Vec<String>> {
+        use crate::certs::{CA_CERT, SERVER_CERT, SERVER_KEY};
+        Ok(vec![
+            format!(
+                "transport/link/tls/root_ca_certificate:{}",
+                self.file(self.dir.join(CA_CERT))?
+            ),
+            format!(
+                "transport/link/tls/listen_certificate:{}",
+                self.file(self.dir.join(SERVER_CERT))?
+            ),
+            format!(
+                "transport/link/tls/listen_private_key:{}",
+                self.file(self.dir.join(SERVER_KEY))?
+            ),
+            format!("transport/link/tls/enable_mtls:{}", self.mutual),
+        ])
+    }
+
+    /// The `--cfg` items of `user`'s client session: the authority to verify the server by and,
+    /// under mutual TLS, `user`'s certificate and key from the directory.
+    pub fn client_cfg(&self, user: &str) -> Result<Vec<String>> {
+        use crate::certs::{client_cert, client_key, CA_CERT};
+        let mut cfg = vec![format!(
+            "transport/link/tls/root_ca_certificate:{}",
+            self.file(self.dir.join(CA_CERT))?
+        )];
+        if self.mutual {
+            cfg.extend([
+                "transport/link/tls/enable_mtls:true".to_string(),
+                format!(
+                    "transport/link/tls/connect_certificate:{}",
+                    self.file(client_cert(&self.dir, user))?
+                ),
+                format!(
+                    "transport/link/tls/connect_private_key:{}",
+                    self.file(client_key(&self.dir, user))?
+                ),
+            ]);
+        }
+        Ok(cfg)
+    }
+}
+
+/// Fails unless every endpoint of `listen` is a TLS one (`tls/HOST:PORT`) and there is one:
+/// under the secure profile no node may reach the router unencrypted.
+pub fn check_tls_listen(listen: &[String]) -> Result<()> {
+    if listen.is_empty() {
+        bail!("the secure profile needs --listen tls/HOST:PORT (its router's TLS endpoint)");
+    }
+    if let Some(plain) = listen.iter().find(|e| !e.starts_with("tls/")) {
+        bail!("the secure profile listens on TLS endpoints only (tls/HOST:PORT), not {plain}");
+    }
+    Ok(())
+}
+
+/// The access-control list for `robot_count` robots under `prefix` (deny by default). With
+/// `mutual` (mutual TLS) each subject is a user name *and* the common name of the client's
+/// certificate: both must be `robot_<k>` (or `viewer`).
+pub fn access_control(prefix: &str, robot_count: usize, mutual: bool) -> Value {
+    let subject = |user: &str| {
+        if mutual {
+            json!({ "id": user, "usernames": [user], "cert_common_names": [user] })
+        } else {
+            json!({ "id": user, "usernames": [user] })
+        }
+    };
     let mut rules = Vec::new();
     let mut subjects = Vec::new();
     let mut policies = Vec::new();
@@ -107,7 +198,7 @@ pub fn access_control(prefix: &str, robot_count: usize) -> Value {
             "messages": ["declare_subscriber"],
             "key_exprs": [keys::cmd_vel_all(prefix), keys::telemetry_all(prefix)],
         }));
-        subjects.push(json!({ "id": user, "usernames": [user] }));
+        subjects.push(subject(&user));
         policies.push(json!({
             "rules": [id("sends"), id("subscribes"), id("is alive"), id("watches the server"),
                       id("sees the server"), id("receives"), id("learns who listens")],
@@ -136,7 +227,7 @@ pub fn access_control(prefix: &str, robot_count: usize) -> Value {
         "messages": ["put"],
         "key_exprs": viewer_reads,
     }));
-    subjects.push(json!({ "id": VIEWER_USER, "usernames": [VIEWER_USER] }));
+    subjects.push(subject(VIEWER_USER));
     policies.push(json!({
         "rules": ["viewer subscribes", "viewer receives"],
         "subjects": [VIEWER_USER],
@@ -154,9 +245,10 @@ pub fn access_control(prefix: &str, robot_count: usize) -> Value {
 /// telemetry, and nothing else.
 pub const VIEWER_USER: &str = "viewer";
 
-/// The `--cfg KEY:VALUE` items of a viewer's session under the secure profile: client mode
-/// and the `viewer` user's credentials from `credentials`, which must have a `viewer` line.
-pub fn viewer_cfg(credentials: &Path) -> Result<Vec<String>> {
+/// The `--cfg KEY:VALUE` items of a viewer's session under the secure profile: client mode,
+/// the `viewer` user's credentials from `credentials`, which must have a `viewer` line, and
+/// its TLS items ([`Tls::client_cfg`]).
+pub fn viewer_cfg(credentials: &Path, tls: &Tls) -> Result<Vec<String>> {
     let text = std::fs::read_to_string(credentials)
         .with_context(|| format!("cannot read credentials {}", credentials.display()))?;
     users(credentials)?;
@@ -171,17 +263,25 @@ pub fn viewer_cfg(credentials: &Path) -> Result<Vec<String>> {
                 credentials.display()
             )
         })?;
-    Ok(vec![
+    let mut cfg = vec![
         "mode:\"client\"".to_string(),
         format!("transport/auth/usrpwd/user:{}", json!(VIEWER_USER)),
         format!("transport/auth/usrpwd/password:{}", json!(password)),
-    ])
+    ];
+    cfg.extend(tls.client_cfg(VIEWER_USER)?);
+    Ok(cfg)
 }
 
 /// The `--cfg KEY:VALUE` items that turn a server session into the secure router: router mode,
-/// user/password authentication from `credentials`, and the access-control list. Fails if the
-/// file is unreadable, malformed or lacks a `robot_<k>` user for some robot.
-pub fn server_cfg(credentials: &Path, prefix: &str, robot_count: usize) -> Result<Vec<String>> {
+/// user/password authentication from `credentials`, the access-control list, and TLS from
+/// `tls`. Fails if the file is unreadable, malformed or lacks a `robot_<k>` user for some robot,
+/// or if a file of the TLS directory is missing.
+pub fn server_cfg(
+    credentials: &Path,
+    prefix: &str,
+    robot_count: usize,
+    tls: &Tls,
+) -> Result<Vec<String>> {
     let users = users(credentials)?;
     let missing: Vec<String> = (0..robot_count)
         .map(robot_user)
@@ -196,14 +296,19 @@ pub fn server_cfg(credentials: &Path, prefix: &str, robot_count: usize) -> Resul
     let path = credentials
         .canonicalize()
         .with_context(|| format!("cannot resolve {}", credentials.display()))?;
-    Ok(vec![
+    let mut cfg = vec![
         "mode:\"router\"".to_string(),
         format!(
             "transport/auth/usrpwd/dictionary_file:{}",
             json!(path.display().to_string())
         ),
-        format!("access_control:{}", access_control(prefix, robot_count)),
-    ])
+        format!(
+            "access_control:{}",
+            access_control(prefix, robot_count, tls.mutual)
+        ),
+    ];
+    cfg.extend(tls.server_cfg()?);
+    Ok(cfg)
 }
 
 #[cfg(test)]
@@ -213,21 +318,51 @@ mod tests {
     #[test]
     fn credentials_must_cover_every_robot() {
         let dir = tempfile::tempdir().unwrap();
+        let tls = Tls {
+            dir: dir.path().join("tls"),
+            mutual: true,
+        };
+        crate::certs::generate(&tls.dir, 1, &crate::certs::LOOPBACK_NAMES).unwrap();
         let file = dir.path().join("users.txt");
         std::fs::write(&file, "robot_0:a\nrobot_1:b\n\n").unwrap();
-        let cfg = server_cfg(&file, "arena", 2).unwrap();
+        let cfg = server_cfg(&file, "arena", 2, &tls).unwrap();
         assert_eq!(cfg[0], "mode:\"router\"");
         assert!(cfg[2].starts_with("access_control:{"));
-        let err = server_cfg(&file, "arena", 3).unwrap_err().to_string();
+        assert!(cfg[2].contains("cert_common_names"));
+        assert!(cfg.contains(&"transport/link/tls/enable_mtls:true".to_string()));
+        assert!(cfg
+            .iter()
+            .any(|c| c.starts_with("transport/link/tls/listen_private_key:")));
+        let err = server_cfg(&file, "arena", 3, &tls).unwrap_err().to_string();
         assert!(err.contains("robot_2"), "{err}");
         std::fs::write(&file, "robot_0\n").unwrap();
-        assert!(server_cfg(&file, "arena", 1).is_err());
-        assert!(server_cfg(&dir.path().join("none"), "arena", 1).is_err());
+        assert!(server_cfg(&file, "arena", 1, &tls).is_err());
+        assert!(server_cfg(&dir.path().join("none"), "arena", 1, &tls).is_err());
+        // A TLS directory without the server's key.
+        std::fs::write(&file, "robot_0:a\n").unwrap();
+        std::fs::remove_file(tls.dir.join(crate::certs::SERVER_KEY)).unwrap();
+        let err = server_cfg(&file, "arena", 1, &tls).unwrap_err().to_string();
+        assert!(err.contains("server.key"), "{err}");
+    }
+
+    #[test]
+    fn the_profile_listens_on_tls_endpoints_only() {
+        let ok =
+            |l: &[&str]| check_tls_listen(&l.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+        assert!(ok(&["tls/127.0.0.1:0"]).is_ok());
+        assert!(ok(&[]).is_err());
+        assert!(ok(&["tls/127.0.0.1:0", "tcp/127.0.0.1:7447"]).is_err());
+    }
+
+    #[test]
+    fn without_mutual_tls_subjects_are_user_names_only() {
+        let acl = access_control("arena", 1, false).to_string();
+        assert!(!acl.contains("cert_common_names"), "{acl}");
     }
 
     #[test]
     fn each_agent_is_allowed_only_its_own_keys() {
-        let acl = access_control("arena", 2);
+        let acl = access_control("arena", 2, true);
         assert_eq!(acl["default_permission"], "deny");
         let rules = acl["rules"].as_array().unwrap();
         let robots: Vec<&Value> = rules

@@ -13,4 +13,5 @@ mod scale;
 mod secure;
 mod study;
 mod support;
+mod tls;
 mod view;

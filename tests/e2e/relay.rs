@@ -7,7 +7,7 @@ use std::io::{Read, Write};
 use std::net::{Shutdown, TcpListener, TcpStream};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use arena_records::RunStatus;
@@ -16,13 +16,17 @@ use arena_tests::{free_port, summary, Proc};
 use crate::support::{start_agent, start_server};
 
 /// What the relay does to the bytes it forwards.
-struct Faults {
+#[derive(Default)]
+pub struct Faults {
     /// Each chunk waits this long before it is forwarded.
-    delay: Duration,
+    pub delay: Duration,
     /// While set, nothing is forwarded.
-    stalled: AtomicBool,
+    pub stalled: AtomicBool,
     /// Bytes forwarded, both directions.
-    forwarded: AtomicU64,
+    pub forwarded: AtomicU64,
+    /// With `Some`, every byte forwarded (both directions, chunk by chunk, as they came): what
+    /// an eavesdropper on the link sees.
+    pub captured: Option<Mutex<Vec<u8>>>,
 }
 
 /// Copies `from` to `to` chunk by chunk, each after `faults.delay`, holding while stalled.
@@ -41,6 +45,9 @@ fn pump(mut from: TcpStream, mut to: TcpStream, faults: Arc<Faults>) {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
+        if let Some(captured) = &faults.captured {
+            captured.lock().unwrap().extend_from_slice(&buf[..n]);
+        }
         if to.write_all(&buf[..n]).is_err() {
             break;
         }
@@ -52,7 +59,7 @@ fn pump(mut from: TcpStream, mut to: TcpStream, faults: Arc<Faults>) {
 
 /// A relay on `127.0.0.1:<port>` to `127.0.0.1:<upstream>`: every accepted connection gets a
 /// connection to the upstream and two pumps. Runs until the process ends (the test's threads).
-fn start_relay(port: u16, upstream: u16, faults: Arc<Faults>) {
+pub fn start_relay(port: u16, upstream: u16, faults: Arc<Faults>) {
     let listener = TcpListener::bind(("127.0.0.1", port)).expect("the relay's port");
     std::thread::spawn(move || {
         for client in listener.incoming() {
@@ -87,8 +94,7 @@ fn a_slow_and_stalling_link_leaves_the_records_unchanged() {
     let tmp = tempfile::tempdir().unwrap();
     let faults = Arc::new(Faults {
         delay: Duration::from_millis(50),
-        stalled: AtomicBool::new(false),
-        forwarded: AtomicU64::new(0),
+        ..Faults::default()
     });
     let (server_port, relay_port) = (free_port(), free_port());
     start_relay(relay_port, server_port, faults.clone());

@@ -1,6 +1,6 @@
-//! The secure profile (docs/design.md §8.3): `arena serve --secure FILE` is the router of the
-//! experiment, authenticates every node by user and password and lets agent k touch only its own
-//! keys.
+//! The secure profile (docs/design.md §8.3): `arena serve --secure FILE --tls DIR` is the router
+//! of the experiment, over TLS (server authentication only here; mutual TLS in tls.rs),
+//! authenticates every node by user and password and lets agent k touch only its own keys.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
@@ -8,14 +8,20 @@ use std::time::Duration;
 
 use arena_protocol::keys;
 use arena_records::RunStatus;
-use arena_tests::{bin, summary, tick_rows, wait_until, Proc, LOOPBACK_ANY_PORT};
+use arena_tests::{bin, summary, tick_rows, wait_until, Proc};
 use arena_transport::{ConnectArgs, Mode, Role};
 use zenoh::Wait;
 
-fn credentials_cfg(user: &str, password: &str) -> Vec<String> {
+/// The `--cfg` items of `user`'s client session: password, and the authority `ca` that signed
+/// the server's certificate.
+fn credentials_cfg(user: &str, password: &str, ca: &std::path::Path) -> Vec<String> {
     vec![
         format!("transport/auth/usrpwd/user:\"{user}\""),
         format!("transport/auth/usrpwd/password:\"{password}\""),
+        format!(
+            "transport/link/tls/root_ca_certificate:{}",
+            serde_json::json!(ca.display().to_string())
+        ),
     ]
 }
 
@@ -44,6 +50,7 @@ fn secure_agent(
     robot: usize,
     password: &str,
     wait_secs: u32,
+    ca: &std::path::Path,
     log: &std::path::Path,
 ) -> Proc {
     let mut args: Vec<String> = [
@@ -63,7 +70,7 @@ fn secure_agent(
     .iter()
     .map(|s| s.to_string())
     .collect();
-    for item in credentials_cfg(&format!("robot_{robot}"), password) {
+    for item in credentials_cfg(&format!("robot_{robot}"), password, ca) {
         args.extend(["--cfg".to_string(), item]);
     }
     Proc::start(&format!("agent {robot}"), &bin("arena-agent"), &args, log).unwrap()
@@ -78,6 +85,10 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
         "robot_0:zero-secret\nrobot_1:one-secret\nviewer:view-secret\n",
     )
     .unwrap();
+    // The server's certificate and its authority (the passwords of users.txt above are used).
+    let certs = tmp.path().join("certs");
+    crate::support::make_certs(&certs, 2).unwrap();
+    let ca = certs.join("ca.pem");
     let out = tmp.path().join("run");
     // Zenoh's router logs why it refuses a handshake at debug level, in this module.
     let mut server = Proc::start_logging(
@@ -87,8 +98,10 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
             "serve",
             "--secure",
             &credentials.display().to_string(),
+            "--tls",
+            &certs.display().to_string(),
             "--listen",
-            LOOPBACK_ANY_PORT,
+            "tls/127.0.0.1:0",
             "--ticks",
             "400",
             "--seed",
@@ -115,7 +128,7 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
     let with_password = |user: &str, password: &str| ConnectArgs {
         mode: Some(Mode::Client),
         connect: vec![endpoint.clone()],
-        cfg: credentials_cfg(user, password),
+        cfg: credentials_cfg(user, password, &ca),
         prefix: keys::DEFAULT_PREFIX.into(),
         ..ConnectArgs::default()
     };
@@ -155,7 +168,14 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
 
     // An agent with that wrong password gives up after its bounded wait, each attempt closed
     // by the router in response to its OpenSyn (the handshake message carrying the password).
-    let mut impostor = secure_agent(&endpoint, 1, "guess", 3, &tmp.path().join("impostor.log"));
+    let mut impostor = secure_agent(
+        &endpoint,
+        1,
+        "guess",
+        3,
+        &ca,
+        &tmp.path().join("impostor.log"),
+    );
     let status = impostor.wait(Duration::from_secs(30)).unwrap();
     assert!(
         !status.success(),
@@ -226,6 +246,7 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
             0,
             "zero-secret",
             30,
+            &ca,
             &tmp.path().join("agent_0.log"),
         ),
         secure_agent(
@@ -233,6 +254,7 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
             1,
             "one-secret",
             30,
+            &ca,
             &tmp.path().join("agent_1.log"),
         ),
     ];

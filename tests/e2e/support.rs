@@ -113,3 +113,26 @@ pub fn plain_run(dir: &Path, ticks: u64, seed: u64) -> Result<()> {
     }
     Ok(())
 }
+
+/// Makes the secure profile's credentials for `robots` robots in `dir` with `arena certs`
+/// (certificates for 127.0.0.1 and localhost, passwords, each user's Zenoh configuration).
+pub fn make_certs(dir: &Path, robots: usize) -> Result<()> {
+    let robots = robots.to_string();
+    let dir_arg = dir.display().to_string();
+    let args = arena_tests::strings(&["certs", "--robots", &robots, &dir_arg]);
+    let log = dir.with_extension("certs.log");
+    let mut certs = Proc::start("arena certs", &bin("arena"), &args, &log)?;
+    let status = certs.wait(Duration::from_secs(30))?;
+    anyhow::ensure!(status.success(), "arena certs failed: {}", certs.log_text());
+    Ok(())
+}
+
+/// `user`'s password in the `users.txt` of a directory made by [`make_certs`].
+pub fn password(dir: &Path, user: &str) -> Result<String> {
+    let text = std::fs::read_to_string(dir.join("users.txt"))?;
+    text.lines()
+        .filter_map(|l| l.split_once(':'))
+        .find(|(u, _)| *u == user)
+        .map(|(_, p)| p.to_string())
+        .ok_or_else(|| anyhow!("no {user} in {}", dir.display()))
+}

@@ -54,6 +54,7 @@ pub fn study(opts: StudyOptions, cancel: Arc<AtomicBool>) -> Result<PathBuf> {
         out: opts.out.clone(),
         config: opts.config.clone(),
         agents: opts.agents.clone(),
+        secure: opts.secure,
         plan,
     });
     let bar = if opts.progress_bar {

@@ -161,6 +161,9 @@ pub struct StudyOptions {
     pub config: ServerConfig,
     /// Draw the progress bar.
     pub progress_bar: bool,
+    /// Every run under the secure profile, with credentials made per run (`--secure`,
+    /// [`crate::run::RunOptions::secure`]).
+    pub secure: bool,
 }
 
 fn valid_name(name: &str) -> bool {
@@ -507,6 +510,7 @@ pub(crate) mod tests {
             },
             config: ServerConfig::default(),
             progress_bar: false,
+            secure: false,
         }
     }
 

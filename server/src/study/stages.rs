@@ -65,6 +65,8 @@ pub struct Study {
     pub agents: AgentLaunch,
     /// Robots per run.
     pub robots: usize,
+    /// Every run under the secure profile ([`RunOptions::secure`]).
+    pub secure: bool,
 }
 
 fn inputs_name(action: bool) -> &'static str {
@@ -199,6 +201,7 @@ impl Study {
                 progress_bar: false,
                 progress: Some(progress.clone()),
                 view: None,
+                secure: self.secure,
             },
             cancel.clone(),
         )?;
@@ -425,6 +428,7 @@ mod tests {
             config: ServerConfig::default(),
             agents: opts.agents.clone(),
             robots: 2,
+            secure: false,
         };
         let lstm = |seed, robot| Task::Lstm {
             seed,

@@ -1,0 +1,430 @@
+//! The secure profile over TLS (docs/design.md §8.3): `arena serve --secure FILE --tls DIR
+//! --mtls` admits only clients that trust its authority and show a certificate it signed, the
+//! certificate's common name is part of the client's identity in the access-control list, the
+//! bytes on the link hide the observations, and `arena run --secure` runs a whole experiment
+//! with credentials of its own that leave no secret in the run directory.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use arena_protocol::keys;
+use arena_records::RunStatus;
+use arena_tests::{bin, free_port, strings, summary, wait_until, Proc};
+use arena_transport::{ConnectArgs, Mode, Role};
+use zenoh::Wait;
+
+use crate::relay::{start_relay, Faults};
+use crate::support::{make_certs, password, start_agent, start_server};
+
+/// A JSON string of `path`, for a `--cfg` value.
+fn quoted(path: &Path) -> String {
+    serde_json::json!(path.display().to_string()).to_string()
+}
+
+/// The `--cfg` items of a client session of `user` with password `secret` that trusts the
+/// authority `ca` and, with `cert`, shows that certificate (`cert.pem`, key `cert.key`).
+fn client_cfg(user: &str, secret: &str, ca: &Path, cert: Option<&Path>) -> Vec<String> {
+    let mut cfg = vec![
+        format!("transport/auth/usrpwd/user:\"{user}\""),
+        format!("transport/auth/usrpwd/password:\"{secret}\""),
+        format!("transport/link/tls/root_ca_certificate:{}", quoted(ca)),
+    ];
+    if let Some(cert) = cert {
+        cfg.extend([
+            "transport/link/tls/enable_mtls:true".to_string(),
+            format!(
+                "transport/link/tls/connect_certificate:{}",
+                quoted(&cert.with_extension("pem"))
+            ),
+            format!(
+                "transport/link/tls/connect_private_key:{}",
+                quoted(&cert.with_extension("key"))
+            ),
+        ]);
+    }
+    cfg
+}
+
+/// Opens a client session to `endpoint` with `cfg`, giving up after `timeout` (`None`: the
+/// open neither succeeded nor failed in time).
+fn open_within(
+    endpoint: &str,
+    cfg: Vec<String>,
+    timeout: Duration,
+) -> Option<Result<zenoh::Session, String>> {
+    let args = ConnectArgs {
+        mode: Some(Mode::Client),
+        connect: vec![endpoint.to_string()],
+        cfg,
+        prefix: keys::DEFAULT_PREFIX.into(),
+        ..ConnectArgs::default()
+    };
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = tx.send(args.open(Role::Agent).map_err(|e| format!("{e:#}")));
+    });
+    rx.recv_timeout(timeout).ok()
+}
+
+/// `arena serve` under the secure profile with mutual TLS and the credentials of `certs` (made
+/// by `arena certs`), on a TLS port the kernel picks; returns it with its endpoint.
+fn secure_server(certs: &Path, out: &Path, ticks: u64, log: &Path) -> (Proc, String) {
+    // Zenoh's TLS listener warns of every handshake it refuses (with a hint about open files).
+    const FILTER: &str = "info,zenoh=warn,zenoh_link_tls=warn";
+    let users = certs.join("users.txt").display().to_string();
+    let tls = certs.display().to_string();
+    let out = out.display().to_string();
+    let ticks = ticks.to_string();
+    let mut server = Proc::start_logging(
+        "secure server",
+        &bin("arena"),
+        &strings(&[
+            "serve",
+            "--secure",
+            &users,
+            "--tls",
+            &tls,
+            "--mtls",
+            "--listen",
+            "tls/127.0.0.1:0",
+            "--ticks",
+            &ticks,
+            "--seed",
+            "4",
+            "--out",
+            &out,
+            "--no-mcap",
+        ]),
+        log,
+        FILTER,
+    )
+    .unwrap();
+    let endpoint = server
+        .listening_endpoints(Duration::from_secs(30))
+        .unwrap()
+        .remove(0);
+    assert!(endpoint.starts_with("tls/127.0.0.1:"), "{endpoint}");
+    (server, endpoint)
+}
+
+/// Robot `robot`'s `arena-agent` with its Zenoh configuration from `certs`, to `endpoint`.
+fn tls_agent(endpoint: &str, robot: usize, certs: &Path, log: &Path) -> Proc {
+    let config = certs.join(format!("robot_{robot}.json5"));
+    let args = strings(&[
+        "--robot",
+        &robot.to_string(),
+        "--policy",
+        "random",
+        "--seed",
+        &(30 + robot).to_string(),
+        "--connect",
+        endpoint,
+        "--zenoh-config",
+        &config.display().to_string(),
+        "--wait-server-secs",
+        "30",
+    ]);
+    Proc::start(&format!("agent {robot}"), &bin("arena-agent"), &args, log).unwrap()
+}
+
+/// The port of an endpoint such as `tls/127.0.0.1:40123`.
+fn port_of(endpoint: &str) -> u16 {
+    endpoint.rsplit(':').next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn mutual_tls_admits_only_the_authoritys_clients_and_names_them_by_certificate() {
+    let tmp = tempfile::tempdir().unwrap();
+    let certs = tmp.path().join("certs");
+    make_certs(&certs, 2).unwrap();
+    // Another authority, with a robot_0 certificate of its own: made by the documented script.
+    let other = tmp.path().join("other");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/make-certs.sh");
+    let mut made = Proc::start(
+        "make-certs.sh",
+        Path::new("bash"),
+        &strings(&[
+            &script.display().to_string(),
+            &other.display().to_string(),
+            "1",
+        ]),
+        &tmp.path().join("make-certs.log"),
+    )
+    .unwrap();
+    made.expect_success(Duration::from_secs(30));
+    let out = tmp.path().join("run");
+    let (mut server, endpoint) = secure_server(&certs, &out, 150, &tmp.path().join("server.log"));
+    let (pw0, pw1) = (
+        password(&certs, "robot_0").unwrap(),
+        password(&certs, "robot_1").unwrap(),
+    );
+    let ca = certs.join("ca.pem");
+
+    // The correct client: the authority's certificate, robot 0's certificate and password. The
+    // router is up once it gets a session: retry, bounded (10 s).
+    let started = Instant::now();
+    let own = (0..100)
+        .find_map(|_| {
+            let cfg = client_cfg("robot_0", &pw0, &ca, Some(&certs.join("robot_0")));
+            let opened = open_within(&endpoint, cfg, Duration::from_secs(5)).and_then(Result::ok);
+            if opened.is_none() {
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            opened
+        })
+        .unwrap_or_else(|| {
+            panic!(
+                "the correct client was refused for 10 s:\n{}",
+                server.log_text()
+            )
+        });
+    eprintln!("correct client admitted after {:?}", started.elapsed());
+
+    // With the router up, every other client gets no session, and the router's TLS listener
+    // says why the handshake failed (rustls' reason, then a hint that does not apply here).
+    const REFUSED: &str = "zenoh_link_tls::unicast: ";
+    let plain_tcp = endpoint.replacen("tls/", "tcp/", 1);
+    let refused: [(&str, &str, Vec<String>, &str); 4] = [
+        (
+            "a plain-TCP client with robot 0's password",
+            &plain_tcp,
+            client_cfg("robot_0", &pw0, &ca, None)[..2].to_vec(),
+            "InvalidContentType",
+        ),
+        (
+            "a client that trusts another authority (and shows its certificate)",
+            &endpoint,
+            client_cfg(
+                "robot_0",
+                &pw0,
+                &other.join("ca.pem"),
+                Some(&other.join("robot_0")),
+            ),
+            "UnknownCA",
+        ),
+        (
+            "a client without a certificate",
+            &endpoint,
+            client_cfg("robot_0", &pw0, &ca, None),
+            "peer sent no certificates",
+        ),
+        (
+            "a client whose certificate another authority signed",
+            &endpoint,
+            client_cfg("robot_0", &pw0, &ca, Some(&other.join("robot_0"))),
+            "UnknownIssuer",
+        ),
+    ];
+    for (n, (who, endpoint, cfg, why)) in refused.into_iter().enumerate() {
+        let started = Instant::now();
+        match open_within(endpoint, cfg, Duration::from_secs(10)) {
+            Some(Err(_)) => eprintln!("{who}: refused in {:?}", started.elapsed()),
+            Some(Ok(_)) => panic!("{who} got a session"),
+            None => panic!("{who}: the open neither failed nor succeeded within 10 s"),
+        }
+        let reasons = || -> Vec<String> {
+            let log = server.log_text();
+            let lines = log
+                .lines()
+                .filter(|l| l.contains("Hint: increase the system open file"));
+            let why = lines.filter_map(|l| l.split_once(REFUSED));
+            why.map(|(_, why)| why.to_string()).collect()
+        };
+        wait_until(
+            Duration::from_secs(5),
+            "the router to log the refusal",
+            || reasons().len() > n,
+        )
+        .unwrap_or_else(|e| panic!("{e}; router log:\n{}", server.log_text()));
+        let reason = &reasons()[n];
+        eprintln!("  the router: {reason}");
+        assert!(
+            reason.contains(why),
+            "{who}: refused because {reason}, not {why}"
+        );
+    }
+
+    // Robot 1's password with robot 0's certificate: a session, but no subject of the
+    // access-control list (both must name robot_1), so it may do nothing.
+    let mixed = open_within(
+        &endpoint,
+        client_cfg("robot_1", &pw1, &ca, Some(&certs.join("robot_0"))),
+        Duration::from_secs(10),
+    )
+    .expect("the open ended")
+    .expect("robot 1's password with robot 0's certificate is authenticated");
+    // Undecodable commands: robot 0's identity on both robots' keys, the mixed one on robot 1's.
+    let stop = Arc::new(AtomicBool::new(false));
+    let garbage = {
+        let (own, mixed, stop) = (own.clone(), mixed.clone(), stop.clone());
+        std::thread::spawn(move || {
+            for _ in 0..3000 {
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                for robot in [0, 1] {
+                    let _ = own
+                        .put(keys::cmd_vel(keys::DEFAULT_PREFIX, robot), vec![0xde, 0xad])
+                        .wait();
+                }
+                let _ = mixed
+                    .put(keys::cmd_vel(keys::DEFAULT_PREFIX, 1), vec![0xbe, 0xef])
+                    .wait();
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        })
+    };
+    let mut agents = [
+        tls_agent(&endpoint, 0, &certs, &tmp.path().join("agent_0.log")),
+        tls_agent(&endpoint, 1, &certs, &tmp.path().join("agent_1.log")),
+    ];
+    let status = server.wait(Duration::from_secs(60)).unwrap();
+    stop.store(true, Ordering::Relaxed);
+    garbage.join().unwrap();
+    assert!(status.success(), "server failed:\n{}", server.log_text());
+    for agent in &mut agents {
+        agent.expect_success(Duration::from_secs(30));
+    }
+    let s = summary(&out).unwrap();
+    assert_eq!(s.status, RunStatus::Completed);
+    assert_eq!(s.ticks_completed, 150);
+    assert!(
+        s.robots[0].rejected_undecodable > 0,
+        "robot 0's certificate and password may write robot 0's key: {s:?}"
+    );
+    assert_eq!(
+        s.robots[1].rejected_undecodable, 0,
+        "robot 1's key was written with robot 0's certificate: {s:?}"
+    );
+    let _ = mixed.close().wait();
+    let _ = own.close().wait();
+}
+
+/// Runs `arena serve` (30 ticks) and two agents that reach it through a relay capturing every
+/// byte, plain or under the secure profile; returns the capture once the run is done.
+fn captured_run(dir: &Path, tls: bool) -> Vec<u8> {
+    let faults = Arc::new(Faults {
+        captured: Some(Mutex::new(Vec::new())),
+        ..Faults::default()
+    });
+    let relay_port = free_port();
+    let out = dir.join("run");
+    let mut procs = Vec::new();
+    if tls {
+        let certs = dir.join("certs");
+        make_certs(&certs, 2).unwrap();
+        let (server, endpoint) = secure_server(&certs, &out, 30, &dir.join("server.log"));
+        start_relay(relay_port, port_of(&endpoint), faults.clone());
+        procs.push(server);
+        let through = format!("tls/127.0.0.1:{relay_port}");
+        for robot in 0..2 {
+            let log = dir.join(format!("agent_{robot}.log"));
+            procs.push(tls_agent(&through, robot, &certs, &log));
+        }
+    } else {
+        let server_port = free_port();
+        start_relay(relay_port, server_port, faults.clone());
+        procs.push(start_server(server_port, &out, 30, 4, &["--no-mcap"]).unwrap());
+        for robot in 0..2 {
+            procs.push(start_agent(relay_port, robot, 30 + robot as u64, dir, "plain").unwrap());
+        }
+    }
+    for p in &mut procs {
+        p.expect_success(Duration::from_secs(60));
+    }
+    assert_eq!(summary(&out).unwrap().ticks_completed, 30);
+    let captured = faults.captured.as_ref().unwrap().lock().unwrap().clone();
+    captured
+}
+
+fn contains(haystack: &[u8], needle: &str) -> bool {
+    haystack
+        .windows(needle.len())
+        .any(|w| w == needle.as_bytes())
+}
+
+#[test]
+fn tls_leaves_no_observation_in_plaintext_on_the_link() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (plain_dir, tls_dir) = (tmp.path().join("plain"), tmp.path().join("tls"));
+    std::fs::create_dir_all(&plain_dir).unwrap();
+    std::fs::create_dir_all(&tls_dir).unwrap();
+    let plain = std::thread::spawn(move || captured_run(&plain_dir, false));
+    let secure = captured_run(&tls_dir, true);
+    let plain = plain.join().unwrap();
+    // Every observation carries its frame ids (`robot_<k>/base_scan`, …) in its CDR bytes.
+    assert!(
+        contains(&plain, "robot_0/base_scan"),
+        "the plain link shows the scans' frame id"
+    );
+    assert!(
+        secure.len() > 30 * 2 * 1000,
+        "30 ticks of two robots' observations went through the relay: {} bytes",
+        secure.len()
+    );
+    for needle in ["base_scan", "robot_0", "robot_1", "cmd_vel", "viewer"] {
+        assert!(
+            !contains(&secure, needle),
+            "{needle:?} in clear on the TLS link"
+        );
+    }
+}
+
+#[test]
+fn arena_run_secure_completes_and_leaves_no_secret_in_the_run_directory() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let mut run = Proc::start(
+        "arena run --secure",
+        &bin("arena"),
+        &strings(&[
+            "run",
+            "--secure",
+            "--ticks",
+            "60",
+            "--seed",
+            "5",
+            "--quiet",
+            "--no-mcap",
+            "--out",
+            &out.display().to_string(),
+        ]),
+        &tmp.path().join("run.log"),
+    )
+    .unwrap();
+    run.expect_success(Duration::from_secs(60));
+    let s = summary(&out).unwrap();
+    assert_eq!(s.status, RunStatus::Completed);
+    assert_eq!(s.ticks_completed, 60);
+    // Each agent used its own configuration file, in a directory now removed.
+    let mut files: Vec<PathBuf> = vec![out.clone()];
+    let mut seen = 0;
+    while let Some(path) = files.pop() {
+        seen += 1;
+        assert!(seen < 1000, "a small run directory");
+        if path.is_dir() {
+            files.extend(std::fs::read_dir(&path).unwrap().map(|e| e.unwrap().path()));
+            continue;
+        }
+        let text = String::from_utf8_lossy(&std::fs::read(&path).unwrap()).to_string();
+        for secret in ["password", "PRIVATE KEY", "CERTIFICATE"] {
+            assert!(!text.contains(secret), "{secret} in {}", path.display());
+        }
+    }
+    for robot in 0..2 {
+        let record = out.join(format!("robot_{robot}/agent.json"));
+        let record: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(record).unwrap()).unwrap();
+        let config = record["options"]["zenoh_config"].as_str().unwrap();
+        assert!(
+            config.ends_with(&format!("robot_{robot}.json5")),
+            "{record}"
+        );
+        assert!(!Path::new(config).exists(), "{config} outlived the run");
+        assert_eq!(record["options"]["mode"], "client", "{record}");
+        let connect = record["options"]["connect"].to_string();
+        assert!(connect.contains("tls/127.0.0.1:"), "{record}");
+    }
+}
