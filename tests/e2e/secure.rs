@@ -218,27 +218,7 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
         p != [0xbe, 0xef]
     });
     let stop = Arc::new(AtomicBool::new(false));
-    let garbage = {
-        let session = session.clone();
-        let viewer = viewer.clone();
-        let stop = stop.clone();
-        std::thread::spawn(move || {
-            for _ in 0..3000 {
-                if stop.load(Ordering::Relaxed) {
-                    break;
-                }
-                for robot in [0, 1] {
-                    let _ = session
-                        .put(keys::cmd_vel(keys::DEFAULT_PREFIX, robot), vec![0xde, 0xad])
-                        .wait();
-                }
-                let _ = viewer
-                    .put(keys::cmd_vel(keys::DEFAULT_PREFIX, 1), vec![0xbe, 0xef])
-                    .wait();
-                std::thread::sleep(Duration::from_millis(5));
-            }
-        })
-    };
+    let garbage = crate::support::garbage_commands(session.clone(), viewer.clone(), stop.clone());
 
     let mut agents = [
         secure_agent(

@@ -136,3 +136,29 @@ pub fn password(dir: &Path, user: &str) -> Result<String> {
         .map(|(_, p)| p.to_string())
         .ok_or_else(|| anyhow!("no {user} in {}", dir.display()))
 }
+
+/// Undecodable commands on robot 0's and robot 1's `cmd_vel` (`0xdead`) from `both`, and on
+/// robot 1's (`0xbeef`) from `robot_1`, every 5 ms until `stop` is set (15 s at most): what
+/// reaches the server shows up as `rejected_undecodable` in its summary.
+pub fn garbage_commands(
+    both: zenoh::Session,
+    robot_1: zenoh::Session,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        for _ in 0..3000 {
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                break;
+            }
+            for robot in [0, 1] {
+                let _ = both
+                    .put(keys::cmd_vel(keys::DEFAULT_PREFIX, robot), vec![0xde, 0xad])
+                    .wait();
+            }
+            let _ = robot_1
+                .put(keys::cmd_vel(keys::DEFAULT_PREFIX, 1), vec![0xbe, 0xef])
+                .wait();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    })
+}

@@ -16,7 +16,7 @@ use arena_transport::{ConnectArgs, Mode, Role};
 use zenoh::Wait;
 
 use crate::relay::{start_relay, Faults};
-use crate::support::{make_certs, password, start_agent, start_server};
+use crate::support::{garbage_commands, make_certs, password, start_agent, start_server};
 
 /// A JSON string of `path`, for a `--cfg` value.
 fn quoted(path: &Path) -> String {
@@ -257,25 +257,7 @@ fn mutual_tls_admits_only_the_authoritys_clients_and_names_them_by_certificate()
     .expect("robot 1's password with robot 0's certificate is authenticated");
     // Undecodable commands: robot 0's identity on both robots' keys, the mixed one on robot 1's.
     let stop = Arc::new(AtomicBool::new(false));
-    let garbage = {
-        let (own, mixed, stop) = (own.clone(), mixed.clone(), stop.clone());
-        std::thread::spawn(move || {
-            for _ in 0..3000 {
-                if stop.load(Ordering::Relaxed) {
-                    break;
-                }
-                for robot in [0, 1] {
-                    let _ = own
-                        .put(keys::cmd_vel(keys::DEFAULT_PREFIX, robot), vec![0xde, 0xad])
-                        .wait();
-                }
-                let _ = mixed
-                    .put(keys::cmd_vel(keys::DEFAULT_PREFIX, 1), vec![0xbe, 0xef])
-                    .wait();
-                std::thread::sleep(Duration::from_millis(5));
-            }
-        })
-    };
+    let garbage = garbage_commands(own.clone(), mixed.clone(), stop.clone());
     let mut agents = [
         tls_agent(&endpoint, 0, &certs, &tmp.path().join("agent_0.log")),
         tls_agent(&endpoint, 1, &certs, &tmp.path().join("agent_1.log")),
