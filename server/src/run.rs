@@ -51,13 +51,22 @@ struct RunCredentials {
 }
 
 impl RunCredentials {
-    /// Fresh credentials for `robot_count` robots, valid for a server on loopback.
-    fn new(robot_count: usize) -> Result<RunCredentials> {
+    /// Fresh credentials for `robot_count` robots, valid for a server on loopback and on the
+    /// host of `listen` (its first TLS endpoint, which the agents connect to).
+    fn new(robot_count: usize, listen: &str) -> Result<RunCredentials> {
         let dir = tempfile::Builder::new()
             .prefix("arena-secure-")
             .tempdir()
             .context("cannot make a private directory for the run's credentials")?;
-        crate::certs::generate(dir.path(), robot_count, &crate::certs::LOOPBACK_NAMES)?;
+        let mut names = crate::certs::LOOPBACK_NAMES.to_vec();
+        let host = listen
+            .trim_start_matches("tls/")
+            .rsplit_once(':')
+            .map(|(host, _)| host.trim_start_matches('[').trim_end_matches(']'));
+        if let Some(host) = host.filter(|h| !names.contains(h)) {
+            names.push(host);
+        }
+        crate::certs::generate(dir.path(), robot_count, &names)?;
         let tls = crate::secure::Tls {
             dir: dir.path().to_path_buf(),
             mutual: true,
@@ -366,7 +375,10 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
             bail!("--secure gives every agent its own Zenoh configuration: drop --zenoh-config");
         }
         crate::secure::check_tls_listen(&opts.connect.listen)?;
-        Some(RunCredentials::new(opts.config.sim.robot_count)?)
+        Some(RunCredentials::new(
+            opts.config.sim.robot_count,
+            &opts.connect.listen[0],
+        )?)
     } else {
         None
     };
