@@ -14,5 +14,6 @@ mod scale;
 mod secure;
 mod study;
 mod support;
+mod tls;
 mod topology;
 mod view;

@@ -9,7 +9,7 @@ use std::io::{Read, Write};
 use std::net::{Shutdown, TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use arena_records::RunStatus;
@@ -18,27 +18,29 @@ use arena_tests::{endpoint, free_port, summary, Proc};
 use crate::support::{random_agent_args, start_agent, start_server};
 
 /// What the relay does to the bytes it forwards.
-struct Faults {
+#[derive(Default)]
+pub struct Faults {
     /// Each chunk waits this long before it is forwarded.
-    delay: Duration,
+    pub delay: Duration,
     /// While set, nothing is forwarded.
-    stalled: AtomicBool,
+    pub stalled: AtomicBool,
     /// Bytes forwarded, both directions.
-    forwarded: AtomicU64,
+    pub forwarded: AtomicU64,
     /// A connection is closed (both directions, both sides) once it forwarded this many bytes.
-    drop_after_bytes: Option<u64>,
+    pub drop_after_bytes: Option<u64>,
     /// Connections accepted.
-    connections: AtomicU64,
+    pub connections: AtomicU64,
+    /// With `Some`, every byte forwarded (both directions, chunk by chunk, as they came): what
+    /// an eavesdropper on the link sees.
+    pub captured: Option<Mutex<Vec<u8>>>,
 }
 
 impl Faults {
     fn new(delay: Duration, drop_after_bytes: Option<u64>) -> Arc<Faults> {
         Arc::new(Faults {
             delay,
-            stalled: AtomicBool::new(false),
-            forwarded: AtomicU64::new(0),
             drop_after_bytes,
-            connections: AtomicU64::new(0),
+            ..Faults::default()
         })
     }
 }
@@ -61,6 +63,9 @@ fn pump(mut from: TcpStream, mut to: TcpStream, faults: Arc<Faults>, carried: Ar
             }
             std::thread::sleep(Duration::from_millis(10));
         }
+        if let Some(captured) = &faults.captured {
+            captured.lock().unwrap().extend_from_slice(&buf[..n]);
+        }
         if to.write_all(&buf[..n]).is_err() {
             break;
         }
@@ -76,7 +81,7 @@ fn pump(mut from: TcpStream, mut to: TcpStream, faults: Arc<Faults>, carried: Ar
 
 /// A relay on `127.0.0.1:<port>` to `127.0.0.1:<upstream>`: every accepted connection gets a
 /// connection to the upstream and two pumps. Runs until the process ends (the test's threads).
-fn start_relay(port: u16, upstream: u16, faults: Arc<Faults>) {
+pub fn start_relay(port: u16, upstream: u16, faults: Arc<Faults>) {
     let listener = TcpListener::bind(("127.0.0.1", port)).expect("the relay's port");
     std::thread::spawn(move || {
         for client in listener.incoming() {

@@ -139,3 +139,52 @@ pub fn plain_run(dir: &Path, ticks: u64, seed: u64) -> Result<()> {
     }
     Ok(())
 }
+
+/// Makes the secure profile's credentials for `robots` robots in `dir` with `arena certs`
+/// (certificates for 127.0.0.1 and localhost, passwords, each user's Zenoh configuration).
+pub fn make_certs(dir: &Path, robots: usize) -> Result<()> {
+    let robots = robots.to_string();
+    let dir_arg = dir.display().to_string();
+    let args = arena_tests::strings(&["certs", "--robots", &robots, &dir_arg]);
+    let log = dir.with_extension("certs.log");
+    let mut certs = Proc::start("arena certs", &bin("arena"), &args, &log)?;
+    let status = certs.wait(Duration::from_secs(30))?;
+    anyhow::ensure!(status.success(), "arena certs failed: {}", certs.log_text());
+    Ok(())
+}
+
+/// `user`'s password in the `users.txt` of a directory made by [`make_certs`].
+pub fn password(dir: &Path, user: &str) -> Result<String> {
+    let text = std::fs::read_to_string(dir.join("users.txt"))?;
+    text.lines()
+        .filter_map(|l| l.split_once(':'))
+        .find(|(u, _)| *u == user)
+        .map(|(_, p)| p.to_string())
+        .ok_or_else(|| anyhow!("no {user} in {}", dir.display()))
+}
+
+/// Undecodable commands on robot 0's and robot 1's `cmd_vel` (`0xdead`) from `both`, and on
+/// robot 1's (`0xbeef`) from `robot_1`, every 5 ms until `stop` is set (15 s at most): what
+/// reaches the server shows up as `rejected_undecodable` in its summary.
+pub fn garbage_commands(
+    both: zenoh::Session,
+    robot_1: zenoh::Session,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        for _ in 0..3000 {
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                break;
+            }
+            for robot in [0, 1] {
+                let _ = both
+                    .put(keys::cmd_vel(keys::DEFAULT_PREFIX, robot), vec![0xde, 0xad])
+                    .wait();
+            }
+            let _ = robot_1
+                .put(keys::cmd_vel(keys::DEFAULT_PREFIX, 1), vec![0xbe, 0xef])
+                .wait();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    })
+}

@@ -9,7 +9,7 @@
 //! | `hosts` | server and agents in two network namespaces joined by a veth pair, peers |
 //! | `server-router` | the server as the Zenoh router (`--mode router`), agents its clients |
 //! | `router` | a stock Zenoh router (`zenoh-router`: the zenoh crate's, no Arena code) between everyone, server and agents its clients |
-//! | `secure` | the secure profile (`--secure`: router, user/password, access control) |
+//! | `secure` | the secure profile over mutual TLS (`arena certs`; `--secure --tls --mtls`: router, TLS, user/password and certificate, access control) |
 //!
 //! × agents `rust` (`arena-agent`), `python` (`python -m arena_agent`), `mixed` (robot 0 Rust,
 //! robot 1 Python), all with the scripted `avoid` policy, whose decisions are the shared Rust core
@@ -30,6 +30,7 @@ use arena_records::RunStatus;
 use arena_tests::{bin, endpoint, free_port, python, strings, summary, Proc};
 
 use crate::distributed::{TwoHosts, SERVER_ADDR};
+use crate::support::make_certs;
 
 /// Ticks of each run: long enough for the DQN to train (its warm-up is shorter) and for the
 /// scripted robots to meet walls and each other.
@@ -114,14 +115,12 @@ struct Running {
     _hosts: Option<TwoHosts>,
 }
 
-/// One per robot: the arena has two.
-const PASSWORDS: [&str; 2] = ["zero-secret", "one-secret"];
-
 /// Starts `cell` writing to `out`; `None` when it cannot run on this machine (namespaces).
 fn start(cell: &Cell, out: &Path, logs: &Path, tag: &str) -> Result<Option<Running>> {
     let port = free_port();
     let mut hosts = None;
     let mut router = None;
+    let mut secure_certs: Option<PathBuf> = None;
     // (server's network flags, agents' network flags)
     let (server_net, agent_net): (Vec<String>, Vec<String>) = match cell.net {
         Net::Peer => (
@@ -153,21 +152,21 @@ fn start(cell: &Cell, out: &Path, logs: &Path, tag: &str) -> Result<Option<Runni
             )
         }
         Net::Secure => {
-            let credentials = logs.join("users.txt");
-            let users: String = PASSWORDS
-                .iter()
-                .enumerate()
-                .map(|(k, p)| format!("robot_{k}:{p}\n"))
-                .collect();
-            std::fs::write(&credentials, users)?;
+            let certs = logs.join("certs");
+            make_certs(&certs, 2)?;
+            let ep = format!("tls/127.0.0.1:{port}");
+            secure_certs = Some(certs.clone());
             (
                 strings(&[
                     "--secure",
-                    &credentials.display().to_string(),
+                    &certs.join("users.txt").display().to_string(),
+                    "--tls",
+                    &certs.display().to_string(),
+                    "--mtls",
                     "--listen",
-                    &endpoint(port),
+                    &ep,
                 ]),
-                strings(&["--mode", "client", "--connect", &endpoint(port)]),
+                strings(&["--connect", &ep]),
             )
         }
     };
@@ -194,7 +193,7 @@ fn start(cell: &Cell, out: &Path, logs: &Path, tag: &str) -> Result<Option<Runni
         &logs.join("server.log"),
     )?;
     let mut agents = Vec::new();
-    for (robot, password) in PASSWORDS.iter().enumerate() {
+    for robot in 0..2 {
         let mut args = strings(&[
             "--robot",
             &robot.to_string(),
@@ -206,13 +205,10 @@ fn start(cell: &Cell, out: &Path, logs: &Path, tag: &str) -> Result<Option<Runni
             "60",
         ]);
         args.extend(agent_net.iter().cloned());
-        if cell.net == Net::Secure {
-            for item in [
-                format!("transport/auth/usrpwd/user:\"robot_{robot}\""),
-                format!("transport/auth/usrpwd/password:\"{password}\""),
-            ] {
-                args.extend(["--cfg".to_string(), item]);
-            }
+        if let Some(certs) = &secure_certs {
+            // Client mode, the password, the authority and the robot's certificate.
+            let config = certs.join(format!("robot_{robot}.json5"));
+            args.extend(["--zenoh-config".to_string(), config.display().to_string()]);
         }
         let (program, args) = if cell.agents.is_python(robot) {
             let mut all = strings(&["-m", "arena_agent", "run"]);
