@@ -4,8 +4,16 @@
 //! # Performance
 //! Rapier's ray casts were measured at ~8× the cost of this for our scene (docs/design.md §5.3).
 //! A ray costs two divisions (walls, exploiting that the origin is inside an axis-aligned square)
-//! plus one quadratic per other robot; ray directions come from a precomputed table rotated by the
-//! robot's heading, so no trigonometry runs per scan.
+//! plus one quadratic per other robot it can hit; ray directions come from a precomputed table
+//! rotated by the robot's heading, so no trigonometry runs per ray.
+//!
+//! A scan first works out, for each other robot, which rays can reach its circle at all (the
+//! angular interval it subtends, widened by a margin far above rounding, and nothing beyond the
+//! lidar's range) and runs the quadratic only for those: with N robots a scan costs
+//! O(rays + N · rays-per-robot) instead of O(rays · N) — the N² term of a tick with many robots.
+//! The circles a ray is tested against, in index order, are a superset of those it can hit, each
+//! with the same arithmetic as [`cast_ray`]: every reading is bit for bit what testing every
+//! circle gives (a unit test compares the two on random scenes).
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -110,6 +118,10 @@ pub(crate) struct Lidar {
     directions: Vec<[f64; 2]>,
     /// Indices of the rays within the frontal zone, ascending.
     frontal: Vec<usize>,
+    /// For each ray, its position in `frontal` (`None` outside the frontal zone).
+    frontal_slot: Vec<Option<usize>>,
+    /// Every ray index, ascending (a full scan's rays).
+    all_rays: Vec<usize>,
     range_min_m: f64,
     range_max_m: f64,
     noise_std_m: f64,
@@ -118,6 +130,12 @@ pub(crate) struct Lidar {
     /// noisy readings cannot fall below the reflex threshold (see [`Lidar::frontal_scan`]).
     frontal_clear_m: f64,
 }
+
+/// Angular margin added to the half-width of the rays that can reach a circle (radians): far
+/// above the rounding of the ray–circle quadratic and of the rotated direction table (~1e-15).
+const REACH_MARGIN_RAD: f64 = 1e-6;
+/// Range margin before a circle is skipped as out of range (metres).
+const REACH_MARGIN_M: f64 = 1e-6;
 
 /// How many noise standard deviations below its true distance a reading is allowed to fall in
 /// [`Lidar::frontal_scan`]'s shortcut: P(z < −8) ≈ 6·10⁻¹⁶ per reading.
@@ -140,10 +158,16 @@ impl Lidar {
                 }
                 angle_deg.abs() <= config.reflex_half_angle_deg + ANGLE_TOLERANCE_DEG
             })
-            .collect();
+            .collect::<Vec<usize>>();
+        let mut frontal_slot = vec![None; n];
+        for (i, &ray) in frontal.iter().enumerate() {
+            frontal_slot[ray] = Some(i);
+        }
         Self {
             directions,
             frontal,
+            frontal_slot,
+            all_rays: (0..n).collect(),
             range_min_m: config.lidar_range_min_m,
             range_max_m: config.lidar_range_max_m,
             noise_std_m: config.lidar_noise_std_m,
@@ -174,10 +198,106 @@ impl Lidar {
             .fold(walls_m, f64::min)
     }
 
-    fn hit(&self, ray: usize, pose: &SensorPose, circles: &[Circle], own: usize) -> RayHit {
+    /// Ray `ray`'s unit direction in the arena frame.
+    fn direction(&self, ray: usize, pose: &SensorPose) -> [f64; 2] {
         let [dx, dy] = self.directions[ray];
-        let dir = [pose.cos * dx - pose.sin * dy, pose.sin * dx + pose.cos * dy];
-        cast_ray([pose.x_m, pose.y_m], dir, self.side_m, circles, own)
+        [pose.cos * dx - pose.sin * dy, pose.sin * dx + pose.cos * dy]
+    }
+
+    /// The nearest hits of the rays whose `slot[ray]` is `Some(i)` into `hits[i]`: the walls
+    /// first, then each other circle in index order, only for the rays that can reach it
+    /// ([`Lidar::rays_reaching`]), with [`cast_ray`]'s arithmetic and tie rule (a hit replaces
+    /// the best one only when strictly nearer).
+    fn hits(
+        &self,
+        pose: &SensorPose,
+        circles: &[Circle],
+        own: usize,
+        slot: impl Fn(usize) -> Option<usize>,
+        rays: &[usize],
+        hits: &mut [RayHit],
+    ) {
+        let origin = [pose.x_m, pose.y_m];
+        for (i, &ray) in rays.iter().enumerate() {
+            hits[i] = cast_ray(origin, self.direction(ray, pose), self.side_m, &[], 0);
+        }
+        for (index, circle) in circles.iter().enumerate() {
+            if index == own {
+                continue;
+            }
+            let Some(reach) = self.rays_reaching(pose, circle) else {
+                continue;
+            };
+            let ox = circle.x_m - origin[0];
+            let oy = circle.y_m - origin[1];
+            let c = ox * ox + oy * oy - circle.radius_m * circle.radius_m;
+            for ray in reach {
+                let Some(i) = slot(ray) else { continue };
+                let dir = self.direction(ray, pose);
+                let t = if c <= 0.0 {
+                    0.0 // origin inside the other robot (overlap)
+                } else {
+                    let b = ox * dir[0] + oy * dir[1];
+                    if b <= 0.0 {
+                        continue;
+                    }
+                    let disc = b * b - c;
+                    if disc < 0.0 {
+                        continue;
+                    }
+                    b - disc.sqrt()
+                };
+                if t < hits[i].distance_m {
+                    hits[i] = RayHit {
+                        distance_m: t,
+                        body: Body::Robot(index),
+                    };
+                }
+            }
+        }
+    }
+
+    /// The rays that can reach `circle` from `pose`, as ray indices (ascending from the interval's
+    /// start, wrapping past the last ray), or `None` when none can within the lidar's range.
+    ///
+    /// A ray at angle Δ from the circle's centre direction meets the circle iff
+    /// sin²Δ ≤ r²/d² (and cos Δ > 0): the interval is ±asin(r/d) around the centre, widened by
+    /// [`REACH_MARGIN_RAD`] and one ray on each side, so that rounding in the quadratic (relative
+    /// 1e-15) or in the direction table can never make a ray outside it a hit. A circle whose
+    /// nearest point is beyond the range only gives returns beyond it, which read the same as the
+    /// wall behind (`range_max`, no body, no noise drawn): skipped. The origin inside the circle
+    /// (an overlap) reaches it with every ray.
+    fn rays_reaching(
+        &self,
+        pose: &SensorPose,
+        circle: &Circle,
+    ) -> Option<impl Iterator<Item = usize>> {
+        let n = self.directions.len() as i64;
+        let rays = move |first: i64, count: i64| {
+            (0..count).map(move |k| (first + k).rem_euclid(n) as usize)
+        };
+        let ox = circle.x_m - pose.x_m;
+        let oy = circle.y_m - pose.y_m;
+        let distance_m = ox.hypot(oy);
+        if distance_m - circle.radius_m > self.range_max_m + REACH_MARGIN_M {
+            return None;
+        }
+        if distance_m <= circle.radius_m * (1.0 + 1e-9) {
+            return Some(rays(0, n));
+        }
+        // The centre's bearing in the robot frame, in rays.
+        let local_x = pose.cos * ox + pose.sin * oy;
+        let local_y = -pose.sin * ox + pose.cos * oy;
+        let rays_per_rad = n as f64 / std::f64::consts::TAU;
+        let centre = local_y.atan2(local_x) * rays_per_rad;
+        let half =
+            ((circle.radius_m / distance_m).min(1.0).asin() + REACH_MARGIN_RAD) * rays_per_rad;
+        let first = (centre - half).floor() as i64 - 1;
+        let last = (centre + half).ceil() as i64 + 1;
+        if last - first + 1 >= n {
+            return Some(rays(0, n));
+        }
+        Some(rays(first, last - first + 1))
     }
 
     /// Noisy, clamped reading of a hit; `None` body when nothing returns within range.
@@ -207,8 +327,17 @@ impl Lidar {
         ranges: &mut [f32],
         bodies: &mut [Option<Body>],
     ) -> Frontal {
-        for ray in 0..self.directions.len() {
-            let (range, body) = self.reading(self.hit(ray, pose, circles, own), rng);
+        let n = self.directions.len();
+        let mut hits = vec![
+            RayHit {
+                distance_m: 0.0,
+                body: Body::Wall,
+            };
+            n
+        ];
+        self.hits(pose, circles, own, Some, &self.all_rays, &mut hits);
+        for ray in 0..n {
+            let (range, body) = self.reading(hits[ray], rng);
             ranges[ray] = range;
             bodies[ray] = body;
         }
@@ -257,8 +386,17 @@ impl Lidar {
             min_m: f64::INFINITY,
             cause: None,
         };
-        for &ray in &self.frontal {
-            let (range, body) = self.reading(self.hit(ray, pose, circles, own), rng);
+        let mut hits = vec![
+            RayHit {
+                distance_m: 0.0,
+                body: Body::Wall,
+            };
+            self.frontal.len()
+        ];
+        let slot = |ray: usize| self.frontal_slot[ray];
+        self.hits(pose, circles, own, slot, &self.frontal, &mut hits);
+        for hit in hits {
+            let (range, body) = self.reading(hit, rng);
             let range = f64::from(range);
             if range < frontal.min_m {
                 frontal = Frontal {
@@ -291,6 +429,120 @@ mod tests {
         SimConfig {
             lidar_noise_std_m: 0.0,
             ..SimConfig::default()
+        }
+    }
+
+    /// The scan as it was before the culling: every ray tested against every circle.
+    fn brute_full(
+        lidar: &Lidar,
+        p: &SensorPose,
+        circles: &[Circle],
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<(u32, Option<Body>)> {
+        (0..lidar.directions.len())
+            .map(|ray| {
+                let hit = cast_ray(
+                    [p.x_m, p.y_m],
+                    lidar.direction(ray, p),
+                    lidar.side_m,
+                    circles,
+                    0,
+                );
+                let (range, body) = lidar.reading(hit, rng);
+                (range.to_bits(), body)
+            })
+            .collect()
+    }
+
+    fn brute_frontal(
+        lidar: &Lidar,
+        p: &SensorPose,
+        circles: &[Circle],
+        rng: &mut ChaCha8Rng,
+    ) -> Frontal {
+        let mut frontal = Frontal {
+            min_m: f64::INFINITY,
+            cause: None,
+        };
+        for &ray in &lidar.frontal {
+            let hit = cast_ray(
+                [p.x_m, p.y_m],
+                lidar.direction(ray, p),
+                lidar.side_m,
+                circles,
+                0,
+            );
+            let (range, body) = lidar.reading(hit, rng);
+            if f64::from(range) < frontal.min_m {
+                frontal = Frontal {
+                    min_m: f64::from(range),
+                    cause: body,
+                };
+            }
+        }
+        frontal
+    }
+
+    /// The culled scans read exactly what testing every circle with every ray reads, and draw
+    /// the same noise: random crowds (overlaps, far robots, varied radii) and circles placed
+    /// tangent to a ray, the culling's edge.
+    #[test]
+    fn culled_scans_equal_testing_every_circle() {
+        let side_m = 5.0;
+        let config = SimConfig {
+            arena_side_m: side_m,
+            ..SimConfig::default()
+        };
+        let lidar = Lidar::new(&config);
+        let mut scene_rng = ChaCha8Rng::seed_from_u64(11);
+        for scene in 0..400 {
+            let robots = scene_rng.random_range(2..40);
+            let mut circles: Vec<Circle> = (0..robots)
+                .map(|_| Circle {
+                    x_m: scene_rng.random_range(0.0..side_m),
+                    y_m: scene_rng.random_range(0.0..side_m),
+                    radius_m: scene_rng.random_range(0.02..0.4),
+                })
+                .collect();
+            let heading_rad: f64 = scene_rng.random_range(-4.0..4.0);
+            let p = pose(circles[0].x_m, circles[0].y_m, heading_rad);
+            if scene % 4 == 0 {
+                // Tangent to a ray: centre one radius off the ray, at a random distance.
+                let ray = scene_rng.random_range(0..lidar.directions.len());
+                let [dx, dy] = lidar.direction(ray, &p);
+                let along_m: f64 = scene_rng.random_range(0.2..3.0);
+                let r = circles[1].radius_m;
+                circles[1].x_m = p.x_m + dx * along_m - dy * r;
+                circles[1].y_m = p.y_m + dy * along_m + dx * r;
+            }
+            let seed = scene_rng.random::<u64>();
+            let (mut a, mut b) = (
+                ChaCha8Rng::seed_from_u64(seed),
+                ChaCha8Rng::seed_from_u64(seed),
+            );
+            let n = lidar.directions.len();
+            let (mut ranges, mut bodies) = (vec![0.0f32; n], vec![None; n]);
+            lidar.full_scan(&p, &circles, 0, &mut a, &mut ranges, &mut bodies);
+            let brute = brute_full(&lidar, &p, &circles, &mut b);
+            let got: Vec<(u32, Option<Body>)> = ranges
+                .iter()
+                .zip(&bodies)
+                .map(|(r, b)| (r.to_bits(), *b))
+                .collect();
+            assert_eq!(got, brute, "scene {scene}: full scan");
+            assert_eq!(
+                lidar.frontal_scan(&p, &circles, 0, &mut a),
+                if lidar.clearance_m(&p, &circles, 0) >= lidar.frontal_clear_m {
+                    Frontal {
+                        min_m: lidar.clearance_m(&p, &circles, 0),
+                        cause: None,
+                    }
+                } else {
+                    brute_frontal(&lidar, &p, &circles, &mut b)
+                },
+                "scene {scene}: frontal scan"
+            );
+            assert_eq!(a.random::<u64>(), b.random::<u64>(), "scene {scene}: draws");
         }
     }
 
