@@ -32,10 +32,12 @@ fn write_lstm_outcome(path: PathBuf, json_text: &str) -> PyResult<()> {
     write_record::<LstmOutcome>(path, json_text)
 }
 
-/// Writes `robot_<k>/agent.json`: `json_text` must be an `arena_records::AgentRecord`.
+/// Writes `robot_<k>/agent.json`: `json_text` must be an `arena_records::AgentRecord`; its
+/// secrets are redacted as the Rust agent's are (`AgentRecord::without_secrets`).
 #[pyfunction]
 fn write_agent_record(path: PathBuf, json_text: &str) -> PyResult<()> {
-    write_record::<AgentRecord>(path, json_text)
+    let record: AgentRecord = parse_json(&path, json_text).map_err(record_error)?;
+    write_json_atomic(&path, &record.without_secrets()).map_err(record_error)
 }
 
 /// Where the outcome of `model` goes (`robot_0.safetensors` → `robot_0.json`).

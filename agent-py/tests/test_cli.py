@@ -123,6 +123,32 @@ def test_a_scripted_agent_starts_without_pytorch(tmp_path: Path) -> None:
         assert json.loads(record.read_text())["options"]["policy"] == policy
 
 
+def test_a_password_given_with_cfg_is_redacted_in_both_agents_records(tmp_path: Path) -> None:
+    """`--cfg transport/auth/usrpwd/password:...` (and `--cfg=`) reach the session but not
+    `agent.json`: both languages write `"<redacted>"` in argv and options (the user name stays)."""
+    password = 'transport/auth/usrpwd/password:"s3cret-pw"'
+    user = 'transport/auth/usrpwd/user:"robot_0"'
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    for language, command in (
+        ("rust", [binary("arena-agent")]),
+        ("python", [PYTHON, "-m", "arena_agent", "run"]),
+    ):
+        record = tmp_path / f"{language}.json"
+        out = subprocess.run(
+            [*command, "--robot", "0", "--policy", "avoid", "--cfg", password,
+             f"--cfg={password}", "--cfg", user, "--connect", ep, "--wait-server-secs", "0.2",
+             "--agent-record", record],
+            capture_output=True, text=True, timeout=60, check=False,
+        )
+        assert out.returncode == 1 and "gave up after" in out.stderr, (language, out.stderr)
+        text = record.read_text()
+        assert "s3cret-pw" not in text, (language, text)
+        written = json.loads(text)
+        redacted = 'transport/auth/usrpwd/password:"<redacted>"'
+        assert written["options"]["cfg"] == [redacted, redacted, user], (language, written)
+        assert redacted in written["argv"] and f"--cfg={redacted}" in written["argv"], written
+
+
 def test_agent_without_server_gives_up_in_time() -> None:
     out = subprocess.run(
         [PYTHON, "-m", "arena_agent", "--robot", "0", "--connect", "tcp/127.0.0.1:9",

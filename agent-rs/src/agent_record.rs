@@ -12,7 +12,8 @@ use arena_records::{write_json_atomic, AgentLanguage, AgentRecord, SCHEMA_VERSIO
 /// The commit `arena-agent` was built from (`+dirty` when tracked files differed), or `unknown`.
 pub const GIT_COMMIT: &str = env!("ARENA_GIT_COMMIT");
 
-/// The record of this process driving `robot`.
+/// The record of this process driving `robot`, without the secrets of its command line
+/// ([`AgentRecord::without_secrets`]).
 pub fn agent_record(
     robot: usize,
     options: BTreeMap<String, serde_json::Value>,
@@ -28,6 +29,7 @@ pub fn agent_record(
         options,
         hyperparameters,
     }
+    .without_secrets()
 }
 
 /// Writes `record` to `path` atomically, creating its directory.

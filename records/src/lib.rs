@@ -25,7 +25,7 @@ mod lstm;
 mod run;
 mod study;
 
-pub use agent::{AgentLanguage, AgentRecord};
+pub use agent::{redact_cfg_item, AgentLanguage, AgentRecord, REDACTED};
 pub use csv::{
     read_csv, Body, CellError, Cells, CsvRecord, EpisodeEnd, EpisodeRow, Reflex, SegmentRow,
     TelemetryRow, TickRow, LOSSES_FILE_SUFFIX,

@@ -140,12 +140,15 @@ fn start(cell: &Cell, out: &Path, logs: &Path, tag: &str) -> Result<Option<Runni
             strings(&["--mode", "client", "--connect", &endpoint(port)]),
         ),
         Net::Router => {
-            router = Some(Proc::start(
+            let mut stock = Proc::start(
                 "zenoh-router",
                 &bin("zenoh-router"),
                 &[endpoint(port)],
                 &logs.join("router.log"),
-            )?);
+            )?;
+            // A client server's session does not open without its router: wait for it.
+            stock.listening_endpoints(Duration::from_secs(20))?;
+            router = Some(stock);
             (
                 strings(&["--mode", "client", "--connect", &endpoint(port)]),
                 strings(&["--mode", "client", "--connect", &endpoint(port)]),
