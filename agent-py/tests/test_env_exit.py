@@ -89,6 +89,10 @@ def run_script(
             stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE,
             stderr=out,
+            # SIGINT as a terminal gives it, whatever this suite was started from: a shell runs
+            # background jobs (`cmd &`) with SIGINT ignored, a child inherits that, and Python
+            # then installs no KeyboardInterrupt handler (the `sigint` ending failed that way).
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
     try:
         assert p.stdout is not None
