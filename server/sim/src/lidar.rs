@@ -12,7 +12,7 @@
 //! lidar's range) and runs the quadratic only for those: with N robots a scan costs
 //! O(rays + N · rays-per-robot) instead of O(rays · N) — the N² term of a tick with many robots.
 //! The circles a ray is tested against, in index order, are a superset of those it can hit, each
-//! with the same arithmetic as [`cast_ray`]: every reading is bit for bit what testing every
+//! with the same arithmetic (`circle_distance`): every reading is bit for bit what testing every
 //! circle gives (a unit test compares the two on random scenes).
 
 use rand::Rng;
@@ -56,15 +56,37 @@ pub(crate) struct Frontal {
     pub cause: Option<Body>,
 }
 
-/// Casts one ray from `origin` along the unit vector `dir` in the arena `[0, side]²`,
-/// skipping the circle of index `own` (the sensor's own body).
-pub(crate) fn cast_ray(
+/// Casts one ray from `origin` along the unit vector `dir` in the arena `[0, side]²` against
+/// every circle but `own` (the sensor's own body): the reference the culled scans of
+/// [`Lidar`] are tested against.
+#[cfg(test)]
+fn cast_ray(
     origin: [f64; 2],
     dir: [f64; 2],
     side_m: f64,
     circles: &[Circle],
     own: usize,
 ) -> RayHit {
+    let mut best = wall_hit(origin, dir, side_m);
+    for (index, circle) in circles.iter().enumerate() {
+        if index == own {
+            continue;
+        }
+        let (offset, c) = circle_offset(origin, circle);
+        if let Some(t) = circle_distance(offset, c, dir) {
+            if t < best.distance_m {
+                best = RayHit {
+                    distance_m: t,
+                    body: Body::Robot(index),
+                };
+            }
+        }
+    }
+    best
+}
+
+/// The nearest wall along the unit vector `dir` from `origin` in the arena `[0, side]²`.
+fn wall_hit(origin: [f64; 2], dir: [f64; 2], side_m: f64) -> RayHit {
     let axis = |p: f64, d: f64| {
         if d > 0.0 {
             (side_m - p) / d
@@ -75,40 +97,39 @@ pub(crate) fn cast_ray(
         }
     };
     // From outside the square (only reachable by teleporting) a wall is "already hit".
-    let mut best = RayHit {
+    RayHit {
         distance_m: axis(origin[0], dir[0])
             .min(axis(origin[1], dir[1]))
             .max(0.0),
         body: Body::Wall,
-    };
-    for (index, circle) in circles.iter().enumerate() {
-        if index == own {
-            continue;
-        }
-        let ox = circle.x_m - origin[0];
-        let oy = circle.y_m - origin[1];
-        let c = ox * ox + oy * oy - circle.radius_m * circle.radius_m;
-        let t = if c <= 0.0 {
-            0.0 // origin inside the other robot (overlap)
-        } else {
-            let b = ox * dir[0] + oy * dir[1];
-            if b <= 0.0 {
-                continue;
-            }
-            let disc = b * b - c;
-            if disc < 0.0 {
-                continue;
-            }
-            b - disc.sqrt()
-        };
-        if t < best.distance_m {
-            best = RayHit {
-                distance_m: t,
-                body: Body::Robot(index),
-            };
-        }
     }
-    best
+}
+
+/// `circle`'s centre relative to `origin`, and c = |offset|² − r² (≤ 0: `origin` is inside).
+fn circle_offset(origin: [f64; 2], circle: &Circle) -> ([f64; 2], f64) {
+    let ox = circle.x_m - origin[0];
+    let oy = circle.y_m - origin[1];
+    (
+        [ox, oy],
+        ox * ox + oy * oy - circle.radius_m * circle.radius_m,
+    )
+}
+
+/// How far along the unit vector `dir` a ray from the origin enters the circle at `offset` with
+/// `c` of [`circle_offset`] (0 from inside it), or `None` when it misses.
+fn circle_distance(offset: [f64; 2], c: f64, dir: [f64; 2]) -> Option<f64> {
+    if c <= 0.0 {
+        return Some(0.0); // origin inside the other robot (overlap)
+    }
+    let b = offset[0] * dir[0] + offset[1] * dir[1];
+    if b <= 0.0 {
+        return None;
+    }
+    let disc = b * b - c;
+    if disc < 0.0 {
+        return None;
+    }
+    Some(b - disc.sqrt())
 }
 
 /// The lidar model shared by every robot of a world.
@@ -206,7 +227,7 @@ impl Lidar {
 
     /// The nearest hits of the rays whose `slot[ray]` is `Some(i)` into `hits[i]`: the walls
     /// first, then each other circle in index order, only for the rays that can reach it
-    /// ([`Lidar::rays_reaching`]), with [`cast_ray`]'s arithmetic and tie rule (a hit replaces
+    /// ([`Lidar::rays_reaching`]), with the tie rule of testing every circle (a hit replaces
     /// the best one only when strictly nearer).
     fn hits(
         &self,
@@ -219,7 +240,7 @@ impl Lidar {
     ) {
         let origin = [pose.x_m, pose.y_m];
         for (i, &ray) in rays.iter().enumerate() {
-            hits[i] = cast_ray(origin, self.direction(ray, pose), self.side_m, &[], 0);
+            hits[i] = wall_hit(origin, self.direction(ray, pose), self.side_m);
         }
         for (index, circle) in circles.iter().enumerate() {
             if index == own {
@@ -228,30 +249,17 @@ impl Lidar {
             let Some(reach) = self.rays_reaching(pose, circle) else {
                 continue;
             };
-            let ox = circle.x_m - origin[0];
-            let oy = circle.y_m - origin[1];
-            let c = ox * ox + oy * oy - circle.radius_m * circle.radius_m;
+            let (offset, c) = circle_offset(origin, circle);
             for ray in reach {
                 let Some(i) = slot(ray) else { continue };
-                let dir = self.direction(ray, pose);
-                let t = if c <= 0.0 {
-                    0.0 // origin inside the other robot (overlap)
-                } else {
-                    let b = ox * dir[0] + oy * dir[1];
-                    if b <= 0.0 {
-                        continue;
+                match circle_distance(offset, c, self.direction(ray, pose)) {
+                    Some(t) if t < hits[i].distance_m => {
+                        hits[i] = RayHit {
+                            distance_m: t,
+                            body: Body::Robot(index),
+                        }
                     }
-                    let disc = b * b - c;
-                    if disc < 0.0 {
-                        continue;
-                    }
-                    b - disc.sqrt()
-                };
-                if t < hits[i].distance_m {
-                    hits[i] = RayHit {
-                        distance_m: t,
-                        body: Body::Robot(index),
-                    };
+                    _ => {}
                 }
             }
         }
