@@ -2,13 +2,12 @@
 //! of the experiment, over TLS (server authentication only here; mutual TLS in tls.rs),
 //! authenticates every node by user and password and lets agent k touch only its own keys.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
 use arena_protocol::keys;
-use arena_records::RunStatus;
-use arena_tests::{bin, summary, tick_rows, wait_until, Proc};
+use arena_tests::{bin, tick_rows, wait_until, Proc};
 use arena_transport::{ConnectArgs, Mode, Role};
 use zenoh::Wait;
 
@@ -217,8 +216,7 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
     let (viewer_cmd, _v4) = count_samples(&viewer, keys::cmd_vel_all(keys::DEFAULT_PREFIX), |p| {
         p != [0xbe, 0xef]
     });
-    let stop = Arc::new(AtomicBool::new(false));
-    let garbage = crate::support::garbage_commands(session.clone(), viewer.clone(), stop.clone());
+    let garbage = crate::support::garbage_commands(session.clone(), viewer.clone());
 
     let mut agents = [
         secure_agent(
@@ -249,16 +247,13 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
         },
     )
     .unwrap_or_else(|e| panic!("{e}; server log:\n{}", server.log_text()));
-    let status = server.wait(Duration::from_secs(120)).unwrap();
-    stop.store(true, Ordering::Relaxed);
-    garbage.join().unwrap();
-    assert!(status.success(), "server failed:\n{}", server.log_text());
-    for agent in &mut agents {
-        agent.expect_success(Duration::from_secs(30));
-    }
-    let s = summary(&out).unwrap();
-    assert_eq!(s.status, RunStatus::Completed);
-    assert_eq!(s.ticks_completed, 400);
+    let s = crate::support::finish_under_garbage(
+        &mut server,
+        &mut agents,
+        garbage,
+        (&out, 400),
+        Duration::from_secs(120),
+    );
     let rows = tick_rows(&out).unwrap();
     assert_eq!(rows.len(), 800, "every tick of every robot");
     // The rogue's garbage reached the server on robot 0's key only.

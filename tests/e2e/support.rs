@@ -1,11 +1,14 @@
 //! Starting servers and agents the way a user does, from the command line.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use arena_protocol::keys::{self, ControlOp};
-use arena_tests::{bin, endpoint, strings, Proc};
+use arena_records::{RunStatus, RunSummary};
+use arena_tests::{bin, endpoint, strings, summary, Proc};
 use zenoh::Wait;
 
 /// Arguments of an `arena serve` on `port` writing to `out`.
@@ -163,17 +166,21 @@ pub fn password(dir: &Path, user: &str) -> Result<String> {
         .ok_or_else(|| anyhow!("no {user} in {}", dir.display()))
 }
 
-/// Undecodable commands on robot 0's and robot 1's `cmd_vel` (`0xdead`) from `both`, and on
-/// robot 1's (`0xbeef`) from `robot_1`, every 5 ms until `stop` is set (15 s at most): what
-/// reaches the server shows up as `rejected_undecodable` in its summary.
-pub fn garbage_commands(
-    both: zenoh::Session,
-    robot_1: zenoh::Session,
-    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-) -> std::thread::JoinHandle<()> {
-    std::thread::spawn(move || {
+/// Undecodable commands being sent by [`garbage_commands`]; [`finish_under_garbage`] stops them.
+pub struct Garbage {
+    stop: Arc<AtomicBool>,
+    sender: std::thread::JoinHandle<()>,
+}
+
+/// Starts sending undecodable commands on robot 0's and robot 1's `cmd_vel` (`0xdead`) from
+/// `both`, and on robot 1's (`0xbeef`) from `robot_1`, every 5 ms until stopped (15 s at most):
+/// what reaches the server shows up as `rejected_undecodable` in its summary.
+pub fn garbage_commands(both: zenoh::Session, robot_1: zenoh::Session) -> Garbage {
+    let stop = Arc::new(AtomicBool::new(false));
+    let stopped = stop.clone();
+    let sender = std::thread::spawn(move || {
         for _ in 0..3000 {
-            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            if stopped.load(Ordering::Relaxed) {
                 break;
             }
             for robot in [0, 1] {
@@ -186,5 +193,29 @@ pub fn garbage_commands(
                 .wait();
             std::thread::sleep(Duration::from_millis(5));
         }
-    })
+    });
+    Garbage { stop, sender }
+}
+
+/// Waits (at most `timeout`) for `server` to end while `garbage` is sent, stops it, and checks
+/// that the server and every agent succeeded and that the run in `out` completed `ticks`
+/// ticks; returns its summary.
+pub fn finish_under_garbage(
+    server: &mut Proc,
+    agents: &mut [Proc],
+    garbage: Garbage,
+    (out, ticks): (&Path, u64),
+    timeout: Duration,
+) -> RunSummary {
+    let status = server.wait(timeout).unwrap();
+    garbage.stop.store(true, Ordering::Relaxed);
+    garbage.sender.join().unwrap();
+    assert!(status.success(), "server failed:\n{}", server.log_text());
+    for agent in agents {
+        agent.expect_success(Duration::from_secs(30));
+    }
+    let s = summary(out).unwrap();
+    assert_eq!(s.status, RunStatus::Completed);
+    assert_eq!(s.ticks_completed, ticks);
+    s
 }

@@ -5,7 +5,6 @@
 //! with credentials of its own that leave no secret in the run directory.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -16,7 +15,9 @@ use arena_transport::{ConnectArgs, Mode, Role};
 use zenoh::Wait;
 
 use crate::relay::{start_relay, Faults};
-use crate::support::{garbage_commands, make_certs, password, start_agent, start_server};
+use crate::support::{
+    finish_under_garbage, garbage_commands, make_certs, password, start_agent, start_server,
+};
 
 /// A JSON string of `path`, for a `--cfg` value.
 fn quoted(path: &Path) -> String {
@@ -256,22 +257,18 @@ fn mutual_tls_admits_only_the_authoritys_clients_and_names_them_by_certificate()
     .expect("the open ended")
     .expect("robot 1's password with robot 0's certificate is authenticated");
     // Undecodable commands: robot 0's identity on both robots' keys, the mixed one on robot 1's.
-    let stop = Arc::new(AtomicBool::new(false));
-    let garbage = garbage_commands(own.clone(), mixed.clone(), stop.clone());
+    let garbage = garbage_commands(own.clone(), mixed.clone());
     let mut agents = [
         tls_agent(&endpoint, 0, &certs, &tmp.path().join("agent_0.log")),
         tls_agent(&endpoint, 1, &certs, &tmp.path().join("agent_1.log")),
     ];
-    let status = server.wait(Duration::from_secs(60)).unwrap();
-    stop.store(true, Ordering::Relaxed);
-    garbage.join().unwrap();
-    assert!(status.success(), "server failed:\n{}", server.log_text());
-    for agent in &mut agents {
-        agent.expect_success(Duration::from_secs(30));
-    }
-    let s = summary(&out).unwrap();
-    assert_eq!(s.status, RunStatus::Completed);
-    assert_eq!(s.ticks_completed, 150);
+    let s = finish_under_garbage(
+        &mut server,
+        &mut agents,
+        garbage,
+        (&out, 150),
+        Duration::from_secs(60),
+    );
     assert!(
         s.robots[0].rejected_undecodable > 0,
         "robot 0's certificate and password may write robot 0's key: {s:?}"
