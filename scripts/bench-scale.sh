@@ -4,11 +4,11 @@
 # timed at SHORT and LONG ticks so that start-up cancels out: cost per tick = (t_long - t_short)
 # / (LONG - SHORT). ROUNDS interleaved rounds; prints the median per robot count, per robot-tick
 # and against 2 robots (linear scaling: the last column equals robots / 2).
-#   scripts/bench-scale.sh [ROUNDS] [LONG] [SHORT]
+#   [ARENA=/path/to/arena] scripts/bench-scale.sh [ROUNDS] [LONG] [SHORT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rounds="${1:-3}"; long="${2:-2000}"; short="${3:-200}"
-arena=target/release/arena
+arena="${ARENA:-target/release/arena}"  # ARENA=/path/to/arena: another build (its arena-agent beside it)
 tmp="$(mktemp -d)"; trap 'rm -rf "$tmp"' EXIT
 time_run() { # robots ticks -> seconds
     local start end

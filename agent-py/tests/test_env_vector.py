@@ -1,16 +1,18 @@
 """``RobotEnv`` in Gymnasium's vector environments, against real servers: ``AsyncVectorEnv`` with
-one sub-environment per robot of one arena, ``SyncVectorEnv`` over two arenas; and ``info``
-deep-copies and pickles."""
+one sub-environment per robot of one arena, ``SyncVectorEnv`` over two arenas (and refused, not
+hung, over two robots of one); and ``info`` deep-copies and pickles."""
 
 from __future__ import annotations
 
 import copy
 import json
 import pickle
+import time
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 from arena_agent import Observation
 from arena_agent.env import RobotEnv
@@ -120,3 +122,36 @@ def test_sync_vector_env_over_two_arenas(procs, tmp_path: Path) -> None:
         assert server.wait(30) == 0, server.log_text()
         rows = read_csv(tmp_path / f"run{i}" / "ticks.csv")
         assert len([r for r in rows if r["robot"] == "1"]) == TICKS
+
+
+def test_sync_vector_env_over_two_robots_of_one_arena_is_refused_not_hung(
+    procs, tmp_path: Path
+) -> None:
+    """One thread cannot step two robots of one lockstep arena: the first robot's wait for the
+    next tick needs the second's command, which only that (waiting) thread could send. The
+    environment says so within seconds — from the server's status (it waits for robot 1) and
+    where robot 1's environment was last called — instead of timing out after a minute."""
+    ep = endpoint(free_port())
+    procs.append(serve(ep, tmp_path / "run", TICKS, 3, tmp_path / "serve.log"))
+    timeout_secs = 30.0
+
+    def env(robot: int) -> RobotEnv:
+        return RobotEnv(
+            robot=robot,
+            connect=ConnectArgs.loopback(Role.AGENT, ep),
+            wait_server_secs=20,
+            obs_timeout_secs=timeout_secs,
+        )
+
+    envs = gym.vector.SyncVectorEnv([lambda k=k: env(k) for k in range(2)])
+    try:
+        envs.reset()  # both get tick 0: nothing is awaited yet
+        started = time.monotonic()
+        with pytest.raises(RuntimeError, match="AsyncVectorEnv") as refused:
+            envs.step(np.array([0, 1]))
+        waited = time.monotonic() - started
+    finally:
+        envs.close()
+    assert "robot(s) [1]" in str(refused.value), refused.value
+    # Found by the check (after 2 s, at the first status naming robot 1), not the timeout.
+    assert waited < timeout_secs / 2, waited

@@ -81,6 +81,11 @@ pub struct RunSummary {
     pub telemetry_rejected: u64,
     /// Real-time ticks that could not keep to their deadline (always 0 in lockstep).
     pub late_ticks: u64,
+    /// Real time: publications (observations, status, ground truth) that a newer one on the
+    /// same key replaced before a slow or lost link carried them (the server's conflating
+    /// outbox, docs/design.md §4.7). `None` in lockstep, which publishes directly, and in runs
+    /// recorded before it existed.
+    pub superseded_publications: Option<u64>,
     /// Per robot: ticks whose self-identification was scored, and how many were right.
     pub self_identification: Vec<SelfIdScore>,
     /// Segments, optimum segment and late-run window (docs/design.md §7); `None` before the
@@ -112,6 +117,7 @@ impl RunSummary {
             rejected_unknown_robot: 0,
             telemetry_rejected: 0,
             late_ticks: 0,
+            superseded_publications: None,
             self_identification: vec![SelfIdScore::default(); robot_count],
             metrics: None,
         }

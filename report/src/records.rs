@@ -155,13 +155,37 @@ impl Default for RunConfig {
     }
 }
 
+/// A `config.toml` as a table. Servers before the seed's string form wrote seeds above 2^63 − 1
+/// as bare integers, which TOML refuses (a study's hashed seeds are, half of the time): such a
+/// line is read as the string it is written as today, so their directories still report with
+/// their own arena side and reward thresholds rather than the defaults.
+fn parse_config_toml(text: &str) -> Option<toml::Table> {
+    if let Ok(table) = text.parse::<toml::Table>() {
+        return Some(table);
+    }
+    let mended: String = text
+        .lines()
+        .map(|line| match line.split_once('=') {
+            Some((key, value))
+                if key.trim() == "seed"
+                    && value.trim().parse::<u64>().is_ok()
+                    && value.trim().parse::<i64>().is_err() =>
+            {
+                format!("{key}= \"{}\"\n", value.trim())
+            }
+            _ => format!("{line}\n"),
+        })
+        .collect();
+    mended.parse::<toml::Table>().ok()
+}
+
 /// A run's `config.toml` (defaults for whatever is missing).
 pub fn read_run_config(run: &Path) -> RunConfig {
     let mut config = RunConfig::default();
     let Ok(Some(text)) = read_optional(&run.join("config.toml")) else {
         return config;
     };
-    let Ok(value) = text.parse::<toml::Table>() else {
+    let Some(value) = parse_config_toml(&text) else {
         return config;
     };
     let get = |section: &str, key: &str| {
@@ -180,4 +204,32 @@ pub fn read_run_config(run: &Path) -> RunConfig {
         config.reward_near_m = v;
     }
     config
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_config_with_a_seed_toml_cannot_hold_still_gives_its_own_numbers() {
+        let dir = std::env::temp_dir().join(format!("arena-report-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let config = |seed: &str| {
+            format!(
+                "[run]\nreward_collision_m = 0.3\nreward_near_m = 0.6\n\n[sim]\nseed = {seed}\n\
+                 arena_side_m = 5.0\n"
+            )
+        };
+        let expected = RunConfig {
+            arena_side_m: 5.0,
+            reward_collision_m: 0.3,
+            reward_near_m: 0.6,
+        };
+        // As servers wrote it before (invalid TOML), as they write it now, and a small seed.
+        for seed in ["16774252387080269448", "\"16774252387080269448\"", "7"] {
+            std::fs::write(dir.join("config.toml"), config(seed)).unwrap();
+            assert_eq!(read_run_config(&dir), expected, "seed = {seed}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -184,4 +184,44 @@ mod tests {
         let err = config.validate().unwrap_err().to_string();
         assert!(err.contains("rate_hz"), "{err}");
     }
+
+    #[test]
+    fn every_seed_is_valid_toml_and_round_trips() {
+        // Study seeds are hashes: half of them are above what a TOML integer holds.
+        for seed in [
+            0,
+            7,
+            i64::MAX as u64,
+            i64::MAX as u64 + 1,
+            16774252387080269448,
+            u64::MAX,
+        ] {
+            let mut config = ServerConfig::default();
+            config.sim.seed = seed;
+            let text = config.to_toml();
+            let table: toml::Table = text.parse().unwrap_or_else(|e| panic!("{seed}: {e}"));
+            let written = &table["sim"]["seed"];
+            if seed <= i64::MAX as u64 {
+                assert_eq!(
+                    written.as_integer(),
+                    Some(seed as i64),
+                    "{seed}: an integer"
+                );
+            } else {
+                assert_eq!(
+                    written.as_str(),
+                    Some(seed.to_string().as_str()),
+                    "{seed}: a string"
+                );
+            }
+            let back: ServerConfig = toml::from_str(&text).unwrap();
+            assert_eq!(back.sim.seed, seed);
+        }
+        // Written by hand either way.
+        let config: ServerConfig =
+            toml::from_str("[sim]\nseed = \"18446744073709551615\"\n").unwrap();
+        assert_eq!(config.sim.seed, u64::MAX);
+        assert!(toml::from_str::<ServerConfig>("[sim]\nseed = -1\n").is_err());
+        assert!(toml::from_str::<ServerConfig>("[sim]\nseed = \"x\"\n").is_err());
+    }
 }

@@ -347,6 +347,22 @@ fn realtime_mode_ticks_on_the_wall_clock() {
     .unwrap();
     let rate = RATE_HZ.to_string();
     let mut server = start_server(port, &out, TICKS, 2, &["--realtime", "--rate", &rate]).unwrap();
+    // A real-time server answers control queries from its outbox's thread, in turn with its
+    // publications (server/src/net/outbox.rs): they are answered, and while the run goes on.
+    let session = test_session(port).unwrap();
+    let mut ticks_answered = Vec::new();
+    wait_until(
+        Duration::from_secs(30),
+        "two answers to control/info",
+        || {
+            if let Ok(info) = control(&session, ControlOp::Info) {
+                assert_eq!(info["clock"], "realtime");
+                ticks_answered.push(info["tick"].as_u64().unwrap());
+            }
+            ticks_answered.len() >= 2 && ticks_answered[0] < *ticks_answered.last().unwrap()
+        },
+    )
+    .unwrap();
     server.expect_success(Duration::from_secs(90));
     agent.expect_success(Duration::from_secs(30));
     let s = summary(&out).unwrap();

@@ -13,18 +13,20 @@
 //!   lease expires during the outage, both ends close the session, the agents see the server's
 //!   token go and wait for it (`agent-rs/src/link.rs`), Zenoh re-connects them once the link is
 //!   back (`connect/retry`), the server sees their tokens again and re-sends the current tick.
-//! * **real time, 20 Hz, the default lease and a 1 s lease**: the outage costs deadlines: every
-//!   tick without a fresh command keeps the robot's previous one (`ticks.csv`'s `cmd_*` columns
-//!   repeat it) and is counted in `summary.json` (`robots[k].missed_deadlines`), and the run
-//!   completes. Whether the server ticks on *while* the link is down is not up to it, though:
-//!   sessions use Zenoh's low-latency transport, whose `put` writes to the TCP socket itself,
-//!   whatever the congestion control, so once the socket's buffer is full (about a second of
-//!   observations here) the loop blocks, and a session closed by its lease does not unblock it.
-//!   Measured: with the default lease the server stalls with the link every time (240 ticks in
-//!   17.0–17.2 s instead of 12, 29–33 missed deadlines per robot, 1–2 late ticks); with a 1 s
-//!   lease the lease usually ends the session before the buffer is full and the server ticks on
-//!   (12.0 s, 100–108 missed deadlines per robot, 0 late ticks: every run on an idle machine),
-//!   but beside the 32-robot test it stalled in 2 of 4 runs (16.0 s, 35 missed, 2 late).
+//! * **real time, 20 Hz, the default lease and a 1 s lease**: the server ticks on while the
+//!   link is down — its loop hands publications to a conflating outbox whose thread alone waits
+//!   for the link (`server/src/net/outbox.rs`): sessions use Zenoh's low-latency transport, whose
+//!   `put` writes to the TCP socket itself, and before the outbox the loop blocked with the
+//!   socket once its buffer was full (17 s for a 12 s run). Every tick without a fresh command
+//!   keeps the robot's previous one (`ticks.csv`'s `cmd_*` columns repeat it) and is counted in
+//!   `summary.json` (`robots[k].missed_deadlines`); the run completes on time. Measured on an
+//!   idle machine: both 12.0 s, 0 late ticks; the default lease 132–133 missed deadlines per
+//!   robot (TCP's retransmission back-off resumes the session about 1.2 s after the link) and
+//!   511 superseded publications; the 1 s lease 101–102 missed and none superseded (the lease
+//!   ends the session before the socket fills; a put with no subscriber left sends nothing).
+//!
+//! The real-time arenas start first and the lockstep ones once those are under way: an idle
+//! machine serves a lockstep run's 2000 ticks in about a second.
 //!
 //! Both lockstep runs' `ticks.csv`, `telemetry.csv` and `segments.csv` are byte for byte the
 //! reference's.
@@ -140,6 +142,12 @@ impl Arena {
         }
     }
 
+    /// Whether the server logged both agents' attaching.
+    fn agents_attached(&self) -> bool {
+        let log = self.procs[0].log_text();
+        (0..2).all(|robot| log.contains(&format!("agent of robot {robot} attached")))
+    }
+
     /// How many of its agents logged that they lost the server.
     fn agents_that_lost_the_server(&self) -> usize {
         self.procs[1..]
@@ -170,7 +178,7 @@ fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadl
         extra,
         cfg,
     };
-    let arenas = [
+    let plans = [
         // The reference runs on the server host's loopback: the outage cannot touch it.
         plan("reference", 7450, &server_ns, LOCKSTEP_TICKS, &[], &[]),
         plan("long-lease", 7447, &agent_ns, LOCKSTEP_TICKS, &[], &[]),
@@ -199,23 +207,45 @@ fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadl
             &lease_1_s,
         ),
     ];
-    let mut arenas: Vec<Arena> = arenas.iter().map(|p| start_arena(&hosts, dir, p)).collect();
+    let (lockstep, realtime) = (1..3, 3..5);
     let ticks =
         |arenas: &[Arena]| -> Vec<u64> { arenas.iter().map(|a| a.ticks_recorded(dir)).collect() };
-    let (lockstep, realtime) = (1..3, 3..5);
-
-    // Bounded: 60 s for every run across the link to get going.
+    // The real-time runs first: they take 12 s whatever the machine, while an idle machine
+    // serves the lockstep ones' 2000 ticks in about a second, so these start only once the
+    // real-time ones are under way, their agents attached.
+    let mut arenas: Vec<Arena> = plans[realtime.clone()]
+        .iter()
+        .map(|p| start_arena(&hosts, dir, p))
+        .collect();
+    // Bounded: 60 s for the real-time runs across the link to get going.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !arenas
+        .iter()
+        .all(|a| a.ticks_recorded(dir) >= REALTIME_HZ && a.agents_attached())
+    {
+        assert!(
+            Instant::now() < deadline,
+            "the real-time runs did not get going: {:?} ticks",
+            ticks(&arenas)
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut first: Vec<Arena> = plans[..realtime.start]
+        .iter()
+        .map(|p| start_arena(&hosts, dir, p))
+        .collect();
+    first.append(&mut arenas);
+    let mut arenas = first;
+    // Bounded: 60 s for the lockstep runs across the link to get going.
     let deadline = Instant::now() + Duration::from_secs(60);
     loop {
         let now = ticks(&arenas);
-        if now[lockstep.clone()].iter().all(|&t| t >= OUTAGE_AT_TICK)
-            && now[realtime.clone()].iter().all(|&t| t >= REALTIME_HZ)
-        {
+        if now[lockstep.clone()].iter().all(|&t| t >= OUTAGE_AT_TICK) {
             break;
         }
         assert!(
             Instant::now() < deadline,
-            "the runs did not get going: {now:?} ticks"
+            "the lockstep runs did not get going: {now:?} ticks"
         );
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -253,8 +283,8 @@ fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadl
     for arena in &arenas {
         let s = summary(&dir.join(arena.name)).unwrap();
         eprintln!(
-            "{}: {:?}, {} ticks in {:.1} s, missed deadlines {:?}, late ticks {}, joins {:?}, \
-             leaves {:?}, agents that lost the server: {}",
+            "{}: {:?}, {} ticks in {:.1} s, missed deadlines {:?}, late ticks {}, superseded \
+             publications {:?}, joins {:?}, leaves {:?}, agents that lost the server: {}",
             arena.name,
             s.status,
             s.ticks_completed,
@@ -264,6 +294,7 @@ fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadl
                 .map(|r| r.missed_deadlines)
                 .collect::<Vec<_>>(),
             s.late_ticks,
+            s.superseded_publications,
             s.robots.iter().map(|r| r.joins).collect::<Vec<_>>(),
             s.robots.iter().map(|r| r.leaves).collect::<Vec<_>>(),
             arena.agents_that_lost_the_server()
@@ -289,28 +320,44 @@ fn a_link_down_for_5_s_pauses_lockstep_runs_and_costs_real_time_ones_their_deadl
         .map(Arena::agents_that_lost_the_server)
         .collect();
     assert_eq!(lost, [0, 0, 2, 0, 2], "agents that lost the server");
-    // Real time: every tick without a fresh command is a missed deadline, and the run completes,
-    // at the latest about one outage late. Whether the server ticks on *during* the outage is
-    // a race the test does not pin (module docs): with the 1 s lease it did in every run on an
-    // idle machine (~100 missed deadlines per robot, done on time), and stalled like the default
-    // lease in 2 of 4 runs beside the 32-robot test.
-    for arena in &arenas[realtime] {
+    // Real time: the server ticks on while the link is down (its outbox, not its loop, waits for
+    // the link: server/src/net/outbox.rs), every tick without a fresh command is a missed
+    // deadline, and the run completes on time.
+    for (k, arena) in arenas.iter().enumerate().skip(realtime.start) {
         let s = summary(&dir.join(arena.name)).unwrap();
         assert_eq!(s.ticks_completed, REALTIME_TICKS, "{}", arena.name);
+        // 4 s of the outage at 20 Hz are 80 ticks; half of them, for a loaded machine and
+        // `ticks.csv` flushed every 20 ticks.
+        let during = at_end[k] - frozen[k];
+        assert!(
+            during >= 2 * REALTIME_HZ,
+            "{}: {during} ticks in the last 4 s of the outage: the server stalled with the link",
+            arena.name
+        );
         let on_time_secs = (REALTIME_TICKS / REALTIME_HZ) as f64;
         assert!(
-            s.wall_secs < on_time_secs + OUTAGE.as_secs_f64() + 3.0,
-            "{} took {:.1} s",
+            s.wall_secs < on_time_secs + 2.5,
+            "{} took {:.1} s: the outage delayed it",
             arena.name,
             s.wall_secs
         );
         for r in &s.robots {
+            // At least the outage's last 4 s; at most all but the 2 s before it and 2 s after.
             assert!(
-                (REALTIME_HZ..=REALTIME_TICKS / 2).contains(&r.missed_deadlines),
+                (4 * REALTIME_HZ..=REALTIME_TICKS - 4 * REALTIME_HZ).contains(&r.missed_deadlines),
                 "{}: {} missed deadlines",
                 arena.name,
                 r.missed_deadlines
             );
         }
+        assert!(
+            s.superseded_publications.is_some(),
+            "{}: a real-time summary counts superseded publications",
+            arena.name
+        );
+    }
+    for arena in &arenas[..realtime.start] {
+        let s = summary(&dir.join(arena.name)).unwrap();
+        assert_eq!(s.superseded_publications, None, "{}: lockstep", arena.name);
     }
 }

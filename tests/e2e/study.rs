@@ -153,6 +153,21 @@ fn a_study_runs_shared_stages_once_pairs_its_variants_and_reports_them() {
         .unwrap()
         .contains("lidar_noise_std_m = 0.02"));
     assert!(!config("base").unwrap().contains("lidar_noise_std_m = 0.02"));
+    // Every run's config.toml is TOML, with the seed it ran: a study's seeds are 64-bit hashes,
+    // half of them above what a TOML integer holds (written as strings: arena_sim::seed_format).
+    for seed in 0..2u64 {
+        for v in ["base", "sqe", "hindsight"] {
+            let dir = out.join(format!("seed_{seed}/{v}"));
+            let text = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+            let table: toml::Table = text.parse().unwrap_or_else(|e| panic!("{v}: {e}"));
+            // Read back by the world's own reader of the `[sim]` table.
+            let sim: arena_sim::SimConfig = table["sim"]
+                .clone()
+                .try_into()
+                .unwrap_or_else(|e| panic!("{v}: {e}"));
+            assert_eq!(sim.seed, arena_tests::summary(&dir).unwrap().seed, "{v}");
+        }
+    }
     // A study writes no run.mcap unless given --mcap.
     assert!(config("base").unwrap().contains("mcap = false"));
     assert!(!out.join("seed_0/base/run.mcap").exists());

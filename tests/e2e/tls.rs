@@ -2,7 +2,9 @@
 //! --mtls` admits only clients that trust its authority and show a certificate it signed, the
 //! certificate's common name is part of the client's identity in the access-control list, the
 //! bytes on the link hide the observations, and `arena run --secure` runs a whole experiment
-//! with credentials of its own that leave no secret in the run directory.
+//! with credentials of its own that leave no secret in the run directory — as do `arena paper
+//! --secure` and `arena study --secure` (every run of the protocol or a study) and `arena run --secure --view` (whose viewer reads the
+//! ground truth as the `viewer` user).
 
 use std::path::{Path, PathBuf};
 use std::sync::{mpsc, Arc, Mutex};
@@ -377,12 +379,17 @@ fn arena_run_secure_completes_and_leaves_no_secret_in_the_run_directory() {
     let s = summary(&out).unwrap();
     assert_eq!(s.status, RunStatus::Completed);
     assert_eq!(s.ticks_completed, 60);
-    // Each agent used its own configuration file, in a directory now removed.
-    let mut files: Vec<PathBuf> = vec![out.clone()];
+    assert_no_secret_in(&out);
+    assert_agents_used_secure_configs(&out);
+}
+
+/// No file under `dir` holds a password, a key or a certificate.
+fn assert_no_secret_in(dir: &Path) {
+    let mut files: Vec<PathBuf> = vec![dir.to_path_buf()];
     let mut seen = 0;
     while let Some(path) = files.pop() {
         seen += 1;
-        assert!(seen < 1000, "a small run directory");
+        assert!(seen < 10_000, "a small directory");
         if path.is_dir() {
             files.extend(std::fs::read_dir(&path).unwrap().map(|e| e.unwrap().path()));
             continue;
@@ -392,6 +399,11 @@ fn arena_run_secure_completes_and_leaves_no_secret_in_the_run_directory() {
             assert!(!text.contains(secret), "{secret} in {}", path.display());
         }
     }
+}
+
+/// Each agent of the run in `out` used its own configuration file (in a directory removed
+/// since), in client mode, over TLS.
+fn assert_agents_used_secure_configs(out: &Path) {
     for robot in 0..2 {
         let record = out.join(format!("robot_{robot}/agent.json"));
         let record: serde_json::Value =
@@ -406,4 +418,139 @@ fn arena_run_secure_completes_and_leaves_no_secret_in_the_run_directory() {
         let connect = record["options"]["connect"].to_string();
         assert!(connect.contains("tls/127.0.0.1:"), "{record}");
     }
+}
+
+/// Each run `seed_0/<name>` of the experiment in `out` completed `ticks` ticks with its agents
+/// on their own secure configurations, and no secret is left anywhere in `out`.
+fn assert_experiment_ran_secure(out: &Path, runs: &[&str], ticks: u64) {
+    for name in runs {
+        let run = out.join("seed_0").join(name);
+        let s = summary(&run).unwrap();
+        assert_eq!(s.status, RunStatus::Completed, "{name}");
+        assert_eq!(s.ticks_completed, ticks, "{name}");
+        assert_agents_used_secure_configs(&run);
+    }
+    assert_no_secret_in(out);
+}
+
+#[test]
+fn arena_study_secure_runs_every_run_under_the_profile_and_keeps_no_secret() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("secure.toml");
+    std::fs::write(
+        &file,
+        r#"
+name = "secure"
+seeds = 1
+ticks = 200
+
+[[variant]]
+name = "base"
+
+[[variant]]
+name = "noisy"
+baseline = "base"
+world = { "sim.lidar_noise_std_m" = 0.02 }
+"#,
+    )
+    .unwrap();
+    let out = tmp.path().join("study");
+    let mut study = Proc::start(
+        "arena study --secure",
+        &bin("arena"),
+        &strings(&[
+            "study",
+            &file.display().to_string(),
+            "--secure",
+            "--jobs",
+            "2",
+            "--quiet",
+            "--out",
+            &out.display().to_string(),
+        ]),
+        &tmp.path().join("study.log"),
+    )
+    .unwrap();
+    study.expect_success(Duration::from_secs(120));
+    assert_experiment_ran_secure(&out, &["base", "noisy"], 200);
+}
+
+#[test]
+fn arena_paper_secure_runs_the_protocol_under_the_profile_and_keeps_no_secret() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("paper");
+    let mut paper = Proc::start(
+        "arena paper --secure",
+        &bin("arena"),
+        &strings(&[
+            "paper",
+            "--quick",
+            "--secure",
+            "--ticks",
+            "300",
+            "--epochs",
+            "1",
+            "--jobs",
+            "2",
+            "--quiet",
+            "--out",
+            &out.display().to_string(),
+        ]),
+        &tmp.path().join("paper.log"),
+    )
+    .unwrap();
+    paper.expect_success(Duration::from_secs(180));
+    assert_experiment_ran_secure(&out, &["test1", "test2", "test3", "test4"], 300);
+}
+
+#[test]
+fn arena_run_secure_view_shows_the_run_to_the_viewer_user() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    // Real time, so that the page has a run to watch for a few seconds.
+    let mut run = Proc::start(
+        "arena run --secure --view",
+        &bin("arena"),
+        &strings(&[
+            "run",
+            "--secure",
+            "--view",
+            "--http",
+            "127.0.0.1:0",
+            "--realtime",
+            "--rate",
+            "20",
+            "--ticks",
+            "80",
+            "--seed",
+            "5",
+            "--quiet",
+            "--no-mcap",
+            "--out",
+            &out.display().to_string(),
+        ]),
+        &tmp.path().join("run.log"),
+    )
+    .unwrap();
+    let url = crate::view::printed_url(&mut run, "viewer: ").unwrap();
+    // The viewer reads the ground truth as the `viewer` user, over TLS: a state with a tick
+    // and both robots' poses means the profile let it through.
+    wait_until(Duration::from_secs(30), "the first truth", || {
+        crate::view::http_get(&url, "/api/state").is_ok_and(|(_, body)| {
+            serde_json::from_str::<serde_json::Value>(&body)
+                .is_ok_and(|state| state["tick"].is_u64() && robots_posed(&state) == 2)
+        })
+    })
+    .unwrap();
+    run.expect_success(Duration::from_secs(60));
+    assert_eq!(summary(&out).unwrap().status, RunStatus::Completed);
+    assert_agents_used_secure_configs(&out);
+    assert_no_secret_in(&out);
+}
+
+/// How many robots of a viewer state have a pose.
+fn robots_posed(state: &serde_json::Value) -> usize {
+    state["robots"].as_array().map_or(0, |robots| {
+        robots.iter().filter(|r| r["x_m"].is_f64()).count()
+    })
 }

@@ -40,7 +40,13 @@ message is lost or written again in Python.
 ``context="spawn"`` or ``"forkserver"`` if the parent has a Zenoh session open, since a fork
 does not copy Zenoh's threads). ``SyncVectorEnv`` steps its sub-environments one after the other,
 so in lockstep it must not hold two robots of one arena (the first would wait for a tick that
-waits for the second's command): it vectorises over arenas (one robot of each). A vector env
+waits for the second's command): it vectorises over arenas (one robot of each). A wait that
+cannot end is refused: when an observation has been awaited 2 s, the server's latest status (in
+lockstep) waits for another robot, and that robot's environment is in this process, idle, not yet
+answering and last reset or stepped by this same — now waiting — thread, the step raises a
+``RuntimeError`` saying so instead of timing out after ``obs_timeout_secs``; an environment only
+created on this thread and never called yet gets a warning (another thread may be about to drive
+it). A vector env
 over robots of one arena resets it with one seed for every robot, ``envs.reset(seed=[s] * n)``:
 an int seed gives sub-environment i the seed s + i, and the server refuses two seeds for one
 tick. See ``tests/test_env_vector.py``.
@@ -57,6 +63,10 @@ returns depends on the other agents and on when the call is made, not only on th
 
 from __future__ import annotations
 
+import logging
+import threading
+import time
+import weakref
 from typing import Any
 
 import gymnasium as gym
@@ -81,6 +91,13 @@ from arena_agent.link import Action, Link, ServerGone
 from arena_agent.transport import ConnectArgs
 
 ENV_ID = "arena_agent/Robot-v0"
+
+log = logging.getLogger(__name__)
+
+# Every RobotEnv of this process, to recognise a wait that cannot end ("Vector environments").
+_ENVS: weakref.WeakSet[RobotEnv] = weakref.WeakSet()
+# How long an observation is awaited before the wait looks for such a sibling.
+_SIBLING_CHECK_SECS = 2.0
 
 # Bounds of the normalised state (speed / v_max, three zone minima / range_max, x / side,
 # y / side, θ / π for both poses, distance / range_max), with room for measured speeds above
@@ -137,6 +154,13 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
         # The episode that ended (its final observation was returned by step()): step() is
         # refused until reset() returns the first observation of the next one.
         self._ended_episode: int | None = None
+        # The thread of the last reset()/step() (until the first: of the constructor), whether
+        # one is running, and whether there was one: see _siblings_only_this_thread_can_step.
+        self._thread = threading.get_ident()
+        self._busy = False
+        self._called = False
+        self._warned_maybe = False
+        _ENVS.add(self)
 
     # ------------------------------------------------------------------------------ internals
 
@@ -163,10 +187,13 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
         get the same command again), or None once the server is gone."""
         assert self._link is not None
         remaining = self.obs_timeout_secs
+        started = time.monotonic()
         while remaining > 0:
             item = self._link.recv(min(1.0, remaining))
             remaining -= 1.0
             if item is None:
+                if after_tick is not None and time.monotonic() - started >= _SIBLING_CHECK_SECS:
+                    self._refuse_a_wait_that_cannot_end(after_tick)
                 continue
             if isinstance(item, ServerGone):
                 self._server_gone = True
@@ -177,9 +204,67 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
                     self._link.resend(self._last_cmd[1])
                 continue
             return obs
+        hint = ""
+        if after_tick is not None and self._siblings_only_this_thread_can_step(after_tick)[1]:
+            hint = (
+                " — the arena waits for robots whose environments this thread created and never "
+                "stepped: one thread cannot step two robots of one lockstep arena (SyncVectorEnv)"
+            )
         raise TimeoutError(
-            f"robot {self.robot}: no observation within {self.obs_timeout_secs} s"
+            f"robot {self.robot}: no observation within {self.obs_timeout_secs} s{hint}"
         )
+
+    def _siblings_only_this_thread_can_step(self, answered_tick: int) -> tuple[list[int], list[int]]:
+        """Robots the server waits for (its latest status, in lockstep) before the tick after
+        ``answered_tick``, whose environments are in this process, idle and not yet answering
+        it: (those last called on this thread, which is waiting here, so they cannot answer:
+        certain; those never called yet but created on this thread: maybe)."""
+        status = self._link.status if self._link is not None else None
+        if not status or status.get("clock") != "lockstep":
+            return [], []
+        waited_for = set(status.get("waiting_for") or [])
+        me = threading.get_ident()
+        certain, maybe = [], []
+        for other in list(_ENVS):
+            if (
+                other is self
+                or other._busy
+                or other._thread != me
+                or other.robot not in waited_for
+                or other.connect != self.connect
+                or (other._last_cmd is not None and other._last_cmd[0] >= answered_tick)
+                or (other._called and other._link is None)
+            ):
+                continue
+            (certain if other._called else maybe).append(other.robot)
+        return sorted(certain), sorted(maybe)
+
+    def _refuse_a_wait_that_cannot_end(self, answered_tick: int) -> None:
+        """Raises when the next tick needs a robot whose environment only this (waiting) thread
+        could step — SyncVectorEnv over two robots of one lockstep arena — instead of waiting
+        ``obs_timeout_secs`` for nothing; warns once when that is only likely."""
+        certain, maybe = self._siblings_only_this_thread_can_step(answered_tick)
+        advice = (
+            "one thread cannot step two robots of one lockstep arena (Gymnasium's SyncVectorEnv "
+            "steps its sub-environments one after the other): use AsyncVectorEnv (a process per "
+            "robot), a thread per robot, or arena_agent.pettingzoo.parallel_env"
+        )
+        if certain:
+            raise RuntimeError(
+                f"robot {self.robot}: the arena waits for robot(s) {certain} before the next "
+                f"tick, and their environments are in this process, last stepped by this thread, "
+                f"which is waiting here: the wait cannot end; {advice}"
+            )
+        if maybe and not self._warned_maybe:
+            self._warned_maybe = True
+            log.warning(
+                "robot %d: the arena waits for robot(s) %s, whose environments were created by "
+                "this thread and never reset or stepped; if this thread is to drive them too, "
+                "the wait cannot end: %s",
+                self.robot,
+                maybe,
+                advice,
+            )
 
     # -------------------------------------------------------------------------------- the API
 
@@ -205,6 +290,11 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
             obs = nxt
         return obs
 
+    def _enter(self) -> None:
+        self._thread = threading.get_ident()
+        self._called = True
+        self._busy = True
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -213,6 +303,15 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
         (:class:`~arena_agent.control.EpisodeInfo`, or its number): wait for that one, asked by
         someone else.
         """
+        self._enter()
+        try:
+            return self._reset(seed, options)
+        finally:
+            self._busy = False
+
+    def _reset(
+        self, seed: int | None, options: dict[str, Any] | None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         options = options or {}
         unknown = set(options) - {"reset_arena", "episode"}
@@ -244,6 +343,15 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
         return state.copy(), {**info, "observation": obs}
 
     def step(self, action: np.int64 | int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self._enter()
+        try:
+            return self._step(action)
+        finally:
+            self._busy = False
+
+    def _step(
+        self, action: np.int64 | int
+    ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._pending is None or self._link is None:
             raise RuntimeError("call reset() before step()")
         if self._ended_episode is not None:

@@ -41,7 +41,7 @@ import time
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import zenoh
@@ -225,6 +225,8 @@ class Link:
         self.lost = LostServer()
         """The server's token, watched by :meth:`recv` (``lost.count``: times it went away)."""
         self._over = False
+        self.status: dict[str, Any] | None = None
+        """The server's latest ``<prefix>/status`` (set by Zenoh's thread; None before one)."""
         self._queue: queue.SimpleQueue[bytes | ServerGone | _Token] = queue.SimpleQueue()
         deadline = time.monotonic() + wait_server_secs
         self.session = open_before(connect, deadline, robot)
@@ -245,7 +247,14 @@ class Link:
             )
 
             def on_status(sample: zenoh.Sample) -> None:
-                if run_is_over(sample.payload.to_bytes()):
+                payload = sample.payload.to_bytes()
+                try:
+                    status = json.loads(payload)
+                except ValueError:
+                    status = None
+                if isinstance(status, dict):
+                    self.status = status
+                if run_is_over(payload):
                     put(SERVER_GONE)
 
             self._status_sub = self.session.declare_subscriber(

@@ -1,4 +1,5 @@
-//! `World::step` timing: 2 robots, 1 s tick, lidar noise on (the server's lockstep hot path).
+//! `World::step` timing: 2 robots, 1 s tick, lidar noise on (the server's lockstep hot path);
+//! then 2, 8 and 32 robots in a 5 m arena, per robot (how the step scales).
 //!
 //! Plain `Instant` timing: a warm-up, then ≥ 2 000 timed steps; prints median, p10 and p90 in µs.
 //! For attribution it also times the bare rapier part (the same walls and balls, the same number
@@ -29,21 +30,23 @@ fn report(name: &str, samples: Vec<Duration>) -> f64 {
     median
 }
 
-/// Agent-like commands: the paper's 0.25 m/s with ω ∈ {−0.15, 0, 0.15}, cycling.
-fn commands(tick: usize) -> [Command; 2] {
+/// Agent-like commands for `robots` robots: the paper's 0.25 m/s with ω ∈ {−0.15, 0, 0.15},
+/// cycling.
+fn commands(tick: usize, robots: usize) -> Vec<Command> {
     let omega = |k: usize| [-0.15, 0.0, 0.15][(tick / 7 + k) % 3];
-    [Command::new(0.25, omega(0)), Command::new(0.25, omega(1))]
+    (0..robots).map(|k| Command::new(0.25, omega(k))).collect()
 }
 
 fn bench_world(config: SimConfig) -> Vec<Duration> {
+    let robots = config.robot_count;
     let mut world = World::new(config).expect("valid config");
     for tick in 0..WARM_UP {
-        world.step(&commands(tick)).unwrap();
+        world.step(&commands(tick, robots)).unwrap();
     }
     let before = world.substep_counts();
     let samples = (0..TIMED)
         .map(|tick| {
-            let cmds = commands(tick);
+            let cmds = commands(tick, robots);
             let start = Instant::now();
             black_box(world.step(black_box(&cmds)).unwrap());
             start.elapsed()
@@ -156,7 +159,25 @@ fn main() {
         "World::step physics 30 Hz, no lidar noise",
         bench_world(SimConfig {
             lidar_noise_std_m: 0.0,
-            ..config
+            ..config.clone()
         }),
     );
+    // Many robots, as in scripts/bench-scale.sh (a 5 m arena: 2.5 m cannot spawn 32).
+    let mut per_robot_2 = None;
+    for robots in [2, 8, 32] {
+        let median = report(
+            &format!("World::step {robots} robots, 5 m arena"),
+            bench_world(SimConfig {
+                robot_count: robots,
+                arena_side_m: 5.0,
+                ..config.clone()
+            }),
+        );
+        let per_robot = median / robots as f64;
+        let base = *per_robot_2.get_or_insert(per_robot);
+        println!(
+            "  -> {per_robot:.1} µs per robot, {:.2} × 2 robots' (linear: 1.00)",
+            per_robot / base
+        );
+    }
 }

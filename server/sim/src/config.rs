@@ -2,6 +2,44 @@
 
 use crate::error::SimError;
 
+/// The seed's text form: a TOML integer is signed 64-bit, so a seed above 2^63 − 1 (half of the
+/// hashed seeds a study derives) is written as a decimal string, every other one as an integer;
+/// reading takes either (a negative integer or a string that is no `u64` is an error).
+pub mod seed_format {
+    use serde::{de, Deserializer, Serializer};
+
+    /// Writes `seed` as an integer when a TOML integer can hold it, else as a decimal string.
+    pub fn serialize<S: Serializer>(seed: &u64, serializer: S) -> Result<S::Ok, S::Error> {
+        if i64::try_from(*seed).is_ok() {
+            serializer.serialize_u64(*seed)
+        } else {
+            serializer.serialize_str(&seed.to_string())
+        }
+    }
+
+    /// Reads a seed written as a non-negative integer or as a decimal string.
+    pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<u64, D::Error> {
+        struct Seed;
+        impl de::Visitor<'_> for Seed {
+            type Value = u64;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a seed: an integer in 0..2^64, or one as a decimal string")
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<u64, E> {
+                Ok(v)
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<u64, E> {
+                u64::try_from(v).map_err(|_| E::custom(format!("a seed cannot be negative: {v}")))
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<u64, E> {
+                v.parse()
+                    .map_err(|_| E::custom(format!("not a seed in 0..2^64: {v:?}")))
+            }
+        }
+        deserializer.deserialize_any(Seed)
+    }
+}
+
 /// Every parameter of the simulated arena, robots, lidar and firmware.
 ///
 /// Defaults reproduce the paper's setup (docs/design.md §2): a 2.5 m walled square, two TurtleBot3
@@ -11,6 +49,9 @@ use crate::error::SimError;
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
     /// Seed of the world's single RNG (spawn poses, lidar and pose noise, pose-list shuffling).
+    /// Written as an integer up to 2^63 − 1 and as a decimal string above (a TOML integer is
+    /// signed 64-bit: [`seed_format`]); read from either.
+    #[serde(with = "seed_format")]
     pub seed: u64,
     /// Number of robots (≥ 1).
     pub robot_count: usize,

@@ -14,6 +14,7 @@
 #![warn(missing_docs)]
 
 mod config;
+mod distance;
 mod error;
 mod events;
 mod lidar;

@@ -20,6 +20,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use crate::config::SimConfig;
+use crate::distance;
 use crate::events::Body;
 
 /// Rays closer than this to a tie are considered equal.
@@ -132,6 +133,15 @@ fn circle_distance(offset: [f64; 2], c: f64, dir: [f64; 2]) -> Option<f64> {
     Some(b - disc.sqrt())
 }
 
+/// Which rays a scan casts.
+#[derive(Clone, Copy)]
+enum Zone {
+    /// Every ray (a full scan).
+    All,
+    /// The frontal zone's rays (the reflex's scans between ticks).
+    Frontal,
+}
+
 /// The lidar model shared by every robot of a world.
 #[derive(Clone, Debug)]
 pub(crate) struct Lidar {
@@ -147,6 +157,9 @@ pub(crate) struct Lidar {
     range_max_m: f64,
     noise_std_m: f64,
     side_m: f64,
+    /// Whether every frontal ray points ahead (a positive x in the robot frame, as with any
+    /// frontal half-angle below 90°): then circles behind the robot are skipped.
+    frontal_faces_forward: bool,
     /// A frontal scan between ticks whose every return is at least this far needs no ray: its
     /// noisy readings cannot fall below the reflex threshold (see [`Lidar::frontal_scan`]).
     frontal_clear_m: f64,
@@ -170,7 +183,7 @@ impl Lidar {
                 let (sin, cos) = (std::f64::consts::TAU * i as f64 / n as f64).sin_cos();
                 [cos, sin]
             })
-            .collect();
+            .collect::<Vec<[f64; 2]>>();
         let frontal = (0..n)
             .filter(|&i| {
                 let mut angle_deg = 360.0 * i as f64 / n as f64;
@@ -184,7 +197,9 @@ impl Lidar {
         for (i, &ray) in frontal.iter().enumerate() {
             frontal_slot[ray] = Some(i);
         }
+        let frontal_faces_forward = frontal.iter().all(|&ray| directions[ray][0] > 1e-3);
         Self {
+            frontal_faces_forward,
             directions,
             frontal,
             frontal_slot,
@@ -205,18 +220,31 @@ impl Lidar {
     }
 
     /// Straight-line distance from the sensor to the nearest wall or other robot's circle.
+    ///
+    /// Circles of one radius (every robot's) need a `hypot` only for the nearest centres
+    /// ([`distance::min_hypot`]): `x ↦ x − r` rounds monotonically, so the nearest centre gives
+    /// the nearest circle, bit for bit.
     fn clearance_m(&self, pose: &SensorPose, circles: &[Circle], own: usize) -> f64 {
         let walls_m = pose
             .x_m
             .min(pose.y_m)
             .min(self.side_m - pose.x_m)
             .min(self.side_m - pose.y_m);
-        circles
+        let others = circles
             .iter()
             .enumerate()
-            .filter(|&(index, _)| index != own)
-            .map(|(_, c)| (c.x_m - pose.x_m).hypot(c.y_m - pose.y_m) - c.radius_m)
-            .fold(walls_m, f64::min)
+            .filter(move |&(index, _)| index != own)
+            .map(|(_, c)| c);
+        let radius_m = others.clone().next().map(|c| c.radius_m);
+        match radius_m {
+            Some(r) if others.clone().all(|c| c.radius_m == r) => {
+                let offsets = others.map(|c| [c.x_m - pose.x_m, c.y_m - pose.y_m]);
+                walls_m.min(distance::min_hypot(offsets) - r)
+            }
+            _ => others
+                .map(|c| (c.x_m - pose.x_m).hypot(c.y_m - pose.y_m) - c.radius_m)
+                .fold(walls_m, f64::min),
+        }
     }
 
     /// Ray `ray`'s unit direction in the arena frame.
@@ -225,7 +253,7 @@ impl Lidar {
         [pose.cos * dx - pose.sin * dy, pose.sin * dx + pose.cos * dy]
     }
 
-    /// The nearest hits of the rays whose `slot[ray]` is `Some(i)` into `hits[i]`: the walls
+    /// The nearest hits of `zone`'s rays into `hits` (its i-th ray into `hits[i]`): the walls
     /// first, then each other circle in index order, only for the rays that can reach it
     /// ([`Lidar::rays_reaching`]), with the tie rule of testing every circle (a hit replaces
     /// the best one only when strictly nearer).
@@ -234,10 +262,17 @@ impl Lidar {
         pose: &SensorPose,
         circles: &[Circle],
         own: usize,
-        slot: impl Fn(usize) -> Option<usize>,
-        rays: &[usize],
+        zone: Zone,
         hits: &mut [RayHit],
     ) {
+        let (rays, forward_only) = match zone {
+            Zone::All => (&self.all_rays, false),
+            Zone::Frontal => (&self.frontal, self.frontal_faces_forward),
+        };
+        let slot = |ray: usize| match zone {
+            Zone::All => Some(ray),
+            Zone::Frontal => self.frontal_slot[ray],
+        };
         let origin = [pose.x_m, pose.y_m];
         for (i, &ray) in rays.iter().enumerate() {
             hits[i] = wall_hit(origin, self.direction(ray, pose), self.side_m);
@@ -245,6 +280,15 @@ impl Lidar {
         for (index, circle) in circles.iter().enumerate() {
             if index == own {
                 continue;
+            }
+            if forward_only {
+                // Every ray points ahead (a positive x in the robot frame), so no point of a ray
+                // lies behind the robot: a circle wholly behind it is met by none.
+                let ahead_m =
+                    pose.cos * (circle.x_m - pose.x_m) + pose.sin * (circle.y_m - pose.y_m);
+                if ahead_m + circle.radius_m < -REACH_MARGIN_M {
+                    continue;
+                }
             }
             let Some(reach) = self.rays_reaching(pose, circle) else {
                 continue;
@@ -286,6 +330,11 @@ impl Lidar {
         };
         let ox = circle.x_m - pose.x_m;
         let oy = circle.y_m - pose.y_m;
+        let beyond_range =
+            distance::beyond(ox, oy, circle.radius_m + self.range_max_m + REACH_MARGIN_M);
+        if beyond_range == Some(true) {
+            return None;
+        }
         let distance_m = ox.hypot(oy);
         if distance_m - circle.radius_m > self.range_max_m + REACH_MARGIN_M {
             return None;
@@ -343,7 +392,7 @@ impl Lidar {
             };
             n
         ];
-        self.hits(pose, circles, own, Some, &self.all_rays, &mut hits);
+        self.hits(pose, circles, own, Zone::All, &mut hits);
         for ray in 0..n {
             let (range, body) = self.reading(hits[ray], rng);
             ranges[ray] = range;
@@ -401,8 +450,7 @@ impl Lidar {
             };
             self.frontal.len()
         ];
-        let slot = |ray: usize| self.frontal_slot[ray];
-        self.hits(pose, circles, own, slot, &self.frontal, &mut hits);
+        self.hits(pose, circles, own, Zone::Frontal, &mut hits);
         for hit in hits {
             let (range, body) = self.reading(hit, rng);
             let range = f64::from(range);

@@ -9,6 +9,7 @@ use rapier2d::math::{Pose, Rotation};
 use rapier2d::prelude::{ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle, Vector};
 
 use crate::config::SimConfig;
+use crate::distance;
 use crate::events::Body;
 use crate::pose::Pose2;
 
@@ -263,8 +264,10 @@ impl Physics {
                 let (a, travel_a) = body(first);
                 self.robots[i + 1..].iter().all(|&second| {
                     let (b, travel_b) = body(second);
-                    let gap_m = (a[0] - b[0]).hypot(a[1] - b[1]) - 2.0 * s.radius_m;
-                    gap_m > s.gap_m + travel_a + travel_b
+                    let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
+                    let needed_m = s.gap_m + travel_a + travel_b;
+                    distance::beyond(dx, dy, 2.0 * s.radius_m + needed_m)
+                        .unwrap_or_else(|| dx.hypot(dy) - 2.0 * s.radius_m > needed_m)
                 })
             })
     }

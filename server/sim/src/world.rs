@@ -19,6 +19,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use crate::config::{SimConfig, Timing};
+use crate::distance;
 use crate::error::SimError;
 use crate::events::{Body, Contact, ReflexTrigger, StepEvents};
 use crate::lidar::{Circle, Frontal, Lidar, SensorPose};
@@ -368,12 +369,13 @@ impl World {
             self.circles[index].y_m = after.y_m;
         }
         self.record_contacts(rapier_stepped, &mut events.contacts);
-        for (i, a) in self.states.iter().enumerate() {
-            for b in &self.states[i + 1..] {
-                let distance_m = (a.x_m - b.x_m).hypot(a.y_m - b.y_m);
-                events.min_robot_distance_m = events.min_robot_distance_m.min(distance_m);
-            }
-        }
+        let states = &self.states;
+        let pairs = states.iter().enumerate().flat_map(|(i, a)| {
+            states[i + 1..]
+                .iter()
+                .map(move |b| [a.x_m - b.x_m, a.y_m - b.y_m])
+        });
+        events.min_robot_distance_m = events.min_robot_distance_m.min(distance::min_hypot(pairs));
     }
 
     /// Contact onsets of the last substep; with `rapier_stepped = false` it was contact-free.

@@ -2,9 +2,9 @@
 //! self-identification) and liveliness tokens (attach, leave, re-send the current tick).
 
 use arena_protocol::telemetry::Telemetry;
-use arena_transport::put_logged;
 
 use super::command::{check_command, Reject};
+use super::outbox::Topic;
 use super::serve::Server;
 use crate::observe;
 
@@ -71,7 +71,8 @@ impl Server {
             );
             if self.commands[robot].is_none() && !self.obs_bytes[robot].is_empty() {
                 // A subscriber that joins late misses earlier puts: send it the current tick.
-                put_logged(&self.link.obs[robot], self.obs_bytes[robot].clone());
+                let bytes = self.obs_bytes[robot].clone();
+                self.link.outbox.put(Topic::Obs(robot), bytes);
             }
         } else {
             counters.leaves += 1;

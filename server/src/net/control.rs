@@ -4,43 +4,46 @@
 use std::time::Instant;
 
 use arena_protocol::keys::ControlOp;
-use arena_transport::put_logged;
 use zenoh::query::Query;
 use zenoh::Wait;
 
+use super::outbox::Topic;
 use super::serve::Server;
 
 impl Server {
-    /// Answers one control query; pause, resume and stop take effect in the loop.
+    /// Answers one control query; pause, resume and stop take effect in the loop. The reply
+    /// goes out through the outbox (docs/design.md §4.7): in real time its thread sends it, so
+    /// that a querier behind a dead link cannot stop the loop.
     pub(super) fn on_control(&mut self, op: ControlOp, query: Query) {
         let reply = match op {
-            ControlOp::Info => self.info_json(),
+            ControlOp::Info => Ok(self.info_json()),
             ControlOp::Pause => {
                 self.paused = true;
-                r#"{"ok":true,"paused":true}"#.to_string()
+                Ok(r#"{"ok":true,"paused":true}"#.to_string())
             }
             ControlOp::Resume => {
                 self.paused = false;
-                r#"{"ok":true,"paused":false}"#.to_string()
+                Ok(r#"{"ok":true,"paused":false}"#.to_string())
             }
             ControlOp::Stop => {
                 self.stop_requested = true;
-                r#"{"ok":true,"stopping":true}"#.to_string()
+                Ok(r#"{"ok":true,"stopping":true}"#.to_string())
             }
-            ControlOp::Reset => match self.on_reset(&query) {
-                Ok(reply) => reply,
-                Err(message) => {
-                    tracing::warn!("control/reset refused: {message}");
-                    if let Err(e) = query.reply_err(message).wait() {
-                        tracing::warn!("cannot answer control/reset: {e}");
-                    }
-                    return;
-                }
-            },
+            ControlOp::Reset => self.on_reset(&query).inspect_err(|message| {
+                tracing::warn!("control/reset refused: {message}");
+            }),
         };
-        if let Err(e) = query.reply(query.key_expr().clone(), reply).wait() {
-            tracing::warn!("cannot answer control/{}: {e}", op.as_str());
-        }
+        self.link.outbox.reply(Box::new(move || {
+            let sent = match reply {
+                Ok(reply) => query.reply(query.key_expr().clone(), reply).wait(),
+                Err(message) => query.reply_err(message).wait(),
+            };
+            if let Err(e) = sent {
+                tracing::warn!("cannot answer control/{}: {e}", op.as_str());
+            }
+            // Dropping the query sends Zenoh's final response, on this thread too.
+            drop(query);
+        }));
     }
 
     /// `control/reset` (docs/design.md §4.9): the payload is empty or a JSON object with an
@@ -115,6 +118,8 @@ impl Server {
             "waiting_for": self.missing(),
             "attached": self.attached_list(),
         });
-        put_logged(&self.link.status, status.to_string().into_bytes());
+        self.link
+            .outbox
+            .put(Topic::Status, status.to_string().into_bytes());
     }
 }

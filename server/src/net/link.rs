@@ -6,6 +6,7 @@
 //! Zenoh callback ever touches the world or the records.
 
 use std::sync::mpsc::{self, Receiver, Sender};
+use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use arena_protocol::keys::{self, ControlOp};
@@ -15,7 +16,8 @@ use zenoh::query::Query;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
 
-use crate::config::ServerConfig;
+use super::outbox::{Outbox, Publishers};
+use crate::config::{ClockMode, ServerConfig};
 
 /// What a Zenoh callback hands the tick loop.
 pub(super) enum Event {
@@ -31,17 +33,16 @@ pub(super) enum Event {
     Control(ControlOp, Query),
 }
 
+/// How long closing waits for the outbox to hand its last publications (the final status) to
+/// the link: a dead link at the very end of a real-time run does not hold the server longer.
+const DRAIN_TIMEOUT: Duration = Duration::from_secs(2);
+
 /// The session and every entity declared on it. Dropping it undeclares them (the server's
 /// liveliness token last disappears, which tells agents the run is over).
 pub(super) struct Link {
-    /// One observation publisher per robot, indexed by robot.
-    pub(super) obs: Vec<Publisher<'static>>,
-    /// `<arena>/truth`.
-    pub(super) truth: Publisher<'static>,
-    /// `<arena>/truth/robot_<k>/obs`, indexed by robot; empty without `run.publish_truth`.
-    pub(super) truth_obs: Vec<Publisher<'static>>,
-    /// `<arena>/status`.
-    pub(super) status: Publisher<'static>,
+    /// Every publisher, behind the way this run publishes (directly in lockstep, a conflating
+    /// outbox in real time: [`super::outbox`]).
+    pub(super) outbox: Outbox,
     /// Everything the callbacks forward, in arrival order.
     pub(super) events: Receiver<Event>,
     _declared: Vec<Box<dyn std::any::Any + Send>>,
@@ -138,22 +139,25 @@ impl Link {
             .wait()
             .map_err(|e| anyhow!("cannot declare the server's liveliness token: {e}"))?;
         declared.push(Box::new(token));
-        Ok(Link {
+        let publishers = Publishers {
             obs,
-            truth,
             truth_obs,
+            truth,
             status,
+        };
+        let conflate = config.run.clock == ClockMode::Realtime;
+        Ok(Link {
+            outbox: Outbox::new(publishers, conflate),
             events,
             _declared: declared,
             session,
         })
     }
 
-    /// Undeclares the observation publishers, then closes the session (which undeclares the
-    /// rest, the server's token included).
+    /// Sends what the outbox still holds and undeclares the publishers, then closes the
+    /// session (which undeclares the rest, the server's token included).
     pub(super) fn close(self) {
-        drop(self.obs);
-        drop(self.truth_obs);
+        self.outbox.close(DRAIN_TIMEOUT);
         let _ = self.session.close().wait();
     }
 }

@@ -10,6 +10,7 @@
 //! | `serve` | [`serve`]: one run from set-up to final summary; the loop's state |
 //! | `link` | the Zenoh session, every declaration, the events its callbacks forward |
 //! | `lockstep`, `realtime` | the two tick loops |
+//! | `outbox` | publishing: directly in lockstep, through a conflating outbox and its thread in real time |
 //! | [`clock`] | when real-time ticks are due, late ticks; time source injectable for tests |
 //! | `tick` | one tick's work: step, publish the next observations and the truth, record |
 //! | `agents` | commands, telemetry and liveliness tokens from agents |
@@ -25,6 +26,7 @@ mod control;
 mod episodes;
 mod link;
 mod lockstep;
+mod outbox;
 mod realtime;
 mod serve;
 mod tick;

@@ -59,6 +59,7 @@ impl Server {
                     None => self.records.summary.robots[robot].missed_deadlines += 1,
                 }
             }
+            self.records.summary.superseded_publications = self.link.outbox.superseded();
             let commands = held.clone();
             self.advance(&commands)?;
         }

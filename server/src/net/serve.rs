@@ -193,6 +193,7 @@ impl Listening {
                 server.records.record_episode(&row)?;
             }
         }
+        server.records.summary.superseded_publications = server.link.outbox.superseded();
         server.records.finish(status, error, wall_secs)?;
         mcap?;
         server.publish_status(status.as_str());

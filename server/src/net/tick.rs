@@ -6,8 +6,8 @@ use std::sync::atomic::Ordering;
 use anyhow::{Context, Result};
 use arena_protocol::cdr::CdrMessage;
 use arena_sim::{Command, RobotTruth};
-use arena_transport::put_logged;
 
+use super::outbox::Topic;
 use super::serve::Server;
 use crate::mcap::TickRecord;
 use crate::observe;
@@ -27,7 +27,7 @@ impl Server {
                 self.episodes.truncates_at(self.world.tick()),
             );
             observation.encode_into(buf);
-            put_logged(&self.link.obs[robot], buf.clone());
+            self.link.outbox.put(Topic::Obs(robot), buf.clone());
             if self.mcap.is_some() {
                 self.observations.push(observation);
             }
@@ -46,8 +46,8 @@ impl Server {
         if watched {
             // This tick's observations, beside this tick's truth: a viewer draws a scan at the
             // pose it was taken from.
-            for (copy, bytes) in self.link.truth_obs.iter().zip(&self.obs_bytes) {
-                put_logged(copy, bytes.clone());
+            for (robot, bytes) in self.obs_bytes.iter().enumerate() {
+                self.link.outbox.put(Topic::TruthObs(robot), bytes.clone());
             }
         }
         let before: Vec<RobotTruth> = (0..self.robot_count())
@@ -87,7 +87,7 @@ impl Server {
         }
         if watched {
             let truth = self.watch.message(&self.config.sim, tick, &before, &events);
-            put_logged(&self.link.truth, truth.encode());
+            self.link.outbox.put(Topic::Truth, truth.encode());
         }
         // The same reward function the agents use, on the noiseless ground truth; none at an
         // episode's last tick, whose command was not applied.

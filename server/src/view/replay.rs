@@ -265,8 +265,9 @@ impl Replay {
 /// Arena side and robot radius from a run's `config.toml` (its `[sim]` table; the defaults of
 /// today's world where a key is missing, as the server would have used).
 ///
-/// Read line by line, not as TOML: the server writes 64-bit seeds as bare integers, which a
-/// TOML reader refuses above 2^63 − 1 (so does `toml` itself), and only two numbers are needed.
+/// Read line by line, not as TOML: servers before the seed's string form
+/// (`arena_sim::seed_format`) wrote seeds above 2^63 − 1 as bare integers, which a TOML reader
+/// refuses, and only two numbers are needed.
 fn geometry(path: &Path) -> Result<(f64, f64)> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read {} (is this a run directory?)", path.display()))?;
