@@ -26,25 +26,24 @@ fn quoted(path: &Path) -> String {
     serde_json::json!(path.display().to_string()).to_string()
 }
 
+/// The `--cfg` item setting Zenoh's `transport/link/tls/<name>` to the file `path`.
+fn tls_file(name: &str, path: &Path) -> String {
+    format!("transport/link/tls/{name}:{}", quoted(path))
+}
+
 /// The `--cfg` items of a client session of `user` with password `secret` that trusts the
 /// authority `ca` and, with `cert`, shows that certificate (`cert.pem`, key `cert.key`).
 fn client_cfg(user: &str, secret: &str, ca: &Path, cert: Option<&Path>) -> Vec<String> {
     let mut cfg = vec![
         format!("transport/auth/usrpwd/user:\"{user}\""),
         format!("transport/auth/usrpwd/password:\"{secret}\""),
-        format!("transport/link/tls/root_ca_certificate:{}", quoted(ca)),
+        tls_file("root_ca_certificate", ca),
     ];
     if let Some(cert) = cert {
         cfg.extend([
             "transport/link/tls/enable_mtls:true".to_string(),
-            format!(
-                "transport/link/tls/connect_certificate:{}",
-                quoted(&cert.with_extension("pem"))
-            ),
-            format!(
-                "transport/link/tls/connect_private_key:{}",
-                quoted(&cert.with_extension("key"))
-            ),
+            tls_file("connect_certificate", &cert.with_extension("pem")),
+            tls_file("connect_private_key", &cert.with_extension("key")),
         ]);
     }
     cfg
@@ -553,4 +552,137 @@ fn robots_posed(state: &serde_json::Value) -> usize {
     state["robots"].as_array().map_or(0, |robots| {
         robots.iter().filter(|r| r["x_m"].is_f64()).count()
     })
+}
+
+/// Messages each way in [`a_tls_link_carries_traffic_both_ways_at_once_without_loss`].
+const BOTH_WAYS_MESSAGES: u64 = 20_000;
+
+/// The messages of one direction: how many came, how many never did (gaps in the counters),
+/// how many came out of order, and whether the last one came.
+#[derive(Default)]
+struct Received {
+    count: u64,
+    next: u64,
+    missing: u64,
+    out_of_order: u64,
+    last_seen: bool,
+}
+
+/// A subscriber on `key` whose every payload (a little-endian counter and padding) is checked
+/// against the next expected counter.
+fn count_in_order(
+    session: &zenoh::Session,
+    key: &'static str,
+) -> (zenoh::pubsub::Subscriber<()>, Arc<Mutex<Received>>) {
+    let received = Arc::new(Mutex::new(Received::default()));
+    let tally = received.clone();
+    let subscriber = session
+        .declare_subscriber(key)
+        .callback(move |sample| {
+            let bytes = sample.payload().to_bytes();
+            let counter = bytes
+                .get(..8)
+                .map(|b| u64::from_le_bytes(b.try_into().unwrap()));
+            let mut r = tally.lock().unwrap();
+            r.count += 1;
+            match counter {
+                Some(c) if c >= r.next => {
+                    r.missing += c - r.next;
+                    r.next = c + 1;
+                    r.last_seen |= c + 1 == BOTH_WAYS_MESSAGES;
+                }
+                _ => r.out_of_order += 1,
+            }
+        })
+        .wait()
+        .unwrap();
+    (subscriber, received)
+}
+
+/// Publishes [`BOTH_WAYS_MESSAGES`] on `key` from a thread, as fast as the link takes them
+/// (reliable, blocking when the link is congested: nothing may be dropped).
+fn flood(session: zenoh::Session, key: &'static str) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        let publisher = session
+            .declare_publisher(key)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .reliability(zenoh::qos::Reliability::Reliable)
+            .wait()
+            .unwrap();
+        let mut payload = vec![0u8; 96];
+        for counter in 0..BOTH_WAYS_MESSAGES {
+            payload[..8].copy_from_slice(&counter.to_le_bytes());
+            publisher.put(payload.clone()).wait().unwrap();
+        }
+    })
+}
+
+/// Zenoh's TLS link reads and writes one rustls connection from two tasks. Unpatched
+/// (zenoh-link-tls 1.10.2, vendor/README.md) the two raced on the connection's state: a write
+/// during a read failed or was lost, or aborted the process — an agent's declarations lost,
+/// or an agent dead of SIGABRT, in about 1 % of `arena paper --secure` runs. Here a router and
+/// a client (Arena's low-latency transport, the secure profile's TLS without its user names)
+/// flood each other at once: every message must arrive, in order, and the link stay up.
+#[test]
+fn a_tls_link_carries_traffic_both_ways_at_once_without_loss() {
+    let tmp = tempfile::tempdir().unwrap();
+    let certs = tmp.path().join("certs");
+    make_certs(&certs, 1).unwrap();
+    let router = ConnectArgs {
+        mode: Some(Mode::Router),
+        listen: vec!["tls/127.0.0.1:0".into()],
+        cfg: vec![
+            tls_file("root_ca_certificate", &certs.join("ca.pem")),
+            tls_file("listen_certificate", &certs.join("server.pem")),
+            tls_file("listen_private_key", &certs.join("server.key")),
+        ],
+        prefix: keys::DEFAULT_PREFIX.into(),
+        ..ConnectArgs::default()
+    }
+    .open(Role::Server)
+    .unwrap();
+    let endpoint = arena_transport::bound_endpoint(&router, "tls/127.0.0.1:0").unwrap();
+    let client_cfg = vec![tls_file("root_ca_certificate", &certs.join("ca.pem"))];
+    let client = open_within(&endpoint, client_cfg, Duration::from_secs(10))
+        .expect("the client's session opens within 10 s")
+        .unwrap();
+    let (_at_client, to_client) = count_in_order(&client, "stress/to_client");
+    let (_at_router, to_router) = count_in_order(&router, "stress/to_router");
+    // Both subscriptions known on the other side before the floods start.
+    wait_until(Duration::from_secs(10), "both subscriptions", || {
+        let routed = |s: &zenoh::Session, key| {
+            let p = s.declare_publisher(key).wait().unwrap();
+            p.matching_status().wait().unwrap().matching()
+        };
+        routed(&router, "stress/to_client") && routed(&client, "stress/to_router")
+    })
+    .unwrap();
+    let floods = [
+        flood(router.clone(), "stress/to_client"),
+        flood(client.clone(), "stress/to_router"),
+    ];
+    let last_in = || to_client.lock().unwrap().last_seen && to_router.lock().unwrap().last_seen;
+    let arrived = wait_until(
+        Duration::from_secs(60),
+        "the last message, both ways",
+        last_in,
+    );
+    if arrived.is_ok() {
+        for f in floods {
+            f.join().unwrap();
+        }
+    }
+    let (c, r) = (to_client.lock().unwrap(), to_router.lock().unwrap());
+    let whole = |r: &Received| r.count == BOTH_WAYS_MESSAGES && r.missing == 0;
+    assert!(
+        arrived.is_ok() && whole(&c) && whole(&r),
+        "of {BOTH_WAYS_MESSAGES} each way: to the client {} came, {} missing, {} out of order; \
+         to the router {} came, {} missing, {} out of order",
+        c.count,
+        c.missing,
+        c.out_of_order,
+        r.count,
+        r.missing,
+        r.out_of_order
+    );
 }
