@@ -161,13 +161,24 @@ def open_before(connect: ConnectArgs, deadline: float, robot: int) -> zenoh.Sess
             backoff = min(2 * backoff, 1.0)
 
 
+def parse_status(status_json: bytes) -> dict[str, Any] | None:
+    """A ``<prefix>/status`` message as a dict, or None if it is not a JSON object."""
+    try:
+        status = json.loads(status_json)
+    except ValueError:
+        return None
+    return status if isinstance(status, dict) else None
+
+
+def status_is_over(status: dict[str, Any]) -> bool:
+    """Whether a parsed status says the run ended (``link.rs`` ``run_is_over``)."""
+    return status.get("state") in ("completed", "stopped", "failed")
+
+
 def run_is_over(status_json: bytes) -> bool:
     """Whether a ``<prefix>/status`` message says the run ended (``link.rs`` ``run_is_over``)."""
-    try:
-        state = json.loads(status_json).get("state")
-    except (ValueError, AttributeError):
-        return False
-    return state in ("completed", "stopped", "failed")
+    status = parse_status(status_json)
+    return status is not None and status_is_over(status)
 
 
 class ServerGone:
@@ -247,15 +258,11 @@ class Link:
             )
 
             def on_status(sample: zenoh.Sample) -> None:
-                payload = sample.payload.to_bytes()
-                try:
-                    status = json.loads(payload)
-                except ValueError:
-                    status = None
-                if isinstance(status, dict):
+                status = parse_status(sample.payload.to_bytes())
+                if status is not None:
                     self.status = status
-                if run_is_over(payload):
-                    put(SERVER_GONE)
+                    if status_is_over(status):
+                        put(SERVER_GONE)
 
             self._status_sub = self.session.declare_subscriber(
                 keys.status(self.prefix), direct(on_status)

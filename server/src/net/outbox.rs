@@ -193,6 +193,13 @@ struct Shared {
     sent: Condvar,
 }
 
+impl Shared {
+    fn lock(&self) -> MutexGuard<'_, State> {
+        // A panic in a put is Zenoh's bug; the counters stay meaningful.
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
 /// The box and its thread.
 pub(super) struct Conflating {
     shared: Arc<Shared>,
@@ -227,8 +234,7 @@ impl Conflating {
     }
 
     fn lock(&self) -> MutexGuard<'_, State> {
-        // A panic in a put is Zenoh's bug; the counters stay meaningful.
-        self.shared.state.lock().unwrap_or_else(|p| p.into_inner())
+        self.shared.lock()
     }
 
     fn put(&self, topic: Topic, payload: Vec<u8>) {
@@ -297,7 +303,7 @@ impl Conflating {
 /// The thread: sends the oldest pending payload or runs the oldest reply, one at a time,
 /// until the box is closing and empty.
 fn drain(shared: &Shared, sink: &impl Sink, robot_count: usize) {
-    let mut state = shared.state.lock().unwrap_or_else(|p| p.into_inner());
+    let mut state = shared.lock();
     loop {
         let oldest = (0..state.pending.len())
             .filter_map(|slot| {
@@ -332,7 +338,7 @@ fn drain(shared: &Shared, sink: &impl Sink, robot_count: usize) {
             drop(state);
             sink.send(topic_of(slot, robot_count), payload);
         }
-        state = shared.state.lock().unwrap_or_else(|p| p.into_inner());
+        state = shared.lock();
         state.sending = false;
         shared.sent.notify_all();
     }
@@ -393,18 +399,26 @@ mod tests {
 
     const BOUND: Duration = Duration::from_secs(10);
 
-    #[test]
-    fn a_blocked_link_keeps_only_the_newest_payload_of_each_key_in_hand_over_order() {
+    /// An outbox of `robot_count` robots whose thread is blocked sending robot 0's `first`
+    /// payload; the go sender lets it on, one send per go.
+    fn blocked_on(robot_count: usize, first: &[u8]) -> (Outbox, mpsc::Sender<()>, Sent) {
         let Gated {
             outbox,
             began,
             go,
             sent,
-        } = gated(2);
-        outbox.put(Topic::Obs(0), b"tick 0, robot 0".to_vec());
+        } = gated(robot_count);
+        let outbox = Outbox::Conflating(outbox);
+        outbox.put(Topic::Obs(0), first.to_vec());
         began
             .recv_timeout(BOUND)
             .expect("the thread took the first payload");
+        (outbox, go, sent)
+    }
+
+    #[test]
+    fn a_blocked_link_keeps_only_the_newest_payload_of_each_key_in_hand_over_order() {
+        let (outbox, go, sent) = blocked_on(2, b"tick 0, robot 0");
         // The link is blocked in that send; the loop goes on handing over.
         outbox.put(Topic::Obs(0), b"tick 1, robot 0".to_vec());
         outbox.put(Topic::Obs(1), b"tick 1, robot 1".to_vec());
@@ -412,8 +426,8 @@ mod tests {
         outbox.put(Topic::Obs(0), b"tick 2, robot 0".to_vec());
         outbox.put(Topic::Status, b"completed".to_vec());
         assert_eq!(
-            outbox.lock().superseded,
-            2,
+            outbox.superseded(),
+            Some(2),
             "tick 1 of robot 0 and `running`"
         );
         for _ in 0..4 {
@@ -451,16 +465,7 @@ mod tests {
 
     #[test]
     fn closing_gives_up_on_a_link_that_never_carries_anything() {
-        let Gated {
-            outbox,
-            began,
-            go: _go,
-            sent,
-        } = gated(1);
-        outbox.put(Topic::Obs(0), b"stuck".to_vec());
-        began
-            .recv_timeout(BOUND)
-            .expect("the thread took the payload");
+        let (outbox, _go, sent) = blocked_on(1, b"stuck");
         outbox.put(Topic::Status, b"completed".to_vec());
         let started = Instant::now();
         outbox.close(Duration::from_millis(200));
@@ -481,26 +486,9 @@ mod tests {
         })
     }
 
-    /// An outbox of one robot whose thread is blocked sending robot 0's `first` payload; the
-    /// go sender lets it on, one send per go.
-    fn blocked_on(first: &[u8]) -> (Outbox, mpsc::Sender<()>, Sent) {
-        let Gated {
-            outbox,
-            began,
-            go,
-            sent,
-        } = gated(1);
-        let outbox = Outbox::Conflating(outbox);
-        outbox.put(Topic::Obs(0), first.to_vec());
-        began
-            .recv_timeout(BOUND)
-            .expect("the thread took the first payload");
-        (outbox, go, sent)
-    }
-
     #[test]
     fn a_reply_waits_its_turn_on_the_thread_and_is_never_replaced() {
-        let (outbox, go, sent) = blocked_on(b"tick 0");
+        let (outbox, go, sent) = blocked_on(1, b"tick 0");
         // The link is blocked; the loop answers a query and goes on publishing.
         outbox.put(Topic::Obs(0), b"tick 1".to_vec());
         outbox.reply(recording_reply(&sent, "info reply"));
@@ -527,7 +515,7 @@ mod tests {
 
     #[test]
     fn past_the_bound_the_loop_answers_a_reply_itself() {
-        let (outbox, go, sent) = blocked_on(b"stuck");
+        let (outbox, go, sent) = blocked_on(1, b"stuck");
         for _ in 0..MAX_PENDING_REPLIES {
             outbox.reply(recording_reply(&sent, "queued"));
         }
