@@ -13,13 +13,13 @@ use std::time::{Duration, Instant};
 
 use arena_agent::link::{self, LinkOptions};
 use arena_agent::policy::Straight;
+use arena_bag::observe;
 use arena_protocol::cdr::CdrMessage;
 use arena_protocol::keys;
 use arena_server::config::ServerConfig;
 use arena_server::net::{self, ServeOptions};
-use arena_server::observe;
-use arena_server::run::LOOPBACK_ANY_PORT;
 use arena_sim::World;
+use arena_transport::LOOPBACK_ANY_PORT;
 use arena_transport::{bound_endpoint, declare_publisher, ConnectArgs, Role};
 use zenoh::Wait;
 

@@ -109,6 +109,24 @@ impl ServerConfig {
         Ok(config)
     }
 
+    /// The one resolution of a configuration, for every command: the file's values (or the
+    /// defaults without one), then `flags` (a command's own typed flags), then the `--set
+    /// SECTION.KEY=VALUE` items ([`crate::overrides::apply`]: the most specific last), validated.
+    pub fn resolve(
+        file: Option<&Path>,
+        set: &[String],
+        flags: impl FnOnce(&mut ServerConfig),
+    ) -> Result<Self> {
+        let mut config = match file {
+            Some(path) => ServerConfig::from_file(path)?,
+            None => ServerConfig::default(),
+        };
+        flags(&mut config);
+        let config = crate::overrides::apply(&config, set)?;
+        config.validate()?;
+        Ok(config)
+    }
+
     /// Checks every value; the message names the offending key.
     pub fn validate(&self) -> Result<()> {
         let run = &self.run;

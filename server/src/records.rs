@@ -274,11 +274,11 @@ pub fn resolved_config_toml(config: &ServerConfig) -> String {
         "# Resolved configuration of this run.\n\
          [versions]\narena = \"{}\"\ncommit = \"{}\"\nprotocol = {}\nzenoh = \"{}\"\n\
          rapier2d = \"{}\"\n\n{}",
-        env!("CARGO_PKG_VERSION"),
-        env!("ARENA_GIT_COMMIT"),
+        crate::build::ARENA_VERSION,
+        crate::build::GIT_COMMIT,
         arena_protocol::PROTOCOL_VERSION,
-        env!("ARENA_ZENOH_VERSION"),
-        env!("ARENA_RAPIER_VERSION"),
+        crate::build::ZENOH_VERSION,
+        crate::build::RAPIER_VERSION,
         config.to_toml()
     )
 }

@@ -311,6 +311,36 @@ pub fn server_cfg(
     Ok(cfg)
 }
 
+/// The secure profile wired into a server's connection flags — the one wiring of `arena serve
+/// --secure` and `arena run|paper|study --secure`: with no listen endpoint, the default one over
+/// TLS ([`arena_transport::DEFAULT_ENDPOINT`] as `tls/…`); TLS endpoints only
+/// ([`check_tls_listen`]); the profile's `--cfg` items ([`server_cfg`]) appended after the
+/// user's, so that nothing can loosen it. With `viewer`, returns the `--cfg` items of a viewer
+/// beside the server ([`viewer_cfg`]; the credentials then need a `viewer` line), else none.
+pub fn apply(
+    connect: &mut arena_transport::ConnectArgs,
+    credentials: &Path,
+    tls: &Tls,
+    robot_count: usize,
+    viewer: bool,
+) -> Result<Vec<String>> {
+    if connect.listen.is_empty() {
+        connect.listen = vec![arena_transport::DEFAULT_ENDPOINT.replacen("tcp/", "tls/", 1)];
+    }
+    check_tls_listen(&connect.listen)?;
+    let cfg = server_cfg(credentials, &connect.prefix, robot_count, tls)?;
+    connect.cfg.extend(cfg);
+    tracing::info!(
+        "secure profile: router over TLS{}, user/password authentication and per-robot access control",
+        if tls.mutual { " (mutual)" } else { "" }
+    );
+    if viewer {
+        viewer_cfg(credentials, tls)
+    } else {
+        Ok(Vec::new())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

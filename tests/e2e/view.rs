@@ -13,7 +13,7 @@ use arena_records::{read_csv, TickRow};
 use arena_tests::{bin, wait_until, Proc};
 use serde_json::Value;
 
-/// The page's layout (server/src/view/viewer.html): a 600 px canvas at the page's top left, the
+/// The page's layout (view/src/viewer.html): a 600 px canvas at the page's top left, the
 /// arena square inside a 20 px margin, y up.
 const CANVAS_PX: f64 = 600.0;
 const MARGIN_PX: f64 = 20.0;

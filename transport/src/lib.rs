@@ -35,6 +35,11 @@ use zenoh::{Config, Session, Wait};
 /// Default endpoint the server listens on and agents connect to.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
+/// Port 0 on loopback: the kernel picks a free port as Zenoh binds it, so nothing can take it
+/// in between (`arena run` without `--listen`, runs side by side, the benches);
+/// [`bound_endpoint`] then tells the port it got.
+pub const LOOPBACK_ANY_PORT: &str = "tcp/127.0.0.1:0";
+
 /// Zenoh session mode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Mode {

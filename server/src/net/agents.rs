@@ -6,7 +6,7 @@ use arena_protocol::telemetry::Telemetry;
 use super::command::{check_command, Reject};
 use super::outbox::Topic;
 use super::serve::Server;
-use crate::observe;
+use arena_bag::observe;
 
 impl Server {
     /// Validates a command for the current tick and keeps the first valid one per robot;

@@ -19,8 +19,8 @@ use super::episodes::Episodes;
 use super::link::{Event, Link};
 use super::truth::Watch;
 use crate::config::{ClockMode, ServerConfig};
-use crate::mcap::McapRecorder;
 use crate::records::{Records, RunSummary};
+use arena_bag::write::McapRecorder;
 use arena_records::RunStatus;
 
 /// What a caller of [`serve`] gives it.

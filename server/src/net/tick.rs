@@ -9,8 +9,8 @@ use arena_sim::{Command, RobotTruth};
 
 use super::outbox::Topic;
 use super::serve::Server;
-use crate::mcap::TickRecord;
-use crate::observe;
+use arena_bag::observe;
+use arena_bag::write::TickRecord;
 
 impl Server {
     /// Encodes and publishes the current tick's observation of every robot, keeping the bytes

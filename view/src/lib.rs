@@ -11,7 +11,6 @@
 //! The page asks for a frame, draws it, and asks again (about 30 times a second): it draws the
 //! latest state at its own rate, and nothing it does reaches the simulation's loop.
 
-pub mod bag;
 pub mod frame;
 pub mod http;
 pub mod live;

@@ -4,7 +4,7 @@
 //! Opening walks the file once, record by record (it is never read whole into memory), and
 //! notes each chunk's place and the ticks it holds; a request for robot k's scan at tick t then
 //! decompresses the one chunk that holds it (the last one is kept). The walk reads what
-//! [`crate::mcap::McapRecorder`] writes — channels in the first chunk, every message's sequence
+//! [`crate::write::McapRecorder`] writes — channels in the first chunk, every message's sequence
 //! number its tick (mod 2³²) — and stops at the first record that is cut short or malformed: a
 //! file whose server was killed replays up to its last complete chunk, like any streaming
 //! reader recovers it.
@@ -20,7 +20,7 @@ use arena_protocol::cdr::CdrMessage;
 use arena_protocol::msg::{LaserScan, TFMessage};
 use mcap::records::{op, Record};
 
-use crate::mcap::ARENA_METADATA;
+use crate::write::ARENA_METADATA;
 
 /// The magic bytes an MCAP file starts with.
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -311,7 +311,7 @@ impl Walk {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mcap::{tests::record, FILE_NAME};
+    use crate::write::{tests::record, FILE_NAME};
 
     #[test]
     fn reads_back_every_scan_and_pose_the_recorder_wrote() {

@@ -13,8 +13,8 @@ use anyhow::{anyhow, bail, Context, Result};
 use arena_core::{derive_seed, SeedPurpose};
 use arena_transport::ConnectArgs;
 
-use crate::config::ServerConfig;
-use crate::net::{self, Outcome, ServeOptions};
+use arena_server::config::ServerConfig;
+use arena_server::net::{self, Outcome, ServeOptions};
 
 /// What `arena run` needs besides the server configuration.
 pub struct RunOptions {
@@ -43,11 +43,11 @@ pub struct RunOptions {
     pub secure: bool,
 }
 
-/// The credentials of one `arena run --secure` ([`crate::certs::generate`]), in a private
+/// The credentials of one `arena run --secure` ([`arena_server::certs::generate`]), in a private
 /// temporary directory that is removed when this is dropped.
 struct RunCredentials {
     dir: tempfile::TempDir,
-    tls: crate::secure::Tls,
+    tls: arena_server::secure::Tls,
 }
 
 impl RunCredentials {
@@ -58,7 +58,7 @@ impl RunCredentials {
             .prefix("arena-secure-")
             .tempdir()
             .context("cannot make a private directory for the run's credentials")?;
-        let mut names = crate::certs::LOOPBACK_NAMES.to_vec();
+        let mut names = arena_server::certs::LOOPBACK_NAMES.to_vec();
         let host = listen
             .trim_start_matches("tls/")
             .rsplit_once(':')
@@ -66,8 +66,8 @@ impl RunCredentials {
         if let Some(host) = host.filter(|h| !names.contains(h)) {
             names.push(host);
         }
-        crate::certs::generate(dir.path(), robot_count, &names)?;
-        let tls = crate::secure::Tls {
+        arena_server::certs::generate(dir.path(), robot_count, &names)?;
+        let tls = arena_server::secure::Tls {
             dir: dir.path().to_path_buf(),
             mutual: true,
         };
@@ -75,17 +75,20 @@ impl RunCredentials {
     }
 
     fn credentials(&self) -> PathBuf {
-        self.dir.path().join(crate::certs::CREDENTIALS)
+        self.dir.path().join(arena_server::certs::CREDENTIALS)
     }
 
     /// The server's `--cfg` items: the secure router over mutual TLS.
     fn server_cfg(&self, prefix: &str, robot_count: usize) -> Result<Vec<String>> {
-        crate::secure::server_cfg(&self.credentials(), prefix, robot_count, &self.tls)
+        arena_server::secure::server_cfg(&self.credentials(), prefix, robot_count, &self.tls)
     }
 
     /// Robot `robot`'s Zenoh configuration file (client mode, password, certificates).
     fn agent_config(&self, robot: usize) -> PathBuf {
-        crate::certs::client_config(self.dir.path(), &crate::secure::robot_user(robot))
+        arena_server::certs::client_config(
+            self.dir.path(),
+            &arena_server::secure::robot_user(robot),
+        )
     }
 }
 
@@ -243,10 +246,9 @@ fn civil_from_days(z: i64) -> (i64, u32, u32) {
     (yoe + era * 400 + i64::from(m <= 2), m, d)
 }
 
-/// Where a run that was given no `--listen` listens: port 0 on loopback, so that the kernel
-/// picks a free port as Zenoh binds it (nothing can take it in between); the agents are then
-/// told the port it got ([`net::Listening::endpoint`]).
-pub const LOOPBACK_ANY_PORT: &str = "tcp/127.0.0.1:0";
+/// Where a run that was given no `--listen` listens ([`arena_transport::LOOPBACK_ANY_PORT`]):
+/// the agents are told the port it got ([`net::Listening::endpoint`]).
+pub use arena_transport::LOOPBACK_ANY_PORT;
 
 /// Finds `name` beside the running executable (`target/<profile>/`), as cargo lays binaries out.
 pub fn sibling_binary(name: &str) -> Result<PathBuf> {
@@ -374,7 +376,7 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
         if opts.connect.zenoh_config.is_some() {
             bail!("--secure gives every agent its own Zenoh configuration: drop --zenoh-config");
         }
-        crate::secure::check_tls_listen(&opts.connect.listen)?;
+        arena_server::secure::check_tls_listen(&opts.connect.listen)?;
         Some(RunCredentials::new(
             opts.config.sim.robot_count,
             &opts.connect.listen[0],
@@ -389,7 +391,8 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
         server_connect
             .cfg
             .extend(credentials.server_cfg(&opts.connect.prefix, opts.config.sim.robot_count)?);
-        viewer_cfg = crate::secure::viewer_cfg(&credentials.credentials(), &credentials.tls)?;
+        viewer_cfg =
+            arena_server::secure::viewer_cfg(&credentials.credentials(), &credentials.tls)?;
     }
     let dir = opts
         .out_dir
@@ -410,7 +413,7 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
     let endpoint = listening.endpoint(&opts.connect.listen[0])?;
     // Before the agents: the viewer sees the run from its first tick.
     let viewer = match &opts.view {
-        Some(http) => Some(crate::view::beside(
+        Some(http) => Some(arena_view::beside(
             &endpoint,
             &opts.connect,
             &viewer_cfg,
@@ -418,9 +421,8 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
         )?),
         None => None,
     };
-    let server = std::thread::Builder::new()
-        .name("arena-server".into())
-        .spawn(move || listening.run())?;
+    // The server logs where this thread does (a study stage's log file, else the terminal).
+    let server = crate::log::spawn_here("arena-server", move || listening.run())?;
     let mut agents = Agents::spawn(&opts, &dir, &endpoint, credentials.as_ref())?;
 
     let total = opts.config.run.ticks;
@@ -455,7 +457,8 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
                 agents.reap(Duration::from_secs(1));
                 let why = agent_failure.unwrap_or_else(|| "asked to stop".to_string());
                 bail!(
-                    "{why}, and the server did not stop within {} s: its records in {} may                      lack the last ticks",
+                    "{why}, and the server did not stop within {} s: its records in {} may \
+                     lack the last ticks",
                     STOP_GRACE.as_secs(),
                     dir.display()
                 );

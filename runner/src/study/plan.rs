@@ -10,8 +10,8 @@ use anyhow::{bail, Context, Result};
 use arena_records::{Choice, LstmSettings, StudyPlan, VariantPlan};
 use serde::Deserialize;
 
-use crate::config::ServerConfig;
 use crate::run::AgentLaunch;
+use arena_server::config::ServerConfig;
 
 /// The paper's study file (tests 1–4), which `arena paper` runs.
 pub const PAPER_STUDY: &str = include_str!("../../../studies/paper.toml");
@@ -161,6 +161,9 @@ pub struct StudyOptions {
     pub config: ServerConfig,
     /// Draw the progress bar.
     pub progress_bar: bool,
+    /// Each run's INFO log on the terminal too (`--verbose`; it always goes to its
+    /// `server.log`).
+    pub verbose: bool,
     /// Every run under the secure profile, with credentials made per run (`--secure`,
     /// [`crate::run::RunOptions::secure`]).
     pub secure: bool,
@@ -296,7 +299,7 @@ pub fn plan(opts: &StudyOptions) -> Result<StudyPlan> {
             world.insert(key.clone(), option_value(value)?);
         }
         let assignments: Vec<String> = world.iter().map(|(k, v)| format!("{k}={v}")).collect();
-        crate::overrides::apply(&opts.config, &assignments)
+        arena_server::overrides::apply(&opts.config, &assignments)
             .map_err(|e| anyhow::anyhow!(at(format!("world: {e:#}"))))?;
         let seeds_here = v.seeds.map_or(seed_count, |n| n.min(seed_count));
         if seeds_here == 0 {
@@ -353,12 +356,7 @@ pub fn plan(opts: &StudyOptions) -> Result<StudyPlan> {
 
     let paper_length = ticks == 100_000;
     let mut versions = BTreeMap::new();
-    for (key, value) in [
-        ("arena", env!("CARGO_PKG_VERSION")),
-        ("commit", env!("ARENA_GIT_COMMIT")),
-        ("zenoh", env!("ARENA_ZENOH_VERSION")),
-        ("rapier2d", env!("ARENA_RAPIER_VERSION")),
-    ] {
+    for (key, value) in arena_server::build::VERSIONS {
         versions.insert(key.to_string(), serde_json::json!(value));
     }
     versions.insert(
@@ -510,6 +508,7 @@ pub(crate) mod tests {
             },
             config: ServerConfig::default(),
             progress_bar: false,
+            verbose: false,
             secure: false,
         }
     }

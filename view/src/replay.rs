@@ -10,8 +10,8 @@ use anyhow::{bail, Context, Result};
 use arena_protocol::truth::{TriggerTally, TruthRobot, REWARD_WINDOW_TICKS};
 use arena_records::{read_csv, Body, TelemetryRow, TickRow};
 
-use super::bag::Bag;
 use super::frame::{Frame, RobotFrame, ScanFrame, TRAIL_TICKS};
+use arena_bag::read::Bag;
 
 /// One robot at one tick.
 #[derive(Clone, Copy, Debug)]
@@ -114,7 +114,7 @@ impl Replay {
                 }))
                 .collect();
         }
-        let mcap_path = dir.join(crate::mcap::FILE_NAME);
+        let mcap_path = dir.join(arena_bag::FILE_NAME);
         let bag = match mcap_path.exists().then(|| Bag::open(&mcap_path)) {
             None => None,
             Some(Ok((bag, _))) => Some(bag),

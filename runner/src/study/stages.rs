@@ -18,8 +18,8 @@ use arena_records::{
 use arena_transport::ConnectArgs;
 
 use super::scheduler::Stages;
-use crate::config::ServerConfig;
 use crate::run::{self, AgentKind, AgentLaunch, RunOptions};
+use arena_server::config::ServerConfig;
 
 /// How this module derives its seeds, as recorded in `study.json`'s choices.
 pub const SEEDS_CHOICE: &str =
@@ -67,6 +67,8 @@ pub struct Study {
     pub robots: usize,
     /// Every run under the secure profile ([`RunOptions::secure`]).
     pub secure: bool,
+    /// Each run's INFO log on the terminal too (it always goes to its `server.log`).
+    pub verbose: bool,
 }
 
 fn inputs_name(action: bool) -> &'static str {
@@ -173,7 +175,7 @@ impl Study {
         }
         let v = &self.plan.variants[variant];
         let assignments: Vec<String> = v.world.iter().map(|(k, x)| format!("{k}={x}")).collect();
-        let mut config = crate::overrides::apply(&self.config, &assignments)?;
+        let mut config = arena_server::overrides::apply(&self.config, &assignments)?;
         config.sim.seed = derive_seed(seed, SeedPurpose::World, u64::from(v.draws));
         config.run.ticks = self.plan.ticks;
         config.run.segment_ticks = self.plan.segment_ticks;
@@ -188,23 +190,29 @@ impl Study {
         if self.records_history(variant, seed) {
             agent_args.extend(["--record".into(), "{run}/robot_{robot}/history.csv".into()]);
         }
-        let outcome = run::run(
-            RunOptions {
-                config,
-                connect: ConnectArgs {
-                    prefix: arena_protocol::keys::DEFAULT_PREFIX.into(),
-                    ..ConnectArgs::default()
+        // The run's INFO log goes to its directory (and to the terminal with --verbose).
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("cannot create {}", dir.display()))?;
+        let log = crate::log::to_file(&dir.join(crate::log::SERVER_LOG), self.verbose)?;
+        let outcome = tracing::dispatcher::with_default(&log, || {
+            run::run(
+                RunOptions {
+                    config,
+                    connect: ConnectArgs {
+                        prefix: arena_protocol::keys::DEFAULT_PREFIX.into(),
+                        ..ConnectArgs::default()
+                    },
+                    out_dir: Some(dir.clone()),
+                    agents: self.launch(variant)?,
+                    agent_args,
+                    progress_bar: false,
+                    progress: Some(progress.clone()),
+                    view: None,
+                    secure: self.secure,
                 },
-                out_dir: Some(dir.clone()),
-                agents: self.launch(variant)?,
-                agent_args,
-                progress_bar: false,
-                progress: Some(progress.clone()),
-                view: None,
-                secure: self.secure,
-            },
-            cancel.clone(),
-        )?;
+                cancel.clone(),
+            )
+        })?;
         progress.store(self.plan.ticks, Ordering::Relaxed);
         if outcome.summary.status != RunStatus::Completed {
             bail!(
@@ -429,6 +437,7 @@ mod tests {
             agents: opts.agents.clone(),
             robots: 2,
             secure: false,
+            verbose: false,
         };
         let lstm = |seed, robot| Task::Lstm {
             seed,

@@ -55,6 +55,7 @@ pub fn study(opts: StudyOptions, cancel: Arc<AtomicBool>) -> Result<PathBuf> {
         config: opts.config.clone(),
         agents: opts.agents.clone(),
         secure: opts.secure,
+        verbose: opts.verbose,
         plan,
     });
     let bar = if opts.progress_bar {
@@ -75,7 +76,9 @@ pub fn study(opts: StudyOptions, cancel: Arc<AtomicBool>) -> Result<PathBuf> {
         bar,
     };
     let failures = scheduler::run(study, &tasks, &log, &pool)?;
-    let report = crate::report::write(&opts.out).context("cannot write the report")?;
+    let report = arena_report::write_report(&opts.out)
+        .map(|r| r.markdown)
+        .context("cannot write the report")?;
     if cancel.load(Ordering::Relaxed) {
         bail!(
             "interrupted; run the same command again to resume (report so far: {})",
