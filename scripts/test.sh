@@ -8,6 +8,10 @@ cargo fmt --all -- --check
 # The end-to-end tests start the real binaries: build them first (same profile, so nothing is
 # compiled twice).
 cargo build --release --workspace
+# The patched zenoh-link-tls is the published crate plus its recorded patch, and in the build.
+./scripts/check-vendor.sh
+# Lints of every target, as errors (same profile: the dependencies compiled above are reused).
+cargo clippy --release --workspace --all-targets -- -D warnings
 # The Python agent (agent-py/): its virtual environment and native module (idempotent, fast when
 # done). Before the Rust tests: some of their cells run Python agents (tests/e2e/topology.rs).
 ./scripts/setup-python.sh

@@ -66,11 +66,24 @@ pub fn write_json_atomic<T: Serialize + ?Sized>(path: &Path, value: &T) -> Resul
     fs::rename(&tmp, path).map_err(|e| RecordError::io(path, e))
 }
 
+/// A command line as a record holds it: the program by its file name (`arena`, not the path of
+/// the binary on the machine that ran it), then its arguments as typed.
+pub fn command_line(mut args: impl Iterator<Item = String>) -> String {
+    let program = args.next().unwrap_or_default();
+    let program = std::path::Path::new(&program)
+        .file_name()
+        .map_or(program.clone(), |name| name.to_string_lossy().into_owned());
+    std::iter::once(program)
+        .chain(args)
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 #[cfg(test)]
 mod tests {
     use std::path::Path;
 
-    use crate::{parse_json, LstmOutcome, RecordError};
+    use crate::{command_line, parse_json, LstmOutcome, RecordError};
 
     const OUTCOME: &str = r#"{"schema_version": 3, "language": "python", "data": ["h.csv"],
         "settings": {"epochs": 2, "batch_size": 32, "lr": 0.0005, "weight_decay": 1e-5,
@@ -106,5 +119,21 @@ mod tests {
             matches!(e, Err(RecordError::Version { found: Some(1), .. })),
             "{e:?}"
         );
+    }
+
+    #[test]
+    fn a_command_line_names_its_program_by_file_name() {
+        let args = [
+            "/work/target/release/arena",
+            "study",
+            "s.toml",
+            "--out",
+            "runs/x",
+        ];
+        assert_eq!(
+            command_line(args.iter().map(|a| a.to_string())),
+            "arena study s.toml --out runs/x"
+        );
+        assert_eq!(command_line(std::iter::empty()), "");
     }
 }

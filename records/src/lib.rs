@@ -18,6 +18,7 @@
 //! **The optimum segment** (docs/design.md §7) is decided by [`optimum_segment`] and nowhere else.
 
 mod agent;
+mod config;
 mod csv;
 mod error;
 mod json;
@@ -26,12 +27,17 @@ mod run;
 mod study;
 
 pub use agent::{redact_cfg_item, AgentLanguage, AgentRecord, REDACTED};
+pub use config::{
+    config_toml, read_config, read_config_optional, RecordedConfig, Versions, CONFIG_FILE,
+};
 pub use csv::{
     read_csv, Body, CellError, Cells, CsvRecord, EpisodeEnd, EpisodeRow, Reflex, SegmentRow,
     TelemetryRow, TickRow, LOSSES_FILE_SUFFIX,
 };
 pub use error::RecordError;
-pub use json::{parse_json, read_json, read_json_optional, write_json_atomic, JsonRecord};
+pub use json::{
+    command_line, parse_json, read_json, read_json_optional, write_json_atomic, JsonRecord,
+};
 pub use lstm::{losses_csv_path, lstm_outcome_path, EpochLoss, LstmOutcome, LstmSettings};
 pub use run::{
     optimum_segment, EventTotals, Metrics, RobotCounters, RobotSegment, RunStatus, RunSummary,

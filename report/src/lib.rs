@@ -97,7 +97,7 @@ fn run_rewards(run: &Path) -> Result<Option<(Vec<records::RewardSeries>, bool)>>
     let Some(ticks) = records::read_ticks(run)? else {
         return Ok(None);
     };
-    let config = records::read_run_config(run);
+    let config = records::read_run_config(run)?;
     let reward = |d: f64| {
         if d < config.reward_collision_m {
             -1.0
@@ -198,7 +198,9 @@ fn draw_figures(
             if ticks.iter().all(Vec::is_empty) {
                 continue;
             }
-            side.get_or_insert(records::read_run_config(&run).arena_side_m);
+            if side.is_none() {
+                side = Some(records::read_run_config(&run)?.arena_side_m);
+            }
             let robots: Vec<Vec<records::TickRow>> = ticks
                 .into_iter()
                 .map(|rows| rows[rows.len().saturating_sub(TRAJECTORY_POINTS)..].to_vec())

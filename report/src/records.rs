@@ -155,55 +155,22 @@ impl Default for RunConfig {
     }
 }
 
-/// A `config.toml` as a table. Servers before the seed's string form wrote seeds above 2^63 − 1
-/// as bare integers, which TOML refuses (a study's hashed seeds are, half of the time): such a
-/// line is read as the string it is written as today, so their directories still report with
-/// their own arena side and reward thresholds rather than the defaults.
-fn parse_config_toml(text: &str) -> Option<toml::Table> {
-    if let Ok(table) = text.parse::<toml::Table>() {
-        return Some(table);
-    }
-    let mended: String = text
-        .lines()
-        .map(|line| match line.split_once('=') {
-            Some((key, value))
-                if key.trim() == "seed"
-                    && value.trim().parse::<u64>().is_ok()
-                    && value.trim().parse::<i64>().is_err() =>
-            {
-                format!("{key}= \"{}\"\n", value.trim())
-            }
-            _ => format!("{line}\n"),
-        })
-        .collect();
-    mended.parse::<toml::Table>().ok()
-}
-
-/// A run's `config.toml` (defaults for whatever is missing).
-pub fn read_run_config(run: &Path) -> RunConfig {
-    let mut config = RunConfig::default();
-    let Ok(Some(text)) = read_optional(&run.join("config.toml")) else {
-        return config;
+/// A run's `config.toml` (`arena_records::read_config`, the file's one reader): defaults for
+/// whatever it lacks, or for a run without the file (a stage that never started); an
+/// unreadable file is an error naming it.
+pub fn read_run_config(run: &Path) -> Result<RunConfig> {
+    let defaults = RunConfig::default();
+    let Some(config) = arena_records::read_config_optional(&run.join(arena_records::CONFIG_FILE))?
+    else {
+        return Ok(defaults);
     };
-    let Some(value) = parse_config_toml(&text) else {
-        return config;
-    };
-    let get = |section: &str, key: &str| {
-        value
-            .get(section)
-            .and_then(|s| s.get(key))
-            .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
-    };
-    if let Some(v) = get("sim", "arena_side_m") {
-        config.arena_side_m = v;
-    }
-    if let Some(v) = get("run", "reward_collision_m") {
-        config.reward_collision_m = v;
-    }
-    if let Some(v) = get("run", "reward_near_m") {
-        config.reward_near_m = v;
-    }
-    config
+    Ok(RunConfig {
+        arena_side_m: config.arena_side_m.unwrap_or(defaults.arena_side_m),
+        reward_collision_m: config
+            .reward_collision_m
+            .unwrap_or(defaults.reward_collision_m),
+        reward_near_m: config.reward_near_m.unwrap_or(defaults.reward_near_m),
+    })
 }
 
 #[cfg(test)]
@@ -228,7 +195,7 @@ mod tests {
         // As servers wrote it before (invalid TOML), as they write it now, and a small seed.
         for seed in ["16774252387080269448", "\"16774252387080269448\"", "7"] {
             std::fs::write(dir.join("config.toml"), config(seed)).unwrap();
-            assert_eq!(read_run_config(&dir), expected, "seed = {seed}");
+            assert_eq!(read_run_config(&dir).unwrap(), expected, "seed = {seed}");
         }
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -372,6 +372,10 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
             LOOPBACK_ANY_PORT.to_string()
         }];
     }
+    // Refusals before side effects: the endpoints (never all interfaces, …) and the agents'
+    // programs are checked before any credential, directory or record is made.
+    opts.connect.to_config(arena_transport::Role::Server)?;
+    opts.agents.check()?;
     let credentials = if opts.secure {
         if opts.connect.zenoh_config.is_some() {
             bail!("--secure gives every agent its own Zenoh configuration: drop --zenoh-config");
@@ -398,7 +402,6 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
         .out_dir
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(run_id(opts.config.sim.seed)));
-    opts.agents.check()?;
     let progress = opts.progress.clone().unwrap_or_default();
     let serve_opts = ServeOptions {
         config: opts.config.clone(),
@@ -407,7 +410,6 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
         progress: progress.clone(),
         cancel: cancel.clone(),
     };
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     // Bound before any agent starts, so that they are given the port the listener really got.
     let listening = net::listen(serve_opts)?;
     let endpoint = listening.endpoint(&opts.connect.listen[0])?;

@@ -365,7 +365,7 @@ pub fn plan(opts: &StudyOptions) -> Result<StudyPlan> {
     );
     Ok(StudyPlan {
         schema_version: arena_records::SCHEMA_VERSION,
-        command: std::env::args().collect::<Vec<_>>().join(" "),
+        command: arena_records::command_line(std::env::args()),
         name: file.name.clone(),
         description: file.description.trim().to_string(),
         study_file: opts.study_text.clone(),
