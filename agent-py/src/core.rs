@@ -449,6 +449,15 @@ impl PyAnticipationConfig {
         self.inner.cr_from_prediction(row.inner.target())
     }
 
+    /// This tick's Cr from a source that needs no model (hindsight, present,
+    /// constant_velocity): from `row`, and `previous` (the row of the tick before in this
+    /// episode, or None) for constant_velocity; None for lstm or without a previous row.
+    #[pyo3(signature = (row, previous=None))]
+    fn cr_model_free(&self, row: &PyHistoryRow, previous: Option<&PyHistoryRow>) -> Option<f64> {
+        self.inner
+            .cr_model_free(&row.inner, previous.map(|p| &p.inner))
+    }
+
     /// Cr for predicted positions p1 (me) and p2 (the other).
     fn cr(&self, p1: (f64, f64), p2: (f64, f64)) -> f64 {
         self.inner.cr([p1.0, p1.1], [p2.0, p2.1])
@@ -1006,6 +1015,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
         "CR_SOURCES",
         CrSource::ALL.iter().map(|m| m.as_str()).collect::<Vec<_>>(),
     )?;
+    m.add("ANTICIPATION_CHOICES", CrSource::CLI_CHOICES.to_vec())?;
     m.add(
         "CR_CREDITS",
         CrCredit::ALL.iter().map(|m| m.as_str()).collect::<Vec<_>>(),

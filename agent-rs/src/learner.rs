@@ -58,7 +58,8 @@ pub struct LearnerConfig {
     /// Reward thresholds.
     pub reward: RewardConfig,
     /// Cr source, credit, metric, thresholds and weight: used with a model (`source` `lstm`)
-    /// or, without one, with `source` `hindsight`; else there is no anticipation (Cr 0).
+    /// or, without one, with a model-free source (`hindsight`, `present`,
+    /// `constant_velocity`); else there is no anticipation (Cr 0).
     pub anticipation: AnticipationConfig,
     /// The LSTM predictor, for anticipation (`source` `lstm`; not loaded for `hindsight`). Its
     /// inputs (the file's `"inputs"` metadata) must be `observed` for `previous_action`,
@@ -73,12 +74,9 @@ pub struct LearnerConfig {
 }
 
 impl LearnerConfig {
-    /// Whether Cr is computed at all: with a model (`lstm`) or with `hindsight`.
+    /// Whether Cr is computed at all: with a model (`lstm`) or with a model-free source.
     pub fn anticipates(&self) -> bool {
-        match self.anticipation.source {
-            CrSource::Lstm => self.model.is_some(),
-            CrSource::Hindsight => true,
-        }
+        !self.anticipation.source.needs_model() || self.model.is_some()
     }
 }
 
@@ -122,6 +120,8 @@ pub struct Learner {
     last_draw: f64,
     decisions: u64,
     last_tick: Option<u64>,
+    /// The previous tick's history row in this episode (the constant-velocity predictor's).
+    previous_row: Option<HistoryRow>,
     /// The episode of the last observation (docs/design.md §4.9).
     episode: Option<u32>,
 }
@@ -232,6 +232,7 @@ impl Learner {
             last_draw: 0.0,
             decisions: 0,
             last_tick: None,
+            previous_row: None,
             episode: None,
         })
     }
@@ -247,6 +248,7 @@ impl Learner {
             self.previous = None;
             self.identifier.reset();
             self.history.clear();
+            self.previous_row = None;
             self.ledger.end_episode();
         }
         self.episode = Some(obs.episode);
@@ -292,14 +294,18 @@ impl Learner {
             self_index: Some(me.self_index),
             ..Telemetry::default()
         };
-        // Cr before the action: the LSTM's (lstm + previous_action) or this tick's observed
-        // positions (hindsight); after it, conditioned on a_t (lstm + chosen_action), below.
+        // Cr before the action: the LSTM's (lstm + previous_action) or a model-free source's
+        // (hindsight, present, constant_velocity); after it, conditioned on a_t (lstm +
+        // chosen_action), below.
         let mut cr_now = None;
+        let previous_row = self.previous_row.replace(row);
         if self.ledger.cr_before_action() {
-            if self.ledger.source() == CrSource::Hindsight {
-                let cr = self.config.anticipation.cr_from_prediction(row.target());
-                cr_now = Some(cr);
-                telemetry.cr = Some(cr);
+            if !self.ledger.source().needs_model() {
+                cr_now = self
+                    .config
+                    .anticipation
+                    .cr_model_free(&row, previous_row.as_ref());
+                telemetry.cr = cr_now;
             } else if let (Some(lstm), Some(window)) = (&self.lstm, self.history.window()) {
                 let window: Window = window
                     .try_into()

@@ -70,9 +70,10 @@ struct RunArgs {
     /// paper's 0.15 by default).
     #[arg(long, default_value_t = arena_agent::core::TURN_RADPS)]
     turn_radps: f64,
-    /// Anticipation: `none`, `lstm` (Cr from the LSTM's prediction; needs --model) or
-    /// `hindsight` (a control: Cr from the positions actually observed at the predicted tick;
-    /// no model).
+    /// Anticipation: `none`, `lstm` (Cr from the LSTM's prediction; needs --model), or a
+    /// control without a model: `hindsight` (the positions actually observed at the predicted
+    /// tick), `present` (the present positions: distance shaping, no prediction) or
+    /// `constant_velocity` (each position extrapolated from the last two ticks).
     #[arg(long, default_value = "none")]
     anticipation: String,
     /// Which transition Cr is credited to: `previous_action` (the paper as implemented: a
@@ -281,8 +282,13 @@ fn build_policy(cli: &RunArgs) -> Result<Box<dyn Policy>> {
             Some(path) => (CrSource::Lstm, Some(path.clone())),
             None => bail!("--anticipation lstm needs --model FILE (train one with train-lstm)"),
         },
-        "hindsight" => (CrSource::Hindsight, None),
-        other => bail!("unknown --anticipation {other:?}: expected none, lstm or hindsight"),
+        other => match other.parse::<CrSource>() {
+            Ok(source) => (source, None),
+            Err(_) => bail!(
+                "unknown --anticipation {other:?}: expected one of {}",
+                CrSource::CLI_CHOICES.join(", ")
+            ),
+        },
     };
     let anticipation = AnticipationConfig {
         source,

@@ -26,6 +26,8 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::dataset::HistoryRow;
+
 /// How the predicted separation is measured.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -98,19 +100,44 @@ pub enum CrSource {
     /// A control: the positions actually observed at the tick the LSTM would predict (self
     /// pose and nearest other of that tick's history row); needs no model.
     Hindsight,
+    /// A control without prediction: the positions of the present tick (this tick's history
+    /// row), credited like the LSTM's Cr to a_{t−1}'s transition — distance shaping alone. The
+    /// same Cr stream as `hindsight` + `chosen_action` (tested), named for what it is.
+    Present,
+    /// A naive predictor: each position extrapolated one tick at constant velocity from the
+    /// last two rows (`2·p_t − p_{t−1}`, self and the nearest other of each row), credited like
+    /// the LSTM's Cr; no Cr on a tick without a previous consecutive row.
+    ConstantVelocity,
 }
 
 impl CrSource {
     /// Every source.
-    pub const ALL: [CrSource; 2] = [CrSource::Lstm, CrSource::Hindsight];
+    pub const ALL: [CrSource; 4] = [
+        CrSource::Lstm,
+        CrSource::Hindsight,
+        CrSource::Present,
+        CrSource::ConstantVelocity,
+    ];
 
-    /// The configuration spelling: `"lstm"` or `"hindsight"`.
+    /// The configuration spelling: `"lstm"`, `"hindsight"`, `"present"` or
+    /// `"constant_velocity"`.
     pub const fn as_str(self) -> &'static str {
         match self {
             CrSource::Lstm => "lstm",
             CrSource::Hindsight => "hindsight",
+            CrSource::Present => "present",
+            CrSource::ConstantVelocity => "constant_velocity",
         }
     }
+
+    /// Whether the source needs a trained LSTM (only `lstm`).
+    pub const fn needs_model(self) -> bool {
+        matches!(self, CrSource::Lstm)
+    }
+
+    /// The `--anticipation` values of both agents: `none`, then every source's spelling.
+    pub const CLI_CHOICES: [&'static str; 5] =
+        ["none", "lstm", "hindsight", "present", "constant_velocity"];
 }
 
 /// Which transition a Cr is credited to.
@@ -153,7 +180,9 @@ impl fmt::Display for CrCredit {
 
 /// A string that names no [`CrSource`].
 #[derive(Debug, Error, Clone, PartialEq, Eq)]
-#[error("unknown Cr source {0:?} (expected \"lstm\" or \"hindsight\")")]
+#[error(
+    "unknown Cr source {0:?} (expected \"lstm\", \"hindsight\", \"present\" or \"constant_velocity\")"
+)]
 pub struct ParseCrSourceError(pub String);
 
 /// A string that names no [`CrCredit`].
@@ -191,6 +220,12 @@ pub enum AnticipationConfigError {
         name: &'static str,
         /// The value.
         value: f64,
+    },
+    /// A model-free source whose Cr has no action to be conditioned on, with `chosen_action`.
+    #[error("--anticipation {cr_source} takes only --cr-credit previous_action")]
+    CreditNotApplicable {
+        /// The source.
+        cr_source: CrSource,
     },
     /// `danger_threshold > caution_threshold`.
     #[error("danger_threshold ({danger}) must not exceed caution_threshold ({caution})")]
@@ -258,6 +293,13 @@ impl AnticipationConfig {
                 return Err(AnticipationConfigError::NotFinite { name, value });
             }
         }
+        if matches!(self.source, CrSource::Present | CrSource::ConstantVelocity)
+            && self.credit == CrCredit::ChosenAction
+        {
+            return Err(AnticipationConfigError::CreditNotApplicable {
+                cr_source: self.source,
+            });
+        }
         if self.danger_threshold > self.caution_threshold {
             return Err(AnticipationConfigError::ThresholdOrder {
                 danger: self.danger_threshold,
@@ -286,10 +328,31 @@ impl AnticipationConfig {
         self.cr([p[0], p[1]], [p[2], p[3]])
     }
 
+    /// This tick's Cr before the action from a source that needs no model: `hindsight` and
+    /// `present` from `row` (this tick's positions), `constant_velocity` from `row` and
+    /// `previous` (the row of the tick before, `None` after a gap or at an episode's start:
+    /// then no Cr). `None` for `lstm`.
+    pub fn cr_model_free(&self, row: &HistoryRow, previous: Option<&HistoryRow>) -> Option<f64> {
+        match self.source {
+            CrSource::Lstm => None,
+            CrSource::Hindsight | CrSource::Present => Some(self.cr_from_prediction(row.target())),
+            CrSource::ConstantVelocity => {
+                let previous = previous.filter(|p| p.tick.checked_add(1) == Some(row.tick))?;
+                Some(self.cr_from_prediction(constant_velocity(previous.target(), row.target())))
+            }
+        }
+    }
+
     /// `k · Cr`, the shaping term added to R in the Bellman target.
     pub fn weighted(&self, cr: f64) -> f64 {
         self.k * cr
     }
+}
+
+/// Positions one tick ahead at constant velocity: `2·now − before`, per coordinate (in f32, as
+/// the rows and the LSTM's outputs are).
+pub fn constant_velocity(before: [f32; 4], now: [f32; 4]) -> [f32; 4] {
+    std::array::from_fn(|i| 2.0 * now[i] - before[i])
 }
 
 /// Routes each tick's Cr to its transition under a [`CrSource`] × [`CrCredit`] combination
@@ -607,5 +670,83 @@ mod tests {
         assert!(held.settle(Some(0.2), None::<u8>).is_none() && !held.holds());
         assert!(held.settle(Some(0.2), Some(1)).is_none() && held.holds());
         assert!(held.cr_before_action() && !held.cr_after_action());
+    }
+
+    #[test]
+    fn present_is_hindsight_credited_to_the_action_that_led_there() {
+        // Same inputs through both ledgers: the same transitions with the same Cr.
+        let mut present = CrLedger::new(CrSource::Present, CrCredit::PreviousAction);
+        let mut hindsight = CrLedger::new(CrSource::Hindsight, CrCredit::ChosenAction);
+        for t in 0..20u32 {
+            let cr = Some(f64::from(t % 3) * 0.1);
+            let formed = (t > 0).then_some(t);
+            assert_eq!(
+                present.settle(cr, formed),
+                hindsight.settle(cr, formed),
+                "tick {t}"
+            );
+            present.after_action(None);
+            hindsight.after_action(None);
+        }
+    }
+
+    #[test]
+    fn model_free_sources() {
+        let row = |tick, me: [f64; 2], other: [f64; 2]| {
+            HistoryRow::new(tick, 0.0, 0.0, arena_sim_pose(me), arena_sim_pose(other))
+        };
+        let config = |source| AnticipationConfig {
+            source,
+            ..AnticipationConfig::default()
+        };
+        // Apart now (0.5 m), closing at 0.2 m per tick on each side: 0.1 m apart next tick.
+        let before = row(4, [0.8, 1.0], [1.7, 1.0]);
+        let now = row(5, [1.0, 1.0], [1.5, 1.0]);
+        assert_eq!(
+            config(CrSource::Present).cr_model_free(&now, Some(&before)),
+            Some(0.2)
+        );
+        assert_eq!(
+            config(CrSource::Hindsight).cr_model_free(&now, None),
+            Some(0.2)
+        );
+        let cv = config(CrSource::ConstantVelocity);
+        assert_eq!(cv.cr_model_free(&now, Some(&before)), Some(-0.2));
+        // No previous consecutive row: no Cr.
+        assert_eq!(cv.cr_model_free(&now, None), None);
+        let gap = row(3, [0.8, 1.0], [1.7, 1.0]);
+        assert_eq!(cv.cr_model_free(&now, Some(&gap)), None);
+        assert_eq!(
+            config(CrSource::Lstm).cr_model_free(&now, Some(&before)),
+            None
+        );
+        let p = constant_velocity([1.0, 2.0, 3.0, 4.0], [1.5, 2.0, 2.5, 4.25]);
+        assert_eq!(p, [2.0, 2.0, 2.0, 4.5]);
+    }
+
+    #[test]
+    fn model_free_sources_take_only_the_previous_action_credit() {
+        for source in [CrSource::Present, CrSource::ConstantVelocity] {
+            let c = AnticipationConfig {
+                source,
+                credit: CrCredit::ChosenAction,
+                ..AnticipationConfig::default()
+            };
+            assert!(matches!(
+                c.validate(),
+                Err(AnticipationConfigError::CreditNotApplicable { .. })
+            ));
+        }
+        for spelling in CrSource::CLI_CHOICES.into_iter().skip(1) {
+            assert_eq!(spelling.parse::<CrSource>().unwrap().as_str(), spelling);
+        }
+    }
+
+    fn arena_sim_pose(p: [f64; 2]) -> crate::Pose2 {
+        crate::Pose2 {
+            x_m: p[0],
+            y_m: p[1],
+            heading_rad: 0.0,
+        }
     }
 }

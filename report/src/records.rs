@@ -9,7 +9,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use arena_records::{read_csv, read_json, read_json_optional, TelemetryRow};
 
 pub use arena_records::{
@@ -30,14 +30,6 @@ pub fn run_dir(dir: &Path, seed: u64, test: &str) -> PathBuf {
 /// `lstm/<baseline>-<inputs>` (as [`VariantPlan::lstm_dir`] gives it).
 pub fn lstm_dir(dir: &Path, seed: u64, group: &str) -> PathBuf {
     dir.join(format!("seed_{seed}")).join(group)
-}
-
-fn read_optional(path: &Path) -> Result<Option<String>> {
-    match fs::read_to_string(path) {
-        Ok(text) => Ok(Some(text)),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(e).with_context(|| format!("cannot read {}", path.display())),
-    }
 }
 
 /// `DIR/study.json` (required: `arena study` and `arena paper` write it before anything runs).

@@ -24,6 +24,8 @@ import numpy as np
 
 from arena_agent import __version__, twin
 from arena_agent._native import (
+    ANTICIPATION_CHOICES,
+    CR_SOURCES,
     GIT_COMMIT,
     AnticipationConfig,
     LINEAR_MPS,
@@ -37,6 +39,9 @@ from arena_agent._native import (
 from arena_agent.link import LinkOptions, Policy, run
 from arena_agent.scripted import Avoid, RandomTurns, Straight
 from arena_agent.transport import MODES, ConnectArgs
+
+#: The --anticipation sources that need no model (every source but the LSTM).
+MODEL_FREE_SOURCES = tuple(s for s in CR_SOURCES if s != "lstm")
 
 log = logging.getLogger("arena_agent")
 
@@ -116,8 +121,10 @@ def run_parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument(
         "--anticipation",
         default="none",
-        help="none, lstm (Cr from the LSTM's prediction; needs --model) or hindsight (a "
-        "control: Cr from the positions observed at the predicted tick; no model)",
+        help="none, lstm (Cr from the LSTM's prediction; needs --model), or a control without "
+        "a model: hindsight (the positions observed at the predicted tick), present (the present "
+        "positions: distance shaping, no prediction) or constant_velocity (each position "
+        "extrapolated from the last two ticks)",
     )
     p.add_argument(
         "--cr-credit",
@@ -230,11 +237,11 @@ def make_policy(a: argparse.Namespace) -> Policy:
         if a.model is None:
             raise SystemExit("error: --anticipation lstm needs --model FILE (train one with train-lstm)")
         source, model = "lstm", a.model
-    elif a.anticipation == "hindsight":
-        source, model = "hindsight", None
+    elif a.anticipation in MODEL_FREE_SOURCES:
+        source, model = a.anticipation, None
     else:
-        raise SystemExit(f"error: unknown --anticipation {a.anticipation!r}: expected none, lstm "
-                         "or hindsight")
+        raise SystemExit(f"error: unknown --anticipation {a.anticipation!r}: expected one of "
+                         f"{', '.join(ANTICIPATION_CHOICES)}")
     try:
         AnticipationConfig(metric=a.metric, k=a.k, danger_threshold=a.danger_threshold,
                            caution_threshold=a.caution_threshold, danger_cr=a.danger_cr,

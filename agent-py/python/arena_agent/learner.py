@@ -93,7 +93,8 @@ class LearnerConfig:
     """Weight k of Cr in the Bellman target."""
     source: str = "lstm"
     """Where Cr's positions come from: lstm (needs ``model``; without one, no anticipation)
-    or hindsight (the positions observed at the predicted tick; no model)."""
+    or a model-free control: hindsight (the positions observed at the predicted tick), present
+    (the present positions) or constant_velocity (extrapolated from the last two ticks)."""
     credit: str = "previous_action"
     """Which transition Cr goes to: previous_action or chosen_action."""
     danger_threshold: float = 0.225
@@ -117,8 +118,8 @@ class LearnerConfig:
     """Record the 8 LSTM features per tick to this CSV (the LSTM's training data)."""
 
     def anticipates(self) -> bool:
-        """Whether Cr is computed at all: with a model (lstm) or with hindsight."""
-        return self.source == "hindsight" or self.model is not None
+        """Whether Cr is computed at all: with a model (lstm) or with a model-free source."""
+        return self.source != "lstm" or self.model is not None
 
 
 def check_lstm_inputs(credit: str, inputs: str, path: Path) -> None:
@@ -172,6 +173,8 @@ class Learner:
         self.last_draw = 0.0
         self.decisions = 0
         self.last_tick: int | None = None
+        # The previous tick's history row in this episode (the constant-velocity predictor's).
+        self.previous_row: HistoryRow | None = None
         self.episode: int | None = None
 
     def _begin_episode_if_new(self, obs: Observation) -> bool:
@@ -183,6 +186,7 @@ class Learner:
             self.previous = None
             self.identifier.reset()
             self.history.clear()
+            self.previous_row = None
             self.ledger.end_episode()
         self.episode = obs.episode
         return new
@@ -206,13 +210,16 @@ class Learner:
         if self.recorder is not None and not episode_start:
             self.recorder.write_row(row)
         telemetry: dict = {"self_index": me.self_index}
-        # Cr before the action: the LSTM's (lstm + previous_action) or this tick's observed
-        # positions (hindsight); after it, conditioned on a_t (lstm + chosen_action), below.
+        # Cr before the action: the LSTM's (lstm + previous_action) or a model-free source's
+        # (hindsight, present, constant_velocity); after it, conditioned on a_t (lstm +
+        # chosen_action), below.
         cr_now = None
+        previous_row, self.previous_row = self.previous_row, row
         if self.ledger.cr_before_action():
-            if self.ledger.source == "hindsight":
-                cr_now = self.anticipation.cr_from_row(row)
-                telemetry["cr"] = cr_now
+            if self.ledger.source != "lstm":
+                cr_now = self.anticipation.cr_model_free(row, previous_row)
+                if cr_now is not None:
+                    telemetry["cr"] = cr_now
             else:
                 window = self.history.window() if self.lstm is not None else None
                 if self.lstm is not None and window is not None:
