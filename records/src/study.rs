@@ -45,6 +45,23 @@ pub struct VariantPlan {
     /// The paper's Table 1 row this variant's configuration corresponds to (`test1` …
     /// `test4`), shown beside it.
     pub paper_row: Option<String>,
+    /// The agents' policy: `dqn` (the learning agent; the default, not written) or a scripted
+    /// baseline (`avoid`, `orca`, `random`, `straight`) run as a row of the study.
+    #[serde(default = "dqn", skip_serializing_if = "is_dqn")]
+    pub policy: String,
+    /// A primary comparison of the study (against its baseline): the family the study's
+    /// multiple-comparison correction is applied to; the others are secondary. Not written
+    /// when false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub primary: bool,
+}
+
+fn dqn() -> String {
+    "dqn".to_string()
+}
+
+fn is_dqn(policy: &str) -> bool {
+    policy == "dqn"
 }
 
 /// The directory, within a seed's directory, of the LSTMs trained on `baseline`'s history
@@ -83,7 +100,7 @@ impl VariantPlan {
     pub fn agent_args(&self) -> Vec<String> {
         let mut args = vec![
             "--policy".to_string(),
-            "dqn".to_string(),
+            self.policy.clone(),
             "--turn-radps".to_string(),
             self.turn_radps.to_string(),
         ];

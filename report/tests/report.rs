@@ -267,6 +267,8 @@ fn paper_variants(seeds: &[u64]) -> Vec<VariantPlan> {
         draws,
         seeds: seeds.to_vec(),
         paper_row: Some(format!("test{n}")),
+        policy: "dqn".into(),
+        primary: false,
     };
     vec![
         test(1, None, 1),

@@ -92,7 +92,15 @@ pub struct VariantFile {
     pub seeds: Option<u64>,
     /// The paper's Table 1 row of this configuration (`test1` … `test4`).
     pub paper_row: Option<String>,
+    /// The agents' policy (default `dqn`): a scripted one (`avoid`, `orca`, `random`,
+    /// `straight`) makes the variant a row of classical baselines, compared with its baseline.
+    pub policy: Option<String>,
+    /// A primary comparison (the study's correction is applied to the primaries only).
+    pub primary: Option<bool>,
 }
+
+/// The policies a variant may run: the learning agent and the scripted baselines.
+pub const POLICIES: [&str; 5] = ["dqn", "avoid", "orca", "random", "straight"];
 
 /// Agent options a study cannot set: the study sets them per stage.
 const RESERVED_AGENT_OPTIONS: &[&str] = &[
@@ -272,9 +280,22 @@ pub fn plan(opts: &StudyOptions) -> Result<StudyPlan> {
             bail!(at("turn_radps must be a finite rate >= 0".into()));
         }
         let anticipation = v.anticipation.clone().unwrap_or_else(|| "none".into());
-        if !["none", "lstm", "hindsight"].contains(&anticipation.as_str()) {
+        if !arena_core::CrSource::CLI_CHOICES.contains(&anticipation.as_str()) {
             bail!(at(format!(
-                "anticipation {anticipation:?}: expected none, lstm or hindsight"
+                "anticipation {anticipation:?}: expected one of {}",
+                arena_core::CrSource::CLI_CHOICES.join(", ")
+            )));
+        }
+        let policy = v.policy.clone().unwrap_or_else(|| "dqn".into());
+        if !POLICIES.contains(&policy.as_str()) {
+            bail!(at(format!(
+                "policy {policy:?}: expected one of {}",
+                POLICIES.join(", ")
+            )));
+        }
+        if policy != "dqn" && (anticipation != "none" || !v.agent.is_empty()) {
+            bail!(at(format!(
+                "policy {policy:?} is scripted: it takes no anticipation and no agent options"
             )));
         }
         let mut agent_options = BTreeMap::new();
@@ -316,6 +337,12 @@ pub fn plan(opts: &StudyOptions) -> Result<StudyPlan> {
                     "baseline {base:?} has anticipation; a baseline runs without"
                 )));
             }
+            if anticipation == "lstm" && b.policy != "dqn" {
+                bail!(at(format!(
+                    "baseline {base:?} runs policy {:?}: LSTMs learn from a DQN's history",
+                    b.policy
+                )));
+            }
             if (seeds_here as usize) > b.seeds.len() {
                 bail!(at(format!(
                     "runs {seeds_here} seeds but its baseline {base:?} only {}",
@@ -351,6 +378,8 @@ pub fn plan(opts: &StudyOptions) -> Result<StudyPlan> {
             draws: v.draws.unwrap_or(1),
             seeds: (0..seeds_here).collect(),
             paper_row: v.paper_row.clone(),
+            policy,
+            primary: v.primary.unwrap_or(false),
         });
     }
 
@@ -418,6 +447,12 @@ pub fn describe_variant(v: &VariantPlan) -> String {
         "{} agents, turns ±{} rad/s",
         v.agents, v.turn_radps
     )];
+    if v.policy != "dqn" {
+        parts.push(format!("scripted policy {}", v.policy));
+    }
+    if v.primary {
+        parts.push("primary comparison".to_string());
+    }
     parts.push(match v.anticipation.as_str() {
         "none" => "no anticipation".to_string(),
         "lstm" => format!(
@@ -651,7 +686,14 @@ pub(crate) mod tests {
         assert!(error(&v("agent = { seed = 3 }")).contains("set by the study itself"));
         assert!(error(&v("world = { \"sim.no_such_key\" = 3 }")).contains("no_such_key"));
         assert!(error(&v("agents = \"java\"")).contains("rust, python or mixed"));
-        assert!(error(&v("anticipation = \"psychic\"")).contains("none, lstm or hindsight"));
+        assert!(error(&v("anticipation = \"psychic\""))
+            .contains("none, lstm, hindsight, present, constant_velocity"));
+        assert!(error(&v("policy = \"telepathy\"")).contains("dqn, avoid, orca"));
+        assert!(error(&v("policy = \"avoid\"\nanticipation = \"present\"")).contains("scripted"));
+        assert!(error(&v(
+            "policy = \"avoid\"\n[[variant]]\nname = \"y\"\nbaseline = \"base\"\nanticipation = \"lstm\""
+        ))
+        .contains("LSTMs learn from a DQN's history"));
         assert!(error(
             &v("[[variant]]\nname = \"x\"\nbaseline = \"base\"\nanticipation = \"hindsight\"\n[[variant]]\nname = \"y\"\nbaseline = \"x\"")
         )

@@ -96,6 +96,15 @@ impl Study {
 
     /// Whether the agents of `variant`'s run on `seed` record their history (some variant of
     /// that seed trains LSTMs on it).
+    /// The robot count of `variant`'s runs: its world's `sim.robot_count`, else the study's.
+    fn robots_of(&self, variant: usize) -> usize {
+        self.plan.variants[variant]
+            .world
+            .get("sim.robot_count")
+            .and_then(|n| n.parse().ok())
+            .unwrap_or(self.robots)
+    }
+
     fn records_history(&self, variant: usize, seed: u64) -> bool {
         (0..self.plan.variants.len()).any(|i| {
             self.plan.variants[i].seeds.contains(&seed)
@@ -346,7 +355,7 @@ impl Stages for Study {
             Task::Run { seed, variant } => {
                 let v = &self.plan.variants[variant];
                 match (self.lstm_of(variant), v.baseline.as_deref()) {
-                    (Some((baseline, action)), _) => (0..self.robots)
+                    (Some((baseline, action)), _) => (0..self.robots_of(baseline))
                         .map(|robot| Task::Lstm {
                             seed,
                             baseline,
