@@ -121,7 +121,7 @@ def main() -> None:
             if autoreset:
                 episodes += 1
                 print(f"step {global_step + 1}: episode {episodes} return {episode_return:.2f} "
-                      f"(epsilon {epsilon:.2f}, tick {infos['tick'][0]})", flush=True)
+                      f"(epsilon {epsilon:.2f}, tick {infos['arena_tick'][0]})", flush=True)
                 episode_return = 0.0
             obs = next_obs
             if global_step > args.learning_starts and global_step % args.train_frequency == 0:

@@ -68,7 +68,7 @@ def test_bad_combinations_are_refused() -> None:
 
 
 @pytest.mark.parametrize(("flags", "message"), [
-    (("--anticipation", "oracle"), "expected none, lstm or hindsight"),
+    (("--anticipation", "oracle"), "expected one of none, lstm, hindsight, present, constant_velocity"),
     (("--anticipation", "hindsight", "--danger-threshold", "0.5"),
      "danger_threshold (0.5) must not exceed caution_threshold (0.45)"),
     (("--anticipation", "hindsight", "--clear-cr", "nan"), "clear_cr must be finite"),

@@ -276,7 +276,8 @@ def test_anticipation_variants_config() -> None:
     with pytest.raises(ValueError, match="danger_cr must be finite"):
         aa.AnticipationConfig(danger_cr=math.nan)
     assert (aa.CR_SOURCES, aa.CR_CREDITS, aa.LSTM_INPUTS) == (
-        ["lstm", "hindsight"], ["previous_action", "chosen_action"], ["observed", "action"])
+        ["lstm", "hindsight", "present", "constant_velocity"], ["previous_action", "chosen_action"],
+        ["observed", "action"])
     # The hindsight Cr of a row: from its (self x, y, other x, y) as float32.
     row = aa.HistoryRow(3, 0.25, 0.0, (1.0, 1.0, 0.0), (1.1, 1.0, 0.0))
     assert aa.AnticipationConfig().cr_from_row(row) == -0.2
@@ -381,3 +382,21 @@ def test_same_draws_as_the_rust_agent(live_run, procs, tmp_path: Path) -> None:
     rng = aa.Rng(aa.derive_seed(11, "policy", 0))
     expected = [aa.ACTIONS_RADPS[rng.random_range(3)] for _ in replies]
     assert [r.cmd["twist"]["angular"]["z"] for r in replies] == expected
+
+
+def test_model_free_cr_sources_match_the_rust_core() -> None:
+    """present and constant_velocity through the native module, on the scenario of
+    core/src/anticipation.rs's model_free_sources test: 0.5 m apart now, closing 0.2 m per tick
+    on each side (0.1 m apart next tick)."""
+    before = aa.HistoryRow(4, 0.0, 0.0, (0.8, 1.0, 0.0), (1.7, 1.0, 0.0))
+    now = aa.HistoryRow(5, 0.0, 0.0, (1.0, 1.0, 0.0), (1.5, 1.0, 0.0))
+    present = aa.AnticipationConfig(source="present")
+    assert present.cr_model_free(now, before) == 0.2
+    cv = aa.AnticipationConfig(source="constant_velocity")
+    assert cv.cr_model_free(now, before) == -0.2
+    assert cv.cr_model_free(now) is None
+    gap = aa.HistoryRow(3, 0.0, 0.0, (0.8, 1.0, 0.0), (1.7, 1.0, 0.0))
+    assert cv.cr_model_free(now, gap) is None
+    assert aa.AnticipationConfig(source="lstm").cr_model_free(now, before) is None
+    with pytest.raises(ValueError, match="previous_action"):
+        aa.AnticipationConfig(source="present", credit="chosen_action")

@@ -26,14 +26,14 @@ def test_check_env_against_a_live_server(procs, tmp_path: Path) -> None:
         check_env(env, skip_render_check=True)
         obs, info = env.reset(seed=0)
         assert obs.dtype == np.float32 and obs in env.observation_space
-        tick, rewards, truncated = info["tick"], [], False
+        tick, rewards, truncated = info["arena_tick"], [], False
         for i in range(TICKS + 5):
             obs, reward, terminated, truncated, info = env.step(i % 3)
             assert not terminated
             if truncated:
                 break
-            assert info["tick"] == tick + 1 and obs in env.observation_space
-            tick = info["tick"]
+            assert info["arena_tick"] == tick + 1 and obs in env.observation_space
+            tick = info["arena_tick"]
             rewards.append(reward)
         assert truncated, "the episode ends when the server finishes"
         assert tick == TICKS - 1

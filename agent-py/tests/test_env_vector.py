@@ -49,14 +49,14 @@ def check_vector_info(info: dict, num_envs: int) -> None:
     """The merged info of a vector step: every sub-environment's values, observations that
     crossed (Async) or were copied into (Sync) object arrays, and the whole deep-copies and
     pickles."""
-    assert info["_tick"].all() and info["tick"].shape == (num_envs,)
-    assert all(isinstance(o, Observation) for o in info["observation"])
-    assert [o.tick for o in info["observation"]] == info["tick"].tolist()
+    assert info["_arena_tick"].all() and info["arena_tick"].shape == (num_envs,)
+    assert all(isinstance(o, Observation) for o in info["arena_observation"])
+    assert [o.tick for o in info["arena_observation"]] == info["arena_tick"].tolist()
     again = pickle.loads(pickle.dumps(info))
-    assert list(again["observation"]) == list(info["observation"])
+    assert list(again["arena_observation"]) == list(info["arena_observation"])
     copied = copy.deepcopy(info)
-    assert copied["observation"][0] == info["observation"][0]
-    assert copied["observation"][0] is not info["observation"][0]
+    assert copied["arena_observation"][0] == info["arena_observation"][0]
+    assert copied["arena_observation"][0] is not info["arena_observation"][0]
 
 
 def test_info_deep_copies_and_pickles(procs, tmp_path: Path) -> None:
@@ -69,15 +69,15 @@ def test_info_deep_copies_and_pickles(procs, tmp_path: Path) -> None:
         *_, info = env.step(0)
         for other in (copy.deepcopy(info), pickle.loads(pickle.dumps(info))):
             assert other.keys() == info.keys()
-            assert other["observation"] == info["observation"]
-            assert other["observation"].encode() == info["observation"].encode()
-            assert {k: v for k, v in other.items() if k != "observation"} == {
-                k: v for k, v in info.items() if k != "observation"
+            assert other["arena_observation"] == info["arena_observation"]
+            assert other["arena_observation"].encode() == info["arena_observation"].encode()
+            assert {k: v for k, v in other.items() if k != "arena_observation"} == {
+                k: v for k, v in info.items() if k != "arena_observation"
             }
-        assert info["observation"].tick == info["tick"]
-        assert type(info["tick"]) is int and type(info["self_index"]) is int
-        assert type(info["identification"]) is str
-        assert all(type(v) is float for v in info["self_pose"])
+        assert info["arena_observation"].tick == info["arena_tick"]
+        assert type(info["arena_tick"]) is int and type(info["arena_self_index"]) is int
+        assert type(info["arena_identification"]) is str
+        assert all(type(v) is float for v in info["arena_self_pose"])
         for i in range(TICKS + 5):  # on to the end of the run
             if env.step(i % 3)[3]:
                 break

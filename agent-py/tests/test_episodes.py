@@ -26,7 +26,7 @@ def _episode(env: RobotEnv, seed: int) -> tuple[list[np.ndarray], list[float], d
     for a in ACTIONS:
         obs, reward, terminated, truncated, step_info = env.step(a)
         assert not terminated and not truncated
-        assert step_info["episode"] == info["episode"]
+        assert step_info["arena_episode"] == info["arena_episode"]
         states.append(obs)
         rewards.append(reward)
     return states, rewards, info
@@ -43,8 +43,9 @@ def test_reset_with_a_seed_replays_the_episode(procs, tmp_path: Path) -> None:
         a_states, a_rewards, a_info = _episode(env, 11)
         b_states, b_rewards, b_info = _episode(env, 11)
         c_states, _, _ = _episode(env, 12)
-        assert (a_info["episode"], b_info["episode"], a_info["tick"]) == (1, 2, 1)
-        assert b_info["tick"] == a_info["tick"] + len(ACTIONS) + 1
+        assert (a_info["arena_episode"], b_info["arena_episode"]) == (1, 2)
+        assert a_info["arena_tick"] == 1
+        assert b_info["arena_tick"] == a_info["arena_tick"] + len(ACTIONS) + 1
         for i, (a, b) in enumerate(zip(a_states, b_states, strict=True)):
             assert np.array_equal(a, b), f"observation {i} differs between two episodes of seed 11"
         assert a_rewards == b_rewards
@@ -72,14 +73,14 @@ def test_fixed_length_episodes_truncate_on_their_final_observation(procs, tmp_pa
     try:
         for episode in (0, 1):
             obs, info = env.reset()
-            assert (info["episode"], info["tick"]) == (episode, 6 * episode)
-            assert not info["observation"].truncated
+            assert (info["arena_episode"], info["arena_tick"]) == (episode, 6 * episode)
+            assert not info["arena_observation"].truncated
             for step in range(5):
                 obs, reward, terminated, truncated, info = env.step(step % 3)
                 assert not terminated
                 assert truncated == (step == 4), f"step {step}"
-                assert info["episode"] == episode
-            assert info["tick"] == 6 * episode + 5 and info["observation"].truncated
+                assert info["arena_episode"] == episode
+            assert info["arena_tick"] == 6 * episode + 5 and info["arena_observation"].truncated
             with pytest.raises(RuntimeError, match="call reset"):
                 env.step(0)
         # The run ends with that episode: no next one begins.

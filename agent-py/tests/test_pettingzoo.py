@@ -11,7 +11,7 @@ import numpy as np
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from arena_agent import control
-from arena_agent.pettingzoo import parallel_env
+from arena_agent.pettingzoo import INFO_KEYS, parallel_env
 from arena_agent.serve import LocalServer
 
 
@@ -43,7 +43,9 @@ def test_each_robot_has_its_own_session_and_observation() -> None:
             observations, rewards, _, truncations, infos = env.step(
                 {a: env.action_space(a).sample() for a in env.agents})
         assert set(observations) == {"robot_0", "robot_1", "robot_2"}
-        assert all(info["episode"] == 1 and info["episode_tick"] == 5 for info in infos.values())
+        assert all(info["arena_episode"] == 1 and info["arena_episode_tick"] == 5
+                   for info in infos.values())
+        assert all(set(info) == set(INFO_KEYS) for info in infos.values())
         assert not any(truncations.values()), "no episode length: the paper's continuing run"
     finally:
         env.close()

@@ -403,12 +403,16 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(run_id(opts.config.sim.seed)));
     let progress = opts.progress.clone().unwrap_or_default();
+    // This run's own stop flag: set by `cancel` (Ctrl-C, a study being stopped) or by a failed
+    // agent. A failed agent stops its run, never the caller's other runs (a study's stages
+    // share `cancel`).
+    let stop = Arc::new(AtomicBool::new(false));
     let serve_opts = ServeOptions {
         config: opts.config.clone(),
         connect: server_connect,
         out_dir: dir.clone(),
         progress: progress.clone(),
-        cancel: cancel.clone(),
+        cancel: stop.clone(),
     };
     // Bound before any agent starts, so that they are given the port the listener really got.
     let listening = net::listen(serve_opts)?;
@@ -447,10 +451,13 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
             if let Some(failure) = agents.failed() {
                 tracing::error!("{failure}; stopping the run");
                 agent_failure = Some(failure);
-                cancel.store(true, Ordering::Relaxed);
+                stop.store(true, Ordering::Relaxed);
             }
         }
         if cancel.load(Ordering::Relaxed) {
+            stop.store(true, Ordering::Relaxed);
+        }
+        if stop.load(Ordering::Relaxed) {
             // Asked to stop (an agent failed, or Ctrl-C): the server stops within a tick; if
             // its thread is stuck (seen once inside Zenoh), the run must still end.
             let since = *stopping_since.get_or_insert_with(Instant::now);

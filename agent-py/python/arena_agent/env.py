@@ -27,13 +27,40 @@ The observation is the DQN's 11-variable normalised state, and the reward the pa
 computed by the Rust core (self-identification in the anonymous pose list included), exactly as
 the Rust agent computes them.
 
-``info`` holds only values that deep-copy and pickle (vector environments copy it, and
-``AsyncVectorEnv`` sends it between processes): ``tick`` (int), ``episode`` (int), ``self_index`` (int, my index in
-the anonymous pose list), ``self_pose`` (``(x_m, y_m, heading_rad)`` floats, arena frame),
-``identification`` (str, how the index was found) and ``observation``, the raw
-:class:`~arena_agent._native.Observation`, which pickles and deep-copies as its CDR bytes
-(``Observation.decode(obs.encode())``, an equal message) — the wire form, so nothing of the
-message is lost or written again in Python.
+**Info.** ``info`` holds only values that deep-copy and pickle (vector environments copy it, and
+``AsyncVectorEnv`` / SB3's ``SubprocVecEnv`` send it between processes), under flat keys that all
+start with ``arena_``, so that none collides with what the RL libraries reserve or add
+(``episode`` — Gymnasium's ``RecordEpisodeStatistics`` and SB3's ``Monitor`` put their
+``{"r", "l", "t"}`` episode statistics there —, ``final_obs``/``final_info``,
+``final_observation``, ``terminal_observation``, ``TimeLimit.truncated``, ``is_success``, and the
+``_<key>`` masks of Gymnasium's vector envs), and each is a scalar that vector envs merge into an
+array of one value per sub-environment:
+
+==========================  ==================================================================
+key                         value
+==========================  ==================================================================
+``arena_tick``              int: the arena's tick of the observation (absolute, not reset per
+                            episode)
+``arena_episode``           int: the arena's episode number (the protocol's, 0 first)
+``arena_self_index``        int: my index in the anonymous pose list
+``arena_self_pose``         ``(x_m, y_m, heading_rad)`` floats: my pose, arena frame
+``arena_identification``    str: how the index was found (``bootstrap``, ``tracking``, …)
+``arena_observation``       the raw :class:`~arena_agent._native.Observation`, which pickles and
+                            deep-copies as its CDR bytes (``Observation.decode(obs.encode())``, an
+                            equal message) — the wire form, so nothing of the message is lost or
+                            written again in Python
+==========================  ==================================================================
+
+:data:`INFO_KEYS` lists them. (The option ``reset(options={"episode": …})`` is an option, not an
+info key, and keeps its name.)
+
+**Copies.** A ``RobotEnv`` pickles (``pickle``, ``cloudpickle``, ``copy.deepcopy``: how vector
+wrappers and multiprocessing copy environments) as its constructor arguments: the copy is a new
+environment built from them, for the same robot of the same arena (``connect``), *not attached*
+— it attaches at its first ``reset()`` — and without the original's episode state or random
+generator. Copying is meant to create the environment elsewhere (a subprocess, a vector env);
+two environments attached to one robot would both answer its observations, so step the original
+or its copy, not both.
 
 **Vector environments.** One sub-environment per robot of one arena works with
 ``gymnasium.vector.AsyncVectorEnv`` (one process per robot, as the paper's agents; use
@@ -92,6 +119,16 @@ from arena_agent.transport import ConnectArgs
 
 ENV_ID = "arena_agent/Robot-v0"
 
+#: The keys of every ``info`` of :class:`RobotEnv` (see the module docs).
+INFO_KEYS = (
+    "arena_tick",
+    "arena_episode",
+    "arena_self_index",
+    "arena_self_pose",
+    "arena_identification",
+    "arena_observation",
+)
+
 log = logging.getLogger(__name__)
 
 # Every RobotEnv of this process, to recognise a wait that cannot end ("Vector environments").
@@ -107,9 +144,16 @@ _HIGH = np.array([2, 1, 1, 1, 1.5, 1.5, 1, 1.5, 1.5, 1, 2], dtype=np.float32)
 
 
 class RobotEnv(gym.Env[np.ndarray, np.int64]):
-    """One robot of a live arena as a Gymnasium environment (see the module docs)."""
+    """One robot of a live arena as a Gymnasium environment (see the module docs).
+
+    Gymnasium's attributes: ``action_space`` (``Discrete(N_ACTIONS)``), ``observation_space``
+    (the 11-variable ``Box``), ``metadata`` (no render modes), ``render_mode`` (None: nothing to
+    render; :meth:`render` returns None) and ``spec``. Pickling and ``copy.deepcopy`` make a new,
+    unattached environment from the same constructor arguments ("Copies" in the module docs).
+    """
 
     metadata: dict[str, Any] = {"render_modes": []}
+    render_mode: str | None = None
 
     def __init__(
         self,
@@ -120,6 +164,16 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
         linear_mps: float = LINEAR_MPS,
         pose_order: str = "self_first",
     ):
+        # What a copy is made from (__getstate__).
+        self._init_kwargs: dict[str, Any] = {
+            "robot": robot,
+            "connect": connect,
+            "wait_server_secs": wait_server_secs,
+            "obs_timeout_secs": obs_timeout_secs,
+            "linear_mps": linear_mps,
+            "pose_order": pose_order,
+        }
+        self.render_mode = None
         self.robot = robot
         self.connect = connect or ConnectArgs()
         self.wait_server_secs = wait_server_secs
@@ -174,11 +228,11 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
         v_mps, _ = obs.odom_twist
         state = build_state(self._state_config, v_mps, scan, poses, me.self_index)
         info = {
-            "tick": obs.tick,
-            "episode": obs.episode,
-            "self_index": me.self_index,
-            "self_pose": me.self_pose,
-            "identification": me.method,
+            "arena_tick": obs.tick,
+            "arena_episode": obs.episode,
+            "arena_self_index": me.self_index,
+            "arena_self_pose": me.self_pose,
+            "arena_identification": me.method,
         }
         return state, info
 
@@ -340,7 +394,7 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
             self._pending = (obs, state, info)
         self._ended_episode = None
         obs, state, info = self._pending
-        return state.copy(), {**info, "observation": obs}
+        return state.copy(), {**info, "arena_observation": obs}
 
     def step(self, action: np.int64 | int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         self._enter()
@@ -360,7 +414,7 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
             )
         obs, state, info = self._pending
         if self._server_gone:
-            return state.copy(), 0.0, False, True, {**info, "observation": obs}
+            return state.copy(), 0.0, False, True, {**info, "arena_observation": obs}
         angular = action_angular_radps(int(action))
         if angular is None:
             raise ValueError(f"action {action} out of range 0..{N_ACTIONS}")
@@ -368,7 +422,7 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
         self._last_cmd = (obs.tick, cmd)
         nxt = self._next_observation(obs.tick)
         if nxt is None:
-            return state.copy(), 0.0, False, True, {**info, "observation": obs}
+            return state.copy(), 0.0, False, True, {**info, "arena_observation": obs}
         if nxt.episode != obs.episode:
             # The arena was reset by someone else at this tick: obs was the final observation of
             # its episode (our action was not applied) and nxt is the first of the next one,
@@ -376,14 +430,28 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
             nxt_state, nxt_info = self._perceive(nxt)
             self._pending = (nxt, nxt_state, nxt_info)
             self._ended_episode = obs.episode
-            return state.copy(), 0.0, False, True, {**info, "observation": obs}
+            return state.copy(), 0.0, False, True, {**info, "arena_observation": obs}
         reward = self._reward.reward_for_scan(nxt.ranges)
         state, info = self._perceive(nxt)
         self._pending = (nxt, state, info)
         # The final observation of a fixed-length episode: Gymnasium's time-limit truncation.
         if nxt.truncated:
             self._ended_episode = nxt.episode
-        return state.copy(), float(reward), False, nxt.truncated, {**info, "observation": nxt}
+        return (state.copy(), float(reward), False, nxt.truncated,
+                {**info, "arena_observation": nxt})
+
+    def render(self) -> None:
+        """Nothing to render (``render_mode`` is None): returns None. Arena's own live view is
+        ``arena serve --view``."""
+        return None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The constructor arguments: a copy is a new, unattached environment ("Copies" in the
+        module docs); the link, the episode state and the random generator are not copied."""
+        return dict(self._init_kwargs)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state)  # type: ignore[misc]
 
     def close(self) -> None:
         """Withdraws this robot's agent token and closes the Zenoh session (idempotent; a later

@@ -28,14 +28,36 @@ sends anyone the next tick, so they cannot be stepped one after the other).
   (``episode_ticks``) — then ``agents`` is empty until the next ``reset`` — and ``terminated``
   never (nothing in this MDP ends an episode). Without ``episode_ticks``, the episode is the
   paper's continuing run.
-* ``infos[agent]``: the episode, the tick within it, the robot's place in the anonymous pose list
-  and how it was identified — plain values, the same in two environments of the same seed (the
-  arena's absolute tick and the raw observation are not in them).
+* ``infos[agent]``: plain values under flat keys that start with ``arena_`` (as
+  :class:`~arena_agent.env.RobotEnv`'s, so that none collides with the keys RL libraries reserve
+  or add, e.g. ``episode`` for episode statistics, ``terminal_observation``): ``arena_episode``
+  (int, the episode number), ``arena_episode_tick`` (int, the tick within the episode, 0 at its
+  first observation), ``arena_self_index`` (int, the robot's place in the anonymous pose list)
+  and ``arena_identification`` (str, how it was found) — the same in two environments of the same
+  seed (the arena's absolute tick and the raw observation are not in them). :data:`INFO_KEYS`
+  lists them.
+* PettingZoo's attributes: ``possible_agents``, ``agents``, ``observation_space(agent)`` /
+  ``action_space(agent)`` (the same objects every call; also as the dicts
+  ``observation_spaces`` / ``action_spaces``), ``metadata``, ``render_mode`` (None: nothing to
+  render; ``render()`` returns None).
+* **Copies** (``pickle``, ``cloudpickle``, ``copy.deepcopy`` — SuperSuit's
+  ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` copy the environment that way, once
+  per copy asked for) are made from the constructor arguments: a copy of an environment that
+  started its own server is a **new, independent arena** with the same arguments (robots, seed,
+  ``episode_ticks``, ``ticks``) — its own ``arena serve`` on another free port, started in the
+  process that unpickles it and stopped by the copy's ``close()``, with the same world seed;
+  its records in a temporary directory or, when ``out_dir`` was given, in the first free
+  ``<out_dir>-copy<k>`` (k = 1, 2, …) beside it, never the original's. Nothing of the original's
+  state (episode, sessions) is copied, and the original keeps running until its own ``close()``
+  (or its garbage collection): close it when only the copies are used. A copy of an environment
+  that attached to a running arena (``connect``) attaches to that same arena and the same
+  robots: there it is a way to move the environment (e.g. into a subprocess), and only one of
+  the two may be stepped.
 """
 
 from __future__ import annotations
 
-import functools
+import os
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -51,10 +73,30 @@ from arena_agent.serve import LocalServer
 from arena_agent.transport import ConnectArgs
 
 
+#: The keys of every ``infos[agent]`` of :class:`ArenaParallelEnv` (see the module docs).
+INFO_KEYS = ("arena_episode", "arena_episode_tick", "arena_self_index", "arena_identification")
+
+
+def _fresh_sibling(out_dir: Path) -> Path:
+    """The first ``<out_dir>-copy<k>`` (k = 1, 2, …) that does not exist yet, created (so that
+    copies made at once, in several processes, never share one)."""
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    for k in range(1, 10_000):
+        candidate = out_dir.with_name(f"{out_dir.name}-copy{k}")
+        try:
+            candidate.mkdir()
+        except FileExistsError:
+            continue
+        return candidate
+    raise RuntimeError(f"no free copy directory beside {out_dir}")
+
+
 class ArenaParallelEnv(ParallelEnv[str, np.ndarray, np.int64]):
-    """Every robot of one arena as a PettingZoo ``ParallelEnv`` (see the module docs)."""
+    """Every robot of one arena as a PettingZoo ``ParallelEnv`` (see the module docs, also for
+    what a copy is)."""
 
     metadata: dict[str, Any] = {"name": "arena_v0", "render_modes": [], "is_parallelizable": True}
+    render_mode: str | None = None
 
     def __init__(
         self,
@@ -67,8 +109,22 @@ class ArenaParallelEnv(ParallelEnv[str, np.ndarray, np.int64]):
         ticks: int = 10_000_000,
         obs_timeout_secs: float = 60.0,
     ):
+        # What a copy is made from (__getstate__): the arguments as given.
+        self._init_kwargs: dict[str, Any] = {
+            "robots": robots,
+            "seed": seed,
+            "episode_ticks": episode_ticks,
+            "connect": connect,
+            "out_dir": out_dir,
+            "ticks": ticks,
+            "obs_timeout_secs": obs_timeout_secs,
+        }
+        # The process that owns the server and the sessions: a forked child that inherits this
+        # object leaves them alone (close() there does nothing).
+        self._owner_pid = os.getpid()
         self._server: LocalServer | None = None
         self._closed = False
+        self.render_mode = None
         if connect is None:
             self._server = LocalServer(robots, seed, ticks=ticks, episode_ticks=episode_ticks,
                                        out_dir=out_dir)
@@ -82,28 +138,48 @@ class ArenaParallelEnv(ParallelEnv[str, np.ndarray, np.int64]):
             agent: RobotEnv(robot=k, connect=connect, obs_timeout_secs=obs_timeout_secs)
             for k, agent in enumerate(self.possible_agents)
         }
+        # One space object per agent, returned by every call (no lru_cache on the methods: its
+        # cache would keep every environment, and so its server, alive).
+        self.observation_spaces = {a: e.observation_space for a, e in self._envs.items()}
+        self.action_spaces = {a: e.action_space for a, e in self._envs.items()}
         self._pool = ThreadPoolExecutor(max_workers=robots, thread_name_prefix="arena-robot")
         self._episode_ended = False
+        self._first_ticks: dict[str, int] = {}
 
     # ------------------------------------------------------------------------- server, spaces
 
-    @functools.lru_cache(maxsize=None)
     def observation_space(self, agent: str) -> spaces.Space[Any]:
-        return self._envs[agent].observation_space
+        return self.observation_spaces[agent]
 
-    @functools.lru_cache(maxsize=None)
     def action_space(self, agent: str) -> spaces.Space[Any]:
-        return self._envs[agent].action_space
+        return self.action_spaces[agent]
+
+    def render(self) -> None:
+        """Nothing to render (``render_mode`` is None): returns None. Arena's own live view is
+        ``arena serve --view``."""
+        return None
+
+    # ---------------------------------------------------------------------------------- copies
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The constructor arguments: see "Copies" in the module docs."""
+        return dict(self._init_kwargs)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        kwargs = dict(state)
+        if kwargs["connect"] is None and kwargs["out_dir"] is not None:
+            kwargs["out_dir"] = _fresh_sibling(Path(kwargs["out_dir"]))
+        self.__init__(**kwargs)  # type: ignore[misc]
 
     # -------------------------------------------------------------------------------- the API
 
     @staticmethod
     def _info(info: dict[str, Any], first_tick: int) -> dict[str, Any]:
         return {
-            "episode": int(info["episode"]),
-            "episode_tick": int(info["tick"]) - first_tick,
-            "self_index": int(info["self_index"]),
-            "identification": str(info["identification"]),
+            "arena_episode": int(info["arena_episode"]),
+            "arena_episode_tick": int(info["arena_tick"]) - first_tick,
+            "arena_self_index": int(info["arena_self_index"]),
+            "arena_identification": str(info["arena_identification"]),
         }
 
     def reset(
@@ -123,7 +199,7 @@ class ArenaParallelEnv(ParallelEnv[str, np.ndarray, np.int64]):
         self._first_ticks = {}
         observations, infos = {}, {}
         for agent, (state, info) in zip(self.possible_agents, results):
-            self._first_ticks[agent] = int(info["tick"])  # the episode's first, as seen here
+            self._first_ticks[agent] = int(info["arena_tick"])  # the episode's first, as seen here
             observations[agent] = state
             infos[agent] = self._info(info, self._first_ticks[agent])
         return observations, infos
@@ -158,10 +234,13 @@ class ArenaParallelEnv(ParallelEnv[str, np.ndarray, np.int64]):
 
     def close(self) -> None:
         """Closes every robot's session, then stops the server this environment started (by its
-        PID) and removes its temporary records. Idempotent."""
+        PID) and removes its temporary records. Idempotent. In a forked child that inherited this
+        environment it does nothing: the server and the sessions are the parent's."""
         if self._closed:
             return
         self._closed = True
+        if getattr(self, "_owner_pid", os.getpid()) != os.getpid():
+            return
         for env in getattr(self, "_envs", {}).values():
             env.close()
         pool = getattr(self, "_pool", None)
