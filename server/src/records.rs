@@ -268,17 +268,17 @@ fn body(body: Body) -> arena_records::Body {
     }
 }
 
-/// The configuration as recorded in a run: the resolved config plus the versions that ran it.
+/// The configuration as recorded in a run: the resolved config plus the versions that ran it
+/// (`arena_records::config_toml`, the file's one writer).
 pub fn resolved_config_toml(config: &ServerConfig) -> String {
-    format!(
-        "# Resolved configuration of this run.\n\
-         [versions]\narena = \"{}\"\ncommit = \"{}\"\nprotocol = {}\nzenoh = \"{}\"\n\
-         rapier2d = \"{}\"\n\n{}",
-        crate::build::ARENA_VERSION,
-        crate::build::GIT_COMMIT,
-        arena_protocol::PROTOCOL_VERSION,
-        crate::build::ZENOH_VERSION,
-        crate::build::RAPIER_VERSION,
-        config.to_toml()
+    arena_records::config_toml(
+        &arena_records::Versions {
+            arena: crate::build::ARENA_VERSION,
+            commit: crate::build::GIT_COMMIT,
+            protocol: arena_protocol::PROTOCOL_VERSION,
+            zenoh: crate::build::ZENOH_VERSION,
+            rapier2d: crate::build::RAPIER_VERSION,
+        },
+        &config.to_toml(),
     )
 }

@@ -262,45 +262,16 @@ impl Replay {
     }
 }
 
-/// Arena side and robot radius from a run's `config.toml` (its `[sim]` table; the defaults of
-/// today's world where a key is missing, as the server would have used).
-///
-/// Read line by line, not as TOML: servers before the seed's string form
-/// (`arena_sim::seed_format`) wrote seeds above 2^63 − 1 as bare integers, which a TOML reader
-/// refuses, and only two numbers are needed.
+/// Arena side and robot radius from a run's `config.toml` (`arena_records::read_config`, the
+/// file's one reader; the defaults of today's world where a key is missing, as the server
+/// would have used).
 fn geometry(path: &Path) -> Result<(f64, f64)> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read {} (is this a run directory?)", path.display()))?;
+    let config = arena_records::read_config(path).context("is this a run directory?")?;
     let defaults = arena_sim::SimConfig::default();
-    let (mut side, mut radius) = (defaults.arena_side_m, defaults.robot_radius_m);
-    let mut in_sim = false;
-    for line in text.lines().map(str::trim) {
-        if line.starts_with('[') {
-            in_sim = line == "[sim]";
-            continue;
-        }
-        let Some((key, value)) = line.split_once('=') else {
-            continue;
-        };
-        let target = match key.trim() {
-            "arena_side_m" if in_sim => &mut side,
-            "robot_radius_m" if in_sim => &mut radius,
-            _ => continue,
-        };
-        *target = value
-            .trim()
-            .parse::<f64>()
-            .ok()
-            .filter(|x| x.is_finite() && *x > 0.0)
-            .with_context(|| {
-                format!(
-                    "{}: sim.{} must be a positive number",
-                    path.display(),
-                    key.trim()
-                )
-            })?;
-    }
-    Ok((side, radius))
+    Ok((
+        config.arena_side_m.unwrap_or(defaults.arena_side_m),
+        config.robot_radius_m.unwrap_or(defaults.robot_radius_m),
+    ))
 }
 
 #[cfg(test)]
