@@ -324,6 +324,20 @@ fn robot_of(prefix: &str, key: &str) -> Option<usize> {
     keys::robot_of(prefix, key)
 }
 
+/// The state of a `<prefix>/status` payload (`arena_protocol::control::RunState::of_status`:
+/// only its `state` field read), or None if it is not a status.
+#[pyfunction]
+fn status_state(payload: &[u8]) -> Option<&'static str> {
+    arena_protocol::control::RunState::of_status(payload).map(|s| s.as_str())
+}
+
+/// Whether a status state (as `status_state` gives it) says the run has ended.
+#[pyfunction]
+fn state_is_over(state: &str) -> bool {
+    serde_json::from_value::<arena_protocol::control::RunState>(serde_json::Value::from(state))
+        .is_ok_and(|s| s.is_over())
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("PROTOCOL_VERSION", arena_protocol::PROTOCOL_VERSION)?;
     m.add("DEFAULT_PREFIX", keys::DEFAULT_PREFIX)?;
@@ -348,5 +362,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(key_truth, m)?)?;
     m.add_function(wrap_pyfunction!(key_control, m)?)?;
     m.add_function(wrap_pyfunction!(robot_of, m)?)?;
+    m.add_function(wrap_pyfunction!(status_state, m)?)?;
+    m.add_function(wrap_pyfunction!(state_is_over, m)?)?;
     Ok(())
 }

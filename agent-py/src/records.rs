@@ -7,8 +7,9 @@
 use std::path::PathBuf;
 
 use arena_records::{
-    losses_csv_path, lstm_outcome_path, parse_json, write_json_atomic, AgentRecord, CsvRecord,
-    EpochLoss, JsonRecord, LstmOutcome, RecordError, SCHEMA_VERSION,
+    losses_csv_path, lstm_outcome_path, parse_json, read_json_optional, write_json_atomic,
+    AgentRecord, CsvRecord, EpochLoss, JsonRecord, LstmOutcome, RecordError, ServeReady,
+    SCHEMA_VERSION,
 };
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
@@ -38,6 +39,14 @@ fn write_lstm_outcome(path: PathBuf, json_text: &str) -> PyResult<()> {
 fn write_agent_record(path: PathBuf, json_text: &str) -> PyResult<()> {
     let record: AgentRecord = parse_json(&path, json_text).map_err(record_error)?;
     write_json_atomic(&path, &record.without_secrets()).map_err(record_error)
+}
+
+/// Reads an `arena serve --ready-file` (`arena_records::ServeReady`): its fields as a JSON
+/// text (the file checked as the Rust reader checks it), or None while the file does not exist.
+#[pyfunction]
+fn read_serve_ready(path: PathBuf) -> PyResult<Option<String>> {
+    let ready: Option<ServeReady> = read_json_optional(&path).map_err(record_error)?;
+    Ok(ready.map(|r| serde_json::to_string(&r).expect("a ready record serialises")))
 }
 
 /// Where the outcome of `model` goes (`robot_0.safetensors` → `robot_0.json`).
@@ -78,6 +87,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("EPOCH_LOSS_HEADER", EpochLoss::header())?;
     m.add_function(wrap_pyfunction!(write_lstm_outcome, m)?)?;
     m.add_function(wrap_pyfunction!(write_agent_record, m)?)?;
+    m.add_function(wrap_pyfunction!(read_serve_ready, m)?)?;
     m.add_function(wrap_pyfunction!(py_lstm_outcome_path, m)?)?;
     m.add_function(wrap_pyfunction!(py_losses_csv_path, m)?)?;
     m.add_function(wrap_pyfunction!(epoch_loss_row, m)?)?;

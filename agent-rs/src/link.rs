@@ -110,12 +110,7 @@ fn open_before(connect: &ConnectArgs, deadline: Instant, robot: usize) -> Result
 
 /// Whether a `<arena>/status` message says the run ended (`completed`, `stopped` or `failed`).
 pub fn run_is_over(status_json: &[u8]) -> bool {
-    #[derive(serde::Deserialize)]
-    struct Status {
-        state: String,
-    }
-    serde_json::from_slice::<Status>(status_json)
-        .is_ok_and(|s| matches!(s.state.as_str(), "completed" | "stopped" | "failed"))
+    arena_protocol::control::RunState::of_status(status_json).is_some_and(|s| s.is_over())
 }
 
 /// Runs `policy` for robot `opts.robot` until the server's status says the run is over (the

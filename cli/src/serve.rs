@@ -35,6 +35,11 @@ pub struct ServeArgs {
     mtls: bool,
     #[command(flatten)]
     view: ViewFlags,
+    /// Write FILE (JSON, `arena_records::ServeReady`: the endpoints with their bound ports,
+    /// the prefix, the pid) once the listeners are bound, before waiting for agents: how a
+    /// program that starts a server learns that it is up and where.
+    #[arg(long, value_name = "FILE")]
+    ready_file: Option<PathBuf>,
 }
 
 pub fn main(mut args: ServeArgs) -> Result<()> {
@@ -61,6 +66,7 @@ pub fn main(mut args: ServeArgs) -> Result<()> {
         )?;
     }
     let out_dir = args.config.out_dir(&config);
+    let out_dir_shown = out_dir.display().to_string();
     let listening = net::listen(ServeOptions {
         config,
         connect: args.connect.clone(),
@@ -85,6 +91,25 @@ pub fn main(mut args: ServeArgs) -> Result<()> {
         }
         None => None,
     };
+    if let Some(path) = &args.ready_file {
+        let endpoints = if args.connect.listen.is_empty() {
+            vec![listening.endpoint(arena_transport::DEFAULT_ENDPOINT)?]
+        } else {
+            args.connect
+                .listen
+                .iter()
+                .map(|e| listening.endpoint(e))
+                .collect::<Result<_>>()?
+        };
+        let ready = arena_records::ServeReady {
+            schema_version: arena_records::SCHEMA_VERSION,
+            endpoints,
+            prefix: args.connect.prefix.clone(),
+            pid: std::process::id(),
+            out_dir: out_dir_shown,
+        };
+        arena_records::write_json_atomic(path, &ready)?;
+    }
     let outcome = listening.run();
     if let Some(viewer) = viewer {
         viewer.close();

@@ -23,6 +23,7 @@ mod csv;
 mod error;
 mod json;
 mod lstm;
+mod ready;
 mod run;
 mod study;
 
@@ -39,6 +40,7 @@ pub use json::{
     command_line, parse_json, read_json, read_json_optional, write_json_atomic, JsonRecord,
 };
 pub use lstm::{losses_csv_path, lstm_outcome_path, EpochLoss, LstmOutcome, LstmSettings};
+pub use ready::ServeReady;
 pub use run::{
     optimum_segment, EventTotals, Metrics, RobotCounters, RobotSegment, RunStatus, RunSummary,
     Segment, SelfIdScore, Window,

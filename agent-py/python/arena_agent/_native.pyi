@@ -335,6 +335,64 @@ class BoltzmannPolicy:
         """The schedule as the JSON of the Rust ``BoltzmannPolicy``."""
     def choose(self, q: _Floats, step: int, rng: Rng) -> Choice: ...
 
+@final
+class OrcaDecision:
+    """One decision of an ``OrcaPolicy``, and what it was computed from."""
+
+    @property
+    def action(self) -> int:
+        """0: -turn (right), 1: straight, 2: +turn (left)."""
+    @property
+    def angular_radps(self) -> float: ...
+    @property
+    def linear_mps(self) -> float: ...
+    @property
+    def self_index(self) -> int:
+        """Index of the own pose in the received list."""
+    @property
+    def period_s(self) -> float: ...
+    @property
+    def preferred_velocity(self) -> tuple[float, float]:
+        """Straight ahead at the linear speed (m/s)."""
+    @property
+    def own_velocity(self) -> tuple[float, float]:
+        """The own velocity estimated from consecutive pose lists (m/s)."""
+    @property
+    def orca_velocity(self) -> tuple[float, float]:
+        """ORCA's velocity (m/s), which the action approximates."""
+    @property
+    def neighbours(self) -> int: ...
+
+class OrcaPolicy:
+    """The ORCA baseline (``arena_core::OrcaPolicy``); every setting left out takes the Rust
+    ``OrcaConfig``'s default (``config_json`` shows them)."""
+
+    def __init__(
+        self,
+        *,
+        linear_mps: float | None = None,
+        turn_radps: float | None = None,
+        arena_side_m: float | None = None,
+        robot_radius_m: float | None = None,
+        safety_margin_m: float | None = None,
+        time_horizon_s: float | None = None,
+        obstacle_time_horizon_s: float | None = None,
+        neighbor_dist_m: float | None = None,
+        max_match_speed_mps: float | None = None,
+        default_period_s: float | None = None,
+    ) -> None:
+        """``ValueError`` for a setting out of range."""
+    def decide(self, obs: Observation) -> OrcaDecision:
+        """The decision for an observation (``ValueError`` if self-identification fails)."""
+    def decide_inputs(
+        self, tick: int, episode: int, stamp_s: float, odom: _Pose, scan: _Floats, poses: _Poses
+    ) -> OrcaDecision:
+        """The decision for raw inputs."""
+    def reset(self) -> None:
+        """Forgets the past: the next decision bootstraps and sees every velocity as zero."""
+    def config_json(self) -> str:
+        """Its settings as the JSON of the Rust ``OrcaConfig``."""
+
 class ReplayBuffer:
     def __init__(self, capacity: int) -> None: ...
     def push(
@@ -404,6 +462,16 @@ GIT_COMMIT: str
 def write_agent_record(path: _Path, json_text: str) -> None:
     """Parses ``json_text`` as an ``arena_records::AgentRecord`` and writes it to ``path``
     atomically; ``ValueError`` naming the field if one is missing, unknown or mistyped."""
+
+def read_serve_ready(path: _Path) -> str | None:
+    """An ``arena serve --ready-file`` (``arena_records::ServeReady``, checked as the Rust reader
+    checks it) as JSON text, or None while the file does not exist."""
+
+def status_state(payload: bytes) -> str | None:
+    """The state of a ``<prefix>/status`` payload (``RunState::of_status``), or None."""
+
+def state_is_over(state: str) -> bool:
+    """Whether a status state says the run has ended (``RunState::is_over``)."""
 
 def lstm_outcome_path(model: _Path) -> Path:
     """``<model>.json``: the model's extension replaced by ``json``."""

@@ -48,7 +48,7 @@ import zenoh
 from zenoh.handlers import Callback
 
 from arena_agent import keys
-from arena_agent._native import Observation, encode_cmd_vel
+from arena_agent._native import Observation, encode_cmd_vel, state_is_over, status_state
 from arena_agent.transport import ConnectArgs, Role, declare_publisher, wait_for_token
 
 log = logging.getLogger("arena_agent")
@@ -171,14 +171,17 @@ def parse_status(status_json: bytes) -> dict[str, Any] | None:
 
 
 def status_is_over(status: dict[str, Any]) -> bool:
-    """Whether a parsed status says the run ended (``link.rs`` ``run_is_over``)."""
-    return status.get("state") in ("completed", "stopped", "failed")
+    """Whether a parsed status says the run ended (the protocol's ``RunState::is_over``, through
+    the native module)."""
+    state = status.get("state")
+    return isinstance(state, str) and state_is_over(state)
 
 
 def run_is_over(status_json: bytes) -> bool:
-    """Whether a ``<prefix>/status`` message says the run ended (``link.rs`` ``run_is_over``)."""
-    status = parse_status(status_json)
-    return status is not None and status_is_over(status)
+    """Whether a ``<prefix>/status`` message says the run ended (``RunState::of_status`` and
+    ``is_over``, as ``link.rs`` ``run_is_over``)."""
+    state = status_state(status_json)
+    return state is not None and state_is_over(state)
 
 
 class ServerGone:

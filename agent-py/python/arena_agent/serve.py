@@ -10,6 +10,7 @@ The executables are found by :func:`arena_agent.binaries.find`.
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import tempfile
@@ -18,10 +19,17 @@ from pathlib import Path
 from types import TracebackType
 
 from arena_agent import binaries
+from arena_agent._native import derive_seed, read_serve_ready
 from arena_agent.transport import ConnectArgs
 
 #: The most a started server may take to say where it listens.
 START_SECS = 30.0
+
+
+def agent_seed(seed: int, robot: int) -> int:
+    """The seed of robot ``robot``'s agent under run seed ``seed``: ``derive_seed(seed, "agent",
+    robot)``, as ``arena run`` seeds its agents (``arena_runner::run::agent_seed``)."""
+    return derive_seed(seed, "agent", robot)
 
 
 class LocalServer:
@@ -30,7 +38,9 @@ class LocalServer:
     ``out_dir``: its records (default: a temporary directory, removed by :meth:`stop`);
     ``episode_ticks``: fixed-length episodes (``--episode-ticks``); ``agents``: robots driven
     by an ``arena-agent`` process of the given policy (``random``, ``straight``, ``avoid``,
-    ``dqn``), seeded ``seed + robot``; ``extra_args``: more flags of ``arena serve``.
+    ``dqn``), seeded as ``arena run`` seeds its agents (:func:`agent_seed`); ``extra_args``: more
+    flags of ``arena serve``. The server says where it listens through its ready file
+    (``arena serve --ready-file``), never through its log.
     :attr:`connect` is what a client passes to reach it."""
 
     def __init__(
@@ -52,9 +62,11 @@ class LocalServer:
         self.out_dir = out_dir
         out_dir.parent.mkdir(parents=True, exist_ok=True)
         self.log_path = out_dir.parent / f"{out_dir.name}.serve.log"
+        self.ready_path = out_dir.parent / f"{out_dir.name}.ready.json"
+        self.ready_path.unlink(missing_ok=True)
         args = [str(binaries.find("arena")), "serve", "--robots", str(robots), "--seed",
                 str(seed), "--ticks", str(ticks), "--listen", "tcp/127.0.0.1:0", "--no-mcap",
-                "--out", str(out_dir), *extra_args]
+                "--out", str(out_dir), "--ready-file", str(self.ready_path), *extra_args]
         if episode_ticks is not None:
             args += ["--episode-ticks", str(episode_ticks)]
         self._log = open(self.log_path, "wb")
@@ -65,21 +77,22 @@ class LocalServer:
         for robot, policy in sorted((agents or {}).items()):
             self.agents.append(subprocess.Popen(
                 [str(binaries.find("arena-agent")), "--robot", str(robot), "--policy", policy,
-                 "--seed", str(seed + robot), "--connect", endpoint],
+                 "--seed", str(agent_seed(seed, robot)), "--connect", endpoint],
                 stdout=self._log, stderr=subprocess.STDOUT))
 
     def _endpoint(self) -> str:
+        """The endpoint of the server's ready file, once it is written (bounded by
+        :data:`START_SECS`; a server that exits first is an error with its log)."""
         deadline = time.monotonic() + START_SECS
-        text = ""
         while time.monotonic() < deadline:
-            text = self.log_path.read_text(errors="replace")
-            for line in text.splitlines():
-                if "listening on " in line:
-                    return line.split("listening on ", 1)[1].split(",")[0].strip()
+            ready = read_serve_ready(self.ready_path)
+            if ready is not None:
+                return str(json.loads(ready)["endpoints"][0])
             if self.process is not None and self.process.poll() is not None:
                 break
             time.sleep(0.02)
         self.stop()
+        text = self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
         raise RuntimeError(f"arena serve did not start ({self.log_path}):\n{text[-2000:]}")
 
     def stop(self, timeout_secs: float = 10.0) -> None:
@@ -103,6 +116,7 @@ class LocalServer:
                     agent.wait(timeout=timeout_secs)
             self.agents = []
             self._log.close()
+            self.ready_path.unlink(missing_ok=True)
         if self._tmp is not None:
             self._tmp.cleanup()
             self._tmp = None
