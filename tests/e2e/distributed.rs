@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use arena_records::RunStatus;
-use arena_tests::{bin, strings, summary, tick_rows, Proc};
+use arena_tests::{summary, tick_rows, Launch, Proc};
 
 /// The server's host's address on the veth (inside its namespace only).
 pub const SERVER_ADDR: &str = "10.213.0.1";
@@ -92,19 +92,6 @@ impl TwoHosts {
             state,
         ])
     }
-
-    /// Starts `program args` inside namespace `ns`.
-    pub fn start(&self, ns: &str, name: &str, program: &Path, args: &[String], log: &Path) -> Proc {
-        let mut all: Vec<String> = vec![
-            "netns".into(),
-            "exec".into(),
-            ns.into(),
-            program.display().to_string(),
-        ];
-        all.extend(args.iter().cloned());
-        // `ip netns exec` execs the program: the PID is the program's.
-        Proc::start(name, Path::new("ip"), &all, log).unwrap()
-    }
 }
 
 impl Drop for TwoHosts {
@@ -120,47 +107,28 @@ impl Drop for TwoHosts {
 fn run_across(hosts: &TwoHosts, dir: &Path, mode: &str, agent_mode: &str) {
     let out = dir.join(format!("run-{mode}"));
     let endpoint = format!("tcp/{SERVER_ADDR}:7447");
-    let mut server = hosts.start(
-        &hosts.server_ns,
-        &format!("server ({mode})"),
-        &bin("arena"),
-        &strings(&[
-            "serve",
-            "--mode",
-            mode,
-            "--listen",
-            &endpoint,
-            "--ticks",
-            "300",
-            "--seed",
-            "3",
-            "--out",
-            &out.display().to_string(),
-        ]),
-        &dir.join(format!("server-{mode}.log")),
-    );
+    let mut server = Launch::serve()
+        .mode(mode)
+        .listen(&endpoint)
+        .ticks(300)
+        .seed(3)
+        .out(&out)
+        .netns(&hosts.server_ns)
+        .name(format!("server ({mode})"))
+        .start(&dir.join(format!("server-{mode}.log")))
+        .unwrap();
     let mut agents: Vec<Proc> = (0..2)
         .map(|robot| {
-            hosts.start(
-                &hosts.agent_ns,
-                &format!("agent {robot} ({agent_mode})"),
-                &bin("arena-agent"),
-                &strings(&[
-                    "--robot",
-                    &robot.to_string(),
-                    "--policy",
-                    "random",
-                    "--seed",
-                    &(10 + robot).to_string(),
-                    "--mode",
-                    agent_mode,
-                    "--connect",
-                    &endpoint,
-                    "--wait-server-secs",
-                    "30",
-                ]),
-                &dir.join(format!("agent-{robot}-{agent_mode}.log")),
-            )
+            Launch::agent(robot)
+                .policy("random")
+                .seed(10 + robot as u64)
+                .mode(agent_mode)
+                .connect(&endpoint)
+                .wait_server_secs(30)
+                .netns(&hosts.agent_ns)
+                .name(format!("agent {robot} ({agent_mode})"))
+                .start(&dir.join(format!("agent-{robot}-{agent_mode}.log")))
+                .unwrap()
         })
         .collect();
     let status = server.wait(Duration::from_secs(120)).unwrap();

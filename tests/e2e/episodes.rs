@@ -10,35 +10,20 @@ use arena_core::{derive_seed, SeedPurpose};
 use arena_protocol::keys::ControlOp;
 use arena_records::{read_csv, EpisodeEnd, EpisodeRow, RunStatus, TickRow};
 use arena_sim::{SimConfig, World};
-use arena_tests::{bin, summary, wait_until, Proc};
+use arena_tests::{endpoint, summary, wait_until, Launch};
 
-use crate::support::{control_with, start_agent, start_server};
+use crate::support::control_with;
 
-fn arena_run(out: &Path, extra: &[&str]) -> Proc {
-    let mut args: Vec<String> = [
-        "run",
-        "--ticks",
-        "60",
-        "--seed",
-        "7",
-        "--policy",
-        "dqn",
-        "--no-mcap",
-        "--quiet",
-        "--out",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    args.push(out.display().to_string());
-    args.extend(extra.iter().map(|s| s.to_string()));
-    Proc::start(
-        "arena run",
-        &bin("arena"),
-        &args,
-        &out.with_extension("log"),
-    )
-    .unwrap()
+/// `arena run` of the tests below: 60 ticks, seed 7, DQN agents, no `run.mcap`, records in
+/// `out`.
+fn arena_run(out: &Path) -> Launch {
+    Launch::run()
+        .ticks(60)
+        .seed(7)
+        .policy("dqn")
+        .no_mcap()
+        .quiet()
+        .out(out)
 }
 
 fn episodes(dir: &Path) -> Vec<EpisodeRow> {
@@ -87,10 +72,15 @@ fn fixed_length_episodes_are_reproducible_bit_for_bit_and_the_default_writes_no_
         tmp.path().join("plain"),
     );
     let mut runs = [
-        arena_run(&a, &["--episode-ticks", "20"]),
-        arena_run(&b, &["--episode-ticks", "20"]),
-        arena_run(&plain, &[]),
-    ];
+        arena_run(&a)
+            .episode_ticks(20)
+            .start(&a.with_extension("log")),
+        arena_run(&b)
+            .episode_ticks(20)
+            .start(&b.with_extension("log")),
+        arena_run(&plain).start(&plain.with_extension("log")),
+    ]
+    .map(Result::unwrap);
     for run in &mut runs {
         let status = run.wait(Duration::from_secs(120)).unwrap();
         assert!(status.success(), "{} failed:\n{}", run.name, run.log_text());
@@ -162,11 +152,20 @@ fn control_reset_mid_run_respawns_from_its_seed_and_refuses_bad_requests() {
     let tmp = tempfile::tempdir().unwrap();
     let port = arena_tests::free_port();
     let out = tmp.path().join("run");
-    let mut server = start_server(port, &out, 400, 5, &["--no-mcap"]).unwrap();
-    let mut agents = [
-        start_agent(port, 0, 1, tmp.path(), "a").unwrap(),
-        start_agent(port, 1, 2, tmp.path(), "a").unwrap(),
-    ];
+    let mut server = Launch::serve()
+        .listen(&endpoint(port))
+        .ticks(400)
+        .seed(5)
+        .out(&out)
+        .no_mcap()
+        .start(&out.with_extension("server.log"))
+        .unwrap();
+    let mut agents = [0, 1].map(|robot| {
+        Launch::random_agent(robot, 1 + robot as u64, &endpoint(port))
+            .name(format!("agent {robot} (a)"))
+            .start(&tmp.path().join(format!("agent_{robot}_a.log")))
+            .unwrap()
+    });
     let session = arena_tests::test_session(port).unwrap();
     let tick = |s: &zenoh::Session| {
         query(s, ControlOp::Info, "")

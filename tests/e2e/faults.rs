@@ -7,10 +7,10 @@ use arena_protocol::cdr::CdrMessage;
 use arena_protocol::keys::{self, ControlOp, DEFAULT_PREFIX};
 use arena_protocol::msg::{Header, Time, Twist, TwistStamped, Vector3};
 use arena_records::RunStatus;
-use arena_tests::{bin, free_port, summary, test_session, tick_rows, wait_until, Proc};
+use arena_tests::{endpoint, free_port, summary, test_session, tick_rows, wait_until, Launch};
 use zenoh::Wait;
 
-use crate::support::{control, plain_run, start_agent, start_agent_waiting, start_server};
+use crate::support::{control, plain_run};
 
 const INJECTED_PER_KIND: u64 = 50;
 
@@ -46,8 +46,14 @@ fn garbage_nan_and_wrong_stamps_are_counted_and_change_nothing() {
     std::fs::create_dir_all(&dir).unwrap();
     let port = free_port();
     let out = dir.join("run");
-    let mut server =
-        start_server(port, &out, ticks, seed, &["--lidar-noise-std-m", "0.01"]).unwrap();
+    let mut server = Launch::serve()
+        .listen(&endpoint(port))
+        .ticks(ticks)
+        .seed(seed)
+        .out(&out)
+        .args(["--lidar-noise-std-m", "0.01"])
+        .start(&out.with_extension("server.log"))
+        .unwrap();
     let session = test_session(port).unwrap();
     arena_transport::wait_for_token(
         &session,
@@ -62,8 +68,14 @@ fn garbage_nan_and_wrong_stamps_are_counted_and_change_nothing() {
     assert_eq!(info["protocol_version"], arena_protocol::PROTOCOL_VERSION);
     assert_eq!(info["tick"], 0);
     let mut agents = [
-        start_agent(port, 0, seed + 1, &dir, "a").unwrap(),
-        start_agent(port, 1, seed + 2, &dir, "a").unwrap(),
+        Launch::random_agent(0, seed + 1, &endpoint(port))
+            .name("agent 0 (a)")
+            .start(&dir.join("agent_0_a.log"))
+            .unwrap(),
+        Launch::random_agent(1, seed + 2, &endpoint(port))
+            .name("agent 1 (a)")
+            .start(&dir.join("agent_1_a.log"))
+            .unwrap(),
     ];
     let publishers: Vec<_> = (0..2)
         .map(|k| {
@@ -125,14 +137,14 @@ fn killed_agent_is_waited_for_and_no_tick_is_missing() {
     let port = free_port();
     let out = dir.join("run");
     let ticks = 3000;
-    let mut server = start_server(
-        port,
-        &out,
-        ticks,
-        5,
-        &["--set", "run.status_period_secs=0.05"],
-    )
-    .unwrap();
+    let mut server = Launch::serve()
+        .listen(&endpoint(port))
+        .ticks(ticks)
+        .seed(5)
+        .out(&out)
+        .set("run.status_period_secs=0.05")
+        .start(&out.with_extension("server.log"))
+        .unwrap();
     let session = test_session(port).unwrap();
     let last_status: Arc<Mutex<serde_json::Value>> = Arc::default();
     let sink = last_status.clone();
@@ -146,8 +158,14 @@ fn killed_agent_is_waited_for_and_no_tick_is_missing() {
         .wait()
         .unwrap();
     let tick_of = |v: &serde_json::Value| v["tick"].as_u64().unwrap_or(0);
-    let mut agent0 = start_agent(port, 0, 1, dir, "a").unwrap();
-    let mut agent1 = start_agent(port, 1, 2, dir, "first").unwrap();
+    let mut agent0 = Launch::random_agent(0, 1, &endpoint(port))
+        .name("agent 0 (a)")
+        .start(&dir.join("agent_0_a.log"))
+        .unwrap();
+    let mut agent1 = Launch::random_agent(1, 2, &endpoint(port))
+        .name("agent 1 (first)")
+        .start(&dir.join("agent_1_first.log"))
+        .unwrap();
     // Let the run get going, then freeze it to kill robot 1's agent at a known point.
     wait_until(Duration::from_secs(30), "tick 300", || {
         let tick = control(&session, ControlOp::Info)
@@ -182,7 +200,10 @@ fn killed_agent_is_waited_for_and_no_tick_is_missing() {
         "ran on without robot 1"
     );
     assert!(frozen < ticks);
-    let mut agent1b = start_agent(port, 1, 2, dir, "second").unwrap();
+    let mut agent1b = Launch::random_agent(1, 2, &endpoint(port))
+        .name("agent 1 (second)")
+        .start(&dir.join("agent_1_second.log"))
+        .unwrap();
     let status = server.wait(Duration::from_secs(120)).unwrap();
     assert!(status.success(), "server failed:\n{}", server.log_text());
     assert!(agent0.wait(Duration::from_secs(20)).unwrap().success());
@@ -201,8 +222,18 @@ fn missing_agent_fails_the_run_with_a_clear_error_and_keeps_records() {
     let tmp = tempfile::tempdir().unwrap();
     let port = free_port();
     let out = tmp.path().join("run");
-    let mut server = start_server(port, &out, 1000, 3, &["--agent-timeout-secs", "1.5"]).unwrap();
-    let mut agent0 = start_agent(port, 0, 1, tmp.path(), "a").unwrap();
+    let mut server = Launch::serve()
+        .listen(&endpoint(port))
+        .ticks(1000)
+        .seed(3)
+        .out(&out)
+        .args(["--agent-timeout-secs", "1.5"])
+        .start(&out.with_extension("server.log"))
+        .unwrap();
+    let mut agent0 = Launch::random_agent(0, 1, &endpoint(port))
+        .name("agent 0 (a)")
+        .start(&tmp.path().join("agent_0_a.log"))
+        .unwrap();
     let status = server.wait(Duration::from_secs(60)).unwrap();
     assert!(!status.success(), "the run cannot complete without robot 1");
     let log = server.log_text();
@@ -224,24 +255,12 @@ fn missing_agent_fails_the_run_with_a_clear_error_and_keeps_records() {
 fn agent_without_server_gives_up_after_its_bounded_wait() {
     let tmp = tempfile::tempdir().unwrap();
     let port = free_port();
-    let args: Vec<String> = [
-        "--robot",
-        "0",
-        "--connect",
-        &arena_tests::endpoint(port),
-        "--wait-server-secs",
-        "1",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    let mut agent = Proc::start(
-        "agent",
-        &bin("arena-agent"),
-        &args,
-        &tmp.path().join("a.log"),
-    )
-    .unwrap();
+    let mut agent = Launch::agent(0)
+        .connect(&endpoint(port))
+        .wait_server_secs(1)
+        .name("agent")
+        .start(&tmp.path().join("a.log"))
+        .unwrap();
     let status = agent.wait(Duration::from_secs(30)).unwrap();
     assert!(!status.success());
     assert!(
@@ -258,22 +277,44 @@ fn stop_query_ends_the_run_cleanly_and_a_killed_server_leaves_readable_records()
     // Two servers, each with its own agents: one is asked to stop, the other is SIGKILLed.
     let (port_stop, port_kill) = (free_port(), free_port());
     let (out_stop, out_kill) = (dir.join("stopped"), dir.join("killed"));
-    let mut stopped = start_server(port_stop, &out_stop, 1_000_000, 8, &[]).unwrap();
-    let mut killed = start_server(
-        port_kill,
-        &out_kill,
-        1_000_000,
-        9,
-        &["--set", "run.flush_every_ticks=100"],
-    )
-    .unwrap();
+    let mut stopped = Launch::serve()
+        .listen(&endpoint(port_stop))
+        .ticks(1_000_000)
+        .seed(8)
+        .out(&out_stop)
+        .start(&out_stop.with_extension("server.log"))
+        .unwrap();
+    let mut killed = Launch::serve()
+        .listen(&endpoint(port_kill))
+        .ticks(1_000_000)
+        .seed(9)
+        .out(&out_kill)
+        .set("run.flush_every_ticks=100")
+        .start(&out_kill.with_extension("server.log"))
+        .unwrap();
+    // A killed server's token goes without a final status, as a lost link's does: its agents
+    // wait 3 s (`--wait-server-secs`) for it to come back before they leave.
+    let killed_agent = |robot: usize, seed| {
+        Launch::agent(robot)
+            .policy("random")
+            .seed(seed)
+            .connect(&endpoint(port_kill))
+            .wait_server_secs(3)
+            .name(format!("agent {robot} (k{robot})"))
+            .start(&dir.join(format!("agent_{robot}_k{robot}.log")))
+            .unwrap()
+    };
     let mut agents = [
-        start_agent(port_stop, 0, 1, dir, "s0").unwrap(),
-        start_agent(port_stop, 1, 2, dir, "s1").unwrap(),
-        // A killed server's token goes without a final status, as a lost link's does: its
-        // agents wait this long for it to come back before they leave.
-        start_agent_waiting(port_kill, 0, 1, dir, "k0", 3).unwrap(),
-        start_agent_waiting(port_kill, 1, 2, dir, "k1", 3).unwrap(),
+        Launch::random_agent(0, 1, &endpoint(port_stop))
+            .name("agent 0 (s0)")
+            .start(&dir.join("agent_0_s0.log"))
+            .unwrap(),
+        Launch::random_agent(1, 2, &endpoint(port_stop))
+            .name("agent 1 (s1)")
+            .start(&dir.join("agent_1_s1.log"))
+            .unwrap(),
+        killed_agent(0, 1),
+        killed_agent(1, 2),
     ];
     let session = test_session(port_stop).unwrap();
     wait_until(Duration::from_secs(30), "both runs past tick 500", || {
@@ -340,13 +381,22 @@ fn realtime_mode_ticks_on_the_wall_clock() {
     let tmp = tempfile::tempdir().unwrap();
     let port = free_port();
     let out = tmp.path().join("run");
-    let mut agent = start_agent(port, 0, 1, tmp.path(), "a").unwrap();
+    let mut agent = Launch::random_agent(0, 1, &endpoint(port))
+        .name("agent 0 (a)")
+        .start(&tmp.path().join("agent_0_a.log"))
+        .unwrap();
     wait_until(Duration::from_secs(30), "agent 0's session", || {
         agent.log_text().contains("waiting for the server")
     })
     .unwrap();
-    let rate = RATE_HZ.to_string();
-    let mut server = start_server(port, &out, TICKS, 2, &["--realtime", "--rate", &rate]).unwrap();
+    let mut server = Launch::serve()
+        .listen(&endpoint(port))
+        .ticks(TICKS)
+        .seed(2)
+        .out(&out)
+        .realtime(RATE_HZ)
+        .start(&out.with_extension("server.log"))
+        .unwrap();
     // A real-time server answers control queries from its outbox's thread, in turn with its
     // publications (server/src/net/outbox.rs): they are answered, and while the run goes on.
     let session = test_session(port).unwrap();
@@ -407,8 +457,14 @@ fn realtime_overruns_are_counted_as_late_ticks_and_the_run_goes_on() {
     let tmp = tempfile::tempdir().unwrap();
     let port = free_port();
     let out = tmp.path().join("run");
-    let mut server =
-        start_server(port, &out, TICKS, 3, &["--realtime", "--rate", "1000000"]).unwrap();
+    let mut server = Launch::serve()
+        .listen(&endpoint(port))
+        .ticks(TICKS)
+        .seed(3)
+        .out(&out)
+        .realtime(1_000_000)
+        .start(&out.with_extension("server.log"))
+        .unwrap();
     server.expect_success(Duration::from_secs(60));
     let s = summary(&out).unwrap();
     assert_eq!(s.status, RunStatus::Completed);

@@ -5,24 +5,25 @@ use std::path::Path;
 use std::time::Duration;
 
 use arena_records::RunStatus;
-use arena_tests::{bin, summary, Proc};
+use arena_tests::{summary, Launch, Proc};
 
-fn arena(args: &[&str], log: &Path) -> Proc {
-    let args: Vec<String> = args.iter().map(|s| s.to_string()).collect();
-    Proc::start("arena", &bin("arena"), &args, log).unwrap()
+/// The DQN `arena run` of this test (3000 ticks, seed 4) in `out`, with `extra` flags, started
+/// (its log beside `out`).
+fn dqn_run(out: &Path, extra: &[&str]) -> Proc {
+    Launch::run()
+        .policy("dqn")
+        .ticks(3000)
+        .seed(4)
+        .quiet()
+        .out(out)
+        .args(extra)
+        .name("arena")
+        .start(&out.with_extension("log"))
+        .unwrap()
 }
 
 fn finish(mut proc: Proc) {
     proc.expect_success(Duration::from_secs(300));
-}
-
-fn dqn_run(out: &Path, extra: &[&str]) -> Proc {
-    let out_s = out.display().to_string();
-    let mut args = vec![
-        "run", "--policy", "dqn", "--ticks", "3000", "--seed", "4", "--quiet", "--out", &out_s,
-    ];
-    args.extend_from_slice(extra);
-    arena(&args, &out.with_extension("log"))
 }
 
 fn check_learning_run(dir: &Path, anticipating: bool) {
@@ -90,20 +91,14 @@ fn dqn_then_lstm_then_anticipation_reproducibly() {
             "history of robot {k}: header + one row per tick"
         );
         let model = base.join(format!("robot_{k}/lstm.safetensors"));
-        let out = std::process::Command::new(bin("arena-agent"))
-            .args([
-                "train-lstm",
-                "--quiet",
-                "--epochs",
-                "3",
-                "--seed",
-                "1",
-                "--data",
-            ])
-            .arg(&history)
-            .arg("--out")
-            .arg(&model)
-            .output()
+        let out = Launch::agent_tool("train-lstm")
+            .quiet()
+            .epochs(3)
+            .seed(1)
+            .arg("--data")
+            .arg(history.display().to_string())
+            .out(&model)
+            .output(Duration::from_secs(300))
             .unwrap();
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(

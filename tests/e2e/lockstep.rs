@@ -1,33 +1,22 @@
 //! Lockstep runs: completion, records, reproducibility.
 
+use std::path::Path;
 use std::time::Duration;
 
 use arena_records::RunStatus;
-use arena_tests::{bin, summary, tick_rows, Proc};
+use arena_tests::{endpoint, summary, tick_rows, Launch, Proc};
 
-fn arena_run(out: &std::path::Path, ticks: u64, seed: u64) -> Proc {
-    let args: Vec<String> = [
-        "run",
-        "--ticks",
-        &ticks.to_string(),
-        "--seed",
-        &seed.to_string(),
-        "--policy",
-        "random",
-        "--quiet",
-        "--out",
-        &out.display().to_string(),
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    Proc::start(
-        "arena run",
-        &bin("arena"),
-        &args,
-        &out.with_extension("log"),
-    )
-    .unwrap()
+/// `arena run` of `ticks` ticks with `seed` and random agents, records in `out`, started (its
+/// log beside `out`).
+fn arena_run(out: &Path, ticks: u64, seed: u64) -> Proc {
+    Launch::run()
+        .ticks(ticks)
+        .seed(seed)
+        .policy("random")
+        .quiet()
+        .out(out)
+        .start(&out.with_extension("log"))
+        .unwrap()
 }
 
 #[test]
@@ -120,23 +109,13 @@ fn arena_run_on_a_taken_port_fails_before_starting_agents() {
     let port = taken.local_addr().unwrap().port();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
-    let mut run = Proc::start(
-        "arena run",
-        &bin("arena"),
-        &[
-            "run",
-            "--ticks",
-            "10",
-            "--quiet",
-            "--listen",
-            &format!("tcp/127.0.0.1:{port}"),
-            "--out",
-            &out.display().to_string(),
-        ]
-        .map(String::from),
-        &tmp.path().join("run.log"),
-    )
-    .unwrap();
+    let mut run = Launch::run()
+        .ticks(10)
+        .quiet()
+        .listen(&endpoint(port))
+        .out(&out)
+        .start(&tmp.path().join("run.log"))
+        .unwrap();
     let status = run.wait(Duration::from_secs(60)).unwrap();
     let log = run.log_text();
     assert!(!status.success(), "ran on a taken port:\n{log}");
@@ -153,16 +132,11 @@ fn arena_run_on_a_taken_port_fails_before_starting_agents() {
 
 #[test]
 fn print_config_shows_every_section_and_overrides() {
-    let out = std::process::Command::new(bin("arena"))
-        .args([
-            "serve",
-            "--print-config",
-            "--seed",
-            "5",
-            "--set",
-            "sim.physics_hz=60",
-        ])
-        .output()
+    let out = Launch::serve()
+        .arg("--print-config")
+        .seed(5)
+        .set("sim.physics_hz=60")
+        .output(Duration::from_secs(30))
         .unwrap();
     assert!(
         out.status.success(),
@@ -173,9 +147,10 @@ fn print_config_shows_every_section_and_overrides() {
     assert!(text.contains("[run]") && text.contains("[sim]"), "{text}");
     assert!(text.contains("seed = 5"), "{text}");
     assert!(text.contains("physics_hz = 60"), "{text}");
-    let bad = std::process::Command::new(bin("arena"))
-        .args(["serve", "--print-config", "--set", "sim.no_such_key=1"])
-        .output()
+    let bad = Launch::serve()
+        .arg("--print-config")
+        .set("sim.no_such_key=1")
+        .output(Duration::from_secs(30))
         .unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("no_such_key"));

@@ -35,10 +35,9 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use arena_records::RunStatus;
-use arena_tests::{bin, strings, summary, Proc};
+use arena_tests::{summary, Launch, Proc};
 
 use crate::distributed::{TwoHosts, SERVER_ADDR};
-use crate::support::random_agent_args;
 
 /// Ticks of each lockstep run: enough that the outage falls in the middle.
 const LOCKSTEP_TICKS: u64 = 2000;
@@ -83,46 +82,27 @@ fn start_arena(hosts: &TwoHosts, dir: &Path, plan: &Plan) -> Arena {
         SERVER_ADDR
     };
     let endpoint = format!("tcp/{host}:{}", plan.port);
-    let endpoint = endpoint.as_str();
     let out = dir.join(name);
-    let cfg_args: Vec<String> = plan
-        .cfg
-        .iter()
-        .flat_map(|c| ["--cfg".into(), c.to_string()])
-        .collect();
-    let mut args = strings(&[
-        "serve",
-        "--listen",
-        endpoint,
-        "--ticks",
-        &plan.ticks.to_string(),
-        "--seed",
-        "4",
-        "--no-mcap",
-        "--set",
-        "run.flush_every_ticks=20",
-        "--out",
-        &out.display().to_string(),
-    ]);
-    args.extend(strings(plan.extra));
-    args.extend(cfg_args.iter().cloned());
-    let mut procs = vec![hosts.start(
-        &hosts.server_ns,
-        &format!("server ({name})"),
-        &bin("arena"),
-        &args,
-        &dir.join(format!("{name}-server.log")),
-    )];
+    let server = Launch::serve()
+        .listen(&endpoint)
+        .ticks(plan.ticks)
+        .seed(4)
+        .no_mcap()
+        .set("run.flush_every_ticks=20")
+        .out(&out)
+        .args(plan.extra)
+        .cfg(plan.cfg)
+        .netns(&hosts.server_ns)
+        .name(format!("server ({name})"))
+        .start(&dir.join(format!("{name}-server.log")));
+    let mut procs = vec![server.unwrap()];
     for robot in 0..2 {
-        let mut args = random_agent_args(robot, 40 + robot as u64, endpoint, 30);
-        args.extend(cfg_args.iter().cloned());
-        procs.push(hosts.start(
-            agent_ns,
-            &format!("agent {robot} ({name})"),
-            &bin("arena-agent"),
-            &args,
-            &dir.join(format!("{name}-agent-{robot}.log")),
-        ));
+        let agent = Launch::random_agent(robot, 40 + robot as u64, &endpoint)
+            .cfg(plan.cfg)
+            .netns(agent_ns)
+            .name(format!("agent {robot} ({name})"))
+            .start(&dir.join(format!("{name}-agent-{robot}.log")));
+        procs.push(agent.unwrap());
     }
     Arena { name, procs }
 }

@@ -3,32 +3,21 @@
 use std::time::Duration;
 
 use arena_records::{RunStatus, StageStatus, StagesFile, StudyPlan};
-use arena_tests::{bin, Proc};
+use arena_tests::{Launch, Proc};
 
+/// `arena paper --quick` (3000 ticks, 2 epochs, 2 jobs) in `out`, started; `tag` names it and
+/// its log beside `out`.
 fn paper(out: &std::path::Path, tag: &str) -> Proc {
-    let args: Vec<String> = [
-        "paper",
-        "--quick",
-        "--ticks",
-        "3000",
-        "--epochs",
-        "2",
-        "--jobs",
-        "2",
-        "--quiet",
-        "--out",
-        &out.display().to_string(),
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    Proc::start(
-        &format!("arena paper ({tag})"),
-        &bin("arena"),
-        &args,
-        &out.with_extension(format!("{tag}.log")),
-    )
-    .unwrap()
+    Launch::arena("paper")
+        .arg("--quick")
+        .ticks(3000)
+        .epochs(2)
+        .jobs(2)
+        .quiet()
+        .out(out)
+        .name(format!("arena paper ({tag})"))
+        .start(&out.with_extension(format!("{tag}.log")))
+        .unwrap()
 }
 
 #[test]

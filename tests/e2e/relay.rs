@@ -7,15 +7,13 @@
 
 use std::io::{Read, Write};
 use std::net::{Shutdown, TcpListener, TcpStream};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use arena_records::RunStatus;
-use arena_tests::{endpoint, free_port, summary, Proc};
-
-use crate::support::{random_agent_args, start_agent, start_server};
+use arena_tests::{endpoint, free_port, python, summary, Launch, Proc};
 
 /// What the relay does to the bytes it forwards.
 #[derive(Default)]
@@ -104,54 +102,40 @@ pub fn start_relay(port: u16, upstream: u16, faults: Arc<Faults>) {
 
 /// `arena serve` on `server_port` (`ticks` ticks, seed 21, records in `dir/name`) and two
 /// random-policy agents connecting to `agent_port` (the server's own port, or a relay in front
-/// of it): both Rust, or with `python` robot 1 is the Python agent run by that interpreter.
+/// of it): both Rust, or with `python` robot 1 is the Python agent ([`Launch::python_agent`]).
 /// Returns them, started.
 fn arena(
     dir: &Path,
     name: &str,
     (server_port, agent_port): (u16, u16),
     ticks: u64,
-    python: Option<&Path>,
+    python: bool,
 ) -> Vec<Proc> {
     let out = dir.join(name);
-    let mut procs = vec![start_server(server_port, &out, ticks, 21, &["--no-mcap"]).unwrap()];
+    let server = Launch::serve()
+        .listen(&endpoint(server_port))
+        .ticks(ticks)
+        .seed(21)
+        .out(&out)
+        .no_mcap()
+        .start(&out.with_extension("server.log"));
+    let mut procs = vec![server.unwrap()];
     for robot in 0..2 {
-        let seed = 70 + robot as u64;
-        procs.push(match python {
-            Some(python) if robot == 1 => {
-                start_python_agent(python, agent_port, robot, seed, dir, name)
-            }
-            _ => start_agent(agent_port, robot, seed, dir, name).unwrap(),
-        });
+        let (agent, kind) = if python && robot == 1 {
+            (Launch::python_agent(robot).unwrap(), "python agent")
+        } else {
+            (Launch::agent(robot), "agent")
+        };
+        let agent = agent
+            .policy("random")
+            .seed(70 + robot as u64)
+            .connect(&endpoint(agent_port))
+            .wait_server_secs(30)
+            .name(format!("{kind} {robot} ({name})"))
+            .start(&dir.join(format!("agent_{robot}_{name}.log")));
+        procs.push(agent.unwrap());
     }
     procs
-}
-
-/// `python -m arena_agent run` for `robot` (random policy), as `start_agent` starts the Rust one.
-fn start_python_agent(
-    python: &Path,
-    port: u16,
-    robot: usize,
-    seed: u64,
-    log_dir: &Path,
-    tag: &str,
-) -> Proc {
-    let mut args = arena_tests::strings(&["-m", "arena_agent", "run"]);
-    args.extend(random_agent_args(robot, seed, &endpoint(port), 30));
-    let log = log_dir.join(format!("agent_{robot}_{tag}.log"));
-    Proc::start(
-        &format!("python agent {robot} ({tag})"),
-        python,
-        &args,
-        &log,
-    )
-    .unwrap()
-}
-
-/// The repository's Python environment (`scripts/setup-python.sh` makes it), if there is one.
-fn repo_python() -> Option<PathBuf> {
-    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python");
-    python.is_file().then_some(python)
 }
 
 /// Waits for every process (bounded), each must succeed; then `dir/faulty`'s run completed
@@ -184,13 +168,13 @@ fn a_slow_and_stalling_link_leaves_the_records_unchanged() {
     let (server_port, relay_port) = (free_port(), free_port());
     start_relay(relay_port, server_port, faults.clone());
     let clean_port = free_port();
-    let mut procs = arena(tmp.path(), "faulty", (server_port, relay_port), 120, None);
+    let mut procs = arena(tmp.path(), "faulty", (server_port, relay_port), 120, false);
     procs.extend(arena(
         tmp.path(),
         "clean",
         (clean_port, clean_port),
         120,
-        None,
+        false,
     ));
     // Once the faulty run is under way, stall the link for 2 s.
     let started = Instant::now();
@@ -221,14 +205,14 @@ fn a_slow_and_stalling_link_leaves_the_records_unchanged() {
 fn dropped_connections_are_reconnected_and_leave_the_records_unchanged() {
     const TICKS: u64 = 300;
     const DROP_AFTER_BYTES: u64 = 200_000;
-    let mut variants = vec![None];
-    match repo_python() {
-        Some(python) => variants.push(Some(python)),
-        None => {
+    let mut variants = vec![false];
+    match python() {
+        Ok(_) => variants.push(true),
+        Err(_) => {
             eprintln!("SKIPPED (the Python agent's half): no .venv, see scripts/setup-python.sh")
         }
     }
-    for python in variants.iter().map(Option::as_deref) {
+    for python in variants {
         let tmp = tempfile::tempdir().unwrap();
         let faults = Faults::new(Duration::ZERO, Some(DROP_AFTER_BYTES));
         let (server_port, relay_port, clean_port) = (free_port(), free_port(), free_port());
@@ -255,7 +239,7 @@ fn dropped_connections_are_reconnected_and_leave_the_records_unchanged() {
             .count();
         eprintln!(
             "{}: {connections} connections, {} bytes through the relay",
-            if python.is_some() { "mixed" } else { "rust" },
+            if python { "mixed" } else { "rust" },
             faults.forwarded.load(Ordering::Relaxed)
         );
         assert!(

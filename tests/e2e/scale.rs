@@ -4,7 +4,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use arena_records::RunStatus;
-use arena_tests::{bin, endpoint, free_port, strings, summary, tick_rows, Proc};
+use arena_tests::{endpoint, free_port, summary, tick_rows, Launch, Proc};
 
 /// 32 robots, each driven by its own DQN agent process, complete a lockstep run. The paper has
 /// two robots; its state's "other robot" is the nearest one here (docs/design.md §6.3). The
@@ -14,29 +14,18 @@ use arena_tests::{bin, endpoint, free_port, strings, summary, tick_rows, Proc};
 fn thirty_two_robots_complete_a_lockstep_run() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
-    let mut run = Proc::start(
-        "arena run (32 robots)",
-        &bin("arena"),
-        &strings(&[
-            "run",
-            "--robots",
-            "32",
-            "--ticks",
-            "120",
-            "--policy",
-            "dqn",
-            "--seed",
-            "5",
-            "--set",
-            "sim.arena_side_m=5.0",
-            "--no-mcap",
-            "--quiet",
-            "--out",
-            &out.display().to_string(),
-        ]),
-        &tmp.path().join("run.log"),
-    )
-    .unwrap();
+    let mut run = Launch::run()
+        .robots(32)
+        .ticks(120)
+        .policy("dqn")
+        .seed(5)
+        .set("sim.arena_side_m=5.0")
+        .no_mcap()
+        .quiet()
+        .out(&out)
+        .name("arena run (32 robots)")
+        .start(&tmp.path().join("run.log"))
+        .unwrap();
     run.expect_success(Duration::from_secs(300));
     let s = summary(&out).unwrap();
     assert_eq!(s.status, RunStatus::Completed);
@@ -56,53 +45,29 @@ fn arena(
     dir: &Path,
     prefix: &str,
     (seed, agent_seed): (u64, u64),
-    server_flags: &[String],
-    agent_flags: &[String],
+    server_flags: &[&str],
+    agent_flags: &[&str],
 ) -> Vec<Proc> {
-    let out = dir.join(prefix);
-    let mut server_args = strings(&[
-        "serve",
-        "--prefix",
-        prefix,
-        "--ticks",
-        "300",
-        "--seed",
-        &seed.to_string(),
-        "--no-mcap",
-        "--out",
-        &out.display().to_string(),
-    ]);
-    server_args.extend(server_flags.iter().cloned());
-    let mut procs = vec![Proc::start(
-        &format!("server {prefix}"),
-        &bin("arena"),
-        &server_args,
-        &dir.join(format!("{prefix}-server.log")),
-    )
-    .unwrap()];
-    for robot in 0..2u64 {
-        let mut args = strings(&[
-            "--robot",
-            &robot.to_string(),
-            "--policy",
-            "random",
-            "--seed",
-            &(agent_seed + robot).to_string(),
-            "--prefix",
-            prefix,
-            "--wait-server-secs",
-            "60",
-        ]);
-        args.extend(agent_flags.iter().cloned());
-        procs.push(
-            Proc::start(
-                &format!("agent {robot} of {prefix}"),
-                &bin("arena-agent"),
-                &args,
-                &dir.join(format!("{prefix}-agent{robot}.log")),
-            )
-            .unwrap(),
-        );
+    let server = Launch::serve()
+        .prefix(prefix)
+        .ticks(300)
+        .seed(seed)
+        .no_mcap()
+        .out(&dir.join(prefix))
+        .args(server_flags)
+        .name(format!("server {prefix}"))
+        .start(&dir.join(format!("{prefix}-server.log")));
+    let mut procs = vec![server.unwrap()];
+    for robot in 0..2 {
+        let agent = Launch::agent(robot)
+            .policy("random")
+            .seed(agent_seed + robot as u64)
+            .prefix(prefix)
+            .wait_server_secs(60)
+            .args(agent_flags)
+            .name(format!("agent {robot} of {prefix}"))
+            .start(&dir.join(format!("{prefix}-agent{robot}.log")));
+        procs.push(agent.unwrap());
     }
     procs
 }
@@ -127,26 +92,22 @@ fn four_arenas_on_one_router_do_not_cross_talk() {
     std::fs::create_dir_all(&shared).unwrap();
     std::fs::create_dir_all(&alone).unwrap();
     let router_endpoint = endpoint(free_port());
-    let mut router = Proc::start(
-        "zenoh-router",
-        &bin("zenoh-router"),
-        std::slice::from_ref(&router_endpoint),
-        &tmp.path().join("router.log"),
-    )
-    .unwrap();
+    let mut router = Launch::zenoh_router(&router_endpoint)
+        .start(&tmp.path().join("router.log"))
+        .unwrap();
     arena_tests::wait_until(Duration::from_secs(20), "the router", || {
         router.log_text().contains("listening on")
     })
     .unwrap();
     let prefixes = ["arena_a", "arena_b", "arena_c", "arena_d"];
-    let client = strings(&["--mode", "client", "--connect", &router_endpoint]);
+    let client = ["--mode", "client", "--connect", &router_endpoint];
     let mut everything: Vec<Proc> = Vec::new();
     for (i, prefix) in prefixes.iter().enumerate() {
         let seeds = (40 + i as u64, 100 * (i as u64 + 1));
         everything.extend(arena(&shared, prefix, seeds, &client, &client));
         // The same arena alone: its server listening on its own port, its agents its peers.
         let own = endpoint(free_port());
-        let (listen, connect) = (strings(&["--listen", &own]), strings(&["--connect", &own]));
+        let (listen, connect) = (["--listen", own.as_str()], ["--connect", own.as_str()]);
         everything.extend(arena(&alone, prefix, seeds, &listen, &connect));
     }
     finish(&mut everything);

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use arena_protocol::keys;
-use arena_tests::{bin, tick_rows, wait_until, Proc};
+use arena_tests::{tick_rows, wait_until, Launch, Proc};
 use arena_transport::{ConnectArgs, Mode, Role};
 use zenoh::Wait;
 
@@ -44,35 +44,25 @@ fn count_samples(
     (count, sub)
 }
 
+/// Robot `robot`'s random-policy agent in client mode with `password` (and the authority `ca`),
+/// to `endpoint`, waiting `wait_secs` for its server; started, logging to `log`.
 fn secure_agent(
     endpoint: &str,
     robot: usize,
     password: &str,
-    wait_secs: u32,
+    wait_secs: u64,
     ca: &std::path::Path,
     log: &std::path::Path,
 ) -> Proc {
-    let mut args: Vec<String> = [
-        "--robot",
-        &robot.to_string(),
-        "--policy",
-        "random",
-        "--seed",
-        &(20 + robot).to_string(),
-        "--mode",
-        "client",
-        "--connect",
-        endpoint,
-        "--wait-server-secs",
-        &wait_secs.to_string(),
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    for item in credentials_cfg(&format!("robot_{robot}"), password, ca) {
-        args.extend(["--cfg".to_string(), item]);
-    }
-    Proc::start(&format!("agent {robot}"), &bin("arena-agent"), &args, log).unwrap()
+    Launch::agent(robot)
+        .policy("random")
+        .seed(20 + robot as u64)
+        .mode("client")
+        .connect(endpoint)
+        .wait_server_secs(wait_secs)
+        .cfg(credentials_cfg(&format!("robot_{robot}"), password, ca))
+        .start(log)
+        .unwrap()
 }
 
 #[test]
@@ -90,32 +80,18 @@ fn the_secure_router_authenticates_agents_and_confines_each_to_its_own_keys() {
     let ca = certs.join("ca.pem");
     let out = tmp.path().join("run");
     // Zenoh's router logs why it refuses a handshake at debug level, in this module.
-    let mut server = Proc::start_logging(
-        "secure server",
-        &bin("arena"),
-        &[
-            "serve",
-            "--secure",
-            &credentials.display().to_string(),
-            "--tls",
-            &certs.display().to_string(),
-            "--listen",
-            "tls/127.0.0.1:0",
-            "--ticks",
-            "400",
-            "--seed",
-            "2",
-            "--out",
-            &out.display().to_string(),
-            "--view",
-            "--http",
-            "127.0.0.1:0",
-        ]
-        .map(String::from),
-        &tmp.path().join("server.log"),
-        "info,zenoh=warn,zenoh_transport::unicast::establishment::accept=debug",
-    )
-    .unwrap();
+    let mut server = Launch::serve()
+        .secure_with(&credentials, &certs)
+        .listen("tls/127.0.0.1:0")
+        .ticks(400)
+        .seed(2)
+        .out(&out)
+        .view()
+        .http_any_port()
+        .name("secure server")
+        .rust_log("info,zenoh=warn,zenoh_transport::unicast::establishment::accept=debug")
+        .start(&tmp.path().join("server.log"))
+        .unwrap();
     // It listens on a port the kernel gave it (none chosen here, so none another test can take).
     let endpoint = server
         .listening_endpoints(Duration::from_secs(30))

@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use arena_records::{AgentRecord, LstmOutcome, RunStatus, StageStatus, StagesFile, StudyPlan};
-use arena_tests::{bin, Proc};
+use arena_tests::Launch;
 
 const STUDY: &str = r#"
 name = "e2e"
@@ -56,25 +56,13 @@ fn a_study_runs_shared_stages_once_pairs_its_variants_and_reports_them() {
     let file = tmp.path().join("e2e.toml");
     std::fs::write(&file, STUDY).unwrap();
     let out = tmp.path().join("study");
-    let args: Vec<String> = [
-        "study",
-        &file.display().to_string(),
-        "--jobs",
-        "2",
-        "--quiet",
-        "--out",
-        &out.display().to_string(),
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    let mut study = Proc::start(
-        "arena study",
-        &bin("arena"),
-        &args,
-        &out.with_extension("log"),
-    )
-    .unwrap();
+    let mut study = Launch::arena("study")
+        .arg(file.display().to_string())
+        .jobs(2)
+        .quiet()
+        .out(&out)
+        .start(&out.with_extension("log"))
+        .unwrap();
     let status = study.wait(Duration::from_secs(900)).unwrap();
     assert!(status.success(), "{}", study.log_text());
 

@@ -1,4 +1,5 @@
-//! Starting servers and agents the way a user does, from the command line.
+//! What several tests share: control queries, whole plain runs, the secure profile's
+//! credentials, undecodable commands.
 
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -8,86 +9,8 @@ use std::time::Duration;
 use anyhow::{anyhow, Result};
 use arena_protocol::keys::{self, ControlOp};
 use arena_records::{RunStatus, RunSummary};
-use arena_tests::{bin, endpoint, strings, summary, Proc};
+use arena_tests::{endpoint, summary, Launch, Proc};
 use zenoh::Wait;
-
-/// Arguments of an `arena serve` on `port` writing to `out`.
-pub fn serve_args(port: u16, out: &Path, ticks: u64, seed: u64, extra: &[&str]) -> Vec<String> {
-    let mut args: Vec<String> = vec![
-        "serve".into(),
-        "--listen".into(),
-        endpoint(port),
-        "--ticks".into(),
-        ticks.to_string(),
-        "--seed".into(),
-        seed.to_string(),
-        "--out".into(),
-        out.display().to_string(),
-    ];
-    args.extend(extra.iter().map(|s| s.to_string()));
-    args
-}
-
-/// Starts `arena serve`.
-pub fn start_server(port: u16, out: &Path, ticks: u64, seed: u64, extra: &[&str]) -> Result<Proc> {
-    std::fs::create_dir_all(out)?;
-    let log = out.with_extension("server.log");
-    Proc::start(
-        "server",
-        &bin("arena"),
-        &serve_args(port, out, ticks, seed, extra),
-        &log,
-    )
-}
-
-/// Starts `arena-agent --robot robot`, which waits up to 30 s for its server.
-pub fn start_agent(port: u16, robot: usize, seed: u64, log_dir: &Path, tag: &str) -> Result<Proc> {
-    start_agent_waiting(port, robot, seed, log_dir, tag, 30)
-}
-
-/// Starts `arena-agent --robot robot --wait-server-secs wait_server_secs`: how long it waits
-/// for its server at the start, and again whenever the server's token goes before the run is
-/// over.
-pub fn start_agent_waiting(
-    port: u16,
-    robot: usize,
-    seed: u64,
-    log_dir: &Path,
-    tag: &str,
-    wait_server_secs: u64,
-) -> Result<Proc> {
-    let args = random_agent_args(robot, seed, &endpoint(port), wait_server_secs);
-    let log = log_dir.join(format!("agent_{robot}_{tag}.log"));
-    Proc::start(
-        &format!("agent {robot} ({tag})"),
-        &bin("arena-agent"),
-        &args,
-        &log,
-    )
-}
-
-/// The arguments of a random-policy agent of `robot` (seed `seed`) connecting to `endpoint`,
-/// waiting `wait_server_secs` for its server: the same for `arena-agent` and
-/// `python -m arena_agent run`.
-pub fn random_agent_args(
-    robot: usize,
-    seed: u64,
-    endpoint: &str,
-    wait_server_secs: u64,
-) -> Vec<String> {
-    strings(&[
-        "--robot",
-        &robot.to_string(),
-        "--policy",
-        "random",
-        "--seed",
-        &seed.to_string(),
-        "--connect",
-        endpoint,
-        "--wait-server-secs",
-        &wait_server_secs.to_string(),
-    ])
-}
 
 /// Sends a control query and returns the JSON reply.
 pub fn control(session: &zenoh::Session, op: ControlOp) -> Result<serde_json::Value> {
@@ -124,11 +47,21 @@ pub fn control_with(
 pub fn plain_run(dir: &Path, ticks: u64, seed: u64) -> Result<()> {
     let port = arena_tests::free_port();
     let out = dir.join("run");
-    let mut server = start_server(port, &out, ticks, seed, &["--lidar-noise-std-m", "0.01"])?;
-    let mut agents = [
-        start_agent(port, 0, seed + 1, dir, "a")?,
-        start_agent(port, 1, seed + 2, dir, "a")?,
-    ];
+    let mut server = Launch::serve()
+        .listen(&endpoint(port))
+        .ticks(ticks)
+        .seed(seed)
+        .out(&out)
+        .args(["--lidar-noise-std-m", "0.01"])
+        .start(&out.with_extension("server.log"))?;
+    let mut agents = Vec::new();
+    for robot in 0..2 {
+        agents.push(
+            Launch::random_agent(robot, seed + 1 + robot as u64, &endpoint(port))
+                .name(format!("agent {robot} (a)"))
+                .start(&dir.join(format!("agent_{robot}_a.log")))?,
+        );
+    }
     let status = server.wait(Duration::from_secs(120))?;
     anyhow::ensure!(status.success(), "server failed: {}", server.log_text());
     for agent in &mut agents {
@@ -146,11 +79,10 @@ pub fn plain_run(dir: &Path, ticks: u64, seed: u64) -> Result<()> {
 /// Makes the secure profile's credentials for `robots` robots in `dir` with `arena certs`
 /// (certificates for 127.0.0.1 and localhost, passwords, each user's Zenoh configuration).
 pub fn make_certs(dir: &Path, robots: usize) -> Result<()> {
-    let robots = robots.to_string();
-    let dir_arg = dir.display().to_string();
-    let args = arena_tests::strings(&["certs", "--robots", &robots, &dir_arg]);
-    let log = dir.with_extension("certs.log");
-    let mut certs = Proc::start("arena certs", &bin("arena"), &args, &log)?;
+    let mut certs = Launch::arena("certs")
+        .robots(robots)
+        .arg(dir.display().to_string())
+        .start(&dir.with_extension("certs.log"))?;
     let status = certs.wait(Duration::from_secs(30))?;
     anyhow::ensure!(status.success(), "arena certs failed: {}", certs.log_text());
     Ok(())

@@ -12,14 +12,12 @@ use std::time::{Duration, Instant};
 
 use arena_protocol::keys;
 use arena_records::RunStatus;
-use arena_tests::{bin, free_port, strings, summary, wait_until, Proc};
+use arena_tests::{endpoint, free_port, summary, wait_until, Launch, Proc};
 use arena_transport::{ConnectArgs, Mode, Role};
 use zenoh::Wait;
 
 use crate::relay::{start_relay, Faults};
-use crate::support::{
-    finish_under_garbage, garbage_commands, make_certs, password, start_agent, start_server,
-};
+use crate::support::{finish_under_garbage, garbage_commands, make_certs, password};
 
 /// A JSON string of `path`, for a `--cfg` value.
 fn quoted(path: &Path) -> String {
@@ -75,34 +73,18 @@ fn open_within(
 fn secure_server(certs: &Path, out: &Path, ticks: u64, log: &Path) -> (Proc, String) {
     // Zenoh's TLS listener warns of every handshake it refuses (with a hint about open files).
     const FILTER: &str = "info,zenoh=warn,zenoh_link_tls=warn";
-    let users = certs.join("users.txt").display().to_string();
-    let tls = certs.display().to_string();
-    let out = out.display().to_string();
-    let ticks = ticks.to_string();
-    let mut server = Proc::start_logging(
-        "secure server",
-        &bin("arena"),
-        &strings(&[
-            "serve",
-            "--secure",
-            &users,
-            "--tls",
-            &tls,
-            "--mtls",
-            "--listen",
-            "tls/127.0.0.1:0",
-            "--ticks",
-            &ticks,
-            "--seed",
-            "4",
-            "--out",
-            &out,
-            "--no-mcap",
-        ]),
-        log,
-        FILTER,
-    )
-    .unwrap();
+    let mut server = Launch::serve()
+        .secure_with(&certs.join("users.txt"), certs)
+        .mtls()
+        .listen("tls/127.0.0.1:0")
+        .ticks(ticks)
+        .seed(4)
+        .out(out)
+        .no_mcap()
+        .name("secure server")
+        .rust_log(FILTER)
+        .start(log)
+        .unwrap();
     let endpoint = server
         .listening_endpoints(Duration::from_secs(30))
         .unwrap()
@@ -113,22 +95,14 @@ fn secure_server(certs: &Path, out: &Path, ticks: u64, log: &Path) -> (Proc, Str
 
 /// Robot `robot`'s `arena-agent` with its Zenoh configuration from `certs`, to `endpoint`.
 fn tls_agent(endpoint: &str, robot: usize, certs: &Path, log: &Path) -> Proc {
-    let config = certs.join(format!("robot_{robot}.json5"));
-    let args = strings(&[
-        "--robot",
-        &robot.to_string(),
-        "--policy",
-        "random",
-        "--seed",
-        &(30 + robot).to_string(),
-        "--connect",
-        endpoint,
-        "--zenoh-config",
-        &config.display().to_string(),
-        "--wait-server-secs",
-        "30",
-    ]);
-    Proc::start(&format!("agent {robot}"), &bin("arena-agent"), &args, log).unwrap()
+    Launch::agent(robot)
+        .policy("random")
+        .seed(30 + robot as u64)
+        .connect(endpoint)
+        .zenoh_config(&certs.join(format!("robot_{robot}.json5")))
+        .wait_server_secs(30)
+        .start(log)
+        .unwrap()
 }
 
 /// The port of an endpoint such as `tls/127.0.0.1:40123`.
@@ -144,17 +118,11 @@ fn mutual_tls_admits_only_the_authoritys_clients_and_names_them_by_certificate()
     // Another authority, with a robot_0 certificate of its own: made by the documented script.
     let other = tmp.path().join("other");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/make-certs.sh");
-    let mut made = Proc::start(
-        "make-certs.sh",
-        Path::new("bash"),
-        &strings(&[
-            &script.display().to_string(),
-            &other.display().to_string(),
-            "1",
-        ]),
-        &tmp.path().join("make-certs.log"),
-    )
-    .unwrap();
+    let mut made = Launch::new("make-certs.sh", "bash")
+        .args([script.display().to_string(), other.display().to_string()])
+        .arg("1")
+        .start(&tmp.path().join("make-certs.log"))
+        .unwrap();
     made.expect_success(Duration::from_secs(30));
     let out = tmp.path().join("run");
     let (mut server, endpoint) = secure_server(&certs, &out, 150, &tmp.path().join("server.log"));
@@ -306,9 +274,19 @@ fn captured_run(dir: &Path, tls: bool) -> Vec<u8> {
     } else {
         let server_port = free_port();
         start_relay(relay_port, server_port, faults.clone());
-        procs.push(start_server(server_port, &out, 30, 4, &["--no-mcap"]).unwrap());
+        let server = Launch::serve()
+            .listen(&endpoint(server_port))
+            .ticks(30)
+            .seed(4)
+            .out(&out)
+            .no_mcap()
+            .start(&out.with_extension("server.log"));
+        procs.push(server.unwrap());
         for robot in 0..2 {
-            procs.push(start_agent(relay_port, robot, 30 + robot as u64, dir, "plain").unwrap());
+            let agent = Launch::random_agent(robot, 30 + robot as u64, &endpoint(relay_port))
+                .name(format!("agent {robot} (plain)"))
+                .start(&dir.join(format!("agent_{robot}_plain.log")));
+            procs.push(agent.unwrap());
         }
     }
     for p in &mut procs {
@@ -356,24 +334,16 @@ fn tls_leaves_no_observation_in_plaintext_on_the_link() {
 fn arena_run_secure_completes_and_leaves_no_secret_in_the_run_directory() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
-    let mut run = Proc::start(
-        "arena run --secure",
-        &bin("arena"),
-        &strings(&[
-            "run",
-            "--secure",
-            "--ticks",
-            "60",
-            "--seed",
-            "5",
-            "--quiet",
-            "--no-mcap",
-            "--out",
-            &out.display().to_string(),
-        ]),
-        &tmp.path().join("run.log"),
-    )
-    .unwrap();
+    let mut run = Launch::run()
+        .secure()
+        .ticks(60)
+        .seed(5)
+        .quiet()
+        .no_mcap()
+        .out(&out)
+        .name("arena run --secure")
+        .start(&tmp.path().join("run.log"))
+        .unwrap();
     run.expect_success(Duration::from_secs(60));
     let s = summary(&out).unwrap();
     assert_eq!(s.status, RunStatus::Completed);
@@ -454,22 +424,15 @@ world = { "sim.lidar_noise_std_m" = 0.02 }
     )
     .unwrap();
     let out = tmp.path().join("study");
-    let mut study = Proc::start(
-        "arena study --secure",
-        &bin("arena"),
-        &strings(&[
-            "study",
-            &file.display().to_string(),
-            "--secure",
-            "--jobs",
-            "2",
-            "--quiet",
-            "--out",
-            &out.display().to_string(),
-        ]),
-        &tmp.path().join("study.log"),
-    )
-    .unwrap();
+    let mut study = Launch::arena("study")
+        .arg(file.display().to_string())
+        .secure()
+        .jobs(2)
+        .quiet()
+        .out(&out)
+        .name("arena study --secure")
+        .start(&tmp.path().join("study.log"))
+        .unwrap();
     study.expect_success(Duration::from_secs(120));
     assert_experiment_ran_secure(&out, &["base", "noisy"], 200);
 }
@@ -478,26 +441,17 @@ world = { "sim.lidar_noise_std_m" = 0.02 }
 fn arena_paper_secure_runs_the_protocol_under_the_profile_and_keeps_no_secret() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("paper");
-    let mut paper = Proc::start(
-        "arena paper --secure",
-        &bin("arena"),
-        &strings(&[
-            "paper",
-            "--quick",
-            "--secure",
-            "--ticks",
-            "300",
-            "--epochs",
-            "1",
-            "--jobs",
-            "2",
-            "--quiet",
-            "--out",
-            &out.display().to_string(),
-        ]),
-        &tmp.path().join("paper.log"),
-    )
-    .unwrap();
+    let mut paper = Launch::arena("paper")
+        .arg("--quick")
+        .secure()
+        .ticks(300)
+        .epochs(1)
+        .jobs(2)
+        .quiet()
+        .out(&out)
+        .name("arena paper --secure")
+        .start(&tmp.path().join("paper.log"))
+        .unwrap();
     paper.expect_success(Duration::from_secs(180));
     assert_experiment_ran_secure(&out, &["test1", "test2", "test3", "test4"], 300);
 }
@@ -507,30 +461,19 @@ fn arena_run_secure_view_shows_the_run_to_the_viewer_user() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
     // Real time, so that the page has a run to watch for a few seconds.
-    let mut run = Proc::start(
-        "arena run --secure --view",
-        &bin("arena"),
-        &strings(&[
-            "run",
-            "--secure",
-            "--view",
-            "--http",
-            "127.0.0.1:0",
-            "--realtime",
-            "--rate",
-            "20",
-            "--ticks",
-            "80",
-            "--seed",
-            "5",
-            "--quiet",
-            "--no-mcap",
-            "--out",
-            &out.display().to_string(),
-        ]),
-        &tmp.path().join("run.log"),
-    )
-    .unwrap();
+    let mut run = Launch::run()
+        .secure()
+        .view()
+        .http_any_port()
+        .realtime(20)
+        .ticks(80)
+        .seed(5)
+        .quiet()
+        .no_mcap()
+        .out(&out)
+        .name("arena run --secure --view")
+        .start(&tmp.path().join("run.log"))
+        .unwrap();
     let url = crate::view::printed_url(&mut run, "viewer: ").unwrap();
     // The viewer reads the ground truth as the `viewer` user, over TLS: a state with a tick
     // and both robots' poses means the profile let it through.

@@ -27,7 +27,7 @@ use std::time::Duration;
 
 use anyhow::{bail, ensure, Context, Result};
 use arena_records::RunStatus;
-use arena_tests::{bin, endpoint, free_port, python, strings, summary, Proc};
+use arena_tests::{endpoint, free_port, summary, Launch, Proc};
 
 use crate::distributed::{TwoHosts, SERVER_ADDR};
 use crate::support::make_certs;
@@ -121,111 +121,73 @@ fn start(cell: &Cell, out: &Path, logs: &Path, tag: &str) -> Result<Option<Runni
     let mut hosts = None;
     let mut router = None;
     let mut secure_certs: Option<PathBuf> = None;
-    // (server's network flags, agents' network flags)
-    let (server_net, agent_net): (Vec<String>, Vec<String>) = match cell.net {
-        Net::Peer => (
-            strings(&["--listen", &endpoint(port)]),
-            strings(&["--connect", &endpoint(port)]),
-        ),
+    let server = Launch::serve().ticks(TICKS).seed(SEED).out(out);
+    // The server on its network, and the endpoint the agents connect to.
+    let (server, ep) = match cell.net {
+        Net::Peer => (server.listen(&endpoint(port)), endpoint(port)),
         Net::Hosts => {
             let Some(two) = TwoHosts::create(tag)? else {
                 return Ok(None);
             };
-            hosts = Some(two);
             let ep = format!("tcp/{SERVER_ADDR}:7447");
-            (strings(&["--listen", &ep]), strings(&["--connect", &ep]))
+            let server = server.listen(&ep).netns(&two.server_ns);
+            hosts = Some(two);
+            (server, ep)
         }
         Net::ServerRouter => (
-            strings(&["--mode", "router", "--listen", &endpoint(port)]),
-            strings(&["--mode", "client", "--connect", &endpoint(port)]),
+            server.mode("router").listen(&endpoint(port)),
+            endpoint(port),
         ),
         Net::Router => {
-            let mut stock = Proc::start(
-                "zenoh-router",
-                &bin("zenoh-router"),
-                &[endpoint(port)],
-                &logs.join("router.log"),
-            )?;
+            let mut stock =
+                Launch::zenoh_router(&endpoint(port)).start(&logs.join("router.log"))?;
             // A client server's session does not open without its router: wait for it.
             stock.listening_endpoints(Duration::from_secs(20))?;
             router = Some(stock);
             (
-                strings(&["--mode", "client", "--connect", &endpoint(port)]),
-                strings(&["--mode", "client", "--connect", &endpoint(port)]),
+                server.mode("client").connect(&endpoint(port)),
+                endpoint(port),
             )
         }
         Net::Secure => {
             let certs = logs.join("certs");
             make_certs(&certs, 2)?;
             let ep = format!("tls/127.0.0.1:{port}");
-            secure_certs = Some(certs.clone());
-            (
-                strings(&[
-                    "--secure",
-                    &certs.join("users.txt").display().to_string(),
-                    "--tls",
-                    &certs.display().to_string(),
-                    "--mtls",
-                    "--listen",
-                    &ep,
-                ]),
-                strings(&["--connect", &ep]),
-            )
+            let server = server
+                .secure_with(&certs.join("users.txt"), &certs)
+                .mtls()
+                .listen(&ep);
+            secure_certs = Some(certs);
+            (server, ep)
         }
     };
-    let launch = |name: &str, program: &Path, args: &[String], log: &Path| -> Result<Proc> {
-        match &hosts {
-            Some(two) => Ok(two.start(&two.server_ns, name, program, args, log)),
-            None => Proc::start(name, program, args, log),
-        }
-    };
-    let mut server_args = strings(&[
-        "serve",
-        "--ticks",
-        &TICKS.to_string(),
-        "--seed",
-        &SEED.to_string(),
-        "--out",
-        &out.display().to_string(),
-    ]);
-    server_args.extend(server_net);
-    let server = launch(
-        "server",
-        &bin("arena"),
-        &server_args,
-        &logs.join("server.log"),
-    )?;
+    let server = server.start(&logs.join("server.log"))?;
     let mut agents = Vec::new();
     for robot in 0..2 {
-        let mut args = strings(&[
-            "--robot",
-            &robot.to_string(),
-            "--policy",
-            cell.policy,
-            "--seed",
-            &(10 + robot).to_string(),
-            "--wait-server-secs",
-            "60",
-        ]);
-        args.extend(agent_net.iter().cloned());
-        if let Some(certs) = &secure_certs {
-            // Client mode, the password, the authority and the robot's certificate.
-            let config = certs.join(format!("robot_{robot}.json5"));
-            args.extend(["--zenoh-config".to_string(), config.display().to_string()]);
-        }
-        let (program, args) = if cell.agents.is_python(robot) {
-            let mut all = strings(&["-m", "arena_agent", "run"]);
-            all.extend(args);
-            (python()?, all)
+        let agent = if cell.agents.is_python(robot) {
+            Launch::python_agent(robot)?
         } else {
-            (bin("arena-agent"), args)
+            Launch::agent(robot)
         };
-        let name = format!("agent {robot}");
+        let agent = agent
+            .policy(cell.policy)
+            .seed(10 + robot as u64)
+            .wait_server_secs(60);
+        let agent = match cell.net {
+            Net::ServerRouter | Net::Router => agent.mode("client").connect(&ep),
+            _ => agent.connect(&ep),
+        };
+        let agent = match &secure_certs {
+            // Client mode, the password, the authority and the robot's certificate.
+            Some(certs) => agent.zenoh_config(&certs.join(format!("robot_{robot}.json5"))),
+            None => agent,
+        };
+        let agent = match &hosts {
+            Some(two) => agent.netns(&two.agent_ns),
+            None => agent,
+        };
         let log = logs.join(format!("agent_{robot}.log"));
-        agents.push(match &hosts {
-            Some(two) => two.start(&two.agent_ns, &name, &program, &args, &log),
-            None => Proc::start(&name, &program, &args, &log)?,
-        });
+        agents.push(agent.name(format!("agent {robot}")).start(&log)?);
     }
     Ok(Some(Running {
         server,

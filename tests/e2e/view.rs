@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 use arena_records::{read_csv, TickRow};
-use arena_tests::{bin, wait_until, Proc};
+use arena_tests::{wait_until, Launch, Proc};
 use serde_json::Value;
 
 /// The page's layout (view/src/viewer.html): a 600 px canvas at the page's top left, the
@@ -204,33 +204,18 @@ fn live_view_of_a_run_draws_the_truth_and_advances() {
     let out = dir.path().join("run");
     // Real time at 10 ticks/s: the page is watched while the run goes. DQN agents report a
     // reward in their telemetry, which the page must show (through the server's truth).
-    let mut run = Proc::start(
-        "arena run --view",
-        &bin("arena"),
-        &[
-            "run",
-            "--realtime",
-            "--rate",
-            "10",
-            "--ticks",
-            "120",
-            "--seed",
-            "5",
-            "--policy",
-            "dqn",
-            "--quiet",
-            "--view",
-            "--http",
-            "127.0.0.1:0",
-            "--out",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .chain([out.display().to_string()])
-        .collect::<Vec<_>>(),
-        &dir.path().join("run.log"),
-    )
-    .unwrap();
+    let mut run = Launch::run()
+        .realtime(10)
+        .ticks(120)
+        .seed(5)
+        .policy("dqn")
+        .quiet()
+        .view()
+        .http_any_port()
+        .out(&out)
+        .name("arena run --view")
+        .start(&dir.path().join("run.log"))
+        .unwrap();
     let url = printed_url(&mut run, "viewer: ").unwrap();
     wait_until(Duration::from_secs(30), "the first truth", || {
         http_get(&url, "/api/state").is_ok_and(|(_, body)| !body.contains("\"tick\":null"))
@@ -265,34 +250,27 @@ fn live_view_of_a_run_draws_the_truth_and_advances() {
     assert_drawn_at_truth(&second, &rows);
 }
 
-/// A finished lockstep `arena run` of `ticks` ticks in `out` (random policy, with `run.mcap`).
+/// A finished lockstep `arena run` of `ticks` ticks in `out` (random policy, with `run.mcap`;
+/// its log beside `out`).
 fn record_run(out: &Path, ticks: u64, seed: u64, robots: usize) {
-    let status = Command::new(bin("arena"))
-        .args(["run", "--quiet", "--ticks", &ticks.to_string()])
-        .args(["--seed", &seed.to_string(), "--robots", &robots.to_string()])
-        .arg("--out")
-        .arg(out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(status.success());
+    Launch::run()
+        .quiet()
+        .ticks(ticks)
+        .seed(seed)
+        .robots(robots)
+        .out(out)
+        .start(&out.with_extension("log"))
+        .unwrap()
+        .expect_success(Duration::from_secs(180));
 }
 
 /// `arena view PATH` on a free port, logging to `log`: the process and the page's URL.
 fn replay_view(path: &Path, log: &Path) -> (Proc, String) {
-    let mut view = Proc::start(
-        "arena view",
-        &bin("arena"),
-        &[
-            "view".to_string(),
-            path.display().to_string(),
-            "--http".into(),
-            "127.0.0.1:0".into(),
-        ],
-        log,
-    )
-    .unwrap();
+    let mut view = Launch::arena("view")
+        .arg(path.display().to_string())
+        .http_any_port()
+        .start(log)
+        .unwrap();
     let url = printed_url(&mut view, "replay of ").unwrap();
     let url = url[url.find("http://").unwrap()..].to_string();
     (view, url)

@@ -1,13 +1,17 @@
 //! Helpers for the end-to-end tests: locate the workspace's binaries, pick free loopback ports,
-//! start processes that are killed (by PID) when dropped, and wait with deadlines.
+//! start processes ([`Launch`]) that are killed (by PID) when dropped ([`Proc`]), and wait with
+//! deadlines.
 
 #![warn(missing_docs)]
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Child, ExitStatus};
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, bail, Result};
+
+mod launch;
+pub use launch::Launch;
 
 /// Path of a binary of the workspace, in the target directory that holds the running test.
 /// (`CARGO_BIN_EXE_*` only exists for binaries of the test's own package.)
@@ -45,11 +49,6 @@ pub fn python() -> Result<PathBuf> {
     Ok(path)
 }
 
-/// Owned arguments for [`Proc::start`] from string slices.
-pub fn strings(args: &[&str]) -> Vec<String> {
-    args.iter().map(|s| s.to_string()).collect()
-}
-
 /// A free TCP port on 127.0.0.1 (bound then released; tests use a fresh one each). Another
 /// process may take it before it is used: prefer [`LOOPBACK_ANY_PORT`] for a server.
 pub fn free_port() -> u16 {
@@ -71,34 +70,13 @@ pub struct Proc {
 }
 
 impl Proc {
-    /// Starts `program args`, with stdout and stderr going to `log` (`RUST_LOG=info,zenoh=warn`).
-    pub fn start(name: &str, program: &Path, args: &[String], log: &Path) -> Result<Proc> {
-        Proc::start_logging(name, program, args, log, "info,zenoh=warn")
-    }
-
-    /// [`Proc::start`] with another `RUST_LOG` filter, e.g. to see a debug message of Zenoh.
-    pub fn start_logging(
-        name: &str,
-        program: &Path,
-        args: &[String],
-        log: &Path,
-        rust_log: &str,
-    ) -> Result<Proc> {
-        let file =
-            std::fs::File::create(log).with_context(|| format!("create {}", log.display()))?;
-        let child = Command::new(program)
-            .args(args)
-            .stdin(Stdio::null())
-            .stdout(file.try_clone()?)
-            .stderr(file)
-            .env("RUST_LOG", rust_log)
-            .spawn()
-            .with_context(|| format!("start {}", program.display()))?;
-        Ok(Proc {
+    /// `child`, started by [`Launch::start`] with its output going to `log`.
+    fn new(name: &str, child: Child, log: &Path) -> Proc {
+        Proc {
             name: name.to_string(),
             child: Some(child),
             log: log.to_path_buf(),
-        })
+        }
     }
 
     /// The process id.
@@ -120,20 +98,16 @@ impl Proc {
             .child
             .as_mut()
             .ok_or_else(|| anyhow!("{} already reaped", self.name))?;
-        let deadline = Instant::now() + timeout;
-        loop {
-            if let Some(status) = child.try_wait()? {
+        match wait_child(child, timeout)? {
+            Some(status) => {
                 self.child = None;
-                return Ok(status);
+                Ok(status)
             }
-            if Instant::now() >= deadline {
-                bail!(
-                    "{} did not exit within {timeout:?}; log:\n{}",
-                    self.name,
-                    self.log_text()
-                );
-            }
-            std::thread::sleep(Duration::from_millis(20));
+            None => bail!(
+                "{} did not exit within {timeout:?}; log:\n{}",
+                self.name,
+                self.log_text()
+            ),
         }
     }
 
@@ -193,6 +167,20 @@ pub const LOOPBACK_ANY_PORT: &str = "tcp/127.0.0.1:0";
 impl Drop for Proc {
     fn drop(&mut self) {
         self.kill();
+    }
+}
+
+/// Waits for `child` to exit, polling every 20 ms: its status, or `None` once `timeout` passed.
+fn wait_child(child: &mut Child, timeout: Duration) -> Result<Option<ExitStatus>> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(status) = child.try_wait()? {
+            return Ok(Some(status));
+        }
+        if Instant::now() >= deadline {
+            return Ok(None);
+        }
+        std::thread::sleep(Duration::from_millis(20));
     }
 }
 
