@@ -167,8 +167,48 @@ pub(crate) fn write(
     metadata.insert("format".to_string(), kind.to_string());
     let bytes = safetensors::serialize(views, Some(metadata))
         .map_err(|e| bad(format!("cannot serialise: {e}")))?;
+    let bytes = sorted_header(bytes).map_err(|e| bad(format!("cannot serialise: {e}")))?;
     std::fs::write(path, bytes).map_err(|source| NnError::Io {
         path: path.to_path_buf(),
         source,
     })
+}
+
+/// The same file with its JSON header's keys in sorted order (`__metadata__`'s entries
+/// included): `safetensors::serialize` takes the metadata as a `HashMap`, whose order changes
+/// from process to process, so two trainings of the same seed wrote different bytes. The header
+/// stays padded with spaces to a multiple of 8 bytes, as the format asks; the tensors' bytes and
+/// offsets do not move.
+fn sorted_header(bytes: Vec<u8>) -> std::result::Result<Vec<u8>, String> {
+    let len_bytes: [u8; 8] = bytes
+        .get(..8)
+        .and_then(|b| b.try_into().ok())
+        .ok_or("no header length")?;
+    let len = usize::try_from(u64::from_le_bytes(len_bytes)).map_err(|e| e.to_string())?;
+    let header = bytes.get(8..8 + len).ok_or("header beyond the file")?;
+    let value: serde_json::Value = serde_json::from_slice(header).map_err(|e| e.to_string())?;
+    let mut text = serde_json::to_string(&sorted(value)).map_err(|e| e.to_string())?;
+    while text.len() % 8 != 0 {
+        text.push(' ');
+    }
+    let mut out = Vec::with_capacity(8 + text.len() + bytes.len() - 8 - len);
+    out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+    out.extend_from_slice(text.as_bytes());
+    out.extend_from_slice(&bytes[8 + len..]);
+    Ok(out)
+}
+
+/// `value` with every object's keys in sorted order, whatever serde_json's map features.
+fn sorted(value: serde_json::Value) -> serde_json::Value {
+    match value {
+        serde_json::Value::Object(map) => {
+            let mut entries: Vec<(String, serde_json::Value)> = map.into_iter().collect();
+            entries.sort_by(|a, b| a.0.cmp(&b.0));
+            serde_json::Value::Object(entries.into_iter().map(|(k, v)| (k, sorted(v))).collect())
+        }
+        serde_json::Value::Array(items) => {
+            serde_json::Value::Array(items.into_iter().map(sorted).collect())
+        }
+        other => other,
+    }
 }

@@ -195,6 +195,25 @@ fn save_then_load_gives_identical_outputs() {
         Some("action")
     );
     assert_eq!(reloaded.metadata().len(), 1, "\"format\" is not echoed");
+    // The same model writes the same bytes, whatever order its metadata map iterates in (the
+    // safetensors crate takes a HashMap, whose order differs between maps and processes).
+    model.set_metadata("zone", "z");
+    let bytes = |k: usize| {
+        let path = dir.path().join(format!("again_{k}.safetensors"));
+        model.save(&path).unwrap();
+        std::fs::read(&path).unwrap()
+    };
+    let first = bytes(0);
+    for k in 1..16 {
+        assert!(bytes(k) == first, "save {k} wrote other bytes");
+    }
+    assert_eq!(
+        LstmPredictor::load(dir.path().join("again_0.safetensors"))
+            .unwrap()
+            .metadata()
+            .len(),
+        2
+    );
     assert_eq!(loaded.config().hidden, 16);
     assert_eq!(loaded.config().layers, 2);
     assert_eq!(loaded.normalization(), model.normalization());
