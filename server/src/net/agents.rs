@@ -4,7 +4,7 @@
 use arena_protocol::telemetry::Telemetry;
 
 use super::command::{check_command, Reject};
-use super::outbox::Topic;
+use super::link::Topic;
 use super::serve::Server;
 use arena_bag::observe;
 
@@ -72,7 +72,7 @@ impl Server {
             if self.commands[robot].is_none() && !self.obs_bytes[robot].is_empty() {
                 // A subscriber that joins late misses earlier puts: send it the current tick.
                 let bytes = self.obs_bytes[robot].clone();
-                self.link.outbox.put(Topic::Obs(robot), bytes);
+                self.link.put(Topic::Obs(robot), bytes);
             }
         } else {
             counters.leaves += 1;

@@ -20,8 +20,10 @@
 //! - [`TickClock::restart`] (after a pause) also starts a full period from now and is not late.
 //!
 //! The server waits for events in slices bounded by [`TickClock::time_left`]; a loop with nothing
-//! else to do calls [`TickClock::wait`], which sleeps on the time source. Tests drive a
-//! [`ManualClock`], whose time moves only when told to.
+//! else to do calls [`TickClock::wait`], which sleeps on the time source. Every other time the
+//! loop measures (the agent timeout, the status period, the watchers' rate, wall times) is read
+//! from the same source ([`TickClock::now`]). Tests drive a [`ManualClock`], whose time moves
+//! only when told to.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -37,6 +39,18 @@ pub trait TimeSource {
     fn now(&self) -> Instant;
     /// Blocks until `deadline`; returns at once if it has already passed.
     fn sleep_until(&self, deadline: Instant);
+}
+
+/// A boxed time source is one: the loop holds its clock as a `Box<dyn TimeSource + Send>`
+/// (the system clock in production, a [`ManualClock`] in its unit tests).
+impl<T: TimeSource + ?Sized> TimeSource for Box<T> {
+    fn now(&self) -> Instant {
+        (**self).now()
+    }
+
+    fn sleep_until(&self, deadline: Instant) {
+        (**self).sleep_until(deadline)
+    }
 }
 
 /// The machine's monotonic clock ([`Instant::now`], [`std::thread::sleep`]).
@@ -192,6 +206,12 @@ impl<T: TimeSource> TickClock<T> {
         if let Some(deadline) = self.deadline {
             self.time.sleep_until(deadline);
         }
+    }
+
+    /// The current instant on the clock's time source: every time the loop measures (the
+    /// agent timeout, the status period, the run's wall time) is read here.
+    pub fn now(&self) -> Instant {
+        self.time.now()
     }
 
     /// The current tick's deadline (`None` in lockstep and before the first tick).

@@ -1,20 +1,16 @@
 //! What operators see and ask: the `control/{info,pause,resume,stop,reset}` queryables and the
 //! `<arena>/status` messages, both JSON.
 
-use std::time::Instant;
-
 use arena_protocol::keys::ControlOp;
-use zenoh::query::Query;
-use zenoh::Wait;
 
-use super::outbox::Topic;
+use super::link::{ControlQuery, Topic};
 use super::serve::Server;
 
 impl Server {
     /// Answers one control query; pause, resume and stop take effect in the loop. The reply
-    /// goes out through the outbox (docs/design.md §4.7): in real time its thread sends it, so
-    /// that a querier behind a dead link cannot stop the loop.
-    pub(super) fn on_control(&mut self, op: ControlOp, query: Query) {
+    /// goes out through the link ([`super::link::Link::answer`]; in real time the Zenoh link's
+    /// outbox thread sends it, so that a querier behind a dead link cannot stop the loop).
+    pub(super) fn on_control(&mut self, op: ControlOp, query: ControlQuery) {
         let reply = match op {
             ControlOp::Info => Ok(self.info_json()),
             ControlOp::Pause => {
@@ -33,28 +29,14 @@ impl Server {
                 tracing::warn!("control/reset refused: {message}");
             }),
         };
-        self.link.outbox.reply(Box::new(move || {
-            let sent = match reply {
-                Ok(reply) => query.reply(query.key_expr().clone(), reply).wait(),
-                Err(message) => query.reply_err(message).wait(),
-            };
-            if let Err(e) = sent {
-                tracing::warn!("cannot answer control/{}: {e}", op.as_str());
-            }
-            // Dropping the query sends Zenoh's final response, on this thread too.
-            drop(query);
-        }));
+        self.link.answer(query, reply);
     }
 
     /// `control/reset` (docs/design.md §4.9): the payload is empty or a JSON object with an
     /// optional `seed` (a `u64`); the episode ends at the tick being served and the next one
     /// starts at the next tick. The reply names it, or the error says what is wrong.
-    fn on_reset(&mut self, query: &Query) -> Result<String, String> {
-        let payload = query
-            .payload()
-            .map(|p| p.to_bytes().into_owned())
-            .unwrap_or_default();
-        let seed = arena_protocol::control::ResetRequest::decode(&payload)
+    fn on_reset(&mut self, query: &ControlQuery) -> Result<String, String> {
+        let seed = arena_protocol::control::ResetRequest::decode(query.payload())
             .map_err(|e| format!("control/reset: {e}"))?
             .seed;
         let tick = self.world.tick();
@@ -102,7 +84,7 @@ impl Server {
 
     /// Publishes `<arena>/status` with `state` and the speed since the previous status.
     pub(super) fn publish_status(&mut self, state: &str) {
-        let now = Instant::now();
+        let now = self.clock.now();
         let ticks = self.world.tick();
         let secs = now.duration_since(self.last_status).as_secs_f64();
         if secs > 0.0 {
@@ -119,7 +101,6 @@ impl Server {
             "attached": self.attached_list(),
         });
         self.link
-            .outbox
             .put(Topic::Status, status.to_string().into_bytes());
     }
 }

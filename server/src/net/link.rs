@@ -1,25 +1,31 @@
-//! The server's Zenoh session and every entity declared on it: observation, truth and status
-//! publishers, the command and telemetry subscribers, the agents' liveliness tokens, the control
-//! queryables and the server's own token.
+//! What the loop needs of the outside world, and nothing more: a [`Link`] it publishes on
+//! ([`Topic`]), receives [`Event`]s from (with a timeout) and answers control queries through
+//! ([`ControlQuery`]).
 //!
-//! Every callback only forwards an [`Event`] into one channel, which the tick loop drains: no
-//! Zenoh callback ever touches the world or the records.
+//! The production link is [`super::zenoh_link::ZenohLink`], which [`super::listen`] opens; the
+//! loop's unit tests drive it through the in-memory `memory::MemoryLink` instead, with a
+//! [`super::clock::ManualClock`] — no session, no thread, no real time. The loop owns its link
+//! as a `Box<dyn Link>`: one indirect call per publication or event, nothing else on the hot
+//! path.
 
-use std::sync::mpsc::{self, Receiver, Sender};
 use std::time::Duration;
 
-use anyhow::{anyhow, Result};
-use arena_protocol::keys::{self, ControlOp};
-use arena_transport::{declare_publisher, ConnectArgs, Role};
-use zenoh::pubsub::Publisher;
-use zenoh::query::Query;
-use zenoh::sample::SampleKind;
-use zenoh::{Session, Wait};
+use arena_protocol::keys::ControlOp;
 
-use super::outbox::{Outbox, Publishers};
-use crate::config::{ClockMode, ServerConfig};
+/// A key the server publishes on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Topic {
+    /// `robot_<k>/obs`.
+    Obs(usize),
+    /// `<arena>/truth/robot_<k>/obs`.
+    TruthObs(usize),
+    /// `<arena>/truth`.
+    Truth,
+    /// `<arena>/status`.
+    Status,
+}
 
-/// What a Zenoh callback hands the tick loop.
+/// What the link hands the tick loop, in arrival order.
 pub(super) enum Event {
     /// A sample on `robot_<k>/cmd_vel` of an existing robot, not yet decoded.
     Cmd { robot: usize, payload: Vec<u8> },
@@ -30,144 +36,59 @@ pub(super) enum Event {
     /// An agent's liveliness token appeared (`alive`) or disappeared.
     Token { robot: usize, alive: bool },
     /// A query on `control/<op>`, to be answered by the loop.
-    Control(ControlOp, Query),
+    Control(ControlOp, ControlQuery),
 }
 
-/// How long closing waits for the outbox to hand its last publications (the final status) to
-/// the link: a dead link at the very end of a real-time run does not hold the server longer.
-const DRAIN_TIMEOUT: Duration = Duration::from_secs(2);
+/// The answer to a control query: a JSON reply, or the message of an error reply.
+pub(super) type Reply = Result<String, String>;
 
-/// The session and every entity declared on it. Dropping it undeclares them (the server's
-/// liveliness token last disappears, which tells agents the run is over).
-pub(super) struct Link {
-    /// Every publisher, behind the way this run publishes (directly in lockstep, a conflating
-    /// outbox in real time: [`super::outbox`]).
-    pub(super) outbox: Outbox,
-    /// Everything the callbacks forward, in arrival order.
-    pub(super) events: Receiver<Event>,
-    _declared: Vec<Box<dyn std::any::Any + Send>>,
-    pub(super) session: Session,
+/// A control query as the loop sees it: its payload, and where its answer goes. The link that
+/// received it says how the answer is sent ([`Link::answer`] runs [`ControlQuery::answer`] now or
+/// later, on its own terms).
+pub(super) struct ControlQuery {
+    payload: Vec<u8>,
+    respond: Box<dyn FnOnce(Reply) + Send>,
 }
 
-impl Link {
-    /// Opens the server's session and declares everything, the server's token last.
-    pub(super) fn open(config: &ServerConfig, connect: &ConnectArgs) -> Result<Link> {
-        let prefix = connect.prefix.as_str();
-        let robot_count = config.sim.robot_count;
-        let session = connect.open(Role::Server)?;
-        let (tx, events) = mpsc::channel();
-        let mut declared: Vec<Box<dyn std::any::Any + Send>> = Vec::new();
-
-        let obs = (0..robot_count)
-            .map(|k| declare_publisher(&session, keys::obs(prefix, k)))
-            .collect::<Result<Vec<_>>>()?;
-        // What watchers read never holds the run back: a slow viewer loses samples.
-        let truth = declare_watch_publisher(&session, keys::truth(prefix))?;
-        let truth_obs = if config.run.publish_truth {
-            (0..robot_count)
-                .map(|k| declare_watch_publisher(&session, keys::truth_obs(prefix, k)))
-                .collect::<Result<Vec<_>>>()?
-        } else {
-            Vec::new()
-        };
-        let status = declare_publisher(&session, keys::status(prefix))?;
-
-        let cmd_tx = tx.clone();
-        let owned_prefix = prefix.to_string();
-        let sub = session
-            .declare_subscriber(keys::cmd_vel_all(prefix))
-            .callback(move |sample| {
-                let event = match keys::robot_of(&owned_prefix, sample.key_expr().as_str()) {
-                    Some(robot) if robot < robot_count => Event::Cmd {
-                        robot,
-                        payload: sample.payload().to_bytes().into_owned(),
-                    },
-                    _ => Event::UnknownRobot,
-                };
-                let _ = cmd_tx.send(event);
-            })
-            .wait()
-            .map_err(|e| anyhow!("cannot subscribe to commands: {e}"))?;
-        declared.push(Box::new(sub));
-
-        let telemetry_tx = tx.clone();
-        let owned_prefix = prefix.to_string();
-        let sub = session
-            .declare_subscriber(keys::telemetry_all(prefix))
-            .callback(move |sample| {
-                if let Some(robot) = keys::robot_of(&owned_prefix, sample.key_expr().as_str()) {
-                    if robot < robot_count {
-                        let payload = sample.payload().to_bytes().into_owned();
-                        let _ = telemetry_tx.send(Event::Telemetry { robot, payload });
-                    }
-                }
-            })
-            .wait()
-            .map_err(|e| anyhow!("cannot subscribe to telemetry: {e}"))?;
-        declared.push(Box::new(sub));
-
-        let token_tx = tx.clone();
-        let owned_prefix = prefix.to_string();
-        let tokens = session
-            .liveliness()
-            .declare_subscriber(keys::agent_token_all(prefix))
-            .history(true)
-            .callback(move |sample| {
-                if let Some(robot) = keys::robot_of(&owned_prefix, sample.key_expr().as_str()) {
-                    let alive = sample.kind() == SampleKind::Put;
-                    let _ = token_tx.send(Event::Token { robot, alive });
-                }
-            })
-            .wait()
-            .map_err(|e| anyhow!("cannot watch agent tokens: {e}"))?;
-        declared.push(Box::new(tokens));
-
-        for op in ControlOp::ALL {
-            let control_tx: Sender<Event> = tx.clone();
-            let queryable = session
-                .declare_queryable(keys::control(prefix, op))
-                .callback(move |query| {
-                    let _ = control_tx.send(Event::Control(op, query));
-                })
-                .wait()
-                .map_err(|e| anyhow!("cannot declare control queryable: {e}"))?;
-            declared.push(Box::new(queryable));
+impl ControlQuery {
+    /// A query carrying `payload` (empty without one), answered by `respond`.
+    pub(super) fn new(payload: Vec<u8>, respond: impl FnOnce(Reply) + Send + 'static) -> Self {
+        ControlQuery {
+            payload,
+            respond: Box::new(respond),
         }
-        let token = session
-            .liveliness()
-            .declare_token(keys::server_token(prefix))
-            .wait()
-            .map_err(|e| anyhow!("cannot declare the server's liveliness token: {e}"))?;
-        declared.push(Box::new(token));
-        let publishers = Publishers {
-            obs,
-            truth_obs,
-            truth,
-            status,
-        };
-        let conflate = config.run.clock == ClockMode::Realtime;
-        Ok(Link {
-            outbox: Outbox::new(publishers, conflate),
-            events,
-            _declared: declared,
-            session,
-        })
     }
 
-    /// Sends what the outbox still holds and undeclares the publishers, then closes the
-    /// session (which undeclares the rest, the server's token included).
-    pub(super) fn close(self) {
-        self.outbox.close(DRAIN_TIMEOUT);
-        let _ = self.session.close().wait();
+    /// What the query carries (empty when it carries nothing).
+    pub(super) fn payload(&self) -> &[u8] {
+        &self.payload
+    }
+
+    /// Sends `reply` to the querier, on the calling thread.
+    pub(super) fn answer(self, reply: Reply) {
+        (self.respond)(reply)
     }
 }
 
-/// A publisher for watchers (viewers, recorders): dropped rather than blocking when a
-/// subscriber cannot keep up, so that no watcher can slow the run.
-fn declare_watch_publisher(session: &Session, key: String) -> Result<Publisher<'static>> {
-    session
-        .declare_publisher(key.clone())
-        .congestion_control(zenoh::qos::CongestionControl::Drop)
-        .wait()
-        .map_err(|e| anyhow!("cannot declare publisher on {key}: {e}"))
+/// Where the loop's publications go and its events come from. The loop is single-threaded and
+/// calls every method from its own thread; an implementation may hand work to a thread of its
+/// own (the Zenoh link does in real time: [`super::outbox`]).
+pub(super) trait Link: Send {
+    /// Publishes `payload` on `topic`: now, or later (a conflating link may replace a payload
+    /// not sent yet by a newer one of the same topic, see [`Link::superseded`]).
+    fn put(&mut self, topic: Topic, payload: Vec<u8>);
+
+    /// Waits up to `timeout` for the next event; `None` when none came in time. The wait is
+    /// the link's: the Zenoh link blocks on its channel, an in-memory one moves its manual clock.
+    fn next_event(&mut self, timeout: Duration) -> Option<Event>;
+
+    /// Sends `reply` to `query`, in order with the publications handed over before it.
+    fn answer(&mut self, query: ControlQuery, reply: Reply);
+
+    /// Payloads replaced before they were sent (`None` when the link publishes directly).
+    fn superseded(&self) -> Option<u64>;
+
+    /// Sends what is still pending (bounded in time) and closes the link; after it, agents
+    /// see the server gone.
+    fn close(self: Box<Self>);
 }

@@ -24,6 +24,8 @@ use std::time::{Duration, Instant};
 use arena_transport::put_logged;
 use zenoh::pubsub::Publisher;
 
+use super::link::Topic;
+
 /// Work for the outbox's thread other than a publication: answering a control query (the
 /// reply, and dropping the query, which sends Zenoh's final response, both write to the
 /// querier's link).
@@ -32,19 +34,6 @@ pub(super) type Job = Box<dyn FnOnce() + Send + 'static>;
 /// Replies the thread may hold at once; the loop runs a further one itself. Queries come from
 /// operators' tools, a handful per run: the bound only matters under a flood of them.
 pub(super) const MAX_PENDING_REPLIES: usize = 256;
-
-/// A key the server publishes on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(super) enum Topic {
-    /// `robot_<k>/obs`.
-    Obs(usize),
-    /// `<arena>/truth/robot_<k>/obs`.
-    TruthObs(usize),
-    /// `<arena>/truth`.
-    Truth,
-    /// `<arena>/status`.
-    Status,
-}
 
 /// Every publisher of the server, one per [`Topic`].
 pub(super) struct Publishers {

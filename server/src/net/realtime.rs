@@ -49,7 +49,7 @@ impl Server {
                 if was_paused && !self.paused {
                     self.clock.restart();
                 }
-                if self.last_status.elapsed().as_secs_f64() >= self.config.run.status_period_secs {
+                if self.status_due() {
                     self.publish_status(if self.paused { "paused" } else { "running" });
                 }
             }
@@ -59,10 +59,110 @@ impl Server {
                     None => self.records.summary.robots[robot].missed_deadlines += 1,
                 }
             }
-            self.records.summary.superseded_publications = self.link.outbox.superseded();
+            self.records.summary.superseded_publications = self.link.superseded();
             let commands = held.clone();
             self.advance(&commands)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::Duration;
+
+    use arena_records::{read_csv, RunStatus, TickRow};
+
+    use super::super::clock::ManualClock;
+    use super::super::memory::{
+        config, observations, scripted_command, server, statuses, MemoryLink,
+    };
+    use crate::config::ClockMode;
+
+    fn ms(n: u64) -> Duration {
+        Duration::from_millis(n)
+    }
+
+    /// At 10 Hz on the manual clock, publishing tick 2 takes 250 ms: tick 2 begins 150 ms past
+    /// its deadline (300 ms), is counted late, and gets a full period from then on; the
+    /// schedule slips without catch-up, as `clock` documents. Robot 1 answers tick 3 only after
+    /// 150 ms: it misses that deadline, keeps its tick-2 command, and its late answer is
+    /// rejected as a wrong stamp in tick 4.
+    #[test]
+    fn an_overrun_tick_is_late_and_the_schedule_slips_a_missed_deadline_keeps_the_command() {
+        const TICKS: u64 = 6;
+        let dir = tempfile::tempdir().unwrap();
+        let mut config = config(TICKS);
+        config.run.clock = ClockMode::Realtime;
+        config.run.rate_hz = 10.0;
+        let time = ManualClock::new();
+        let link = MemoryLink::new(
+            2,
+            &time,
+            Box::new(|robot, tick| {
+                let delay = if (robot, tick) == (1, 3) {
+                    ms(150)
+                } else {
+                    ms(10)
+                };
+                Some((delay, scripted_command(robot, tick)))
+            }),
+        )
+        .stall(2, ms(250));
+        let log = link.log();
+        let outcome = server(config, dir.path(), link, &time).run().unwrap();
+        let summary = &outcome.summary;
+        assert_eq!(summary.status, RunStatus::Completed);
+        assert_eq!(summary.ticks_completed, TICKS);
+        assert_eq!(summary.late_ticks, 1);
+
+        // Each tick is decided at its deadline, when the next one's observations go out.
+        let log = log.lock().unwrap().clone();
+        let published: Vec<(u64, Duration)> = observations(&log)
+            .into_iter()
+            .filter(|(_, robot, _)| *robot == 0)
+            .map(|(at, _, obs)| (obs.tick, at))
+            .collect();
+        let expected: Vec<(u64, Duration)> = [0, 100, 200, 550, 650, 750]
+            .into_iter()
+            .enumerate()
+            .map(|(tick, at)| (tick as u64, ms(at)))
+            .collect();
+        assert_eq!(published, expected);
+        assert_eq!(time.elapsed(), ms(850), "tick 5 decided at its deadline");
+
+        assert_eq!(summary.robots[0].missed_deadlines, 0);
+        assert_eq!(summary.robots[1].missed_deadlines, 1);
+        assert_eq!(summary.robots[0].rejected(), 0);
+        assert_eq!(summary.robots[1].rejected_wrong_stamp, 1);
+        let rows: Vec<TickRow> = read_csv(&outcome.dir.join("ticks.csv")).unwrap().unwrap();
+        assert_eq!(rows.len(), 2 * TICKS as usize);
+        for row in &rows {
+            let answered = if (row.robot, row.tick) == (1, 3) {
+                2
+            } else {
+                row.tick
+            };
+            let command = scripted_command(row.robot, answered);
+            assert_eq!(
+                (row.cmd_linear_mps, row.cmd_angular_radps),
+                (command.linear_mps, command.angular_radps),
+                "tick {}, robot {}",
+                row.tick,
+                row.robot
+            );
+        }
+
+        // `running` from the wait, every 0.5 s; `completed` last.
+        let states: Vec<_> = statuses(&log)
+            .into_iter()
+            .map(|(_, s)| s["state"].clone())
+            .collect();
+        let (last, running) = states.split_last().unwrap();
+        assert_eq!(last, "completed");
+        assert!(
+            !running.is_empty() && running.iter().all(|s| s == "running"),
+            "{states:?}"
+        );
     }
 }

@@ -1,10 +1,11 @@
 //! One run: [`serve`] builds the world, the records and the link, runs the loop of the configured
 //! clock, and writes the final summary however the run ended. [`Server`] is the state the loop
-//! owns; its methods are spread over the sibling modules by concern.
+//! owns; its methods are spread over the sibling modules by concern. It is built on a [`Link`]
+//! and a [`TimeSource`] it is given ([`Server::new`]): [`listen`] gives it the Zenoh link and the
+//! system clock, the unit tests an in-memory link and a manual clock.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::RecvTimeoutError;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -14,10 +15,11 @@ use arena_protocol::telemetry::Telemetry;
 use arena_sim::{Command, World};
 use arena_transport::ConnectArgs;
 
-use super::clock::{SystemClock, TickClock};
+use super::clock::{SystemClock, TickClock, TimeSource};
 use super::episodes::Episodes;
 use super::link::{Event, Link};
 use super::truth::Watch;
+use super::zenoh_link::ZenohLink;
 use crate::config::{ClockMode, ServerConfig};
 use crate::records::{Records, RunSummary};
 use arena_bag::write::McapRecorder;
@@ -46,6 +48,9 @@ pub struct Outcome {
     pub dir: PathBuf,
 }
 
+/// Where the loop reads the time: [`SystemClock`], or a manual clock in tests.
+pub(super) type Time = Box<dyn TimeSource + Send>;
+
 /// The running state of one run.
 pub(super) struct Server {
     pub(super) config: ServerConfig,
@@ -53,9 +58,11 @@ pub(super) struct Server {
     pub(super) records: Records,
     /// The writer of `run.mcap` (`run.mcap = false`: none).
     pub(super) mcap: Option<McapRecorder>,
-    pub(super) link: Link,
-    /// When real-time ticks are due (lockstep: never consulted, never late).
-    pub(super) clock: TickClock<SystemClock>,
+    /// Where publications go and events come from ([`ZenohLink`] outside the unit tests).
+    pub(super) link: Box<dyn Link>,
+    /// When real-time ticks are due (lockstep: never late), and the time every other wait and
+    /// measurement of the loop reads ([`TickClock::now`]).
+    pub(super) clock: TickClock<Time>,
     pub(super) prefix: String,
     pub(super) attached: Vec<bool>,
     /// Encoded observations of the current tick, kept for re-sending to a (re)joining agent.
@@ -74,6 +81,7 @@ pub(super) struct Server {
     pub(super) episodes: Episodes,
     pub(super) paused: bool,
     pub(super) stop_requested: bool,
+    /// When the server was built, on [`Server::clock`].
     pub(super) started: Instant,
     pub(super) last_status: Instant,
     pub(super) ticks_at_last_status: u64,
@@ -93,6 +101,9 @@ pub fn serve(opts: ServeOptions) -> Result<Outcome> {
 /// A server whose session is open and listening, with every entity declared (agents may
 /// attach from now on), and whose first tick is not served yet.
 pub struct Listening {
+    /// A handle on the link's session, for [`Listening::endpoint`]; the link owns and closes it
+    /// (declared first, so dropped first: an unrun `Listening` closes the session with the link).
+    session: zenoh::Session,
     server: Server,
     out_dir: PathBuf,
 }
@@ -100,26 +111,80 @@ pub struct Listening {
 /// Creates the records and opens the server's session: after it returns, the listen
 /// endpoints are bound (a port 0 has become a real port, see [`Listening::endpoint`]).
 pub fn listen(opts: ServeOptions) -> Result<Listening> {
-    opts.config.validate()?;
-    let world = World::new(opts.config.sim.clone()).context("cannot build the world")?;
-    let clock = TickClock::for_run(&opts.config.run, SystemClock)?;
-    let records = Records::create(&opts.out_dir, &opts.config)?;
-    let mcap = if opts.config.run.mcap {
-        Some(McapRecorder::create(&opts.out_dir, &opts.config.sim)?)
-    } else {
-        None
-    };
-    let link = Link::open(&opts.config, &opts.connect)?;
-    let robot_count = opts.config.sim.robot_count;
-    let truth_rate_hz = opts.config.run.truth_rate_hz;
-    let episodes = Episodes::new(
-        opts.config.sim.seed,
-        opts.config.run.episode_ticks,
-        opts.config.run.ticks,
-    );
-    let now = Instant::now();
-    let listening = Listening {
-        server: Server {
+    let out_dir = opts.out_dir.clone();
+    let mut session = None;
+    let server = Server::new(opts, Box::new(SystemClock), |opts| {
+        let link = ZenohLink::open(&opts.config, &opts.connect)?;
+        session = Some(link.session.clone());
+        Ok(Box::new(link))
+    })?;
+    let session = session.expect("Server::new opens the link or fails");
+    let locators = arena_transport::listening_locators(&session);
+    if !locators.is_empty() {
+        tracing::info!("listening on {}", locators.join(", "));
+    }
+    Ok(Listening {
+        session,
+        server,
+        out_dir,
+    })
+}
+
+impl Listening {
+    /// The endpoint that the listen endpoint `requested` became: itself when it names a port,
+    /// else the one Zenoh bound (`tcp/127.0.0.1:0` → `tcp/127.0.0.1:41234`).
+    pub fn endpoint(&self, requested: &str) -> Result<String> {
+        arena_transport::bound_endpoint(&self.session, requested)
+    }
+
+    /// Serves the run to its end (see [`serve`]).
+    pub fn run(self) -> Result<Outcome> {
+        let Listening {
+            session,
+            server,
+            out_dir,
+        } = self;
+        drop(session);
+        tracing::info!(
+            "serving {} robots, {} ticks, {} clock, records in {}",
+            server.robot_count(),
+            server.config.run.ticks,
+            server.config.run.clock.as_str(),
+            out_dir.display()
+        );
+        server.run()
+    }
+}
+
+impl Server {
+    /// Validates the configuration, builds the world, the clock on `time` and the records in
+    /// `opts.out_dir`, then opens the link with `open_link` — last, so that a bad configuration
+    /// or records directory fails before any session is opened. Apart from its prefix,
+    /// `opts.connect` is only for `open_link`.
+    pub(super) fn new(
+        opts: ServeOptions,
+        time: Time,
+        open_link: impl FnOnce(&ServeOptions) -> Result<Box<dyn Link>>,
+    ) -> Result<Server> {
+        opts.config.validate()?;
+        let world = World::new(opts.config.sim.clone()).context("cannot build the world")?;
+        let clock = TickClock::for_run(&opts.config.run, time)?;
+        let records = Records::create(&opts.out_dir, &opts.config)?;
+        let mcap = if opts.config.run.mcap {
+            Some(McapRecorder::create(&opts.out_dir, &opts.config.sim)?)
+        } else {
+            None
+        };
+        let link = open_link(&opts)?;
+        let robot_count = opts.config.sim.robot_count;
+        let truth_rate_hz = opts.config.run.truth_rate_hz;
+        let episodes = Episodes::new(
+            opts.config.sim.seed,
+            opts.config.run.episode_ticks,
+            opts.config.run.ticks,
+        );
+        let now = clock.now();
+        Ok(Server {
             prefix: opts.connect.prefix.clone(),
             config: opts.config,
             world,
@@ -143,69 +208,51 @@ pub fn listen(opts: ServeOptions) -> Result<Listening> {
             ticks_per_sec: 0.0,
             opts_progress: opts.progress,
             cancel: opts.cancel,
-        },
-        out_dir: opts.out_dir,
-    };
-    let locators = arena_transport::listening_locators(&listening.server.link.session);
-    if !locators.is_empty() {
-        tracing::info!("listening on {}", locators.join(", "));
-    }
-    Ok(listening)
-}
-
-impl Listening {
-    /// The endpoint that the listen endpoint `requested` became: itself when it names a port,
-    /// else the one Zenoh bound (`tcp/127.0.0.1:0` → `tcp/127.0.0.1:41234`).
-    pub fn endpoint(&self, requested: &str) -> Result<String> {
-        arena_transport::bound_endpoint(&self.server.link.session, requested)
+        })
     }
 
-    /// Serves the run to its end (see [`serve`]).
-    pub fn run(self) -> Result<Outcome> {
-        let Listening {
-            mut server,
-            out_dir,
-        } = self;
-        tracing::info!(
-            "serving {} robots, {} ticks, {} clock, records in {}",
-            server.robot_count(),
-            server.config.run.ticks,
-            server.config.run.clock.as_str(),
-            out_dir.display()
-        );
-        let result = match server.config.run.clock {
-            ClockMode::Lockstep => server.run_lockstep(),
-            ClockMode::Realtime => server.run_realtime(),
+    /// Runs the loop of the configured clock to its end, then records the final episode row,
+    /// finishes the records (`run.mcap` first), publishes the final status and closes the link.
+    pub(super) fn run(mut self) -> Result<Outcome> {
+        let result = match self.config.run.clock {
+            ClockMode::Lockstep => self.run_lockstep(),
+            ClockMode::Realtime => self.run_realtime(),
         };
-        let wall_secs = server.started.elapsed().as_secs_f64();
+        let wall_secs = self.elapsed_secs();
         let (status, error) = match &result {
-            Ok(()) if server.stop_requested => (RunStatus::Stopped, None),
+            Ok(()) if self.stop_requested => (RunStatus::Stopped, None),
             Ok(()) => (RunStatus::Completed, None),
             Err(e) => (RunStatus::Failed, Some(format!("{e:#}"))),
         };
         // run.mcap first: a summary.json that says the run ended means run.mcap is complete.
-        let mcap = server.mcap.take().map(McapRecorder::finish).transpose();
-        if let Some(row) = server
+        let mcap = self.mcap.take().map(McapRecorder::finish).transpose();
+        if let Some(row) = self
             .episodes
-            .final_row(server.records.summary.ticks_completed)
+            .final_row(self.records.summary.ticks_completed)
         {
-            if server.episodes.fixed_length() || row.episode > 0 {
-                server.records.record_episode(&row)?;
+            if self.episodes.fixed_length() || row.episode > 0 {
+                self.records.record_episode(&row)?;
             }
         }
-        server.records.summary.superseded_publications = server.link.outbox.superseded();
-        server.records.finish(status, error, wall_secs)?;
+        self.records.summary.superseded_publications = self.link.superseded();
+        self.records.finish(status, error, wall_secs)?;
         mcap?;
-        server.publish_status(status.as_str());
-        let summary = server.records.summary.clone();
-        let dir = server.records.dir().to_path_buf();
-        let Server { link, .. } = server;
+        self.publish_status(status.as_str());
+        let summary = self.records.summary.clone();
+        let dir = self.records.dir().to_path_buf();
+        let Server { link, .. } = self;
         link.close();
         result.map(|()| Outcome { summary, dir })
     }
-}
 
-impl Server {
+    /// Seconds since the server was built, on its clock.
+    pub(super) fn elapsed_secs(&self) -> f64 {
+        self.clock
+            .now()
+            .saturating_duration_since(self.started)
+            .as_secs_f64()
+    }
+
     pub(super) fn robot_count(&self) -> usize {
         self.attached.len()
     }
@@ -215,6 +262,12 @@ impl Server {
         self.world.tick() >= self.config.run.ticks
             || self.stop_requested
             || self.cancel.load(Ordering::Relaxed)
+    }
+
+    /// Whether `run.status_period_secs` have passed since the last status, on the clock.
+    pub(super) fn status_due(&self) -> bool {
+        let since = self.clock.now().saturating_duration_since(self.last_status);
+        since.as_secs_f64() >= self.config.run.status_period_secs
     }
 
     /// Robots without a command for the current tick.
@@ -233,13 +286,8 @@ impl Server {
 
     /// Waits up to `timeout` for one event and handles it.
     pub(super) fn next_event(&mut self, timeout: Duration) {
-        let event = match self.link.events.recv_timeout(timeout) {
-            Ok(event) => event,
-            Err(RecvTimeoutError::Timeout) => return,
-            Err(RecvTimeoutError::Disconnected) => {
-                std::thread::sleep(timeout);
-                return;
-            }
+        let Some(event) = self.link.next_event(timeout) else {
+            return;
         };
         match event {
             Event::Cmd { robot, payload } => self.on_command(robot, &payload),

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use arena_protocol::cdr::CdrMessage;
 use arena_sim::{Command, RobotTruth};
 
-use super::outbox::Topic;
+use super::link::Topic;
 use super::serve::Server;
 use arena_bag::observe;
 use arena_bag::write::TickRecord;
@@ -27,7 +27,7 @@ impl Server {
                 self.episodes.truncates_at(self.world.tick()),
             );
             observation.encode_into(buf);
-            self.link.outbox.put(Topic::Obs(robot), buf.clone());
+            self.link.put(Topic::Obs(robot), buf.clone());
             if self.mcap.is_some() {
                 self.observations.push(observation);
             }
@@ -41,13 +41,15 @@ impl Server {
     pub(super) fn advance(&mut self, commands: &[Command]) -> Result<()> {
         let tick = self.world.tick();
         let stamp = observe::tick_stamp(tick, self.config.sim.period_secs);
-        let watched =
-            self.config.run.publish_truth && self.watch.due(tick + 1 == self.config.run.ticks);
+        let watched = self.config.run.publish_truth
+            && self
+                .watch
+                .due(self.clock.now(), tick + 1 == self.config.run.ticks);
         if watched {
             // This tick's observations, beside this tick's truth: a viewer draws a scan at the
             // pose it was taken from.
             for (robot, bytes) in self.obs_bytes.iter().enumerate() {
-                self.link.outbox.put(Topic::TruthObs(robot), bytes.clone());
+                self.link.put(Topic::TruthObs(robot), bytes.clone());
             }
         }
         let before: Vec<RobotTruth> = (0..self.robot_count())
@@ -87,7 +89,7 @@ impl Server {
         }
         if watched {
             let truth = self.watch.message(&self.config.sim, tick, &before, &events);
-            self.link.outbox.put(Topic::Truth, truth.encode());
+            self.link.put(Topic::Truth, truth.encode());
         }
         // The same reward function the agents use, on the noiseless ground truth; none at an
         // episode's last tick, whose command was not applied.
@@ -120,8 +122,7 @@ impl Server {
         }
         let completed = tick + 1;
         if completed == 1 {
-            self.records
-                .set_startup_secs(self.started.elapsed().as_secs_f64());
+            self.records.set_startup_secs(self.elapsed_secs());
         }
         self.opts_progress.store(completed, Ordering::Relaxed);
         if completed.is_multiple_of(self.config.run.flush_every_ticks) {
@@ -129,8 +130,119 @@ impl Server {
             if let Some(mcap) = &mut self.mcap {
                 mcap.flush()?;
             }
-            self.records.flush(self.started.elapsed().as_secs_f64())?;
+            self.records.flush(self.elapsed_secs())?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::Duration;
+
+    use arena_bag::observe;
+    use arena_core::{derive_seed, SeedPurpose};
+    use arena_protocol::cdr::CdrMessage;
+    use arena_records::{read_csv, EpisodeEnd, EpisodeRow, RunStatus, TickRow};
+    use arena_sim::{Command, SimConfig, World};
+
+    use super::super::clock::ManualClock;
+    use super::super::memory::{config, observations, scripted_command, server, MemoryLink};
+
+    /// `run.episode_ticks = 4` over 10 ticks: episodes [0, 3], [4, 7], [8, 9]. The final
+    /// observation of each full episode says `truncated`, its answers are recorded but not
+    /// applied, and the next tick is the first of the next episode, respawned from its derived
+    /// seed: every observation is that of a world stepped with the applied commands and
+    /// respawned at the boundaries (docs/design.md §4.9).
+    #[test]
+    fn an_episode_ends_on_its_truncated_observation_and_the_next_starts_respawned() {
+        const TICKS: u64 = 10;
+        const EPISODE: u64 = 4;
+        let dir = tempfile::tempdir().unwrap();
+        let mut config = config(TICKS);
+        config.run.episode_ticks = EPISODE;
+        let sim = config.sim.clone();
+        let time = ManualClock::new();
+        let link = MemoryLink::new(
+            2,
+            &time,
+            Box::new(|robot, tick| Some((Duration::from_millis(5), scripted_command(robot, tick)))),
+        );
+        let log = link.log();
+        let outcome = server(config, dir.path(), link, &time).run().unwrap();
+        assert_eq!(outcome.summary.status, RunStatus::Completed);
+        let log = log.lock().unwrap().clone();
+
+        let seed_of = |episode: u32| match episode {
+            0 => sim.seed,
+            e => derive_seed(sim.seed, SeedPurpose::Episode, u64::from(e)),
+        };
+        let mut world = World::new(sim.clone()).unwrap();
+        let observations = observations(&log);
+        assert_eq!(observations.len(), 2 * TICKS as usize);
+        for (i, (_, robot, obs)) in observations.iter().enumerate() {
+            let tick = i as u64 / 2;
+            let episode = (tick / EPISODE) as u32;
+            let last = tick % EPISODE == EPISODE - 1;
+            assert_eq!(
+                (obs.tick, *robot, obs.episode, obs.truncated),
+                (tick, i % 2, episode, last),
+                "publication {i}"
+            );
+            assert_eq!(
+                obs.encode(),
+                observe::observation(&world, *robot, episode, last).encode(),
+                "tick {tick}, robot {robot}"
+            );
+            if *robot == 1 {
+                if last {
+                    world.respawn(seed_of(episode + 1)).unwrap();
+                } else {
+                    let commands: Vec<Command> =
+                        (0..2).map(|r| scripted_command(r, tick)).collect();
+                    world.step(&commands).unwrap();
+                }
+            }
+        }
+        // The first tick of an episode is the world that seed builds, at that tick.
+        let fresh = World::new(SimConfig {
+            seed: seed_of(1),
+            ..sim.clone()
+        })
+        .unwrap();
+        let first = &observations[2 * EPISODE as usize].2;
+        let fresh = observe::observation(&fresh, 0, 1, false);
+        assert_eq!(
+            (&first.scan.ranges, &first.poses.poses),
+            (&fresh.scan.ranges, &fresh.poses.poses)
+        );
+
+        let episodes: Vec<EpisodeRow> = read_csv(&outcome.dir.join("episodes.csv"))
+            .unwrap()
+            .unwrap();
+        let row = |episode: u32, first_tick, last_tick, end| EpisodeRow {
+            episode,
+            seed: seed_of(episode),
+            first_tick,
+            last_tick,
+            end,
+        };
+        assert_eq!(
+            episodes,
+            [
+                row(0, 0, 3, EpisodeEnd::Truncated),
+                row(1, 4, 7, EpisodeEnd::Truncated),
+                row(2, 8, 9, EpisodeEnd::RunEnd),
+            ]
+        );
+        // Row 3 records the answers received, though they were not applied.
+        let rows: Vec<TickRow> = read_csv(&outcome.dir.join("ticks.csv")).unwrap().unwrap();
+        let row3 = rows.iter().find(|r| (r.tick, r.robot) == (3, 1)).unwrap();
+        let answer = scripted_command(1, 3);
+        assert_eq!(
+            (row3.cmd_linear_mps, row3.cmd_angular_radps),
+            (answer.linear_mps, answer.angular_radps)
+        );
+        assert!(row3.contacts.is_empty() && row3.min_robot_distance_m == f64::INFINITY);
     }
 }

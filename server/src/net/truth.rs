@@ -49,9 +49,9 @@ impl Watch {
         }
     }
 
-    /// Whether this tick is published: the first, any after a period has passed, the last.
-    pub(super) fn due(&mut self, last_tick: bool) -> bool {
-        let now = Instant::now();
+    /// Whether this tick, at `now` on the server's clock, is published: the first, any after a
+    /// period has passed, the last.
+    pub(super) fn due(&mut self, now: Instant, last_tick: bool) -> bool {
         let due = last_tick
             || self
                 .last_published
@@ -138,12 +138,15 @@ mod tests {
 
     #[test]
     fn publishes_the_first_tick_the_last_and_at_most_the_rate_in_between() {
+        let start = Instant::now();
         let mut watch = Watch::new(1, 1.0);
-        assert!(watch.due(false));
-        assert!(!watch.due(false));
-        assert!(watch.due(true));
+        assert!(watch.due(start, false));
+        assert!(!watch.due(start + Duration::from_millis(999), false));
+        assert!(watch.due(start + Duration::from_millis(999), true));
+        assert!(!watch.due(start + Duration::from_millis(1_998), false));
+        assert!(watch.due(start + Duration::from_millis(1_999), false));
         let mut every = Watch::new(1, 0.0);
-        assert!((0..10).all(|_| every.due(false)));
+        assert!((0..10).all(|_| every.due(start, false)));
     }
 
     #[test]
