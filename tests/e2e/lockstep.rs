@@ -127,7 +127,33 @@ fn arena_run_on_a_taken_port_fails_before_starting_agents() {
         !out.join("agent_0.log").exists(),
         "agents were started for a server that could not listen"
     );
+    // Refused before side effects: no run directory, no records of a run that never ran.
+    assert!(!out.exists(), "a run directory was left: {}", out.display());
     drop(taken);
+}
+
+#[test]
+fn flags_that_cannot_work_are_refused_before_anything_is_written() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (command, launch) in [("run", Launch::run().quiet()), ("serve", Launch::serve())] {
+        let out = tmp.path().join(command);
+        let output = launch
+            .ticks(10)
+            .listen("tcp/0.0.0.0:7700")
+            .out(&out)
+            .output(Duration::from_secs(60))
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(
+            !output.status.success(),
+            "arena {command} listened on all interfaces"
+        );
+        assert!(
+            stderr.contains("all interfaces"),
+            "arena {command}: {stderr}"
+        );
+        assert!(!out.exists(), "arena {command} left {}", out.display());
+    }
 }
 
 #[test]

@@ -79,6 +79,6 @@ impl Server {
             self.attached[robot] = false;
             tracing::warn!("agent of robot {robot} left at tick {}", self.world.tick());
         }
-        self.publish_status("waiting");
+        self.publish_status(arena_protocol::control::RunState::Waiting);
     }
 }

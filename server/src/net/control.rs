@@ -1,6 +1,7 @@
 //! What operators see and ask: the `control/{info,pause,resume,stop,reset}` queryables and the
-//! `<arena>/status` messages, both JSON.
+//! `<arena>/status` messages, both JSON of the types `arena_protocol::control` declares.
 
+use arena_protocol::control::{to_json, ControlAck, Info, RunState, Status};
 use arena_protocol::keys::ControlOp;
 
 use super::link::{ControlQuery, Topic};
@@ -12,18 +13,22 @@ impl Server {
     /// outbox thread sends it, so that a querier behind a dead link cannot stop the loop).
     pub(super) fn on_control(&mut self, op: ControlOp, query: ControlQuery) {
         let reply = match op {
-            ControlOp::Info => Ok(self.info_json()),
-            ControlOp::Pause => {
-                self.paused = true;
-                Ok(r#"{"ok":true,"paused":true}"#.to_string())
-            }
-            ControlOp::Resume => {
-                self.paused = false;
-                Ok(r#"{"ok":true,"paused":false}"#.to_string())
+            ControlOp::Info => Ok(to_json(&self.info())),
+            ControlOp::Pause | ControlOp::Resume => {
+                self.paused = op == ControlOp::Pause;
+                Ok(to_json(&ControlAck {
+                    ok: true,
+                    paused: Some(self.paused),
+                    stopping: None,
+                }))
             }
             ControlOp::Stop => {
                 self.stop_requested = true;
-                Ok(r#"{"ok":true,"stopping":true}"#.to_string())
+                Ok(to_json(&ControlAck {
+                    ok: true,
+                    paused: None,
+                    stopping: Some(true),
+                }))
             }
             ControlOp::Reset => self.on_reset(&query).inspect_err(|message| {
                 tracing::warn!("control/reset refused: {message}");
@@ -55,35 +60,34 @@ impl Server {
             reply.episode,
             reply.seed
         );
-        Ok(serde_json::to_string(&reply).expect("a reset reply serialises"))
+        Ok(to_json(&reply))
     }
 
     /// The reply to `control/info`.
-    fn info_json(&self) -> String {
-        serde_json::json!({
-            "protocol_version": arena_protocol::PROTOCOL_VERSION,
-            "arena_version": env!("CARGO_PKG_VERSION"),
-            "prefix": self.prefix,
-            "robot_count": self.robot_count(),
-            "period_secs": self.config.sim.period_secs,
-            "arena_side_m": self.config.sim.arena_side_m,
-            "seed": self.config.sim.seed,
-            "clock": self.config.run.clock.as_str(),
-            "tick": self.world.tick(),
-            "ticks_requested": self.config.run.ticks,
-            "episode": self.episodes.episode,
-            "episode_seed": self.episodes.seed,
-            "episode_first_tick": self.episodes.first_tick,
-            "episode_ticks": self.config.run.episode_ticks,
-            "paused": self.paused,
-            "attached": self.attached_list(),
-            "out_dir": self.records.dir().display().to_string(),
-        })
-        .to_string()
+    fn info(&self) -> Info {
+        Info {
+            protocol_version: arena_protocol::PROTOCOL_VERSION,
+            arena_version: crate::build::ARENA_VERSION.to_string(),
+            prefix: self.prefix.clone(),
+            robot_count: self.robot_count(),
+            period_secs: self.config.sim.period_secs,
+            arena_side_m: self.config.sim.arena_side_m,
+            seed: self.config.sim.seed,
+            clock: self.config.run.clock.as_str().to_string(),
+            tick: self.world.tick(),
+            ticks_requested: self.config.run.ticks,
+            episode: self.episodes.episode,
+            episode_seed: self.episodes.seed,
+            episode_first_tick: self.episodes.first_tick,
+            episode_ticks: self.config.run.episode_ticks,
+            paused: self.paused,
+            attached: self.attached_list(),
+            out_dir: self.records.dir().display().to_string(),
+        }
     }
 
     /// Publishes `<arena>/status` with `state` and the speed since the previous status.
-    pub(super) fn publish_status(&mut self, state: &str) {
+    pub(super) fn publish_status(&mut self, state: RunState) {
         let now = self.clock.now();
         let ticks = self.world.tick();
         let secs = now.duration_since(self.last_status).as_secs_f64();
@@ -92,15 +96,14 @@ impl Server {
         }
         self.last_status = now;
         self.ticks_at_last_status = ticks;
-        let status = serde_json::json!({
-            "tick": ticks,
-            "state": state,
-            "clock": self.config.run.clock.as_str(),
-            "ticks_per_sec": self.ticks_per_sec,
-            "waiting_for": self.missing(),
-            "attached": self.attached_list(),
-        });
-        self.link
-            .put(Topic::Status, status.to_string().into_bytes());
+        let status = Status {
+            tick: ticks,
+            state,
+            clock: self.config.run.clock.as_str().to_string(),
+            ticks_per_sec: self.ticks_per_sec,
+            waiting_for: self.missing(),
+            attached: self.attached_list(),
+        };
+        self.link.put(Topic::Status, to_json(&status).into_bytes());
     }
 }

@@ -4,6 +4,7 @@
 //! so.
 
 use arena_core::{derive_seed, SeedPurpose};
+use arena_protocol::control::ResetReply;
 use arena_records::{EpisodeEnd, EpisodeRow};
 
 /// The episodes of one run.
@@ -22,22 +23,6 @@ pub(super) struct Episodes {
     pub(super) first_tick: u64,
     /// The next episode's seed, when a reset was asked for at the current tick.
     pending: Option<u64>,
-}
-
-/// What `control/reset` answers: the episode that will start, its seed and its first tick,
-/// and the last tick of the episode it ends.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-pub(super) struct ResetReply {
-    /// Always true (an error is a Zenoh error reply).
-    pub(super) ok: bool,
-    /// The new episode's number.
-    pub(super) episode: u32,
-    /// Its world seed.
-    pub(super) seed: u64,
-    /// Its first tick (the tick after `last_tick`).
-    pub(super) first_tick: u64,
-    /// The last tick of the episode that ends: its answer is not applied.
-    pub(super) last_tick: u64,
 }
 
 impl Episodes {

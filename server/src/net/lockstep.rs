@@ -1,6 +1,7 @@
 //! The lockstep loop: tick n+1 starts when every robot has answered tick n, so a run's records do
 //! not depend on how fast anything is.
 
+use arena_protocol::control::RunState;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
@@ -29,7 +30,11 @@ impl Server {
                 }
                 let waited = self.clock.now().saturating_duration_since(wait_started);
                 if self.status_due() {
-                    self.publish_status(if self.paused { "paused" } else { "waiting" });
+                    self.publish_status(if self.paused {
+                        RunState::Paused
+                    } else {
+                        RunState::Waiting
+                    });
                 }
                 if waited.as_secs_f64() > self.config.run.agent_timeout_secs {
                     let missing = self.missing();

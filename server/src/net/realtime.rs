@@ -2,6 +2,7 @@
 //! each is due and counts late ones); a robot without a fresh command when its tick is due keeps
 //! its previous one, and the miss is counted.
 
+use arena_protocol::control::RunState;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
@@ -50,7 +51,11 @@ impl Server {
                     self.clock.restart();
                 }
                 if self.status_due() {
-                    self.publish_status(if self.paused { "paused" } else { "running" });
+                    self.publish_status(if self.paused {
+                        RunState::Paused
+                    } else {
+                        RunState::Running
+                    });
                 }
             }
             for (robot, command) in self.commands.iter().enumerate() {

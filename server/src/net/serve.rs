@@ -4,6 +4,7 @@
 //! and a [`TimeSource`] it is given ([`Server::new`]): [`listen`] gives it the Zenoh link and the
 //! system clock, the unit tests an in-memory link and a manual clock.
 
+use arena_protocol::control::RunState;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
@@ -169,13 +170,15 @@ impl Server {
         opts.config.validate()?;
         let world = World::new(opts.config.sim.clone()).context("cannot build the world")?;
         let clock = TickClock::for_run(&opts.config.run, time)?;
+        // The link first: an endpoint that cannot be bound (all interfaces, a port in use, a
+        // bad Zenoh configuration) is refused before any record is written.
+        let link = open_link(&opts)?;
         let records = Records::create(&opts.out_dir, &opts.config)?;
         let mcap = if opts.config.run.mcap {
             Some(McapRecorder::create(&opts.out_dir, &opts.config.sim)?)
         } else {
             None
         };
-        let link = open_link(&opts)?;
         let robot_count = opts.config.sim.robot_count;
         let truth_rate_hz = opts.config.run.truth_rate_hz;
         let episodes = Episodes::new(
@@ -237,7 +240,12 @@ impl Server {
         self.records.summary.superseded_publications = self.link.superseded();
         self.records.finish(status, error, wall_secs)?;
         mcap?;
-        self.publish_status(status.as_str());
+        self.publish_status(match status {
+            RunStatus::Completed => RunState::Completed,
+            RunStatus::Stopped => RunState::Stopped,
+            RunStatus::Failed => RunState::Failed,
+            RunStatus::Running => RunState::Running,
+        });
         let summary = self.records.summary.clone();
         let dir = self.records.dir().to_path_buf();
         let Server { link, .. } = self;
