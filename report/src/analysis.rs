@@ -1,9 +1,12 @@
 //! The numbers of the report, computed from the records: Table 1 per seed and over seeds, every
 //! variant against its baseline (paired differences over seeds with their confidence
-//! intervals, paired t and Wilcoxon signed-rank tests, Holm-corrected across the study's
-//! variants, and the smallest effect detectable at 80 % power), how often each Cr value
-//! occurred, the LSTM results, the stage timings, and what is missing. [`Report`] is also what
-//! `report.json` holds.
+//! intervals, the relative change with its interval, paired t, exact sign-flip and Wilcoxon
+//! signed-rank tests Holm-corrected within the study's family of primary comparisons (or of all
+//! comparisons when none is declared primary) and within the secondary ones, the unpaired Welch
+//! t-test beside them, the correlation the pairing achieved, and the smallest effect detectable
+//! at 80 % power), A/A checks, how often each Cr value occurred, the LSTM results (and which are
+//! no better than constant velocity), the stage timings, and what is missing. [`Report`] is
+//! also what `report.json` holds.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -15,7 +18,7 @@ use crate::records::{
     self, LstmOutcome, RobotTelemetry, RunStatus, RunSummary, Segment, StageRecord, StageStatus,
     StudyPlan, VariantPlan,
 };
-use crate::stats::{self, Estimate, TTest, Wilcoxon};
+use crate::stats::{self, BootstrapInterval, Estimate, Interval, SignFlip, TTest, Wilcoxon};
 
 /// Every run's `summary.json`, by (seed, test).
 pub type Summaries = BTreeMap<(u64, String), RunSummary>;
@@ -152,6 +155,13 @@ pub struct TestSummary {
     pub window_collisions: Option<Estimate>,
     /// Wall triggers of the run.
     pub wall_triggers: Option<Estimate>,
+    /// Robot-caused collisions (reflex triggers) of the whole run.
+    pub collisions: Option<Estimate>,
+    /// Every reflex trigger (robot- and wall-caused) of the whole run.
+    pub reflex_triggers: Option<Estimate>,
+    /// Mean agent-reported reward of the whole run (`None` for scripted policies: they report
+    /// none).
+    pub mean_reward: Option<Estimate>,
     /// Cr values over every seed, robot and tick: (value, share of the reports).
     pub cr_shares: Vec<(f64, f64)>,
     /// Cr reports over every seed, robot and tick.
@@ -179,13 +189,43 @@ pub struct TestReport {
     pub summary: Option<TestSummary>,
     /// The paper's published row.
     pub paper: Option<PaperRow>,
+    /// Its LSTMs against the constant-velocity predictor (variants with LSTM anticipation).
+    pub lstm_check: Option<LstmCheck>,
+}
+
+/// A variant's LSTMs (of its seeds, every robot) checked against the constant-velocity
+/// predictor on the same test rows: an LSTM whose test RMSE is not below the constant-velocity
+/// RMSE (`test_rmse_m ≥ baseline_rmse_m` in its outcome record) predicts nothing a constant
+/// velocity would not, and its Cr is no anticipation.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LstmCheck {
+    /// The LSTMs' directory within each seed (`lstm/<baseline>-<inputs>`).
+    pub group: String,
+    /// LSTMs with both RMSEs recorded.
+    pub checked: usize,
+    /// Those whose test RMSE is not below the constant-velocity RMSE.
+    pub not_better: Vec<LstmFlag>,
+}
+
+/// One LSTM no better than constant velocity.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LstmFlag {
+    /// Seed.
+    pub seed: u64,
+    /// Robot (0-based).
+    pub robot: usize,
+    /// Its test RMSE.
+    pub test_rmse_m: f64,
+    /// The constant-velocity predictor's RMSE on the same rows.
+    pub baseline_rmse_m: f64,
 }
 
 /// Outcome of a comparison against the baseline, on the window collisions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Verdict {
-    /// Significantly fewer collisions (Holm-adjusted paired t-test p < 0.05).
+    /// Significantly fewer collisions (Holm-adjusted p < 0.05: the paired t-test's for
+    /// [`Comparison::verdict`], the sign-flip test's for [`Comparison::verdict_exact`]).
     Reduction,
     /// No significant difference.
     NoSignificantDifference,
@@ -193,6 +233,41 @@ pub enum Verdict {
     Increase,
     /// Fewer than two paired seeds: no test possible.
     CannotTest,
+}
+
+/// Which ticks of a run a quantity counts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Span {
+    /// The late-run collision window: ticks from `window_start_tick` to the end of the run
+    /// (design §7.4).
+    Window,
+    /// The optimum segment of each run (design §7.3).
+    OptimumSegment,
+    /// Every tick of the run.
+    WholeRun,
+}
+
+/// The ticks a quantity of [`METRICS`] counts: the window for `window_collisions`, the whole
+/// run for the others (event totals of `summary.json`, the mean of every reported reward).
+pub fn metric_span(metric: &str) -> Span {
+    if metric == "window_collisions" {
+        Span::Window
+    } else {
+        Span::WholeRun
+    }
+}
+
+/// The family a comparison's p-values are Holm-adjusted in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Family {
+    /// A variant marked `primary` in the study: the family the study's conclusions rest on.
+    Primary,
+    /// Any other comparison of a study with primaries: Holm-adjusted within the secondaries.
+    Secondary,
+    /// No variant is marked primary: one family of every comparison.
+    All,
 }
 
 /// The quantities compared between a variant and its baseline, seed by seed.
@@ -222,6 +297,8 @@ pub struct MetricComparison {
     pub metric: String,
     /// What it is.
     pub label: String,
+    /// Which ticks of each run it counts.
+    pub span: Span,
     /// Seeds with both values.
     pub seeds: Vec<u64>,
     /// Baseline values per seed.
@@ -234,14 +311,34 @@ pub struct MetricComparison {
     pub variant_mean: Option<f64>,
     /// Mean paired difference (variant − baseline) with its 95 % CI.
     pub difference: Option<Estimate>,
-    /// mean(variant) / mean(baseline) − 1.
+    /// (mean(variant) − mean(baseline)) / |mean(baseline)|: the sign of the difference.
     pub relative_change: Option<f64>,
-    /// Paired t-test.
+    /// Fieller's 95 % confidence interval of [`MetricComparison::relative_change`] (paired:
+    /// with the covariance of the pairs; `None` when unbounded or with fewer than two pairs).
+    pub relative_change_ci95: Option<Interval>,
+    /// The paired percentile bootstrap 95 % interval of it
+    /// ([`stats::BOOTSTRAP_RESAMPLES`] resamples, seed [`stats::BOOTSTRAP_SEED`]), for reference.
+    pub relative_change_bootstrap: Option<BootstrapInterval>,
+    /// Pearson's correlation of the baseline and variant values over the paired seeds: what
+    /// the pairing achieved.
+    pub correlation: Option<f64>,
+    /// 1 − Var(differences) / (Var(baseline) + Var(variant)): the share of the variance the
+    /// pairing removed against an unpaired comparison of the same seeds.
+    pub variance_removed: Option<f64>,
+    /// Paired t-test (the primary analysis).
     pub paired: Option<TTest>,
+    /// Exact sign-flip permutation test of the paired differences (no normality assumed).
+    pub sign_flip: Option<SignFlip>,
     /// Wilcoxon signed-rank test of the differences.
     pub wilcoxon: Option<Wilcoxon>,
-    /// The paired t-test's p, Holm-adjusted across the study's comparisons of this quantity.
+    /// Welch's unpaired t-test of the two samples (what the comparison gives without pairing;
+    /// unadjusted).
+    pub welch: Option<TTest>,
+    /// The paired t-test's p, Holm-adjusted within the comparison's family
+    /// ([`Comparison::family`]) for this quantity.
     pub holm_t_p: Option<f64>,
+    /// The sign-flip p, Holm-adjusted likewise.
+    pub holm_sign_flip_p: Option<f64>,
     /// The Wilcoxon p, Holm-adjusted likewise.
     pub holm_wilcoxon_p: Option<f64>,
     /// The smallest true mean difference a two-sided paired t-test at α = 0.05 detects with 80 %
@@ -277,12 +374,29 @@ fn compare_metric(
     MetricComparison {
         metric: metric.into(),
         label: label.into(),
+        span: metric_span(metric),
         seeds,
         difference: stats::estimate(&diffs),
         relative_change: ma.zip(mb).and_then(|(x, y)| stats::relative_change(x, y)),
+        relative_change_ci95: stats::fieller_change(&a, &b, ALPHA),
+        relative_change_bootstrap: stats::bootstrap_change(
+            &a,
+            &b,
+            ALPHA,
+            stats::BOOTSTRAP_RESAMPLES,
+            stats::BOOTSTRAP_SEED,
+        ),
+        correlation: stats::correlation(&a, &b),
+        variance_removed: stats::variance_removed(&a, &b),
         paired: stats::paired_t_test(&a, &b),
+        // From two pairs, as the t-test (one pair tests nothing, and would count in Holm's m).
+        sign_flip: (diffs.len() >= 2)
+            .then(|| stats::sign_flip_test(&diffs))
+            .flatten(),
         wilcoxon: stats::wilcoxon_signed_rank(&diffs),
+        welch: stats::welch_t_test(&a, &b),
         holm_t_p: None,
+        holm_sign_flip_p: None,
         holm_wilcoxon_p: None,
         mde80: stats::sample_std(&diffs)
             .and_then(|sd| stats::paired_mde(sd, diffs.len(), ALPHA, POWER)),
@@ -305,8 +419,18 @@ pub struct Comparison {
     pub baseline: String,
     /// Whether the variant has the baseline's draws (`VariantPlan::draws`): then the runs of a
     /// seed share their spawn poses, the world's noise and the agents' seeds (common random
-    /// numbers) and the pairing by seed is real; else it is by seed index only.
+    /// numbers) and the pairing by seed is real; else it is by seed index only. What the
+    /// pairing removed is measured: [`MetricComparison::correlation`].
     pub common_draws: bool,
+    /// The Holm family of its p-values.
+    pub family: Family,
+    /// The variant runs a scripted policy (`avoid`, `orca`, …; no learning, no LSTM, no Cr).
+    pub scripted: bool,
+    /// An A/A check: the variant is its baseline's configuration (policy, agents, turn rate,
+    /// anticipation, agent options, world) with other draws, so only its random numbers
+    /// differ; its difference is what chance alone gives and its test checks the false-positive
+    /// rate.
+    pub aa_check: bool,
     /// Per-seed relative change of the window collisions, in the order of
     /// [`Comparison::window`]'s seeds (None where the baseline had none).
     pub relative_change: Vec<Option<f64>>,
@@ -318,8 +442,12 @@ pub struct Comparison {
     pub metrics: Vec<MetricComparison>,
     /// The paper's relative change of this configuration's row against test 1.
     pub paper_relative_change: Option<f64>,
-    /// The verdict on the window collisions, from the Holm-adjusted paired t-test.
+    /// The verdict on the window collisions, from the Holm-adjusted paired t-test (the primary
+    /// analysis).
     pub verdict: Verdict,
+    /// The verdict on the window collisions from the Holm-adjusted exact sign-flip test (the
+    /// same without assuming normal differences).
+    pub verdict_exact: Verdict,
 }
 
 impl Comparison {
@@ -348,6 +476,58 @@ pub struct LstmRobot {
     pub final_val_loss: Option<f64>,
     /// Last validation RMSE.
     pub final_val_rmse_m: Option<f64>,
+    /// Whether its test RMSE is not below the constant-velocity predictor's
+    /// (`test_rmse_m ≥ baseline_rmse_m`); `None` without both.
+    pub not_better_than_constant_velocity: Option<bool>,
+}
+
+/// One Holm family of the study's comparisons, and what an exact test can reach in it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct FamilyDesign {
+    /// Which family.
+    pub family: Family,
+    /// Its comparisons (the variants' names).
+    pub comparisons: Vec<String>,
+    /// Those with a test of the window collisions (two paired seeds at least): the m of Holm's
+    /// correction there.
+    pub tested: usize,
+    /// The fewest paired seeds among them (window collisions).
+    pub min_pairs: Option<usize>,
+    /// The most paired seeds among them.
+    pub max_pairs: Option<usize>,
+    /// The smallest p-value the exact sign-flip test can give in the family, whatever the
+    /// data: 2/2ⁿ with the most pairs n ([`stats::sign_flip_min_p`]).
+    pub smallest_exact_p: Option<f64>,
+    /// m times that: the smallest Holm-adjusted exact p-value the family allows.
+    pub smallest_holm_exact_p: Option<f64>,
+    /// Whether an exact test can pass Holm's correction at α = 0.05 in this family at all.
+    pub exact_can_reject: Option<bool>,
+}
+
+/// The design of the study's comparisons, as measured.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Design {
+    /// Whether any variant is marked primary (else one family of every comparison).
+    pub primaries_declared: bool,
+    /// The Holm families: primary and secondary, or the one of all comparisons.
+    pub families: Vec<FamilyDesign>,
+    /// The analysis the verdicts come from.
+    pub primary_analysis: String,
+    /// The tests reported beside it.
+    pub other_tests: String,
+    /// How the interval of each relative change is computed.
+    pub change_interval: String,
+    /// Comparisons with their baseline's draws (common random numbers).
+    pub common_draws: Vec<String>,
+    /// Comparisons with other draws (paired by seed index only).
+    pub other_draws: Vec<String>,
+    /// The A/A checks among them (variants).
+    pub aa_checks: Vec<String>,
+    /// Mean over the common-draws comparisons of the correlation between a seed's baseline and
+    /// variant window collisions.
+    pub mean_window_correlation: Option<f64>,
+    /// Mean over them of the share of the variance the pairing removed (window collisions).
+    pub mean_window_variance_removed: Option<f64>,
 }
 
 /// Sum of a stage's wall times over seeds.
@@ -392,6 +572,8 @@ pub struct Report {
     pub tests: Vec<TestReport>,
     /// Every variant with a baseline against it.
     pub comparisons: Vec<Comparison>,
+    /// The design of the comparisons: families, what is exact, what the pairing achieved.
+    pub design: Design,
     /// LSTM per seed and robot.
     pub lstm: Vec<LstmRobot>,
     /// `stages.json`.
@@ -562,6 +744,9 @@ fn summarize(seeds: &[SeedResult], summaries: &[&RunSummary], robots: usize) -> 
         segment_collisions: estimate_of(seeds, |s| s.segment_collisions.map(|c| c as f64)),
         window_collisions: estimate_of(seeds, |s| s.window_collisions.map(|c| c as f64)),
         wall_triggers: estimate_of(seeds, |s| Some(s.wall_triggers as f64)),
+        collisions: estimate_of(seeds, |s| Some(s.collisions as f64)),
+        reflex_triggers: estimate_of(seeds, |s| Some(s.reflex_triggers as f64)),
+        mean_reward: estimate_of(seeds, |s| s.mean_reward),
         contacts: estimate_of(seeds, |s| Some(s.contacts as f64)),
         ticks_per_sec: estimate_of(seeds, |s| Some(s.ticks_per_sec)),
         self_id_accuracy,
@@ -592,43 +777,182 @@ pub fn compare(baseline: &TestReport, test: &TestReport) -> Comparison {
         test: test.spec.name.clone(),
         baseline: baseline.spec.name.clone(),
         common_draws: baseline.spec.draws == test.spec.draws,
+        family: if test.spec.primary {
+            Family::Primary
+        } else {
+            Family::Secondary
+        },
+        scripted: test.spec.policy != "dqn",
+        aa_check: is_aa_check(&baseline.spec, &test.spec),
         welch: stats::welch_t_test(a, b),
         relative_change,
         mean_relative_change: stats::mean(&defined),
         paper_relative_change,
         verdict: Verdict::CannotTest,
+        verdict_exact: Verdict::CannotTest,
         metrics,
     }
 }
 
-/// Holm's adjustment of every quantity's p-values across `comparisons` (the study's family of
-/// variants), and the verdicts from the adjusted paired t-test of the window collisions.
+/// Whether `variant` is an A/A check of `baseline`: the same configuration (policy, agents'
+/// language, turn rate, anticipation, agent options, world, LSTM inputs) with other draws, so
+/// that the two differ only by their random numbers.
+pub fn is_aa_check(baseline: &VariantPlan, variant: &VariantPlan) -> bool {
+    variant.draws != baseline.draws
+        && variant.policy == baseline.policy
+        && variant.agents == baseline.agents
+        && variant.turn_radps == baseline.turn_radps
+        && variant.anticipation == baseline.anticipation
+        && variant.agent_options == baseline.agent_options
+        && variant.world == baseline.world
+        && variant.lstm_inputs == baseline.lstm_inputs
+}
+
+/// Holm's adjustment of one p-value per comparison (`p` of quantity `m`) within the
+/// comparisons `members`, in their order.
+fn holm_within(
+    comparisons: &[Comparison],
+    members: &[usize],
+    m: usize,
+    p: impl Fn(&MetricComparison) -> Option<f64>,
+) -> Vec<Option<f64>> {
+    let raw: Vec<Option<f64>> = members
+        .iter()
+        .map(|&i| p(&comparisons[i].metrics[m]))
+        .collect();
+    stats::holm(&raw)
+}
+
+/// A verdict from a mean difference and its Holm-adjusted p-value.
+fn verdict_of(mean_difference: Option<f64>, holm_p: Option<f64>) -> Verdict {
+    match (mean_difference, holm_p) {
+        (Some(d), Some(p)) if p < ALPHA && d < 0.0 => Verdict::Reduction,
+        (Some(_), Some(p)) if p < ALPHA => Verdict::Increase,
+        (Some(_), Some(_)) => Verdict::NoSignificantDifference,
+        _ => Verdict::CannotTest,
+    }
+}
+
+/// Holm's adjustment of every quantity's p-values (paired t, sign-flip, Wilcoxon) within each
+/// family of `comparisons`: the primaries (variants marked `primary`) and the secondaries
+/// (the others) separately, or, when no comparison is primary, one family of them all (their
+/// [`Comparison::family`] becomes [`Family::All`]). Then the verdicts on the window collisions:
+/// from the adjusted paired t-test ([`Comparison::verdict`]) and the adjusted sign-flip test
+/// ([`Comparison::verdict_exact`]).
 pub fn adjust(comparisons: &mut [Comparison]) {
-    for m in 0..METRICS.len() {
-        let t: Vec<Option<f64>> = comparisons
-            .iter()
-            .map(|c| c.metrics[m].paired.as_ref().map(|t| t.p))
+    if !comparisons.iter().any(|c| c.family == Family::Primary) {
+        for c in comparisons.iter_mut() {
+            c.family = Family::All;
+        }
+    }
+    for family in [Family::Primary, Family::Secondary, Family::All] {
+        let members: Vec<usize> = (0..comparisons.len())
+            .filter(|&i| comparisons[i].family == family)
             .collect();
-        let w: Vec<Option<f64>> = comparisons
-            .iter()
-            .map(|c| c.metrics[m].wilcoxon.as_ref().map(|w| w.p_two_sided))
-            .collect();
-        for (c, (ht, hw)) in comparisons
-            .iter_mut()
-            .zip(stats::holm(&t).into_iter().zip(stats::holm(&w)))
-        {
-            c.metrics[m].holm_t_p = ht;
-            c.metrics[m].holm_wilcoxon_p = hw;
+        for m in 0..METRICS.len() {
+            let t = holm_within(comparisons, &members, m, |x| x.paired.as_ref().map(|t| t.p));
+            let f = holm_within(comparisons, &members, m, |x| {
+                x.sign_flip.as_ref().map(|s| s.p_two_sided)
+            });
+            let w = holm_within(comparisons, &members, m, |x| {
+                x.wilcoxon.as_ref().map(|w| w.p_two_sided)
+            });
+            for (k, &i) in members.iter().enumerate() {
+                let x = &mut comparisons[i].metrics[m];
+                x.holm_t_p = t[k];
+                x.holm_sign_flip_p = f[k];
+                x.holm_wilcoxon_p = w[k];
+            }
         }
     }
     for c in comparisons.iter_mut() {
         let window = c.window();
-        c.verdict = match (&window.paired, window.holm_t_p) {
-            (Some(t), Some(p)) if p < ALPHA && t.mean_difference < 0.0 => Verdict::Reduction,
-            (Some(_), Some(p)) if p < ALPHA => Verdict::Increase,
-            (Some(_), Some(_)) => Verdict::NoSignificantDifference,
-            _ => Verdict::CannotTest,
-        };
+        let verdict = verdict_of(
+            window.paired.as_ref().map(|t| t.mean_difference),
+            window.holm_t_p,
+        );
+        let exact = verdict_of(
+            window.sign_flip.as_ref().map(|s| s.mean_difference),
+            window.holm_sign_flip_p,
+        );
+        (c.verdict, c.verdict_exact) = (verdict, exact);
+    }
+}
+
+/// The design of `comparisons` (after [`adjust`]): their families and what an exact test can
+/// reach in each, the analyses, what the pairing achieved, the A/A checks.
+pub fn design(comparisons: &[Comparison]) -> Design {
+    let primaries_declared = comparisons.iter().any(|c| c.family == Family::Primary);
+    let families = [Family::Primary, Family::Secondary, Family::All]
+        .into_iter()
+        .filter_map(|family| {
+            let members: Vec<&Comparison> =
+                comparisons.iter().filter(|c| c.family == family).collect();
+            if members.is_empty() {
+                return None;
+            }
+            let tested: Vec<usize> = members
+                .iter()
+                .filter(|c| c.window().paired.is_some())
+                .map(|c| c.window().seeds.len())
+                .collect();
+            let (min_pairs, max_pairs) =
+                (tested.iter().min().copied(), tested.iter().max().copied());
+            let smallest_exact_p = max_pairs.map(stats::sign_flip_min_p);
+            let smallest_holm_exact_p =
+                smallest_exact_p.map(|p| (p * tested.len() as f64).min(1.0));
+            Some(FamilyDesign {
+                family,
+                comparisons: members.iter().map(|c| c.test.clone()).collect(),
+                tested: tested.len(),
+                min_pairs,
+                max_pairs,
+                smallest_exact_p,
+                smallest_holm_exact_p,
+                exact_can_reject: smallest_holm_exact_p.map(|p| p < ALPHA),
+            })
+        })
+        .collect();
+    let names = |keep: &dyn Fn(&Comparison) -> bool| -> Vec<String> {
+        comparisons
+            .iter()
+            .filter(|c| keep(c))
+            .map(|c| c.test.clone())
+            .collect()
+    };
+    let common: Vec<&MetricComparison> = comparisons
+        .iter()
+        .filter(|c| c.common_draws)
+        .map(Comparison::window)
+        .collect();
+    let mean_of = |f: fn(&MetricComparison) -> Option<f64>| {
+        stats::mean(&common.iter().filter_map(|m| f(m)).collect::<Vec<_>>())
+    };
+    Design {
+        primaries_declared,
+        families,
+        primary_analysis: "paired t-test of the per-seed differences (variant − baseline), \
+         two-sided, Holm-adjusted within its family"
+            .into(),
+        other_tests: format!(
+            "exact sign-flip permutation test of the same differences (all 2^n sign \
+             assignments up to n = {} pairs, else {} seeded Monte Carlo draws), Wilcoxon \
+             signed-rank test, both Holm-adjusted likewise; Welch's unpaired t-test, unadjusted",
+            stats::SIGN_FLIP_EXACT_MAX_N,
+            stats::SIGN_FLIP_DRAWS
+        ),
+        change_interval: format!(
+            "Fieller's 95 % interval for the ratio of the paired means (with their covariance), \
+             as a change (variant − baseline)/|baseline|; a paired percentile bootstrap ({} \
+             resamples, seed {:#x}) in report.json for reference",
+            stats::BOOTSTRAP_RESAMPLES,
+            stats::BOOTSTRAP_SEED
+        ),
+        common_draws: names(&|c| c.common_draws),
+        other_draws: names(&|c| !c.common_draws),
+        aa_checks: names(&|c| c.aa_check),
+        mean_window_correlation: mean_of(|m| m.correlation),
+        mean_window_variance_removed: mean_of(|m| m.variance_removed),
     }
 }
 
@@ -749,6 +1073,7 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
             seeds: results,
             incomplete,
             summary,
+            lstm_check: None,
         });
     }
 
@@ -794,6 +1119,7 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
         })
         .collect();
     adjust(&mut comparisons);
+    let design = design(&comparisons);
 
     // LSTM: every (baseline, inputs) the variants use, per seed and robot.
     let mut groups: Vec<(String, Vec<u64>)> = Vec::new();
@@ -845,15 +1171,50 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
                         group: group.clone(),
                         seed,
                         robot,
-                        result,
                         epochs: losses.len(),
                         final_train_loss: last.map(|l| l.train_loss),
                         final_val_loss: last.and_then(|l| l.val_loss),
                         final_val_rmse_m: last.and_then(|l| l.val_rmse_m),
+                        not_better_than_constant_velocity: result
+                            .as_ref()
+                            .and_then(|r| Some(r.test_rmse_m? >= r.baseline_rmse_m?)),
+                        result,
                     });
                 }
             }
         }
+    }
+
+    // Each LSTM variant's LSTMs against constant velocity.
+    for t in tests.iter_mut() {
+        let Some(group) = t.spec.lstm_dir() else {
+            continue;
+        };
+        let mine: Vec<&LstmRobot> = lstm
+            .iter()
+            .filter(|l| l.group == group && t.spec.seeds.contains(&l.seed))
+            .collect();
+        let rmse = |l: &LstmRobot| {
+            let r = l.result.as_ref()?;
+            Some((r.test_rmse_m?, r.baseline_rmse_m?))
+        };
+        t.lstm_check = Some(LstmCheck {
+            checked: mine.iter().filter(|l| rmse(l).is_some()).count(),
+            not_better: mine
+                .iter()
+                .filter(|l| l.not_better_than_constant_velocity == Some(true))
+                .filter_map(|l| {
+                    let (test, cv) = rmse(l)?;
+                    Some(LstmFlag {
+                        seed: l.seed,
+                        robot: l.robot,
+                        test_rmse_m: test,
+                        baseline_rmse_m: cv,
+                    })
+                })
+                .collect(),
+            group,
+        });
     }
 
     // Stages.
@@ -904,6 +1265,7 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
         robots,
         tests,
         comparisons,
+        design,
         lstm,
         stages,
         stage_totals,

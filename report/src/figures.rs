@@ -620,6 +620,175 @@ where
     Ok(())
 }
 
+/// What a point of the trade-off figure is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TradeoffKind {
+    /// The baseline the others are compared with (black square).
+    Baseline,
+    /// A scripted policy (grey triangle).
+    Scripted,
+    /// An A/A check: the baseline with other draws (hollow black circle).
+    AaCheck,
+    /// A variant (coloured dot).
+    Variant,
+}
+
+/// A mean over seeds and the half-width of its 95 % confidence interval (none with one seed).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MeanCi {
+    /// Mean.
+    pub mean: f64,
+    /// Half-width of the 95 % CI.
+    pub ci95: Option<f64>,
+}
+
+impl MeanCi {
+    fn span(&self) -> (f64, f64) {
+        let c = self.ci95.filter(|c| c.is_finite()).unwrap_or(0.0).abs();
+        (self.mean - c, self.mean + c)
+    }
+}
+
+/// One variant in the trade-off figure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TradeoffPoint {
+    /// Its name (drawn beside it).
+    pub name: String,
+    /// What it is.
+    pub kind: TradeoffKind,
+    /// Robot-caused collisions in the window (y of both panels).
+    pub collisions: MeanCi,
+    /// Wall-caused reflex triggers (x of the left panel).
+    pub wall: MeanCi,
+    /// All reflex triggers (x of the right panel).
+    pub reflex: MeanCi,
+}
+
+const SCRIPTED_COLOR: RGBColor = RGBColor(110, 110, 110);
+
+/// The x value of a trade-off panel.
+type Axis = dyn Fn(&TradeoffPoint) -> MeanCi;
+
+/// The trade-off figure: two panels side by side, window collisions (y) against wall triggers
+/// (left) and against all reflex triggers (right), every point with its 95 % CI as error bars
+/// on both axes and its name beside it. The baseline is a black square, scripted policies grey
+/// triangles, A/A checks hollow black circles, the variants dots in the robot colours in turn.
+/// Points with a non-finite mean are left out.
+pub fn tradeoff_figure(path: &Path, title: &str, points: &[TradeoffPoint]) -> Result<()> {
+    register_font()?;
+    let points: Vec<&TradeoffPoint> = points
+        .iter()
+        .filter(|p| {
+            [p.collisions.mean, p.wall.mean, p.reflex.mean]
+                .iter()
+                .all(|v| v.is_finite())
+        })
+        .collect();
+    let root = BitMapBackend::new(path, (1400, 620)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let root = root.titled(title, (FAMILY, 20)).map_err(err)?;
+    let areas = root.split_evenly((1, 2));
+    let range = |f: &dyn Fn(&TradeoffPoint) -> MeanCi| {
+        let (lo, hi) = points
+            .iter()
+            .map(|p| f(p).span())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (l, h)| {
+                (a.min(l), b.max(h))
+            });
+        if !lo.is_finite() {
+            return 0.0..1.0;
+        }
+        let pad = ((hi - lo) * 0.1)
+            .max(hi.abs().max(lo.abs()) * 0.05)
+            .max(0.5);
+        (lo - pad).max(0.0)..hi + pad
+    };
+    let y_range = range(&|p| p.collisions);
+    let panels: [(&str, &Axis); 2] = [
+        ("wall-caused reflex triggers, whole run", &|p| p.wall),
+        ("all reflex triggers (robot + wall), whole run", &|p| {
+            p.reflex
+        }),
+    ];
+    for ((x_desc, x_of), area) in panels.into_iter().zip(areas) {
+        let mut chart = ChartBuilder::on(&area)
+            .margin(14)
+            .x_label_area_size(45)
+            .y_label_area_size(70)
+            .build_cartesian_2d(range(x_of), y_range.clone())
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc(x_desc)
+            .y_desc("robot-caused collisions, window")
+            .x_label_formatter(&|x| number_label(*x))
+            .y_label_formatter(&|y| number_label(*y))
+            .label_style((FAMILY, 14))
+            .axis_desc_style((FAMILY, 15))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(err)?;
+        let mut variant = 0;
+        for p in &points {
+            let (x, y) = (x_of(p), p.collisions);
+            let color = match p.kind {
+                TradeoffKind::Baseline | TradeoffKind::AaCheck => BLACK,
+                TradeoffKind::Scripted => SCRIPTED_COLOR,
+                TradeoffKind::Variant => {
+                    variant += 1;
+                    robot_color(variant - 1)
+                }
+            };
+            let bar = color.mix(0.8).stroke_width(1);
+            let ((x_lo, x_hi), (y_lo, y_hi)) = (x.span(), y.span());
+            chart
+                .draw_series(std::iter::once(ErrorBar::new_vertical(
+                    x.mean, y_lo, y.mean, y_hi, bar, 8,
+                )))
+                .map_err(err)?;
+            chart
+                .draw_series(std::iter::once(ErrorBar::new_horizontal(
+                    y.mean, x_lo, x.mean, x_hi, bar, 8,
+                )))
+                .map_err(err)?;
+            let at = (x.mean, y.mean);
+            match p.kind {
+                TradeoffKind::Baseline => {
+                    chart
+                        .draw_series(std::iter::once(
+                            EmptyElement::at(at)
+                                + Rectangle::new([(-6, -6), (6, 6)], color.filled()),
+                        ))
+                        .map_err(err)?;
+                }
+                TradeoffKind::Scripted => {
+                    chart
+                        .draw_series(std::iter::once(TriangleMarker::new(at, 8, color.filled())))
+                        .map_err(err)?;
+                }
+                TradeoffKind::AaCheck => {
+                    chart
+                        .draw_series(std::iter::once(Circle::new(at, 6, color.stroke_width(2))))
+                        .map_err(err)?;
+                }
+                TradeoffKind::Variant => {
+                    chart
+                        .draw_series(std::iter::once(Circle::new(at, 5, color.filled())))
+                        .map_err(err)?;
+                }
+            }
+            chart
+                .draw_series(std::iter::once(
+                    EmptyElement::at(at)
+                        + Text::new(p.name.clone(), (7, -16), (FAMILY, 13).into_font()),
+                ))
+                .map_err(err)?;
+        }
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -725,6 +894,43 @@ mod tests {
                 assert!(count(blue) > 50, "the second series is drawn");
             }
         }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn tradeoff_figure_writes_png() {
+        let dir =
+            std::env::temp_dir().join(format!("arena-report-tradeoff-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let v = |mean: f64, ci: Option<f64>| MeanCi { mean, ci95: ci };
+        let point = |name: &str, kind, c: f64, wall: f64| TradeoffPoint {
+            name: name.into(),
+            kind,
+            collisions: v(c, Some(c * 0.1)),
+            wall: v(wall, Some(20.0)),
+            reflex: v(c + wall, None),
+        };
+        let points = vec![
+            point("baseline", TradeoffKind::Baseline, 350.0, 2440.0),
+            point("sqe_k1", TradeoffKind::Variant, 281.0, 2628.0),
+            point("sqe_k10", TradeoffKind::Variant, 205.0, 4167.0),
+            point("avoid", TradeoffKind::Scripted, 90.0, 800.0),
+            point("aa", TradeoffKind::AaCheck, 340.0, 2450.0),
+            point("broken", TradeoffKind::Variant, f64::NAN, 1.0),
+        ];
+        let path = dir.join("tradeoff.png");
+        tradeoff_figure(&path, "trade-off", &points).unwrap();
+        let (w, h, pixels) = decode_png(&path);
+        assert_eq!((w, h), (1400, 620));
+        let count = |c: RGBColor| pixels.iter().filter(|p| **p == [c.0, c.1, c.2]).count();
+        assert!(count(WHITE) > pixels.len() / 2);
+        // The first two variants in the robot colours, the scripted one in grey, the baseline
+        // and the A/A check in black.
+        assert!(count(robot_color(0)) > 50 && count(robot_color(1)) > 50);
+        assert!(count(SCRIPTED_COLOR) > 50);
+        assert!(count(BLACK) > 100);
+        // Nothing to draw is still a figure.
+        tradeoff_figure(&dir.join("empty.png"), "empty", &[]).unwrap();
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

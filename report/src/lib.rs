@@ -8,17 +8,27 @@
 //! and writes:
 //!
 //! - `DIR/report.md`: Table 1 (mean ± 95 % confidence interval over seeds beside the paper's
-//!   numbers, each seed in an appendix), every variant against its baseline (paired
-//!   differences with CIs, paired t and Wilcoxon signed-rank tests, Holm-corrected, the
-//!   smallest effect detectable at 80 % power), how often each Cr value occurred, the figures,
-//!   the LSTM results, ground-truth extras, stage wall times, the configuration, the versions
-//!   and every open choice;
+//!   numbers, each seed in an appendix), the design of the comparisons (what is paired and what
+//!   the pairing achieved, the Holm families of primary and secondary comparisons, what is
+//!   exact), every variant against its baseline (paired differences with CIs, the change with
+//!   Fieller's interval, paired t, exact sign-flip and Wilcoxon signed-rank tests
+//!   Holm-corrected, Welch's unpaired t-test, the smallest effect detectable at 80 % power),
+//!   A/A checks, how often each Cr value occurred, the figures, the LSTM results (flagging those
+//!   no better than constant velocity), ground-truth extras, stage wall times, the
+//!   configuration, the versions and every open choice; every table says which ticks its
+//!   columns count (the late-run window, the optimum segment or the whole run);
 //! - `DIR/report.json`: the same numbers ([`Report`]);
 //! - `DIR/figures/*.png`: the paper's Figures 5 (reward rolling mean and collisions per
-//!   segment, one per variant), 6 (LSTM losses) and 7 (trajectories), for the first seed, and
-//!   a dose–response figure (window collisions against k) when variants differ only in k.
+//!   segment, one per variant), 6 (LSTM losses) and 7 (trajectories), for the first seed, a
+//!   dose–response figure (window collisions against k) when variants differ only in k, and a
+//!   trade-off figure per baseline (window collisions against wall triggers and against all
+//!   reflex triggers, every variant with 95 % intervals over seeds) in a study's report (not
+//!   in `arena paper`'s).
 //!
-//! Missing or unfinished runs and stages never stop the report: they are listed in it.
+//! Missing or unfinished runs and stages never stop the report: they are listed in it. But a
+//! complete report (its `report.json` lists nothing missing) is never replaced by an incomplete
+//! one: [`write_report`] then refuses and says why (e.g. a checked-in report whose run records
+//! are not on disk).
 
 #![warn(missing_docs)]
 
@@ -56,8 +66,10 @@ pub struct ReportOutput {
 /// Builds the report of the `arena paper` directory `dir` from its records: writes
 /// `dir/report.md`, `dir/report.json` and `dir/figures/*.png` and returns their paths.
 ///
-/// Fails only if `dir` does not exist, a record present on disk cannot be parsed, or a file
-/// cannot be written; missing runs or stages are reported in the report itself.
+/// Fails if `dir` does not exist, a record present on disk cannot be parsed, or a file cannot
+/// be written; missing runs or stages are reported in the report itself. Also fails, writing
+/// nothing, when `dir/report.json` is a complete report (nothing missing) and the records on
+/// disk would give one with missing items ([`refuse_poorer_report`]).
 pub fn write_report(dir: &Path) -> Result<ReportOutput> {
     anyhow::ensure!(
         dir.is_dir(),
@@ -65,10 +77,14 @@ pub fn write_report(dir: &Path) -> Result<ReportOutput> {
         dir.display()
     );
     let (mut report, summaries) = analysis::analyze(dir)?;
+    // Before any figure is drawn over the complete report's ones.
+    refuse_poorer_report(dir, &report)?;
     let figures_dir = dir.join("figures");
     fs::create_dir_all(&figures_dir)
         .with_context(|| format!("cannot create {}", figures_dir.display()))?;
     let figures = draw_figures(dir, &figures_dir, &mut report, &summaries)?;
+    // A figure that could not be drawn is missing too (the figures drawn are the same data's).
+    refuse_poorer_report(dir, &report)?;
 
     let markdown = dir.join("report.md");
     fs::write(&markdown, markdown::render(&report, dir))
@@ -82,6 +98,52 @@ pub fn write_report(dir: &Path) -> Result<ReportOutput> {
         figures,
         report,
     })
+}
+
+/// Refuses to replace a complete report with a poorer one: an error when `dir/report.json`
+/// exists, is a report, and lists nothing missing, while `new` lists missing items. (A
+/// `report.json` that cannot be read as one, or that is itself incomplete, is replaced.) The
+/// error says what is missing and how to write the report anyway.
+pub fn refuse_poorer_report(dir: &Path, new: &Report) -> Result<()> {
+    if new.missing.is_empty() {
+        return Ok(());
+    }
+    let path = dir.join("report.json");
+    let Ok(text) = fs::read_to_string(&path) else {
+        return Ok(());
+    };
+    let Ok(old) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return Ok(());
+    };
+    let complete = old
+        .get("missing")
+        .and_then(serde_json::Value::as_array)
+        .is_some_and(Vec::is_empty)
+        && old.get("comparisons").is_some();
+    if !complete {
+        return Ok(());
+    }
+    let written = old
+        .get("generated_at")
+        .and_then(serde_json::Value::as_str)
+        .unwrap_or("at an unknown time");
+    let first: Vec<&str> = new.missing.iter().take(3).map(String::as_str).collect();
+    anyhow::bail!(
+        "not replacing {} (a complete report, written {written}, nothing missing) with an \
+         incomplete one: the records on disk now give {} item(s) missing or unfinished ({}{}). \
+         Its run records are probably not on disk (a checked-in report keeps only the report); \
+         nothing was written. Restore the records, or move {} and report.md away to write the \
+         incomplete report.",
+        path.display(),
+        new.missing.len(),
+        first.join("; "),
+        if new.missing.len() > first.len() {
+            "; …"
+        } else {
+            ""
+        },
+        path.display()
+    )
 }
 
 /// The rewards of a run for Figure 5: the agents' (telemetry) if any, else the ground truth's
@@ -263,6 +325,7 @@ fn draw_figures(
         key.name.clear();
         key.seeds.clear();
         key.paper_row = None;
+        key.primary = false;
         let point = figures::DosePoint {
             x: k,
             mean: window.mean,
@@ -322,6 +385,41 @@ fn draw_figures(
         add(report, path, caption);
     }
 
+    // The trade-off of each baseline's variants: window collisions against wall triggers and
+    // against all reflex triggers. A study's figure: `arena paper`'s report keeps to the
+    // paper's figures (and the dose–response, which its four tests never draw).
+    let tradeoffs = if report.config.name == "paper" {
+        Vec::new()
+    } else {
+        tradeoff_points(report)
+    };
+    for (base, points) in tradeoffs {
+        let path = figures_dir.join(format!("tradeoff_{base}.png"));
+        figures::tradeoff_figure(
+            &path,
+            &format!("Trade-off against {base}: robot-caused collisions (window) and reflex stops (whole run)"),
+            &points,
+        )
+        .with_context(|| format!("cannot draw {}", path.display()))?;
+        let caption = format!(
+            "Trade-off against {base}: robot-caused collisions in the window ({window}, y) \
+             against wall-caused reflex triggers (left) and all reflex triggers, robot- and \
+             wall-caused (right), both over the whole run; mean ± 95 % CI over seeds \
+             (Student's t) on both axes. Black square: {base}; grey triangles: scripted \
+             policies; hollow circle: A/A check (the baseline with other draws); coloured dots: \
+             the variants. Lower is better on both axes: a variant that trades collisions for \
+             wall triggers moves up-left or down-right of {base}, not towards the origin.",
+            window = report
+                .tests
+                .iter()
+                .flat_map(|t| &t.seeds)
+                .next()
+                .map(|s| analysis::segment_label(s.window_start_tick, s.window_end_tick))
+                .unwrap_or_else(|| "late run".into()),
+        );
+        add(report, path, caption);
+    }
+
     // Figure 6: LSTM losses of the first seed that has them.
     if let Some(group) = tests.iter().find_map(|t| t.lstm_dir()) {
         let mut drawn = false;
@@ -359,8 +457,11 @@ fn draw_figures(
     Ok(written)
 }
 
-/// "no anticipation" or "lstm anticipation, metric manhattan, k 3".
+/// "no anticipation", "lstm anticipation, metric manhattan, k 3", or "scripted policy avoid".
 pub fn describe(spec: &records::VariantPlan) -> String {
+    if spec.policy != "dqn" {
+        return format!("scripted policy {}", spec.policy);
+    }
     if !spec.has_anticipation() {
         return "no anticipation".into();
     }
@@ -378,4 +479,65 @@ fn options_text(spec: &records::VariantPlan) -> Option<String> {
         .map(|(k, v)| format!("{} {}", k.replace('_', " "), v.replace('_', " ")))
         .collect();
     (!options.is_empty()).then(|| options.join(", "))
+}
+
+/// The points of the trade-off figures, per baseline with comparisons (in the order of the
+/// study): the baseline, every variant compared with it (scripted ones and A/A checks marked),
+/// and the scripted rows without a baseline that run its turn rate and world. Variants without
+/// a completed run are left out.
+fn tradeoff_points(report: &Report) -> Vec<(String, Vec<figures::TradeoffPoint>)> {
+    let value = |e: &Option<crate::stats::Estimate>| {
+        e.as_ref().map(|e| figures::MeanCi {
+            mean: e.mean,
+            ci95: e.ci95,
+        })
+    };
+    let point = |t: &analysis::TestReport, kind| {
+        let s = t.summary.as_ref()?;
+        Some(figures::TradeoffPoint {
+            name: t.spec.name.clone(),
+            kind,
+            collisions: value(&s.window_collisions)?,
+            wall: value(&s.wall_triggers)?,
+            reflex: value(&s.reflex_triggers)?,
+        })
+    };
+    let mut out = Vec::new();
+    for base in &report.tests {
+        let compared: Vec<&analysis::Comparison> = report
+            .comparisons
+            .iter()
+            .filter(|c| c.baseline == base.spec.name)
+            .collect();
+        if compared.is_empty() {
+            continue;
+        }
+        let mut points: Vec<figures::TradeoffPoint> = point(base, figures::TradeoffKind::Baseline)
+            .into_iter()
+            .collect();
+        for t in &report.tests {
+            let kind = if let Some(c) = compared.iter().find(|c| c.test == t.spec.name) {
+                if c.scripted {
+                    figures::TradeoffKind::Scripted
+                } else if c.aa_check {
+                    figures::TradeoffKind::AaCheck
+                } else {
+                    figures::TradeoffKind::Variant
+                }
+            } else if t.spec.baseline.is_none()
+                && t.spec.policy != "dqn"
+                && t.spec.turn_radps == base.spec.turn_radps
+                && t.spec.world == base.spec.world
+            {
+                figures::TradeoffKind::Scripted
+            } else {
+                continue;
+            };
+            points.extend(point(t, kind));
+        }
+        if points.len() >= 2 {
+            out.push((base.spec.name.clone(), points));
+        }
+    }
+    out
 }

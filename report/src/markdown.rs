@@ -4,9 +4,10 @@ use std::fmt::Write;
 use std::path::Path;
 
 use crate::analysis::{
-    segment_label, tick_label, Comparison, Report, TestReport, Verdict, ALPHA, ROLLING_TICKS,
+    segment_label, tick_label, Comparison, Family, MetricComparison, Report, Span, TestReport,
+    Verdict, ALPHA, ROLLING_TICKS,
 };
-use crate::stats::Estimate;
+use crate::stats::{Estimate, SignFlipMethod};
 
 const PAPER_TICKS: u64 = 100_000;
 
@@ -71,8 +72,33 @@ fn p_value(p: f64) -> String {
     }
 }
 
+/// "p = 0.0136" or "p < 0.0001".
+fn p_is(p: f64) -> String {
+    if p < 1e-4 {
+        "p < 0.0001".into()
+    } else {
+        format!("p = {p:.4}")
+    }
+}
+
+/// An integer with a space between groups of three digits ("100 000").
+fn grouped(n: u64) -> String {
+    let digits = n.to_string();
+    let mut out = String::new();
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(' ');
+        }
+        out.push(c);
+    }
+    out
+}
+
 fn describe_test(t: &TestReport) -> (String, String) {
     let options = crate::options_text(&t.spec).unwrap_or_else(|| "–".into());
+    if t.spec.policy != "dqn" {
+        return (format!("– (scripted policy {})", t.spec.policy), options);
+    }
     (t.spec.anticipation.clone(), options)
 }
 
@@ -87,9 +113,14 @@ fn verdict_text(c: &Comparison, paper: bool) -> String {
         );
     };
     let tests = format!(
-        "paired t-test over {} seeds, p = {}, Holm-adjusted {}",
+        "paired t-test over {} seeds, {}, Holm-adjusted{} {}",
         t.n,
-        p_value(t.p),
+        p_is(t.p),
+        match c.family {
+            Family::Primary => " among the primaries",
+            Family::Secondary => " among the secondaries",
+            Family::All => "",
+        },
         p_value(holm)
     );
     let (word, paper_word) = match c.verdict {
@@ -234,22 +265,26 @@ pub fn render(r: &Report, dir: &Path) -> String {
          standard deviation at a mean of 0.9 is at least 0.33 (11/12 of the ticks at 1, the rest \
          at −0.2): the paper's 0.01–0.08 at means of 0.90–0.98 are only possible as the standard \
          deviation of a smoothed reward such as the rolling mean its Figure 5 plots. Each \
-         seed's values are in the [appendix](#appendix-each-seed).\n",
+         seed's values are in the [appendix](#appendix-each-seed). Which ticks each column \
+         counts: *(opt. seg.)* the run's optimum segment; *(window …)* the late-run collision \
+         window, tick {} to the end of the run. Scripted policies report no reward: their \
+         rewards are the server's ground truth.\n",
         if agent {
             "as reported by the agents (computed on their noisy lidar)"
         } else {
             "the agents' where reported, else the server's ground truth"
-        }
+        },
+        cfg.window_start_tick
     );
-    let mut header = String::from("| Variant | Anticipation | Options | | Segment |");
+    let mut header = String::from("| Variant | Anticipation | Options | | Optimum segment |");
     for k in 0..robots {
-        let _ = write!(header, " Avg reward R{} |", k + 1);
+        let _ = write!(header, " Avg reward R{} (opt. seg.) |", k + 1);
     }
     for k in 0..robots {
-        let _ = write!(header, " Std dev R{} |", k + 1);
+        let _ = write!(header, " Std dev R{} (opt. seg.) |", k + 1);
     }
     for k in 0..robots {
-        let _ = write!(header, " Std roll. R{} |", k + 1);
+        let _ = write!(header, " Std roll. R{} (opt. seg.) |", k + 1);
     }
     let sum_label = (1..=robots)
         .map(|k| format!("R{k}"))
@@ -257,7 +292,7 @@ pub fn render(r: &Report, dir: &Path) -> String {
         .join("+");
     let _ = write!(
         header,
-        " Collisions {sum_label} | Total collisions ({window_label}) |"
+        " Collisions {sum_label} (opt. seg.) | Total collisions (window {window_label}) |"
     );
     let _ = writeln!(w, "{header}");
     let _ = writeln!(w, "|{}", "---|".repeat(7 + 3 * robots));
@@ -321,21 +356,29 @@ pub fn render(r: &Report, dir: &Path) -> String {
     // Variants against their baselines.
     if !r.comparisons.is_empty() {
         let _ = writeln!(w, "## Variants against their baselines\n");
+        let _ = writeln!(w, "### Design of the comparisons\n");
+        for paragraph in design_text(r, &window_label) {
+            let _ = writeln!(w, "{paragraph}\n");
+        }
         let _ = writeln!(
             w,
             "Each variant against its baseline, over the seeds where both runs completed: the \
              mean paired difference (variant − baseline) with its 95 % confidence interval \
-             (Student's t), the two-sided paired t-test and the Wilcoxon signed-rank test \
-             (zero differences dropped; exact null distribution without ties, else the normal \
-             approximation), each p also **Holm-adjusted across the study's comparisons of the \
-             same quantity that have a p-value** ({n} of the {all} for the window collisions; a \
-             comparison without two paired seeds has none and does not count), and the smallest true mean difference a paired t-test at \
-             α = {ALPHA} detects with {power:.0} % power with these seeds and this spread of the \
-             differences (*MDE*, noncentral t; unadjusted α), and the paired seeds that would be \
-             needed to detect a change of 20 % of the baseline at that power (*Seeds for 20 %*). \
-             The verdict is on the window \
-             collisions (the paper's measure) from the Holm-adjusted paired t-test at \
-             α = {ALPHA}. {design}\n",
+             (Student's t); the two-sided paired t-test, the exact sign-flip test and the \
+             Wilcoxon signed-rank test (zero differences dropped; exact null distribution \
+             without ties, else the normal approximation), each p also **Holm-adjusted within \
+             its family, per quantity, over the comparisons that have a p-value** ({n} of the \
+             {all} for the window collisions; a comparison without two paired seeds has none and \
+             does not count); Welch's unpaired t-test (unadjusted); and the smallest true mean \
+             difference a paired t-test at α = {ALPHA} detects with {power:.0} % power with \
+             these seeds and this spread of the differences (*MDE*, noncentral t; unadjusted α), \
+             and the paired seeds that would be needed to detect a change of 20 % of the \
+             baseline at that power (*Seeds for 20 %*). *Counts*: the ticks of each run the \
+             quantity counts — *window*: the late-run collision window, tick {start} to the end \
+             of the run ({window_label}); *whole run*: every tick. *r*: the correlation of a \
+             seed's baseline and variant values; *Pairing removed*: \
+             1 − Var(difference) / (Var(baseline) + Var(variant)), the share of the variance \
+             the pairing removed against an unpaired comparison (negative: it added some).\n",
             n = r
                 .comparisons
                 .iter()
@@ -343,38 +386,64 @@ pub fn render(r: &Report, dir: &Path) -> String {
                 .count(),
             all = r.comparisons.len(),
             power = crate::analysis::POWER * 100.0,
-            design = pairing_design(&r.comparisons),
+            start = cfg.window_start_tick,
+        );
+        let _ = writeln!(w, "#### Differences\n");
+        let _ = writeln!(
+            w,
+            "| Variant | vs | Family | Quantity | Counts | Seeds | Baseline | Variant | Difference (95 % CI) | Change (95 % CI, Fieller) | r | Pairing removed |"
+        );
+        let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+        for c in &r.comparisons {
+            for (i, m) in c.metrics.iter().enumerate() {
+                let decimals = if m.metric == "mean_reward" { 4 } else { 1 };
+                let first = |s: String| if i == 0 { s } else { String::new() };
+                let _ = writeln!(
+                    w,
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                    first(format!("**{}**", c.test)),
+                    first(c.baseline.clone()),
+                    first(family_label(c).into()),
+                    m.label,
+                    span_label(m.span, &window_label),
+                    m.seeds.len(),
+                    opt(m.baseline_mean, decimals),
+                    opt(m.variant_mean, decimals),
+                    signed_est(&m.difference, decimals),
+                    change_with_ci(m),
+                    opt_signed(m.correlation, 2),
+                    m.variance_removed
+                        .map(|v| format!("{:.0} %", v * 100.0))
+                        .unwrap_or_else(|| "–".into()),
+                );
+            }
+        }
+        let _ = writeln!(w);
+        let _ = writeln!(w, "#### Tests\n");
+        let _ = writeln!(
+            w,
+            "Two-sided p-values; *Holm*: adjusted within the comparison's family (the family \
+             column above). The paired t-test is the primary analysis; the sign-flip test is \
+             exact; Welch's test ignores the pairing.\n"
         );
         let _ = writeln!(
             w,
-            "| Variant | vs | Quantity | Seeds | Baseline | Variant | Difference (95 % CI) | Change | t-test p | Holm | Wilcoxon p | Holm | MDE (80 %) | Seeds for 20 % |"
+            "| Variant | Quantity | Counts | Paired t p | Holm | Sign-flip p (exact) | Holm | Wilcoxon p | Holm | Welch p (unpaired) | MDE (80 %) | Seeds for 20 % |"
         );
-        let _ = writeln!(
-            w,
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
-        );
+        let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|---|");
         for c in &r.comparisons {
             for (i, m) in c.metrics.iter().enumerate() {
                 let decimals = if m.metric == "mean_reward" { 4 } else { 1 };
                 let _ = writeln!(
                     w,
-                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                     if i == 0 {
                         format!("**{}**", c.test)
                     } else {
                         String::new()
                     },
-                    if i == 0 {
-                        c.baseline.clone()
-                    } else {
-                        String::new()
-                    },
                     m.label,
-                    m.seeds.len(),
-                    opt(m.baseline_mean, decimals),
-                    opt(m.variant_mean, decimals),
-                    signed_est(&m.difference, decimals),
-                    pct(m.relative_change),
+                    span_label(m.span, &window_label),
                     m.paired
                         .as_ref()
                         .map(|t| if t.t.is_infinite() {
@@ -384,11 +453,27 @@ pub fn render(r: &Report, dir: &Path) -> String {
                         })
                         .unwrap_or_else(|| "–".into()),
                     m.holm_t_p.map(p_value).unwrap_or_else(|| "–".into()),
+                    m.sign_flip
+                        .as_ref()
+                        .map(|s| match s.method {
+                            SignFlipMethod::Exact => p_value(s.p_two_sided),
+                            SignFlipMethod::MonteCarlo => {
+                                format!("{} (Monte Carlo)", p_value(s.p_two_sided))
+                            }
+                        })
+                        .unwrap_or_else(|| "–".into()),
+                    m.holm_sign_flip_p
+                        .map(p_value)
+                        .unwrap_or_else(|| "–".into()),
                     m.wilcoxon
                         .as_ref()
                         .map(|t| p_value(t.p_two_sided))
                         .unwrap_or_else(|| "–".into()),
                     m.holm_wilcoxon_p.map(p_value).unwrap_or_else(|| "–".into()),
+                    m.welch
+                        .as_ref()
+                        .map(|t| p_value(t.p))
+                        .unwrap_or_else(|| "–".into()),
                     opt(m.mde80, decimals),
                     m.seeds_for_20pct
                         .map(|n| n.to_string())
@@ -397,6 +482,7 @@ pub fn render(r: &Report, dir: &Path) -> String {
             }
         }
         let _ = writeln!(w);
+        let _ = writeln!(w, "#### Verdicts on the window collisions\n");
         for c in &r.comparisons {
             let spec = r.tests.iter().find(|t| t.spec.name == c.test);
             let what = spec.map(|t| crate::describe(&t.spec)).unwrap_or_default();
@@ -405,23 +491,46 @@ pub fn render(r: &Report, dir: &Path) -> String {
                 Some(p) => format!("; the paper: {}", pct(Some(p))),
                 None => String::new(),
             };
+            let lstm_part = spec
+                .and_then(|t| t.lstm_check.as_ref())
+                .filter(|l| !l.not_better.is_empty())
+                .map(|l| {
+                    format!(
+                        " Its LSTMs: {} of {} no better than constant velocity (see \
+                         [LSTM predictors](#lstm-predictors)).",
+                        l.not_better.len(),
+                        l.checked
+                    )
+                })
+                .unwrap_or_default();
+            let aa_part = if c.aa_check {
+                " **A/A check** (the baseline's configuration with other draws): this \
+                 difference is chance alone, and a significant verdict here is a false positive."
+                    .to_string()
+            } else {
+                String::new()
+            };
             let _ = writeln!(
                 w,
-                "- **{}** ({what}): {} window collisions on average against {} for {} ({} by \
-                 the ratio of means{paper_part}; smallest effect detectable at 80 % power: {}) \
-                 — {}.",
+                "- **{}** ({what}; {}): {} window collisions on average against {} for {} ({} \
+                 by the ratio of means, 95 % CI {}{paper_part}; smallest effect detectable at \
+                 80 % power: {}) — {}; {}. Pairing: {}.{aa_part}{lstm_part}",
                 c.test,
+                family_words(c),
                 opt(window.variant_mean, 1),
                 opt(window.baseline_mean, 1),
                 c.baseline,
                 pct(window.relative_change),
+                change_ci(window),
                 match (window.mde80, window.baseline_mean) {
                     (Some(m), Some(b)) if b > 0.0 =>
                         format!("{m:.1}, {:.0} % of the baseline", 100.0 * m / b),
                     (Some(m), _) => format!("{m:.1}"),
                     _ => "–".into(),
                 },
-                verdict_text(c, paper && c.paper_relative_change.is_some())
+                verdict_text(c, paper && c.paper_relative_change.is_some()),
+                exact_verdict_text(c),
+                pairing_words(c),
             );
         }
         let _ = writeln!(w);
@@ -439,9 +548,13 @@ pub fn render(r: &Report, dir: &Path) -> String {
             w,
             "Share of the Cr values the agents reported (telemetry `cr`: the Cr computed at that \
              tick, whichever transition it is credited to), over every seed, robot and tick of \
-             each variant.\n"
+             each variant (whole runs). Variants without anticipation, scripted policies \
+             included, report no Cr and are not listed.\n"
         );
-        let _ = writeln!(w, "| Variant | Reports | Cr values (share) |");
+        let _ = writeln!(
+            w,
+            "| Variant | Reports (whole run) | Cr values (share of the reports, whole run) |"
+        );
         let _ = writeln!(w, "|---|---|---|");
         for t in with_cr {
             let s = t.summary.as_ref().expect("filtered on it");
@@ -484,14 +597,14 @@ pub fn render(r: &Report, dir: &Path) -> String {
         );
         let _ = writeln!(
             w,
-            "| LSTMs | Seed | Robot | Epochs | Final train loss | Final val loss | Final val RMSE (m) | Test RMSE (m) | Constant-velocity RMSE (m) | Samples |"
+            "| LSTMs | Seed | Robot | Epochs | Final train loss | Final val loss | Final val RMSE (m) | Test RMSE (m) | Constant-velocity RMSE (m) | Samples | Better than constant velocity |"
         );
-        let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(w, "|---|---|---|---|---|---|---|---|---|---|---|");
         for l in &r.lstm {
             let res = l.result.as_ref();
             let _ = writeln!(
                 w,
-                "| `{}` | {} | R{} | {} | {} | {} | {} | {} | {} | {} |",
+                "| `{}` | {} | R{} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 l.group,
                 l.seed,
                 l.robot + 1,
@@ -503,9 +616,15 @@ pub fn render(r: &Report, dir: &Path) -> String {
                 opt(res.and_then(|r| r.baseline_rmse_m), 4),
                 res.map(|r| r.train_samples.to_string())
                     .unwrap_or_else(|| "–".into()),
+                match l.not_better_than_constant_velocity {
+                    Some(true) => "**no**",
+                    Some(false) => "yes",
+                    None => "–",
+                },
             );
         }
         let _ = writeln!(w, "\nThe paper reports a final test RMSE around 0.03.\n");
+        lstm_flags(w, r);
     }
 
     // Ground-truth extras.
@@ -518,10 +637,10 @@ pub fn render(r: &Report, dir: &Path) -> String {
          all seeds' scored ticks), simulation speed.\n"
     );
     let mut header = String::from(
-        "| Variant | Runs | Collisions | Wall triggers | All reflex triggers | Mean reward | Contacts |",
+        "| Variant | Runs | Collisions (whole run) | Wall triggers (whole run) | All reflex triggers (whole run) | Mean reward (whole run) | Contacts (whole run) |",
     );
     for k in 0..robots {
-        let _ = write!(header, " Self-id R{} |", k + 1);
+        let _ = write!(header, " Self-id R{} (whole run) |", k + 1);
     }
     let _ = writeln!(w, "{header} Ticks/s |");
     let _ = writeln!(w, "|{}", "---|".repeat(8 + robots));
@@ -675,14 +794,14 @@ pub fn render(r: &Report, dir: &Path) -> String {
         } else {
             let mut header = String::from("| Seed | Optimum segment |");
             for k in 0..robots {
-                let _ = write!(header, " Avg R{} |", k + 1);
+                let _ = write!(header, " Avg R{} (opt. seg.) |", k + 1);
             }
             for k in 0..robots {
-                let _ = write!(header, " Std R{} |", k + 1);
+                let _ = write!(header, " Std R{} (opt. seg.) |", k + 1);
             }
             let _ = writeln!(
                 w,
-                "{header} Collisions (segment) | Total collisions (window) | Window | Reward source |"
+                "{header} Collisions (opt. segment) | Total collisions (window) | Window | Reward source |"
             );
             let _ = writeln!(w, "|{}", "---|".repeat(6 + 2 * robots));
             for s in &t.seeds {
@@ -725,7 +844,15 @@ pub fn render(r: &Report, dir: &Path) -> String {
     }
     if !r.comparisons.is_empty() {
         let _ = writeln!(w, "### Per-seed relative change of the window collisions\n");
-        let _ = writeln!(w, "| Variant | Seed | Baseline | Variant | Change |");
+        let _ = writeln!(
+            w,
+            "Robot-caused collisions in the window ({window_label}) of each seed's two runs; \
+             *Change*: (variant − baseline) / |baseline|.\n"
+        );
+        let _ = writeln!(
+            w,
+            "| Variant | Seed | Baseline (window) | Variant (window) | Change |"
+        );
         let _ = writeln!(w, "|---|---|---|---|---|");
         for c in &r.comparisons {
             let window = c.window();
@@ -743,6 +870,383 @@ pub fn render(r: &Report, dir: &Path) -> String {
         let _ = writeln!(w);
     }
     md
+}
+
+/// "+0.02" or "–".
+fn opt_signed(v: Option<f64>, decimals: usize) -> String {
+    v.map(|x| format!("{x:+.decimals$}"))
+        .unwrap_or_else(|| "–".into())
+}
+
+/// Which ticks a quantity counts, as the tables say it.
+fn span_label(span: Span, window_label: &str) -> String {
+    match span {
+        Span::Window => format!("window {window_label}"),
+        Span::OptimumSegment => "optimum segment".into(),
+        Span::WholeRun => "whole run".into(),
+    }
+}
+
+fn family_label(c: &Comparison) -> &'static str {
+    match c.family {
+        Family::Primary => "primary",
+        Family::Secondary => "secondary",
+        Family::All => "all (none declared)",
+    }
+}
+
+fn family_words(c: &Comparison) -> &'static str {
+    match c.family {
+        Family::Primary => "primary comparison",
+        Family::Secondary => "secondary comparison, Holm within the secondaries",
+        Family::All => "Holm over all comparisons",
+    }
+}
+
+/// The change's Fieller interval, "[−28.0 %, −10.3 %]", or why there is none.
+fn change_ci(m: &MetricComparison) -> String {
+    match (&m.relative_change_ci95, m.relative_change) {
+        (Some(i), _) => format!("[{:+.1} %, {:+.1} %]", i.lo * 100.0, i.hi * 100.0),
+        (None, Some(_)) if m.seeds.len() >= 2 => {
+            "unbounded (the baseline mean is not distinguishable from 0)".into()
+        }
+        _ => "–".into(),
+    }
+}
+
+/// "−19.6 % [−28.0 %, −10.3 %]".
+fn change_with_ci(m: &MetricComparison) -> String {
+    match (&m.relative_change_ci95, m.relative_change) {
+        (_, None) => "–".into(),
+        (Some(_), Some(_)) => format!("{} {}", pct(m.relative_change), change_ci(m)),
+        (None, Some(_)) if m.seeds.len() >= 2 => format!("{} (unbounded)", pct(m.relative_change)),
+        (None, Some(_)) => pct(m.relative_change),
+    }
+}
+
+/// The verdict of the exact sign-flip test on the window collisions.
+fn exact_verdict_text(c: &Comparison) -> String {
+    let window = c.window();
+    let (Some(s), Some(holm)) = (&window.sign_flip, window.holm_sign_flip_p) else {
+        return "no exact test (fewer than 2 paired seeds)".into();
+    };
+    let smallest = if (s.p_two_sided - s.min_p).abs() < 1e-12 {
+        format!(" (the smallest possible with {} pairs)", s.n)
+    } else {
+        String::new()
+    };
+    let compare = if holm < ALPHA { "<" } else { "≥" };
+    let word = match c.verdict_exact {
+        Verdict::Reduction => "a significant reduction by the exact test too",
+        Verdict::Increase => "a significant *increase* by the exact test too",
+        _ if c.verdict == Verdict::Reduction || c.verdict == Verdict::Increase => {
+            "**not significant without assuming normal differences**"
+        }
+        _ => "not significant either",
+    };
+    format!(
+        "exact sign-flip test: {}{smallest}, Holm-adjusted {} {compare} {ALPHA}: {word}",
+        p_is(s.p_two_sided),
+        p_value(holm)
+    )
+}
+
+/// What the pairing achieved on the window collisions, in words.
+fn pairing_words(c: &Comparison) -> String {
+    let window = c.window();
+    let design = if c.common_draws {
+        "paired by common random numbers"
+    } else {
+        "paired by seed index only (its own draws)"
+    };
+    match (window.correlation, window.variance_removed) {
+        (Some(r), Some(v)) => format!("{design}, r = {r:+.2}: {}", removed_words(v)),
+        (None, Some(v)) => format!(
+            "{design}, no correlation with {} pairs: {}",
+            window.seeds.len(),
+            removed_words(v)
+        ),
+        _ => format!(
+            "{design}; what it removed is not measurable (fewer than 2 pairs, or no spread)"
+        ),
+    }
+}
+
+fn removed_words(v: f64) -> String {
+    let p = v * 100.0;
+    if v < 0.0 {
+        format!(
+            "the pairing added variance ({:.0} % more than unpaired)",
+            -p
+        )
+    } else if v < 0.1 {
+        format!("the pairing removed almost no variance ({p:.0} %)")
+    } else if v < 0.5 {
+        format!("the pairing removed {p:.0} % of the variance")
+    } else {
+        format!("the pairing removed most of the variance ({p:.0} %)")
+    }
+}
+
+/// "a, b and c".
+fn join_names(names: &[String]) -> String {
+    match names {
+        [] => String::new(),
+        [one] => one.clone(),
+        [rest @ .., last] => format!("{} and {last}", rest.join(", ")),
+    }
+}
+
+/// The paragraphs saying what the comparisons' design is and what it achieved: the unit of
+/// analysis and the pairs, the families and their correction, the primary analysis, what is
+/// exact and whether an exact test can pass the correction, the change's interval, Welch's
+/// test, the scripted rows and the A/A checks.
+fn design_text(r: &Report, window_label: &str) -> Vec<String> {
+    let d = &r.design;
+    let mut out = Vec::new();
+    let mut pairs: Vec<usize> = r
+        .comparisons
+        .iter()
+        .map(|c| c.window().seeds.len())
+        .collect();
+    pairs.sort_unstable();
+    pairs.dedup();
+    let pairs_text = match pairs.as_slice() {
+        [one] => format!("{one}"),
+        many => join_names(&many.iter().map(|n| n.to_string()).collect::<Vec<_>>()),
+    };
+    let correlations: Vec<f64> = r
+        .comparisons
+        .iter()
+        .filter(|c| c.common_draws)
+        .filter_map(|c| c.window().correlation)
+        .collect();
+    let range = correlations
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(*x), b.max(*x))
+        });
+    let achieved = match d.mean_window_variance_removed {
+        Some(v) => format!(
+            " What it achieved, measured on the window collisions over those comparisons \
+             ({pairs_text} seeds each): {} {} on average — {}.",
+            match d.mean_window_correlation {
+                Some(m) => format!(
+                    "the correlation between a seed's baseline and variant values is \
+                     r = {m:+.2} on average (from {:+.2} to {:+.2}; column *r*), so",
+                    range.0, range.1
+                ),
+                None => "too few pairs for a correlation (it needs 3), but".to_string(),
+            },
+            removed_words(v),
+            if v < 0.1 {
+                "the pairing is a design, not a gain in precision: these comparisons are about \
+                 as precise as unpaired ones (compare the Welch p beside the paired p)"
+            } else {
+                "the paired analysis is more precise than an unpaired one would be"
+            }
+        ),
+        _ => String::new(),
+    };
+    out.push(format!(
+        "**What is compared, and what is paired.** The unit of analysis is the seed: each run \
+         gives one number per quantity (a count over the run's window or whole run, or a mean \
+         reward), and a variant is compared with its baseline over the seeds where both runs \
+         completed ({pairs_text} paired seeds); robots and ticks are not independent \
+         observations and are not counted as such. {}{achieved}",
+        pairing_design(&r.comparisons)
+    ));
+    let families: Vec<String> = d
+        .families
+        .iter()
+        .map(|f| {
+            let who = join_names(&f.comparisons);
+            match f.family {
+                Family::Primary => format!(
+                    "the **primary** family — the comparisons marked `primary = true` in the \
+                     study file: {who} ({} with a test)",
+                    f.tested
+                ),
+                Family::Secondary => format!(
+                    "the **secondary** family — every other comparison: {who} ({} with a \
+                     test), Holm-adjusted among themselves only, so exploratory: they are not \
+                     corrected for the primaries nor the primaries for them",
+                    f.tested
+                ),
+                Family::All => format!(
+                    "**one family of all {} comparisons** ({} with a test): no variant is \
+                     marked primary (`primary = true` in the study file), so the correction \
+                     is the same as before primaries existed",
+                    f.comparisons.len(),
+                    f.tested
+                ),
+            }
+        })
+        .collect();
+    out.push(format!(
+        "**Primary analysis and correction.** The verdicts come from the two-sided paired \
+         t-test of the per-seed differences (variant − baseline) of the window collisions \
+         ({window_label}), at α = {ALPHA} after Holm's step-down correction, which controls the \
+         family-wise error rate at {ALPHA} within a family; the correction is applied per \
+         quantity within {}. The t-test assumes normally distributed differences, which \
+         {} values per comparison cannot show.",
+        join_names(&families),
+        pairs_text
+    ));
+    let exact: Vec<String> = d
+        .families
+        .iter()
+        .filter_map(|f| {
+            let (p, holm, can) = (
+                f.smallest_exact_p?,
+                f.smallest_holm_exact_p?,
+                f.exact_can_reject?,
+            );
+            let most = f.max_pairs?;
+            Some(format!(
+                "in the {} family (m = {}, at most {most} pairs) the smallest exact p is {}, \
+                 × {} = {}: {}",
+                match f.family {
+                    Family::Primary => "primary",
+                    Family::Secondary => "secondary",
+                    Family::All => "one",
+                },
+                f.tested,
+                small_p(p),
+                f.tested,
+                p_value(holm),
+                if can {
+                    "an exact test can pass the correction"
+                } else {
+                    "**no exact test can pass the correction, whatever the data: a significant \
+                     verdict there rests on the t-test's normality**"
+                }
+            ))
+        })
+        .collect();
+    out.push(format!(
+        "**What is exact.** Beside the t-test, the sign-flip permutation test of the same \
+         differences: if the variant changes nothing, a seed's two runs are exchangeable and \
+         each difference is as likely to have either sign, so p is the share of the 2ⁿ sign \
+         assignments whose mean difference is at least as far from 0 as the observed one — \
+         every assignment enumerated up to n = {} pairs (exact), else {} seeded Monte Carlo \
+         draws. It assumes no distribution. The Wilcoxon signed-rank test (ranks of the \
+         differences) is exact only without ties. With n pairs no exact test can give less \
+         than 2/2ⁿ, and Holm multiplies the smallest p of a family by its size m: {}.",
+        crate::stats::SIGN_FLIP_EXACT_MAX_N,
+        grouped(crate::stats::SIGN_FLIP_DRAWS),
+        if exact.is_empty() {
+            "no family has a test".to_string()
+        } else {
+            exact.join("; ")
+        }
+    ));
+    out.push(format!(
+        "**Changes and their intervals.** *Change* is (mean variant − mean baseline) / |mean \
+         baseline|: it has the sign of the difference, whatever the sign of the baseline (a \
+         negative mean reward included). Its 95 % interval is Fieller's for the ratio of the \
+         paired means (using their covariance over the seeds): exact for normal pairs, and it \
+         excludes 0 exactly when the paired t interval of the difference does; unbounded when \
+         the baseline mean is not distinguishable from 0. A paired percentile bootstrap \
+         interval ({} resamples, seed {:#x}) is in `report.json` \
+         (`relative_change_bootstrap`) for reference; with few seeds it is too narrow. \
+         **Welch's unpaired t-test** (column *Welch p*, unadjusted) is what the comparison \
+         gives if the pairing is ignored; the paired t-test remains the primary analysis.",
+        grouped(crate::stats::BOOTSTRAP_RESAMPLES as u64),
+        crate::stats::BOOTSTRAP_SEED
+    ));
+    let scripted: Vec<String> = r
+        .comparisons
+        .iter()
+        .filter(|c| c.scripted)
+        .map(|c| {
+            let policy = r
+                .tests
+                .iter()
+                .find(|t| t.spec.name == c.test)
+                .map(|t| t.spec.policy.clone())
+                .unwrap_or_default();
+            format!("{} ({policy})", c.test)
+        })
+        .collect();
+    if !scripted.is_empty() {
+        out.push(format!(
+            "**Scripted policies.** {} {} no learning agent: compared with {} baseline like any \
+             variant, without LSTM and without Cr; {} no reward telemetry, so {} mean reward \
+             is –.",
+            join_names(&scripted),
+            if scripted.len() == 1 { "runs" } else { "run" },
+            if scripted.len() == 1 { "its" } else { "their" },
+            if scripted.len() == 1 {
+                "it reports"
+            } else {
+                "they report"
+            },
+            if scripted.len() == 1 { "its" } else { "their" },
+        ));
+    }
+    let aa: Vec<&Comparison> = r.comparisons.iter().filter(|c| c.aa_check).collect();
+    if !aa.is_empty() {
+        let draws = |name: &str| {
+            r.tests
+                .iter()
+                .find(|t| t.spec.name == name)
+                .map(|t| t.spec.draws.to_string())
+                .unwrap_or_else(|| "?".into())
+        };
+        let items: Vec<String> = aa
+            .iter()
+            .map(|c| {
+                let window = c.window();
+                format!(
+                    "{} (draws {} against {}'s {}: difference {} window collisions, paired t \
+                     {}, sign-flip {}, {})",
+                    c.test,
+                    draws(&c.test),
+                    c.baseline,
+                    draws(&c.baseline),
+                    signed_est(&window.difference, 1),
+                    window
+                        .paired
+                        .as_ref()
+                        .map(|t| p_is(t.p))
+                        .unwrap_or_else(|| "–".into()),
+                    window
+                        .sign_flip
+                        .as_ref()
+                        .map(|s| p_is(s.p_two_sided))
+                        .unwrap_or_else(|| "–".into()),
+                    match window.paired.as_ref().map(|t| t.p < ALPHA) {
+                        Some(true) => "**a false positive at α = 0.05 before correction**",
+                        Some(false) => "no false positive",
+                        None => "not testable",
+                    }
+                )
+            })
+            .collect();
+        out.push(format!(
+            "**A/A check: the false-positive rate.** {}: the baseline's own configuration \
+             (policy, options, world) with draws of its own, so only the random numbers differ. \
+             Its difference is what chance alone gives, and its test checks the false-positive \
+             rate: a calibrated test at α = {ALPHA} finds a difference in {:.0} % of such checks \
+             (one check is one draw of that event, so a single one can reveal a badly \
+             miscalibrated test, not measure its rate). Its r is what the pairing gives without \
+             common random numbers.",
+            items.join("; "),
+            ALPHA * 100.0
+        ));
+    }
+    out
+}
+
+/// A small p-value with its fraction when it is 2/2ⁿ ("2/256 = 0.0078").
+fn small_p(p: f64) -> String {
+    let inv = 2.0 / p;
+    if p < 1.0 && (inv - inv.round()).abs() < 1e-9 && (inv.round() as u64).is_power_of_two() {
+        format!("2/{} = {}", inv.round() as u64, p_value(p))
+    } else {
+        p_value(p)
+    }
 }
 
 /// What the pairing of the comparisons is, from the variants' draws (`VariantPlan::draws`).
@@ -767,8 +1271,8 @@ fn pairing_design(comparisons: &[crate::analysis::Comparison]) -> String {
         out += &format!(
             "{} {} baseline's draws: the runs of one seed have the same world seed, so \
              the same spawn poses and lidar noise stream and the same agent seeds (initial \
-             weights, exploration and replay streams) — common random numbers, and the pairing \
-             removes the variance they share.",
+             weights, exploration and replay streams) — common random numbers, so the pairing \
+             can remove whatever variance the two runs of a seed share.",
             names(&paired),
             if paired.len() == 1 {
                 "has its"
@@ -783,11 +1287,63 @@ fn pairing_design(comparisons: &[crate::analysis::Comparison]) -> String {
         }
         out += &format!(
             "{} {} draws of {} own (a replicate), so against the baseline the pairing is by seed \
-             index only and removes no variance.",
+             index only and, by design, removes no variance.",
             names(&by_index),
             if by_index.len() == 1 { "has" } else { "have" },
             if by_index.len() == 1 { "its" } else { "their" },
         );
     }
     out
+}
+
+/// Per variant with LSTM anticipation, how many of its LSTMs are no better than constant
+/// velocity, and which.
+fn lstm_flags(w: &mut String, r: &Report) {
+    let checks: Vec<(&str, &crate::analysis::LstmCheck)> = r
+        .tests
+        .iter()
+        .filter_map(|t| Some((t.spec.name.as_str(), t.lstm_check.as_ref()?)))
+        .collect();
+    if checks.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        w,
+        "**LSTMs no better than constant velocity.** An LSTM whose test RMSE is not below the \
+         constant-velocity predictor's on the same test rows (`test_rmse_m ≥ baseline_rmse_m` \
+         in its `robot_<k>.json`) predicts nothing a constant velocity would not, so its Cr is \
+         no anticipation. Per variant, over its seeds and robots:\n"
+    );
+    for (name, c) in checks {
+        let which: Vec<String> = c
+            .not_better
+            .iter()
+            .map(|f| {
+                format!(
+                    "seed {} R{} ({:.4} m against {:.4} m)",
+                    f.seed,
+                    f.robot + 1,
+                    f.test_rmse_m,
+                    f.baseline_rmse_m
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            w,
+            "- {name} (`{}`): {} of {} no better than constant velocity{}",
+            c.group,
+            if c.not_better.is_empty() {
+                "none".to_string()
+            } else {
+                format!("**{}**", c.not_better.len())
+            },
+            c.checked,
+            if which.is_empty() {
+                ".".to_string()
+            } else {
+                format!(": {}.", which.join(", "))
+            }
+        );
+    }
+    let _ = writeln!(w);
 }

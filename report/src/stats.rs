@@ -1,7 +1,9 @@
 //! Statistics over seeds: mean with a 95 % confidence interval (Student's t), paired and Welch
-//! t-tests, the Wilcoxon signed-rank test, Holm–Bonferroni adjustment, the power and minimum
-//! detectable effect of the paired t-test, relative change, rolling mean and its spread. (The
-//! optimum segment is `arena_records::optimum_segment`.)
+//! t-tests, the Wilcoxon signed-rank test, the exact sign-flip permutation test, Holm–Bonferroni
+//! adjustment, the power and minimum detectable effect of the paired t-test, relative change
+//! with Fieller's and a paired-bootstrap interval, the correlation of paired samples and the
+//! variance their pairing removes, rolling mean and its spread. (The optimum segment is
+//! `arena_records::optimum_segment`.)
 
 use serde::Serialize;
 use statrs::distribution::{ContinuousCDF, StudentsT};
@@ -145,9 +147,11 @@ pub fn welch_t_test(a: &[f64], b: &[f64]) -> Option<TTest> {
     })
 }
 
-/// Relative change of `new` against `base`, (new − base) / base; `None` when base is 0.
+/// Relative change of `new` against `base`, (new − base) / |base|: it has the sign of the
+/// difference whatever the sign of `base` (a negative baseline reward does not flip it); `None`
+/// when base is 0.
 pub fn relative_change(base: f64, new: f64) -> Option<f64> {
-    (base != 0.0).then(|| (new - base) / base)
+    (base != 0.0).then(|| (new - base) / base.abs())
 }
 
 /// Trailing rolling mean: element i is the mean of values[i+1−w ..= i] (fewer at the start).
@@ -325,6 +329,316 @@ pub fn holm(p_values: &[Option<f64>]) -> Vec<Option<f64>> {
         out[i] = Some(running);
     }
     out
+}
+
+/// Pearson's correlation of the paired samples `a` and `b`; `None` with fewer than three pairs
+/// (two points are always on a line: r = ±1 says nothing), unequal lengths or a sample without
+/// spread.
+pub fn correlation(a: &[f64], b: &[f64]) -> Option<f64> {
+    if a.len() != b.len() || a.len() < 3 {
+        return None;
+    }
+    let (ma, mb) = (mean(a)?, mean(b)?);
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    (saa > 0.0 && sbb > 0.0).then(|| (sab / (saa * sbb).sqrt()).clamp(-1.0, 1.0))
+}
+
+/// The share of the variance that pairing removed from the comparison of `a` and `b`:
+/// 1 − Var(b − a) / (Var(a) + Var(b)) (sample variances of the paired values). It is what the
+/// paired analysis gains over comparing the two samples as independent ones with the same n:
+/// 0 when the pairs are uncorrelated, the correlation r itself when both variances are equal,
+/// negative when they are anti-correlated (pairing then adds variance). `None` with fewer than
+/// two pairs, unequal lengths, or both samples without spread.
+pub fn variance_removed(a: &[f64], b: &[f64]) -> Option<f64> {
+    if a.len() != b.len() || a.len() < 2 {
+        return None;
+    }
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| y - x).collect();
+    let (va, vb, vd) = (
+        sample_std(a)?.powi(2),
+        sample_std(b)?.powi(2),
+        sample_std(&d)?.powi(2),
+    );
+    (va + vb > 0.0).then(|| 1.0 - vd / (va + vb))
+}
+
+/// How [`sign_flip_test`] computed its p-value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SignFlipMethod {
+    /// Every one of the 2ⁿ sign assignments (n ≤ [`SIGN_FLIP_EXACT_MAX_N`]).
+    Exact,
+    /// [`SIGN_FLIP_DRAWS`] seeded random sign assignments ([`SIGN_FLIP_SEED`]).
+    MonteCarlo,
+}
+
+/// Largest number of pairs for which [`sign_flip_test`] enumerates every sign assignment.
+pub const SIGN_FLIP_EXACT_MAX_N: usize = 20;
+/// Random sign assignments [`sign_flip_test`] draws beyond [`SIGN_FLIP_EXACT_MAX_N`] pairs.
+pub const SIGN_FLIP_DRAWS: u64 = 100_000;
+/// Seed of those draws (SplitMix64), so the report is reproducible.
+pub const SIGN_FLIP_SEED: u64 = 0x5167_f11b;
+
+/// Result of a two-sided sign-flip permutation test of paired differences.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SignFlip {
+    /// Pairs (zero differences included: flipping them changes nothing).
+    pub n: usize,
+    /// The statistic: the mean difference.
+    pub mean_difference: f64,
+    /// Two-sided p-value: the share of sign assignments whose |mean| is at least the observed
+    /// one (exact), or (1 + such draws) / (1 + draws) (Monte Carlo).
+    pub p_two_sided: f64,
+    /// How the p-value was computed.
+    pub method: SignFlipMethod,
+    /// Sign assignments counted: 2ⁿ (exact) or the draws (Monte Carlo).
+    pub assignments: u64,
+    /// The smallest p-value the test can give with n pairs, whatever the data: 2/2ⁿ (exact; the
+    /// observed signs and their mirror image), 1/(1 + draws) (Monte Carlo).
+    pub min_p: f64,
+}
+
+/// The smallest two-sided p-value of the exact sign-flip test with `n` pairs: 2/2ⁿ (1 for n ≤ 1).
+/// With 8 pairs it is 2/256 = 0.0078: a family of more than 6 such tests cannot reject anything
+/// after Holm's correction at 0.05 (its smallest adjusted p is m times that).
+pub fn sign_flip_min_p(n: usize) -> f64 {
+    if n <= SIGN_FLIP_EXACT_MAX_N {
+        (2.0f64.powi(1 - n as i32)).min(1.0)
+    } else {
+        1.0 / (SIGN_FLIP_DRAWS as f64 + 1.0)
+    }
+}
+
+/// The sign-flip (randomisation) test of the paired differences `diffs`, two-sided: under the
+/// null hypothesis that each difference is as likely to have either sign (the variant and the
+/// baseline exchangeable within a seed), every assignment of signs to the |dᵢ| is equally
+/// likely; the p-value is the probability of a mean at least as far from 0 as the observed one.
+/// It assumes no distribution (neither normality nor symmetry of shape beyond the sign
+/// exchangeability), unlike the t-test, and uses the differences' magnitudes, unlike the
+/// Wilcoxon test's ranks.
+///
+/// - n ≤ [`SIGN_FLIP_EXACT_MAX_N`] (20): exact, every one of the 2ⁿ assignments (in Gray-code
+///   order, one sign flipped per step); ties with the observed |sum| count as at least as
+///   extreme (within a relative 1e-9, for sums of non-integers).
+/// - Beyond: [`SIGN_FLIP_DRAWS`] assignments drawn with SplitMix64 from [`SIGN_FLIP_SEED`],
+///   p = (1 + count) / (1 + draws), a valid p-value.
+///
+/// `None` without differences or with a non-finite one.
+pub fn sign_flip_test(diffs: &[f64]) -> Option<SignFlip> {
+    let n = diffs.len();
+    if n == 0 || diffs.iter().any(|d| !d.is_finite()) {
+        return None;
+    }
+    let observed: f64 = diffs.iter().sum();
+    let scale: f64 = diffs.iter().map(|d| d.abs()).sum();
+    let threshold = observed.abs() - 1e-9 * scale;
+    let (p, method, assignments) = if n <= SIGN_FLIP_EXACT_MAX_N {
+        let total = 1u64 << n;
+        let mut signs = vec![1.0f64; n];
+        let mut sum = observed;
+        let mut extreme = u64::from(sum.abs() >= threshold);
+        for k in 1..total {
+            let i = k.trailing_zeros() as usize;
+            sum -= 2.0 * signs[i] * diffs[i];
+            signs[i] = -signs[i];
+            extreme += u64::from(sum.abs() >= threshold);
+        }
+        (extreme as f64 / total as f64, SignFlipMethod::Exact, total)
+    } else {
+        let mut rng = SplitMix64(SIGN_FLIP_SEED);
+        let mut extreme = 0u64;
+        for _ in 0..SIGN_FLIP_DRAWS {
+            let mut sum = 0.0;
+            let mut bits = 0u64;
+            for (j, d) in diffs.iter().enumerate() {
+                if j % 64 == 0 {
+                    bits = rng.next_u64();
+                }
+                sum += if bits & 1 == 1 { *d } else { -*d };
+                bits >>= 1;
+            }
+            extreme += u64::from(sum.abs() >= threshold);
+        }
+        (
+            (1 + extreme) as f64 / (1 + SIGN_FLIP_DRAWS) as f64,
+            SignFlipMethod::MonteCarlo,
+            SIGN_FLIP_DRAWS,
+        )
+    };
+    Some(SignFlip {
+        n,
+        mean_difference: observed / n as f64,
+        p_two_sided: p.min(1.0),
+        method,
+        assignments,
+        min_p: sign_flip_min_p(n),
+    })
+}
+
+/// SplitMix64 (Steele, Lea & Flood 2014): a small seeded generator for the report's resampling,
+/// so that the report needs no random-number crate and gives the same numbers everywhere.
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in 0..n (Lemire's multiply-shift; the bias is below n/2⁶⁴).
+    fn below(&mut self, n: usize) -> usize {
+        ((u128::from(self.next_u64()) * n as u128) >> 64) as usize
+    }
+}
+
+/// A confidence interval.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Interval {
+    /// Lower bound.
+    pub lo: f64,
+    /// Upper bound.
+    pub hi: f64,
+}
+
+/// Fieller's 1 − `alpha` confidence interval of the relative change of the mean of `b` against
+/// the mean of `a`, (mean b − mean a) / |mean a|, for paired samples (pair i is (a[i], b[i])).
+///
+/// Fieller's theorem for the ratio ρ = μ_b / μ_a: the set of ρ with
+/// (b̄ − ρ ā)² ≤ t² · (s_bb − 2ρ s_ab + ρ² s_aa) / n, t = t_{1−α/2, n−1} and s the sample
+/// (co)variances (n − 1 denominators), the covariance carrying the pairing. It is exact for
+/// bivariate normal pairs, and consistent with the paired t-test: ρ = 1 (no change) is inside
+/// exactly when the paired t-test's interval of the mean difference contains 0. The change is
+/// ρ − 1 for a positive baseline mean and 1 − ρ for a negative one (the sign of the difference).
+///
+/// `None` with fewer than two pairs, unequal lengths, a zero baseline mean, or when the set is
+/// unbounded (the baseline mean is not distinguishable from 0 at that level:
+/// ā² ≤ t² s_aa / n).
+pub fn fieller_change(a: &[f64], b: &[f64], alpha: f64) -> Option<Interval> {
+    let n = a.len();
+    if n != b.len() || n < 2 {
+        return None;
+    }
+    let (ma, mb) = (mean(a)?, mean(b)?);
+    if ma == 0.0 {
+        return None;
+    }
+    let nf = n as f64;
+    let cov = |x: &[f64], mx: f64, y: &[f64], my: f64| {
+        x.iter()
+            .zip(y)
+            .map(|(p, q)| (p - mx) * (q - my))
+            .sum::<f64>()
+            / (nf - 1.0)
+            / nf
+    };
+    let (v11, v22, v12) = (cov(a, ma, a, ma), cov(b, mb, b, mb), cov(a, ma, b, mb));
+    let t2 = t_critical(alpha, nf - 1.0).powi(2);
+    // a ρ² + b ρ + c ≤ 0.
+    let qa = ma * ma - t2 * v11;
+    let qb = -2.0 * (ma * mb - t2 * v12);
+    let qc = mb * mb - t2 * v22;
+    if qa <= 0.0 {
+        return None;
+    }
+    let disc = (qb * qb - 4.0 * qa * qc).max(0.0);
+    let (r1, r2) = (
+        (-qb - disc.sqrt()) / (2.0 * qa),
+        (-qb + disc.sqrt()) / (2.0 * qa),
+    );
+    Some(if ma > 0.0 {
+        Interval {
+            lo: r1 - 1.0,
+            hi: r2 - 1.0,
+        }
+    } else {
+        Interval {
+            lo: 1.0 - r2,
+            hi: 1.0 - r1,
+        }
+    })
+}
+
+/// Resamples of [`bootstrap_change`].
+pub const BOOTSTRAP_RESAMPLES: usize = 10_000;
+/// Seed of [`bootstrap_change`]'s resampling (SplitMix64).
+pub const BOOTSTRAP_SEED: u64 = 0xb007_5eed;
+
+/// A percentile bootstrap interval.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BootstrapInterval {
+    /// Lower bound (the α/2 quantile of the resampled statistic).
+    pub lo: f64,
+    /// Upper bound (the 1 − α/2 quantile).
+    pub hi: f64,
+    /// Resamples drawn.
+    pub resamples: usize,
+    /// Resamples left out because their baseline mean was 0 (the change undefined).
+    pub undefined: usize,
+    /// The generator's seed.
+    pub seed: u64,
+}
+
+/// The paired percentile bootstrap 1 − `alpha` interval of the relative change
+/// (mean b − mean a) / |mean a|: `resamples` times, n pairs drawn with replacement (SplitMix64
+/// from `seed`), the change of their means; the interval is the α/2 and 1 − α/2 quantiles of
+/// those changes (linear interpolation between order statistics, R's type 7). Resamples whose
+/// baseline mean is 0 are left out and counted. It assumes no distribution, but with few pairs
+/// it is too narrow: it resamples the observed pairs (the spread of a resampled mean is
+/// √((n − 1)/n) of the usual standard error) and its quantiles are the normal-like ones where
+/// Student's t is wider (2.36 against 1.96 standard errors at 8 pairs). `None` with fewer than
+/// two pairs, unequal lengths, or no defined resample.
+pub fn bootstrap_change(
+    a: &[f64],
+    b: &[f64],
+    alpha: f64,
+    resamples: usize,
+    seed: u64,
+) -> Option<BootstrapInterval> {
+    let n = a.len();
+    if n != b.len() || n < 2 || resamples == 0 {
+        return None;
+    }
+    let mut rng = SplitMix64(seed);
+    let mut changes = Vec::with_capacity(resamples);
+    for _ in 0..resamples {
+        let (mut sa, mut sb) = (0.0, 0.0);
+        for _ in 0..n {
+            let i = rng.below(n);
+            sa += a[i];
+            sb += b[i];
+        }
+        if let Some(c) = relative_change(sa / n as f64, sb / n as f64) {
+            changes.push(c);
+        }
+    }
+    if changes.is_empty() {
+        return None;
+    }
+    changes.sort_by(f64::total_cmp);
+    Some(BootstrapInterval {
+        lo: quantile_sorted(&changes, alpha / 2.0),
+        hi: quantile_sorted(&changes, 1.0 - alpha / 2.0),
+        resamples,
+        undefined: resamples - changes.len(),
+        seed,
+    })
+}
+
+/// The `q` quantile of sorted `values` by linear interpolation between order statistics (R's
+/// type 7): h = (n − 1) q, x₍⌊h⌋₎ + (h − ⌊h⌋)(x₍⌊h⌋+1₎ − x₍⌊h⌋₎).
+fn quantile_sorted(values: &[f64], q: f64) -> f64 {
+    let h = (values.len() - 1) as f64 * q.clamp(0.0, 1.0);
+    let lo = h.floor() as usize;
+    let hi = (lo + 1).min(values.len() - 1);
+    values[lo] + (h - lo as f64) * (values[hi] - values[lo])
 }
 
 /// Standard normal CDF Φ.
@@ -855,5 +1169,243 @@ mod tests {
         assert_eq!(paired_mde(f64::INFINITY, n, alpha, power), None);
         assert_eq!(paired_mde(1.0, n, alpha, 0.04), None);
         assert_eq!(paired_mde(1.0, n, alpha, 1.0), None);
+    }
+
+    #[test]
+    fn sign_flip_exact_hand_cases() {
+        // n = 8, all positive: only the observed signs and their mirror image reach |Σ| = 36.
+        let s = sign_flip_test(&[0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0]).unwrap();
+        assert_eq!(
+            (s.n, s.method, s.assignments),
+            (8, SignFlipMethod::Exact, 256)
+        );
+        assert_eq!(s.p_two_sided, 2.0 / 256.0);
+        assert_eq!(s.min_p, 2.0 / 256.0);
+        assert!(close(s.mean_difference, 2.25, 1e-12));
+        // 1, −2, 3, 4: Σ = 6 = 10 − 2·(sum of the negated values). |Σ| ≥ 6 when the negated
+        // set sums to ≤ 2 ({}, {1}, {2}) or ≥ 8 ({1,3,4}, {2,3,4}, {1,2,3,4}): 6 of 16.
+        let s = sign_flip_test(&[1.0, -2.0, 3.0, 4.0]).unwrap();
+        assert_eq!(s.p_two_sided, 6.0 / 16.0);
+        // Ties in |Σ| count as extreme: 1, 1 has Σ = 2; ±2 reached by 2 of 4 assignments.
+        assert_eq!(sign_flip_test(&[1.0, 1.0]).unwrap().p_two_sided, 0.5);
+        // Zero differences: flipping them changes nothing. 0, 0, 5: every assignment has |Σ| = 5.
+        assert_eq!(sign_flip_test(&[0.0, 0.0, 5.0]).unwrap().p_two_sided, 1.0);
+        // 3 non-zero of 5: p ≥ 2/2³ (the zeros only duplicate assignments).
+        let s = sign_flip_test(&[0.0, 2.0, 3.0, 0.0, 4.0]).unwrap();
+        assert_eq!(s.p_two_sided, 0.25);
+        assert_eq!(s.min_p, 2.0 / 32.0);
+        assert_eq!(sign_flip_test(&[0.0, 0.0]).unwrap().p_two_sided, 1.0);
+        assert_eq!(sign_flip_test(&[7.0]).unwrap().p_two_sided, 1.0);
+        // Non-integer sums: 0.1 + 0.2 and 0.3 are the same |Σ| up to rounding.
+        // 0.1, 0.2, −0.3: Σ = 0, every assignment is at least as extreme.
+        assert_eq!(sign_flip_test(&[0.1, 0.2, -0.3]).unwrap().p_two_sided, 1.0);
+        // 0.1, 0.2, 0.3: Σ = 0.6 for +++ and −−−; +−+... only those two: 2/8.
+        assert_eq!(sign_flip_test(&[0.1, 0.2, 0.3]).unwrap().p_two_sided, 0.25);
+        assert_eq!(sign_flip_test(&[]), None);
+        assert_eq!(sign_flip_test(&[1.0, f64::NAN]), None);
+        // Symmetric in the sign of the differences.
+        let d = [3.0, -1.0, 4.0, 1.0, -5.0, 9.0, 2.0, 6.0, -5.0, 3.0];
+        let neg: Vec<f64> = d.iter().map(|x| -x).collect();
+        assert_eq!(
+            sign_flip_test(&d).unwrap().p_two_sided,
+            sign_flip_test(&neg).unwrap().p_two_sided
+        );
+    }
+
+    #[test]
+    fn sign_flip_smallest_p_and_holm() {
+        // The design fact behind the report's statement: with 8 pairs and 11 comparisons no
+        // exact test passes Holm at 0.05 (11 · 2/256 = 0.086), with 6 it can (0.047).
+        assert_eq!(sign_flip_min_p(8), 2.0 / 256.0);
+        assert!(11.0 * sign_flip_min_p(8) > 0.05);
+        assert!(6.0 * sign_flip_min_p(8) < 0.05);
+        assert_eq!(sign_flip_min_p(1), 1.0);
+        assert_eq!(sign_flip_min_p(0), 1.0);
+        assert_eq!(sign_flip_min_p(21), 1.0 / 100_001.0);
+    }
+
+    /// The exact p by brute force over every sign vector (any n), for the Monte Carlo check.
+    fn brute_sign_flip(d: &[f64]) -> f64 {
+        let n = d.len();
+        let obs: f64 = d.iter().sum::<f64>().abs();
+        let count = (0..1u64 << n)
+            .filter(|mask| {
+                let s: f64 = d
+                    .iter()
+                    .enumerate()
+                    .map(|(i, x)| if mask >> i & 1 == 1 { -x } else { *x })
+                    .sum();
+                s.abs() >= obs - 1e-9
+            })
+            .count();
+        count as f64 / (1u64 << n) as f64
+    }
+
+    #[test]
+    fn sign_flip_exact_matches_brute_force_and_monte_carlo_beyond() {
+        let d = [
+            2.0, -1.0, 3.0, 1.0, -4.0, 2.0, 5.0, 1.0, -1.0, 3.0, 2.0, 0.0,
+        ];
+        assert_eq!(sign_flip_test(&d).unwrap().p_two_sided, brute_sign_flip(&d));
+        // 22 pairs: Monte Carlo, within 4.5 binomial standard errors of the exact value.
+        let d: Vec<f64> = (0..22)
+            .map(|i| ((i * 7) % 11) as f64 - 6.0 + 0.25 * i as f64)
+            .collect();
+        let exact = brute_sign_flip(&d);
+        let s = sign_flip_test(&d).unwrap();
+        assert_eq!(
+            (s.method, s.assignments),
+            (SignFlipMethod::MonteCarlo, SIGN_FLIP_DRAWS)
+        );
+        let se = (exact * (1.0 - exact) / SIGN_FLIP_DRAWS as f64).sqrt();
+        // By meet-in-the-middle over the two halves: 226 700 of the 2²² assignments.
+        assert!(close(exact, 0.054049491882, 1e-9), "{exact}");
+        assert!(
+            close(s.p_two_sided, exact, 4.5 * se + 1e-5),
+            "{} {exact}",
+            s.p_two_sided
+        );
+        // Seeded: the same p every time. 25 all-positive: none of the draws is as extreme.
+        assert_eq!(sign_flip_test(&d), Some(s));
+        let all: Vec<f64> = (1..=25).map(f64::from).collect();
+        assert_eq!(
+            sign_flip_test(&all).unwrap().p_two_sided,
+            1.0 / (SIGN_FLIP_DRAWS as f64 + 1.0)
+        );
+    }
+
+    #[test]
+    fn correlation_and_variance_removed() {
+        let a = [1.0, 2.0, 3.0, 4.0];
+        assert!(close(
+            correlation(&a, &[2.0, 4.0, 6.0, 8.0]).unwrap(),
+            1.0,
+            1e-12
+        ));
+        assert!(close(
+            correlation(&a, &[4.0, 3.0, 2.0, 1.0]).unwrap(),
+            -1.0,
+            1e-12
+        ));
+        // 1, 2, 3, 4 against 1, 3, 2, 4: deviations −1.5, −0.5, 0.5, 1.5 and −1.5, 0.5, −0.5,
+        // 1.5: Σ dx·dy = 2.25 − 0.25 − 0.25 + 2.25 = 4, Σdx² = Σdy² = 5: r = 0.8.
+        assert!(close(
+            correlation(&a, &[1.0, 3.0, 2.0, 4.0]).unwrap(),
+            0.8,
+            1e-12
+        ));
+        assert_eq!(correlation(&a, &[1.0, 1.0, 1.0, 1.0]), None);
+        assert_eq!(correlation(&[1.0], &[2.0]), None);
+        assert_eq!(
+            correlation(&[1.0, 2.0], &[5.0, 3.0]),
+            None,
+            "two pairs: always ±1"
+        );
+        // Equal variances: the variance removed is r. Var(a) = Var(b) = 5/3, Var(b − a) =
+        // Var(0, 1, −1, 0) = 2/3: 1 − (2/3)/(10/3) = 0.8.
+        assert!(close(
+            variance_removed(&a, &[1.0, 3.0, 2.0, 4.0]).unwrap(),
+            0.8,
+            1e-12
+        ));
+        // A constant shift removes all of it; anti-correlation adds variance.
+        assert!(close(
+            variance_removed(&a, &[11.0, 12.0, 13.0, 14.0]).unwrap(),
+            1.0,
+            1e-12
+        ));
+        assert!(close(
+            variance_removed(&a, &[4.0, 3.0, 2.0, 1.0]).unwrap(),
+            -1.0,
+            1e-12
+        ));
+        assert_eq!(variance_removed(&[1.0, 1.0], &[2.0, 2.0]), None);
+    }
+
+    #[test]
+    fn relative_change_has_the_sign_of_the_difference() {
+        // A negative baseline (a reward of −0.3755 against −0.3848 is worse, a fall).
+        assert!(close(
+            relative_change(-0.3755, -0.3848).unwrap(),
+            -0.0093 / 0.3755,
+            1e-12
+        ));
+        assert!(relative_change(-2.0, -1.0).unwrap() > 0.0);
+        assert!(relative_change(2.0, 1.0).unwrap() < 0.0);
+    }
+
+    #[test]
+    fn fieller_interval_by_hand() {
+        // a = 10, 12, 14, 16; b = 8, 9, 12, 11: ā = 13, b̄ = 10; s_aa = 20/3, s_bb = 10/3,
+        // s_ab = 4; over n = 4: v11 = 5/3, v22 = 5/6, v12 = 1. t = t(0.975, 3) = 3.1824463;
+        // (169 − 5/3 t²) ρ² − 2 (130 − t²) ρ + (100 − 5/6 t²) ≤ 0 has the roots
+        // ρ = 0.6499312, 0.9260876: the change lies in [−35.01 %, −7.39 %] (estimate −23.1 %).
+        let a = [10.0, 12.0, 14.0, 16.0];
+        let b = [8.0, 9.0, 12.0, 11.0];
+        let i = fieller_change(&a, &b, 0.05).unwrap();
+        assert!(close(i.lo, -0.350068849, 1e-6), "{i:?}");
+        assert!(close(i.hi, -0.073912365, 1e-6), "{i:?}");
+        // It excludes 0 as the paired t-test's interval of the difference, −3 ± 2.25, does.
+        let t = paired_t_test(&a, &b).unwrap();
+        assert!(t.p < 0.05);
+        // A negative baseline: the same ratio, the change of the other sign (b̄ − ā = +3).
+        let (na, nb): (Vec<f64>, Vec<f64>) = (
+            a.iter().map(|x| -x).collect(),
+            b.iter().map(|x| -x).collect(),
+        );
+        let j = fieller_change(&na, &nb, 0.05).unwrap();
+        assert!(
+            close(j.lo, 0.073912365, 1e-6) && close(j.hi, 0.350068849, 1e-6),
+            "{j:?}"
+        );
+        // No spread: the interval is the point estimate.
+        let k = fieller_change(&[10.0, 10.0], &[5.0, 5.0], 0.05).unwrap();
+        assert!(
+            close(k.lo, -0.5, 1e-12) && close(k.hi, -0.5, 1e-12),
+            "{k:?}"
+        );
+        // A baseline mean indistinguishable from 0: unbounded, None.
+        assert_eq!(
+            fieller_change(&[-1.0, 2.0, -1.5, 1.0], &[1.0, 2.0, 3.0, 4.0], 0.05),
+            None
+        );
+        assert_eq!(fieller_change(&[1.0], &[2.0], 0.05), None);
+        assert_eq!(fieller_change(&[1.0, -1.0], &[2.0, 3.0], 0.05), None);
+    }
+
+    #[test]
+    fn bootstrap_interval_of_the_change() {
+        // Every pair changes by −50 %: so does every resample.
+        let a = [10.0, 20.0, 30.0, 40.0];
+        let half: Vec<f64> = a.iter().map(|x| x / 2.0).collect();
+        let i = bootstrap_change(&a, &half, 0.05, 1000, 1).unwrap();
+        assert!(
+            close(i.lo, -0.5, 1e-12) && close(i.hi, -0.5, 1e-12),
+            "{i:?}"
+        );
+        assert_eq!((i.resamples, i.undefined, i.seed), (1000, 0, 1));
+        // Two pairs with changes −50 % and +100 % of equal baselines: a resample's change is
+        // one of −50 %, +25 %, +100 % with probabilities ¼, ½, ¼; the 2.5 % and 97.5 %
+        // quantiles are the extremes.
+        let j = bootstrap_change(&[10.0, 10.0], &[5.0, 20.0], 0.05, 4000, 7).unwrap();
+        assert!(close(j.lo, -0.5, 1e-12) && close(j.hi, 1.0, 1e-12), "{j:?}");
+        // Seeded: the same interval again; within the range of the per-pair changes.
+        let (x, y) = ([349.0, 300.0, 420.0, 316.0], [281.0, 310.0, 350.0, 240.0]);
+        let k = bootstrap_change(&x, &y, 0.05, BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED).unwrap();
+        assert_eq!(
+            bootstrap_change(&x, &y, 0.05, BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED),
+            Some(k.clone())
+        );
+        assert!(k.lo < k.hi && k.lo >= -0.25 && k.hi <= 0.04, "{k:?}");
+        // Resamples with a zero baseline mean are left out and counted.
+        let z = bootstrap_change(&[0.0, 0.0, 1.0], &[1.0, 2.0, 3.0], 0.05, 1000, 3).unwrap();
+        assert!(z.undefined > 0 && z.undefined < 1000, "{z:?}");
+        assert_eq!(
+            bootstrap_change(&[0.0, 0.0], &[1.0, 2.0], 0.05, 100, 3),
+            None
+        );
+        assert_eq!(bootstrap_change(&[1.0], &[2.0], 0.05, 100, 3), None);
+        assert_eq!(quantile_sorted(&[1.0, 2.0, 3.0, 4.0, 5.0], 0.25), 2.0);
+        assert_eq!(quantile_sorted(&[1.0, 2.0], 0.5), 1.5);
     }
 }

@@ -801,3 +801,367 @@ fn figures_are_valid_non_blank_pngs() {
     }
     fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A variant of the synthetic design study.
+fn design_variant(name: &str, seeds: &[u64]) -> VariantPlan {
+    VariantPlan {
+        name: name.into(),
+        agents: "rust".into(),
+        turn_radps: 0.5,
+        anticipation: "none".into(),
+        agent_options: BTreeMap::new(),
+        world: BTreeMap::new(),
+        baseline: None,
+        lstm_inputs: None,
+        draws: 1,
+        seeds: seeds.to_vec(),
+        paper_row: None,
+        policy: "dqn".into(),
+        primary: false,
+    }
+}
+
+const DESIGN_SEEDS: [u64; 4] = [0, 1, 2, 3];
+
+/// The design study's variants, with their window collisions and wall triggers per seed:
+/// two primaries (squared-Euclidean LSTM at k 1 and 3), a secondary hindsight control, a
+/// scripted row (`avoid`) and an A/A row (the baseline with draws 2).
+fn design_variants() -> Vec<(VariantPlan, [u64; 4], [u64; 4])> {
+    let seeds = DESIGN_SEEDS;
+    let base = design_variant("baseline", &seeds);
+    let lstm = |name: &str, k: Option<&str>, primary: bool| {
+        let mut v = design_variant(name, &seeds);
+        v.anticipation = "lstm".into();
+        v.agent_options
+            .insert("metric".into(), "squared_euclidean".into());
+        if let Some(k) = k {
+            v.agent_options.insert("k".into(), k.into());
+        }
+        v.baseline = Some("baseline".into());
+        v.lstm_inputs = Some("observed".into());
+        v.primary = primary;
+        v
+    };
+    let mut hind = lstm("hind", None, false);
+    hind.anticipation = "hindsight".into();
+    hind.lstm_inputs = None;
+    let mut avoid = design_variant("avoid", &seeds);
+    avoid.policy = "avoid".into();
+    avoid.baseline = Some("baseline".into());
+    let mut aa = design_variant("aa", &seeds);
+    aa.baseline = Some("baseline".into());
+    aa.draws = 2;
+    vec![
+        (base, [100, 110, 120, 130], [60, 70, 65, 75]),
+        (lstm("sqe", None, true), [80, 95, 90, 100], [80, 85, 90, 88]),
+        (
+            lstm("sqe_k3", Some("3"), true),
+            [60, 70, 75, 85],
+            [120, 110, 130, 125],
+        ),
+        (hind, [105, 100, 125, 120], [70, 66, 71, 80]),
+        (avoid, [40, 45, 50, 55], [20, 25, 22, 30]),
+        (aa, [115, 100, 125, 120], [62, 72, 60, 70]),
+    ]
+}
+
+/// A study directory with primaries, a scripted row and an A/A row: every run complete, the
+/// LSTMs of seed 2 robot 1 no better than constant velocity.
+fn design_dir(name: &str) -> PathBuf {
+    let dir = temp_dir(name);
+    let variants = design_variants();
+    let mut plan = paper_plan(&DESIGN_SEEDS, true);
+    plan.name = "design".into();
+    plan.command = "arena study design.toml --quick --out DIR".into();
+    plan.description = "Primaries, a scripted row and an A/A row.".into();
+    plan.variants = variants.iter().map(|(v, _, _)| v.clone()).collect();
+    write_json_atomic(&dir.join("study.json"), &plan).unwrap();
+    let mut stages = Vec::new();
+    for &seed in &DESIGN_SEEDS {
+        for (i, (v, window, wall)) in variants.iter().enumerate() {
+            let run = dir.join(format!("seed_{seed}/{}", v.name));
+            write_run(
+                &run,
+                seed,
+                &Run {
+                    collisions: segments_with_optimum(3 + i % 4, 1 + i as u64),
+                    window: window[seed as usize],
+                    agent: v.policy == "dqn",
+                    status: RunStatus::Completed,
+                },
+            );
+            let path = run.join("summary.json");
+            let mut s: RunSummary = read_json(&path).unwrap();
+            s.events.reflex_triggers_wall = wall[seed as usize];
+            if v.policy != "dqn" {
+                s.self_identification.clear();
+            }
+            write_json_atomic(&path, &s).unwrap();
+            stages.push(StageRecord {
+                seed,
+                stage: v.name.clone(),
+                status: StageStatus::Done,
+                wall_secs: 10.0,
+                error: None,
+            });
+        }
+        let lstm = dir.join(format!("seed_{seed}/lstm/baseline-observed"));
+        write_lstm(&lstm, seed, &[0, 1]);
+        if seed == 2 {
+            let mut o = lstm_outcome(seed, 1);
+            o.test_rmse_m = Some(0.07);
+            write_json_atomic(&lstm.join("robot_1.json"), &o).unwrap();
+        }
+    }
+    write_json_atomic(&dir.join("stages.json"), &StagesFile::new(stages)).unwrap();
+    dir
+}
+
+#[test]
+fn a_study_with_primaries_a_scripted_row_and_an_a_a_row() {
+    let dir = design_dir("design");
+    let out = write_report(&dir).unwrap();
+    assert!(out.report.missing.is_empty(), "{:?}", out.report.missing);
+    let md = fs::read_to_string(&out.markdown).unwrap();
+    let json: Value = serde_json::from_str(&fs::read_to_string(&out.json).unwrap()).unwrap();
+    let comparison = |name: &str| -> &Value {
+        json["comparisons"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["test"] == name)
+            .unwrap_or_else(|| panic!("no comparison of {name}"))
+    };
+    let window = |name: &str| -> &Value { &comparison(name)["metrics"][0] };
+
+    // Families: the two primaries, and the rest Holm-adjusted among themselves.
+    for (name, family) in [
+        ("sqe", "primary"),
+        ("sqe_k3", "primary"),
+        ("hind", "secondary"),
+        ("avoid", "secondary"),
+        ("aa", "secondary"),
+    ] {
+        assert_eq!(comparison(name)["family"], family, "{name}");
+    }
+    let design = &json["design"];
+    assert_eq!(design["primaries_declared"], true);
+    let primary = &design["families"][0];
+    assert_eq!(primary["family"], "primary");
+    assert_eq!(primary["comparisons"], serde_json::json!(["sqe", "sqe_k3"]));
+    assert_eq!(primary["tested"], 2);
+    // 4 pairs: no exact p below 2/16, × 2 = 0.25 — no exact test can pass Holm here.
+    assert_eq!(primary["smallest_exact_p"], 0.125);
+    assert_eq!(primary["smallest_holm_exact_p"], 0.25);
+    assert_eq!(primary["exact_can_reject"], false);
+    assert_eq!(design["families"][1]["family"], "secondary");
+    assert_eq!(design["families"][1]["tested"], 3);
+    assert_eq!(design["aa_checks"], serde_json::json!(["aa"]));
+
+    // Holm within the primaries only: the adjusted p of the smaller raw p is twice it.
+    let p = |name: &str| window(name)["paired"]["p"].as_f64().unwrap();
+    let holm = |name: &str| window(name)["holm_t_p"].as_f64().unwrap();
+    let (lo, hi) = if p("sqe") < p("sqe_k3") {
+        ("sqe", "sqe_k3")
+    } else {
+        ("sqe_k3", "sqe")
+    };
+    assert!(close(holm(lo), 2.0 * p(lo)));
+    assert!(close(holm(hi), (2.0 * p(lo)).max(p(hi))));
+
+    // The exact sign-flip test: sqe's differences −20, −15, −30, −30 all negative: 2/16.
+    let sf = &window("sqe")["sign_flip"];
+    assert_eq!(sf["method"], "exact");
+    assert_eq!(sf["assignments"], 16);
+    assert_eq!(sf["p_two_sided"], 0.125);
+    assert_eq!(window("sqe")["holm_sign_flip_p"], 0.25);
+    assert_eq!(
+        comparison("sqe")["verdict_exact"],
+        "no_significant_difference"
+    );
+    assert!(window("sqe")["wilcoxon"].is_object());
+
+    // The change has the sign of the difference, with Fieller's interval and a bootstrap one.
+    let change = window("sqe")["relative_change"].as_f64().unwrap();
+    assert!(close(change, 365.0 / 460.0 - 1.0));
+    let ci = &window("sqe")["relative_change_ci95"];
+    assert!(ci["lo"].as_f64().unwrap() < change && change < ci["hi"].as_f64().unwrap());
+    let boot = &window("sqe")["relative_change_bootstrap"];
+    assert_eq!(boot["resamples"], 10_000);
+    // The pairing as achieved, and Welch's unpaired test beside the paired one.
+    let r = window("sqe")["correlation"].as_f64().unwrap();
+    assert!(r > 0.0 && r <= 1.0, "{r}");
+    assert!(window("sqe")["variance_removed"].is_number());
+    assert_eq!(window("sqe")["welch"]["kind"], "welch");
+    assert_eq!(window("sqe")["span"], "window");
+    assert_eq!(comparison("sqe")["metrics"][2]["span"], "whole_run");
+
+    // The scripted row: compared like any variant, no reward telemetry, no Cr, no LSTM.
+    let avoid = comparison("avoid");
+    assert_eq!(avoid["scripted"], true);
+    assert_eq!(avoid["verdict"], "reduction");
+    assert_eq!(avoid["metrics"][4]["metric"], "mean_reward");
+    assert_eq!(avoid["metrics"][4]["seeds"], serde_json::json!([]));
+    assert!(avoid["metrics"][4]["paired"].is_null());
+    let test = |name: &str| -> &Value {
+        json["tests"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|t| t["spec"]["name"] == name)
+            .unwrap()
+    };
+    assert_eq!(test("avoid")["summary"]["cr_reports"], 0);
+    assert!(test("avoid")["lstm_check"].is_null());
+    assert!(test("avoid")["summary"]["mean_reward"].is_null());
+
+    // The A/A row: the baseline's configuration with its own draws.
+    let aa = comparison("aa");
+    assert_eq!(aa["aa_check"], true);
+    assert_eq!(aa["common_draws"], false);
+    assert_eq!(comparison("sqe")["aa_check"], false);
+    assert_eq!(avoid["aa_check"], false);
+
+    // LSTMs no better than constant velocity, per variant, with seed and robot.
+    let check = &test("sqe")["lstm_check"];
+    assert_eq!(check["group"], "lstm/baseline-observed");
+    assert_eq!(check["checked"], 8);
+    assert_eq!(
+        check["not_better"],
+        serde_json::json!([{"seed": 2, "robot": 1, "test_rmse_m": 0.07, "baseline_rmse_m": 0.06}])
+    );
+    assert_eq!(
+        test("sqe_k3")["lstm_check"]["not_better"]
+            .as_array()
+            .unwrap()
+            .len(),
+        1
+    );
+    assert!(test("hind")["lstm_check"].is_null());
+    let flagged: Vec<&Value> = json["lstm"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|l| l["not_better_than_constant_velocity"] == true)
+        .collect();
+    assert_eq!(flagged.len(), 1);
+
+    // Figures: the trade-off beside the dose–response (k 1 and 3).
+    for f in ["figures/tradeoff_baseline.png", "figures/dose_response.png"] {
+        assert!(dir.join(f).is_file(), "{f}");
+        assert!(md.contains(&format!("]({f})")), "{f} not linked");
+    }
+
+    // The markdown says it.
+    for needle in [
+        "### Design of the comparisons",
+        "the **primary** family",
+        "the **secondary** family",
+        "**no exact test can pass the correction, whatever the data",
+        "2/16 = 0.1250, × 2 = 0.2500",
+        "**A/A check: the false-positive rate.** aa (draws 2 against baseline's 1",
+        "**Scripted policies.** avoid (avoid)",
+        "| avoid | – (scripted policy avoid) |",
+        "window 400–1k",
+        "| whole run |",
+        "Change (95 % CI, Fieller)",
+        "Sign-flip p (exact)",
+        "Welch p (unpaired)",
+        "- sqe (`lstm/baseline-observed`): **1** of 8 no better than constant velocity: seed 2 R2",
+        "| **no** |",
+        "Total collisions (window 400–1k)",
+        "Avg reward R1 (opt. seg.)",
+        "Wall triggers (whole run)",
+        "paired by common random numbers, r = ",
+        "aa (vs baseline) has draws of its own",
+        "**Welch's unpaired t-test**",
+        "the paired t-test remains the primary analysis",
+    ] {
+        assert!(md.contains(needle), "report.md lacks `{needle}`:\n{md}");
+    }
+    // No Cr row for the scripted policy.
+    let cr = &md
+        [md.find("## How often each Cr value occurred").unwrap()..md.find("## Figures").unwrap()];
+    assert!(!cr.contains("| avoid |"), "{cr}");
+
+    // Without primaries: one family of all, as before, and said so.
+    let path = dir.join("study.json");
+    let mut plan: StudyPlan = read_json(&path).unwrap();
+    for v in &mut plan.variants {
+        v.primary = false;
+    }
+    write_json_atomic(&path, &plan).unwrap();
+    let out = write_report(&dir).unwrap();
+    let md = fs::read_to_string(&out.markdown).unwrap();
+    let json: Value = serde_json::from_str(&fs::read_to_string(&out.json).unwrap()).unwrap();
+    assert_eq!(json["design"]["primaries_declared"], false);
+    assert_eq!(json["design"]["families"].as_array().unwrap().len(), 1);
+    assert_eq!(json["design"]["families"][0]["family"], "all");
+    assert_eq!(json["design"]["families"][0]["tested"], 5);
+    assert!(json["comparisons"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|c| c["family"] == "all"));
+    assert!(md.contains("**one family of all 5 comparisons**"), "{md}");
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_complete_report_is_not_replaced_by_an_incomplete_one() {
+    let dir = design_dir("keep");
+    write_report(&dir).unwrap();
+    let (md, json) = (dir.join("report.md"), dir.join("report.json"));
+    let before = (fs::read(&md).unwrap(), fs::read(&json).unwrap());
+    let figure = dir.join("figures/reward_sqe.png");
+    let figure_before = fs::read(&figure).unwrap();
+    // A run's records gone (e.g. a checked-in report without them): refused, nothing written.
+    let summary = dir.join("seed_1/sqe/summary.json");
+    let kept = fs::read(&summary).unwrap();
+    fs::remove_file(&summary).unwrap();
+    fs::remove_file(dir.join("seed_0/sqe/telemetry.csv")).unwrap();
+    fs::remove_file(dir.join("seed_0/sqe/ticks.csv")).unwrap();
+    let err = format!("{:#}", write_report(&dir).unwrap_err());
+    for w in [
+        "not replacing",
+        "a complete report",
+        "`seed_1/sqe`: missing (no `summary.json`)",
+        "nothing was written",
+    ] {
+        assert!(err.contains(w), "error lacks `{w}`: {err}");
+    }
+    assert!(err.contains(&json.display().to_string()), "{err}");
+    assert_eq!((fs::read(&md).unwrap(), fs::read(&json).unwrap()), before);
+    assert_eq!(fs::read(&figure).unwrap(), figure_before);
+    // With the complete report moved away, the incomplete one is written.
+    fs::rename(&json, dir.join("report.complete.json")).unwrap();
+    let out = write_report(&dir).unwrap();
+    assert!(!out.report.missing.is_empty());
+    // An incomplete report is replaced by a complete one.
+    fs::write(&summary, kept).unwrap();
+    write_report(&dir).unwrap();
+    fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The checked-in study report (docs/results/anticipation-8seeds: report.md, report.json,
+/// study.json and stages.json, its run records not checked in), in a temporary copy: `arena
+/// report` refuses to replace it with the empty one its records on disk would give.
+#[test]
+fn the_checked_in_study_report_is_kept() {
+    let source = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/results/anticipation-8seeds");
+    if !source.join("report.json").is_file() {
+        eprintln!("{} is not there: nothing to check", source.display());
+        return;
+    }
+    let dir = temp_dir("checked-in");
+    for f in ["study.json", "stages.json", "report.json", "report.md"] {
+        fs::copy(source.join(f), dir.join(f)).unwrap();
+    }
+    let before = fs::read(dir.join("report.md")).unwrap();
+    let err = format!("{:#}", write_report(&dir).unwrap_err());
+    assert!(err.contains("not replacing"), "{err}");
+    assert!(err.contains("item(s) missing"), "{err}");
+    assert_eq!(fs::read(dir.join("report.md")).unwrap(), before);
+    assert!(!dir.join("figures").exists(), "no figure drawn");
+    fs::remove_dir_all(&dir).unwrap();
+}
