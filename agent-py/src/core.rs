@@ -1,14 +1,14 @@
 //! `arena-core` for Python: seed derivation, self-identification, state, reward, Cr, Boltzmann
-//! policy, replay buffer, history. The same code the Rust agent runs (see
-//! agent-rs/src/learner.rs).
+//! policy, replay buffer, history, the ORCA baseline. The same code the Rust agent runs (see
+//! agent-rs/src/learner.rs and agent-rs/src/policy.rs).
 
 use std::path::PathBuf;
 
 use arena_core::{
     AnticipationConfig, BoltzmannPolicy, CrCredit, CrLedger, CrSource, DatasetError, HistoryRow,
-    HistoryWriter, IdentifyConfig, LstmInputs, Method, Metric, PoseOrder, ReplayBuffer,
-    RewardConfig, RollingHistory, SeedPurpose, SelfIdentifier, StateConfig, Transition,
-    FEATURE_LEN, STATE_LEN, TARGET_LEN,
+    HistoryWriter, IdentifyConfig, LstmInputs, Method, Metric, OrcaConfig, OrcaDecision, OrcaInput,
+    OrcaPolicy, Pose2, PoseOrder, ReplayBuffer, RewardConfig, RollingHistory, SeedPurpose,
+    SelfIdentifier, StateConfig, Transition, FEATURE_LEN, STATE_LEN, TARGET_LEN,
 };
 use numpy::{PyArray1, PyArray2, PyArray3};
 use pyo3::exceptions::{PyOSError, PyValueError};
@@ -20,6 +20,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::conv::{
     array1, array2, array3, f32_array, f32_vec, parse_pose, parse_poses, pose_tuple, value_error,
 };
+use crate::protocol::PyObservation;
 
 fn dataset_error(e: DatasetError) -> PyErr {
     match e {
@@ -684,6 +685,173 @@ impl PyBoltzmannPolicy {
     }
 }
 
+// ------------------------------------------------------------------------------------ ORCA
+
+/// One decision of an OrcaPolicy, and what it was computed from.
+#[pyclass(name = "OrcaDecision", module = "arena_agent._native", frozen)]
+pub struct PyOrcaDecision {
+    /// The action index (0: -turn, 1: straight, 2: +turn).
+    #[pyo3(get)]
+    action: usize,
+    #[pyo3(get)]
+    angular_radps: f64,
+    #[pyo3(get)]
+    linear_mps: f64,
+    /// Index of the own pose in the received list.
+    #[pyo3(get)]
+    self_index: usize,
+    #[pyo3(get)]
+    period_s: f64,
+    #[pyo3(get)]
+    preferred_velocity: (f64, f64),
+    #[pyo3(get)]
+    own_velocity: (f64, f64),
+    /// RVO2's ORCA velocity (at most the linear speed).
+    #[pyo3(get)]
+    orca_velocity: (f64, f64),
+    /// The velocity the action approximates.
+    #[pyo3(get)]
+    steering_velocity: (f64, f64),
+    #[pyo3(get)]
+    neighbours: usize,
+}
+
+impl From<OrcaDecision> for PyOrcaDecision {
+    fn from(d: OrcaDecision) -> Self {
+        let pair = |v: [f64; 2]| (v[0], v[1]);
+        PyOrcaDecision {
+            action: d.action,
+            angular_radps: d.angular_radps,
+            linear_mps: d.linear_mps,
+            self_index: d.self_index,
+            period_s: d.period_s,
+            preferred_velocity: pair(d.preferred_velocity),
+            own_velocity: pair(d.own_velocity),
+            orca_velocity: pair(d.orca_velocity),
+            steering_velocity: pair(d.steering_velocity),
+            neighbours: d.neighbours,
+        }
+    }
+}
+
+#[pymethods]
+impl PyOrcaDecision {
+    fn __repr__(&self) -> String {
+        format!(
+            "OrcaDecision(action={}, self_index={}, orca_velocity={:?}, steering_velocity={:?})",
+            self.action, self.self_index, self.orca_velocity, self.steering_velocity
+        )
+    }
+}
+
+/// The ORCA baseline (`arena_core::OrcaPolicy`): self-identification, velocities from
+/// consecutive pose lists, ORCA against the walls and the other robots, the nearest of the
+/// three actions. Every setting left out takes the Rust `OrcaConfig`'s default.
+#[pyclass(name = "OrcaPolicy", module = "arena_agent._native")]
+pub struct PyOrcaPolicy {
+    inner: OrcaPolicy,
+}
+
+#[pymethods]
+impl PyOrcaPolicy {
+    #[new]
+    #[pyo3(signature = (*, linear_mps=None, turn_radps=None, arena_side_m=None,
+                        robot_radius_m=None, safety_margin_m=None, time_horizon_s=None,
+                        obstacle_time_horizon_s=None, neighbor_dist_m=None,
+                        max_match_speed_mps=None, default_period_s=None, full_speed=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        linear_mps: Option<f64>,
+        turn_radps: Option<f64>,
+        arena_side_m: Option<f64>,
+        robot_radius_m: Option<f64>,
+        safety_margin_m: Option<f64>,
+        time_horizon_s: Option<f64>,
+        obstacle_time_horizon_s: Option<f64>,
+        neighbor_dist_m: Option<f64>,
+        max_match_speed_mps: Option<f64>,
+        default_period_s: Option<f64>,
+        full_speed: Option<bool>,
+    ) -> PyResult<Self> {
+        let d = OrcaConfig::default();
+        let config = OrcaConfig {
+            linear_mps: linear_mps.unwrap_or(d.linear_mps),
+            turn_radps: turn_radps.unwrap_or(d.turn_radps),
+            arena_side_m: arena_side_m.unwrap_or(d.arena_side_m),
+            robot_radius_m: robot_radius_m.unwrap_or(d.robot_radius_m),
+            safety_margin_m: safety_margin_m.unwrap_or(d.safety_margin_m),
+            time_horizon_s: time_horizon_s.unwrap_or(d.time_horizon_s),
+            obstacle_time_horizon_s: obstacle_time_horizon_s.unwrap_or(d.obstacle_time_horizon_s),
+            neighbor_dist_m: neighbor_dist_m.unwrap_or(d.neighbor_dist_m),
+            max_match_speed_mps: max_match_speed_mps.unwrap_or(d.max_match_speed_mps),
+            default_period_s: default_period_s.unwrap_or(d.default_period_s),
+            full_speed: full_speed.unwrap_or(d.full_speed),
+        };
+        Ok(PyOrcaPolicy {
+            inner: OrcaPolicy::new(config).map_err(value_error)?,
+        })
+    }
+
+    /// The decision for an observation, converted exactly as the Rust agent converts it;
+    /// `ValueError` if self-identification fails.
+    fn decide(&mut self, obs: &PyObservation) -> PyResult<PyOrcaDecision> {
+        let o = &obs.inner;
+        let pose = |p: &arena_protocol::msg::Pose| {
+            Pose2::new(p.position.x, p.position.y, p.orientation.yaw_rad())
+        };
+        let poses: Vec<Pose2> = o.poses.poses.iter().map(pose).collect();
+        let d = self
+            .inner
+            .decide(&OrcaInput {
+                tick: o.tick,
+                episode: o.episode,
+                stamp_s: o.header.stamp.as_secs_f64(),
+                odom: pose(&o.odom.pose.pose),
+                scan: &o.scan.ranges,
+                poses: &poses,
+            })
+            .map_err(value_error)?;
+        Ok(d.into())
+    }
+
+    /// The decision for raw inputs: tick, episode, stamp (s), odometry pose `(x, y, heading)`,
+    /// scan (float32), the `[N, 3]` pose list.
+    fn decide_inputs(
+        &mut self,
+        tick: u64,
+        episode: u32,
+        stamp_s: f64,
+        odom: &Bound<'_, PyAny>,
+        scan: &Bound<'_, PyAny>,
+        poses: &Bound<'_, PyAny>,
+    ) -> PyResult<PyOrcaDecision> {
+        let scan = f32_vec(scan)?;
+        let poses = parse_poses(poses)?;
+        let d = self
+            .inner
+            .decide(&OrcaInput {
+                tick,
+                episode,
+                stamp_s,
+                odom: parse_pose(odom)?,
+                scan: &scan,
+                poses: &poses,
+            })
+            .map_err(value_error)?;
+        Ok(d.into())
+    }
+
+    /// Forgets the past: the next decision bootstraps and sees every velocity as zero.
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// Its settings as the JSON of the Rust `OrcaConfig`.
+    fn config_json(&self) -> PyResult<String> {
+        config_json(self.inner.config())
+    }
+}
+
 // ----------------------------------------------------------------------------------- replay
 
 /// The experience replay buffer: a fixed-capacity ring of (s, a, R, Cr, s′).
@@ -1043,6 +1211,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyCrLedger>()?;
     m.add_class::<PyChoice>()?;
     m.add_class::<PyBoltzmannPolicy>()?;
+    m.add_class::<PyOrcaDecision>()?;
+    m.add_class::<PyOrcaPolicy>()?;
     m.add_class::<PyReplayBuffer>()?;
     m.add_class::<PyHistoryRow>()?;
     m.add_class::<PyRollingHistory>()?;

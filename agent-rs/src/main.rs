@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 use arena_agent::agent_record::{agent_record, write_agent_record};
 use arena_agent::learner::{Learner, LearnerConfig};
 use arena_agent::link::{self, LinkOptions};
-use arena_agent::policy::{Avoid, Policy, RandomTurns, Straight, PAPER_LINEAR_MPS};
+use arena_agent::policy::{Avoid, Orca, Policy, RandomTurns, Straight, PAPER_LINEAR_MPS};
 use arena_agent::train::{train_lstm, TrainLstmOptions};
 use arena_core::{AnticipationConfig, CrCredit, CrSource, LstmInputs, Metric, PoseOrder};
 use arena_nn::TrainConfig;
@@ -56,7 +56,8 @@ struct RunArgs {
     #[arg(long)]
     robot: Option<usize>,
     /// Policy: `dqn` (the paper's agent), `straight`, `random` (uniform over the paper's
-    /// three turn rates) or `avoid` (a reactive baseline: turn towards the open side).
+    /// three turn rates), `avoid` (a reactive baseline: turn towards the open side) or `orca`
+    /// (optimal reciprocal collision avoidance, mapped to the nearest of the three actions).
     #[arg(long, default_value = "random")]
     policy: String,
     /// Seed of every random draw of the agent: the weights and the policy's draws with the
@@ -321,6 +322,7 @@ fn build_policy(cli: &RunArgs) -> Result<Box<dyn Policy>> {
             turn_radps: cli.turn_radps,
             ..Avoid::default()
         }),
+        "orca" => Box::new(Orca::with_speeds(cli.speed_mps, cli.turn_radps)?),
         "dqn" => {
             let mut config = LearnerConfig {
                 seed: cli.seed,
@@ -339,7 +341,9 @@ fn build_policy(cli: &RunArgs) -> Result<Box<dyn Policy>> {
             config.anticipation = anticipation;
             Box::new(Learner::new(config)?)
         }
-        other => bail!("unknown --policy {other:?}: expected dqn, straight, random or avoid"),
+        other => {
+            bail!("unknown --policy {other:?}: expected dqn, straight, random, avoid or orca")
+        }
     };
     if cli.policy != "dqn" && (cli.record.is_some() || cli.model.is_some()) {
         bail!("--record and --model need --policy dqn");

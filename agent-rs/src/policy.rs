@@ -3,8 +3,8 @@
 
 use std::collections::BTreeMap;
 
-use arena_core::{derive_seed, SeedPurpose};
-use arena_protocol::msg::Observation;
+use arena_core::{derive_seed, OrcaConfig, OrcaInput, OrcaPolicy, Pose2, SeedPurpose};
+use arena_protocol::msg::{Observation, Pose};
 use arena_protocol::telemetry::Telemetry;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -180,6 +180,78 @@ impl Policy for Avoid {
     }
 }
 
+/// The ORCA baseline ([`arena_core::orca`], the same code as the Python agent's `Orca`): each
+/// tick it identifies itself in the anonymous pose list, estimates every robot's velocity from
+/// the previous tick's list, solves ORCA against the walls and the other robots for a preferred
+/// velocity straight ahead, and takes the action of `[−turn, 0, +turn]` whose heading after the
+/// tick is nearest the ORCA velocity's direction. It reports its action and self-identification
+/// as telemetry.
+#[derive(Clone, Debug)]
+pub struct Orca {
+    core: OrcaPolicy,
+}
+
+impl Orca {
+    /// An ORCA policy with `config` (checked).
+    pub fn new(config: OrcaConfig) -> anyhow::Result<Self> {
+        Ok(Orca {
+            core: OrcaPolicy::new(config)?,
+        })
+    }
+
+    /// The default settings driving at `linear_mps` with turns of `±turn_radps`.
+    pub fn with_speeds(linear_mps: f64, turn_radps: f64) -> anyhow::Result<Self> {
+        Self::new(OrcaConfig {
+            linear_mps,
+            turn_radps,
+            ..OrcaConfig::default()
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &OrcaConfig {
+        self.core.config()
+    }
+}
+
+fn pose2(p: &Pose) -> Pose2 {
+    Pose2::new(p.position.x, p.position.y, p.orientation.yaw_rad())
+}
+
+impl Policy for Orca {
+    fn decide(&mut self, obs: &Observation) -> anyhow::Result<Decision> {
+        let poses: Vec<Pose2> = obs.poses.poses.iter().map(pose2).collect();
+        let d = self.core.decide(&OrcaInput {
+            tick: obs.tick,
+            episode: obs.episode,
+            stamp_s: obs.header.stamp.as_secs_f64(),
+            odom: pose2(&obs.odom.pose.pose),
+            scan: &obs.scan.ranges,
+            poses: &poses,
+        })?;
+        Ok(Decision {
+            action: Action {
+                linear_mps: d.linear_mps,
+                angular_radps: d.angular_radps,
+            },
+            telemetry: Some(Telemetry {
+                tick: obs.tick,
+                action: Some(d.action),
+                self_index: Some(d.self_index),
+                ..Telemetry::default()
+            }),
+        })
+    }
+
+    /// `{"orca": the OrcaConfig}`.
+    fn hyperparameters(&self) -> BTreeMap<String, serde_json::Value> {
+        BTreeMap::from([(
+            "orca".to_string(),
+            serde_json::to_value(self.core.config()).unwrap_or_default(),
+        )])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -209,6 +281,44 @@ mod tests {
         for action in PAPER_ANGULAR_ACTIONS_RADPS {
             assert!(ra.contains(&action));
         }
+    }
+
+    #[test]
+    fn orca_decides_from_an_observation_and_reports_itself() {
+        use arena_protocol::msg::{Point, Quaternion};
+        let pose = |x: f64, y: f64, yaw: f64| Pose {
+            position: Point { x, y, z: 0.0 },
+            orientation: Quaternion::from_yaw(yaw),
+        };
+        let mut p = Orca::with_speeds(0.25, 0.5).unwrap();
+        assert!(Orca::with_speeds(0.25, f64::NAN).is_err());
+        let mut obs = Observation::default();
+        // Me at (2.1, 1.25) heading into the right wall at 0.3 rad, another robot far away: the
+        // wall cuts ORCA's velocity towards it to (0.4 − 0.225) / 2 m/s and keeps the rest, a
+        // direction 0.70 rad up, nearer the heading after a left turn (0.8) than straight (0.3).
+        obs.poses.poses = vec![pose(0.5, 0.5, 0.0), pose(2.1, 1.25, 0.3)];
+        obs.odom.pose.pose = pose(0.0, 0.0, 0.0);
+        let model = arena_core::ScanModel::default();
+        obs.scan.ranges = model
+            .expected_scan(
+                Pose2::new(2.1, 1.25, 0.3),
+                &[Pose2::new(0.5, 0.5, 0.0)],
+                360,
+            )
+            .iter()
+            .map(|&r| r as f32)
+            .collect();
+        let d = p.decide(&obs).unwrap();
+        assert_eq!(
+            d.action,
+            Action {
+                linear_mps: 0.25,
+                angular_radps: 0.5
+            }
+        );
+        let t = d.telemetry.unwrap();
+        assert_eq!((t.action, t.self_index), (Some(2), Some(1)));
+        assert_eq!(p.hyperparameters()["orca"]["turn_radps"], 0.5);
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! What every Arena agent shares, whatever its language: self-identification, the state vector,
 //! the reward, the anticipation term, the Boltzmann policy, the replay buffer, the history
-//! dataset and the derivation of every seed. Pure: no neural network, no Zenoh, no protocol
-//! types (plain `f64`/`f32` slices and small structs in, values out); I/O only in [`dataset`].
+//! dataset, the derivation of every seed, and the ORCA baseline policy ([`orca`]). Pure: no
+//! neural network, no Zenoh, no protocol types (plain `f64`/`f32` slices and small structs in,
+//! values out); I/O only in [`dataset`].
 //!
 //! # Frames and units
 //! Arena frame: the square `[0, side]²` (side 2.5 m), x right, y up, headings counter-clockwise
@@ -63,6 +64,7 @@ pub mod dataset;
 pub mod expected_scan;
 pub mod history;
 pub mod identify;
+pub mod orca;
 pub mod policy;
 pub mod pose;
 pub mod replay;
@@ -85,6 +87,11 @@ pub use expected_scan::ScanModel;
 pub use history::RollingHistory;
 pub use identify::{
     Identification, IdentifyConfig, IdentifyError, IdentifyStats, Method, SelfIdentifier,
+};
+pub use orca::{
+    action_for_velocity, estimate_velocities, orca_lines, orca_velocity, period_from_stamp,
+    wall_lines, OrcaAgent, OrcaConfig, OrcaConfigError, OrcaDecision, OrcaGeometry, OrcaInput,
+    OrcaLine, OrcaPolicy,
 };
 pub use policy::{
     action_angular_radps, action_angular_radps_with, boltzmann_probabilities, k_t, sample_action,

@@ -359,7 +359,11 @@ class OrcaDecision:
         """The own velocity estimated from consecutive pose lists (m/s)."""
     @property
     def orca_velocity(self) -> tuple[float, float]:
-        """ORCA's velocity (m/s), which the action approximates."""
+        """RVO2's ORCA velocity, of at most the linear speed (m/s)."""
+    @property
+    def steering_velocity(self) -> tuple[float, float]:
+        """The velocity the action approximates (m/s): with ``full_speed`` the permitted one of
+        full speed nearest the heading, if any, else ``orca_velocity``."""
     @property
     def neighbours(self) -> int: ...
 
@@ -380,6 +384,7 @@ class OrcaPolicy:
         neighbor_dist_m: float | None = None,
         max_match_speed_mps: float | None = None,
         default_period_s: float | None = None,
+        full_speed: bool | None = None,
     ) -> None:
         """``ValueError`` for a setting out of range."""
     def decide(self, obs: Observation) -> OrcaDecision:

@@ -37,7 +37,7 @@ from arena_agent._native import (
     write_agent_record,
 )
 from arena_agent.link import LinkOptions, Policy, run
-from arena_agent.scripted import Avoid, RandomTurns, Straight
+from arena_agent.scripted import Avoid, Orca, RandomTurns, Straight
 from arena_agent.transport import MODES, ConnectArgs
 
 #: The --anticipation sources that need no model (every source but the LSTM).
@@ -108,7 +108,8 @@ def run_parser(prog: str) -> argparse.ArgumentParser:
     p.add_argument(
         "--policy",
         default="random",
-        help="dqn (the paper's agent), straight, random, or avoid (a reactive baseline)",
+        help="dqn (the paper's agent), straight, random, avoid (a reactive baseline) or orca "
+        "(optimal reciprocal collision avoidance, mapped to the nearest of the three actions)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of every random draw of the agent")
     p.add_argument("--speed-mps", type=float, default=LINEAR_MPS, help="forward speed in m/s")
@@ -256,6 +257,11 @@ def make_policy(a: argparse.Namespace) -> Policy:
         policy = RandomTurns(a.speed_mps, a.seed, a.turn_radps)
     elif a.policy == "avoid":
         policy = Avoid(a.speed_mps, a.turn_radps)
+    elif a.policy == "orca":
+        try:
+            policy = Orca(a.speed_mps, a.turn_radps)
+        except ValueError as e:
+            raise SystemExit(f"error: --policy orca: {e}") from None
     elif a.policy == "dqn":
         from arena_agent.learner import Learner, LearnerConfig
         from arena_agent.models import DqnConfig
@@ -285,7 +291,8 @@ def make_policy(a: argparse.Namespace) -> Policy:
             )
         )
     else:
-        raise SystemExit(f"error: unknown --policy {a.policy!r}: expected dqn, straight, random or avoid")
+        raise SystemExit(f"error: unknown --policy {a.policy!r}: expected dqn, straight, random, "
+                         "avoid or orca")
     if a.policy != "dqn" and (a.record is not None or a.model is not None):
         raise SystemExit("error: --record and --model need --policy dqn")
     return policy

@@ -1,19 +1,24 @@
 """The scripted policies — no learning, no PyTorch — in the same terms as the Rust agent's
-(``agent-rs/src/policy.rs``): ``Straight``, ``RandomTurns`` (the same ``ChaCha8Rng`` draws) and
-``Avoid``. Their decisions come from the shared Rust core (``arena_agent._native``), so a Python
-agent running one decides exactly what the Rust agent does (``tests/test_twins.py``), and starts
-without importing torch (seconds saved per process).
+(``agent-rs/src/policy.rs``): ``Straight``, ``RandomTurns`` (the same ``ChaCha8Rng`` draws),
+``Avoid`` and ``Orca``. Their decisions come from the shared Rust core
+(``arena_agent._native``), so a Python agent running one decides exactly what the Rust agent does
+(``tests/test_twins.py``, ``tests/test_orca.py``), and starts without importing torch (seconds
+saved per process).
 """
 
 from __future__ import annotations
+
+import json
 
 from arena_agent._native import (
     LINEAR_MPS,
     TURN_RADPS,
     Observation,
+    OrcaPolicy,
     Rng,
     action_angular_radps,
     derive_seed,
+    encode_telemetry,
     zone_minima,
 )
 from arena_agent.link import Action, Decision
@@ -79,3 +84,25 @@ class Avoid(Scripted):
 
     def decide(self, obs: Observation) -> Decision:
         return Decision(Action(self.linear_mps, self.turn_radps_for(zone_minima(obs.ranges))))
+
+
+class Orca(Scripted):
+    """The ORCA baseline, entirely the shared core's (``arena_core::orca``, as the Rust ``Orca``):
+    self-identification, velocities from consecutive pose lists, ORCA against the walls and the
+    other robots for a preferred velocity straight ahead, then the action of ``[-turn, 0, +turn]``
+    whose heading after the tick is nearest the ORCA velocity's direction. Reports its action and
+    self-identification as telemetry, as the Rust agent does."""
+
+    def __init__(self, linear_mps: float = LINEAR_MPS, turn_radps: float = TURN_RADPS):
+        self.core = OrcaPolicy(linear_mps=linear_mps, turn_radps=turn_radps)
+
+    def decide(self, obs: Observation) -> Decision:
+        d = self.core.decide(obs)
+        return Decision(
+            Action(d.linear_mps, d.angular_radps),
+            encode_telemetry(obs.tick, action=d.action, self_index=d.self_index),
+        )
+
+    def hyperparameters(self) -> dict[str, object]:
+        """``{"orca": the OrcaConfig}``, as the Rust agent writes it."""
+        return {"orca": json.loads(self.core.config_json())}
