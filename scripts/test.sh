@@ -15,6 +15,8 @@ cargo clippy --release --workspace --all-targets -- -D warnings
 # The Python agent (agent-py/): its virtual environment and native module (idempotent, fast when
 # done). Before the Rust tests: some of their cells run Python agents (tests/e2e/topology.rs).
 ./scripts/setup-python.sh
+# The Python agent's lint (ruff, pinned in agent-py/requirements.txt; rules in its pyproject.toml).
+.venv/bin/ruff check agent-py
 # Every Rust test binary, even if one fails, then the Python agent's pytest suite (which starts
 # the release binaries built above).
 cargo test --release --workspace --no-fail-fast "$@"

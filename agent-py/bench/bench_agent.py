@@ -30,18 +30,6 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 
-from harness import (  # noqa: E402
-    ROOT,
-    TARGET,
-    Proc,
-    endpoint,
-    free_port,
-    python_agent,
-    record_observations,
-    rust_agent,
-    serve,
-)
-
 from arena_agent import Observation  # noqa: E402
 from arena_agent._native import (  # noqa: E402
     AnticipationConfig,
@@ -59,6 +47,17 @@ from arena_agent._native import (  # noqa: E402
 from arena_agent.learner import Learner, LearnerConfig  # noqa: E402
 from arena_agent.models import Dqn, DqnConfig, LstmPredictor, set_threads  # noqa: E402
 from arena_agent.twin import write_observations  # noqa: E402
+from harness import (  # noqa: E402
+    ROOT,
+    TARGET,
+    Proc,
+    endpoint,
+    free_port,
+    python_agent,
+    record_observations,
+    rust_agent,
+    serve,
+)
 
 LSTM = ROOT / "agent-rs" / "nn" / "tests" / "fixtures" / "lstm_torch.safetensors"
 SKIP = 100  # ticks left out of the medians (allocation, first bootstrap, warm-up)

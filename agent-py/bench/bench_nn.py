@@ -46,11 +46,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors.numpy import save_file
-from torch import nn
-
 from arena_agent.models import Dqn, DqnConfig, LstmPredictor, set_threads
 from arena_agent.train import TrainConfig, optimizer
+from safetensors.numpy import save_file
+from torch import nn
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -222,7 +221,7 @@ def main() -> None:
                 ratios[key].append(statistics.median(q[f"{key}_us"])
                                    / statistics.median(p[f"{key}_us"]))
             checks.append((abs(p["dqn_first_loss"] - q["dqn_first_loss"]),
-                           max(abs(x - y) for x, y in zip(p["prediction"], q["prediction"])),
+                           max(abs(x - y) for x, y in zip(p["prediction"], q["prediction"], strict=True)),
                            p["lstm_first_loss"], q["lstm_first_loss"]))
 
     print(f"machine: {cpu_model()}, {os.cpu_count()} logical CPUs; Rust ISA path {isa} "

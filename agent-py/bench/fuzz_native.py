@@ -21,9 +21,9 @@ import resource
 import struct
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from arena_agent._native import Observation, decode_telemetry, decode_to_json, encode_telemetry
 from arena_agent.link import run_is_over

@@ -18,10 +18,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch import nn
-
 from arena_agent.env import RobotEnv
 from arena_agent.serve import LocalServer
+from torch import nn
 
 
 def parse_args() -> argparse.Namespace:

@@ -18,11 +18,10 @@ import warnings
 
 import numpy as np
 import supersuit as ss
+from arena_agent.pettingzoo import parallel_env
 from stable_baselines3 import PPO
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecMonitor
-
-from arena_agent.pettingzoo import parallel_env
 
 
 def main() -> None:

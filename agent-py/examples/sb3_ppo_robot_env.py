@@ -14,13 +14,12 @@ import time
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3 import PPO
-from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import SubprocVecEnv
-
 from arena_agent.env import RobotEnv
 from arena_agent.serve import LocalServer
 from arena_agent.transport import ConnectArgs
+from stable_baselines3 import PPO
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import SubprocVecEnv
 
 
 def make_env(connect: ConnectArgs) -> gym.Env:

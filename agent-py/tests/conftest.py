@@ -9,7 +9,6 @@ from pathlib import Path
 
 import pytest
 import torch
-
 from arena_agent import Observation
 from arena_agent.learner import Learner, LearnerConfig
 from arena_agent.link import Link

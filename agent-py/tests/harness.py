@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
-
 from arena_agent import keys
 from arena_agent._native import decode_to_json
 from arena_agent.transport import ConnectArgs, Role, declare_publisher, wait_for_token
@@ -117,8 +116,8 @@ def record_observations(d: Path, ticks: int, seed: int = 1) -> list[bytes]:
     seed ``seed``; robot 0: a Rust agent, random; robot 1: ``RandomTurns`` in this process),
     CDR bytes in tick order. Lockstep and seeded: the same bytes every time."""
     from arena_agent import Observation
-    from arena_agent.scripted import RandomTurns
     from arena_agent.link import Link
+    from arena_agent.scripted import RandomTurns
 
     ep = endpoint(free_port())
     procs = [serve(ep, d / "rec", ticks, seed, d / "rec.log"),

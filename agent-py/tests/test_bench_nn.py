@@ -9,7 +9,6 @@ import math
 import subprocess
 
 import pytest
-
 from harness import PYTHON, ROOT
 
 BENCH = ROOT / "agent-py" / "bench" / "bench_nn.py"

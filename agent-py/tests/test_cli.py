@@ -12,7 +12,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from arena_agent import SCHEMA_VERSION
 from arena_agent.cli import make_policy, run_parser, train_parser
 from harness import PYTHON, ROOT, Proc, binary, free_port
@@ -207,7 +206,7 @@ def same_json(a: object, b: object, path: str = "") -> list[str]:
             out += same_json(a[k], b[k], f"{path}.{k}")
         return out
     if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
-        return [d for i, (x, y) in enumerate(zip(a, b)) for d in same_json(x, y, f"{path}[{i}]")]
+        return [d for i, (x, y) in enumerate(zip(a, b, strict=True)) for d in same_json(x, y, f"{path}[{i}]")]
     if type(a) is not type(b) or a != b:
         return [f"{path}: {a!r} vs {b!r}"]
     return []

@@ -7,11 +7,10 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import arena_agent as aa
 import numpy as np
 import pytest
-
-import arena_agent as aa
-from harness import replay, rust_agent, endpoint, free_port
+from harness import endpoint, free_port, replay, rust_agent
 
 E = math.e
 

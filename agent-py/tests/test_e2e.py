@@ -9,8 +9,17 @@ import time
 from pathlib import Path
 
 import arena_agent as aa
-from harness import (PYTHON, Proc, binary, endpoint, free_port, python_agent, read_csv,
-                     rust_agent, serve)
+from harness import (
+    PYTHON,
+    Proc,
+    binary,
+    endpoint,
+    free_port,
+    python_agent,
+    read_csv,
+    rust_agent,
+    serve,
+)
 
 
 def check_run(run: Path, ticks: int, warmup: int, anticipating: bool) -> list[dict[str, str]]:

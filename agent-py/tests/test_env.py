@@ -7,10 +7,9 @@ import json
 from pathlib import Path
 
 import numpy as np
-from gymnasium.utils.env_checker import check_env
-
 from arena_agent.env import RobotEnv
 from arena_agent.transport import ConnectArgs, Role
+from gymnasium.utils.env_checker import check_env
 from harness import endpoint, free_port, read_csv, rust_agent, serve
 
 TICKS = 80

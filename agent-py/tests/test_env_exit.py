@@ -22,7 +22,6 @@ from pathlib import Path
 
 import pytest
 import zenoh
-
 from arena_agent import keys
 from arena_agent.env import RobotEnv
 from arena_agent.transport import ConnectArgs, Role

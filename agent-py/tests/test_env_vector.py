@@ -13,7 +13,6 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from arena_agent import Observation
 from arena_agent.env import RobotEnv
 from arena_agent.transport import ConnectArgs, Role

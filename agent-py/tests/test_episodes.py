@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from arena_agent import control
 from arena_agent._native import derive_seed
 from arena_agent.env import RobotEnv

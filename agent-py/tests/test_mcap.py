@@ -18,13 +18,12 @@ from collections import defaultdict
 from pathlib import Path
 
 import pytest
+from harness import binary, endpoint, free_port, read_csv, rust_agent, serve
 from mcap.exceptions import EndOfFile, RecordLengthLimitExceeded
 from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from ruamel.yaml import YAML
-
-from harness import binary, endpoint, free_port, read_csv, rust_agent, serve
 
 TICKS = 300
 ROBOTS = 2
@@ -80,7 +79,7 @@ def test_run_mcap_decodes_with_mcap_ros2_and_matches_ticks_csv(run_dir: Path) ->
             durability = "transient_local" if channel.topic == "/tf_static" else "volatile"
             assert qos[0]["durability"] == durability
         counts: dict[str, int] = defaultdict(int)
-        for schema, channel, message, decoded in reader.iter_decoded_messages():
+        for _schema, channel, message, decoded in reader.iter_decoded_messages():
             counts[channel.topic] += 1
             assert message.log_time == message.publish_time
             assert message.log_time % NS == 0

@@ -10,15 +10,14 @@ import json
 import subprocess
 from pathlib import Path
 
+import arena_agent as aa
 import numpy as np
 import pytest
 import torch
-from safetensors.torch import load_file
-from torch import nn
-
-import arena_agent as aa
 from arena_agent.models import Dqn, DqnConfig, LstmPredictor, QNetwork
 from harness import PYTHON, ROOT, binary, endpoint, free_port, read_csv, replay, rust_agent
+from safetensors.torch import load_file
+from torch import nn
 
 NN_FIXTURES = ROOT / "agent-rs" / "nn" / "tests" / "fixtures"
 TOL = 1e-5
@@ -241,9 +240,8 @@ def test_action_models_cross_load_and_are_checked_in_both_languages(live_run,
     model's metadata and its outcome; the other language reads it so; an agent with
     --cr-credit chosen_action takes it, a previous_action agent refuses it (and vice versa
     for an observed model)."""
-    from safetensors import safe_open
-
     from arena_agent.twin import write_observations
+    from safetensors import safe_open
 
     models = {"rust": tmp_path / "rust_action.safetensors",
               "python": tmp_path / "py_action.safetensors"}

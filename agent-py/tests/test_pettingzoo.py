@@ -8,11 +8,10 @@ import os
 import warnings
 
 import numpy as np
-from pettingzoo.test import parallel_api_test, parallel_seed_test
-
 from arena_agent import control
 from arena_agent.pettingzoo import INFO_KEYS, parallel_env
 from arena_agent.serve import LocalServer
+from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 
 def test_passes_pettingzoos_parallel_api_test() -> None:

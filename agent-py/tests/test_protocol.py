@@ -9,13 +9,12 @@ import json
 import math
 from pathlib import Path
 
+import arena_agent as aa
 import numpy as np
 import pytest
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-import arena_agent as aa
 from arena_agent import keys
 from harness import ROOT
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 FIXTURES = ROOT / "protocol" / "tests" / "fixtures"
 TYPES = {

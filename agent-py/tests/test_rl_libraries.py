@@ -21,7 +21,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-
 from arena_agent import pettingzoo as arena_pz
 from arena_agent.env import INFO_KEYS, RobotEnv
 from arena_agent.pettingzoo import parallel_env
@@ -76,7 +75,7 @@ def parameters(model) -> list[torch.Tensor]:
 
 
 def changed(before: list[torch.Tensor], model) -> bool:
-    return any(not torch.equal(a, b) for a, b in zip(before, model.policy.parameters()))
+    return any(not torch.equal(a, b) for a, b in zip(before, model.policy.parameters(), strict=True))
 
 
 def check_sb3_episodes(model, expected: int) -> None:

@@ -9,7 +9,6 @@ import json
 from pathlib import Path
 
 import pytest
-
 from arena_agent.transport import ConnectArgs, Role
 from harness import ROOT
 

@@ -51,11 +51,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import arena_agent as aa
 import numpy as np
 import pytest
 import torch
-
-import arena_agent as aa
 from arena_agent.models import Dqn, DqnConfig
 from arena_agent.twin import write_observations
 from harness import PYTHON, ROOT, binary, record_observations

@@ -17,10 +17,12 @@ pub struct RunArgs {
     /// Listen endpoint of the server (default: a free port on 127.0.0.1); agents connect to it.
     #[command(flatten)]
     connect: ConnectArgs,
-    /// Policy of every agent: dqn, random, straight or avoid (a reactive baseline).
+    /// Policy of every agent: dqn, random, straight, avoid (a reactive baseline) or orca
+    /// (optimal reciprocal collision avoidance, from the anonymous pose lists).
     #[arg(long, default_value = "random")]
     policy: String,
-    /// Anticipation of the DQN agents: none or lstm (needs --model).
+    /// Anticipation of the DQN agents: none, lstm (needs --model), or a control without a
+    /// model: hindsight, present, constant_velocity.
     #[arg(long, default_value = "none")]
     anticipation: String,
     /// LSTM model of each agent; `{robot}` is replaced by the robot index,

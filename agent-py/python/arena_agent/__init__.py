@@ -7,8 +7,11 @@ records: the files it writes, checked by their Rust types). Only the networks ar
 (:mod:`arena_agent.models`). See ``python -m arena_agent --help``.
 """
 
+from arena_agent import keys
 from arena_agent._native import (
     ACTIONS_RADPS,
+    CR_CREDITS,
+    CR_SOURCES,
     DEFAULT_KT_PERIOD_STEPS,
     DEFAULT_PREFIX,
     EPOCH_LOSS_HEADER,
@@ -16,11 +19,8 @@ from arena_agent._native import (
     FRONTAL_HALF_ANGLE_DEG,
     HISTORY_HEADER,
     LINEAR_MPS,
-    TURN_RADPS,
-    MAX_TELEMETRY_BYTES,
-    CR_CREDITS,
-    CR_SOURCES,
     LSTM_INPUTS,
+    MAX_TELEMETRY_BYTES,
     METRICS,
     N_ACTIONS,
     OBSERVATION_MSG,
@@ -29,6 +29,7 @@ from arena_agent._native import (
     SEED_PURPOSES,
     STATE_LEN,
     TARGET_LEN,
+    TURN_RADPS,
     WINDOW_LEN,
     AnticipationConfig,
     BoltzmannPolicy,
@@ -69,7 +70,6 @@ from arena_agent._native import (
     write_lstm_outcome,
     zone_minima,
 )
-from arena_agent import keys
 
 __version__ = "0.1.0"
 

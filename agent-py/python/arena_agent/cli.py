@@ -25,15 +25,15 @@ import numpy as np
 from arena_agent import __version__, twin
 from arena_agent._native import (
     ANTICIPATION_CHOICES,
+    CR_CREDITS,
     CR_SOURCES,
     GIT_COMMIT,
-    AnticipationConfig,
     LINEAR_MPS,
-    CR_CREDITS,
     LSTM_INPUTS,
     METRICS,
     SCHEMA_VERSION,
     TURN_RADPS,
+    AnticipationConfig,
     write_agent_record,
 )
 from arena_agent.link import LinkOptions, Policy, run

@@ -101,6 +101,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.registration import EnvSpec
 
+from arena_agent import control
 from arena_agent._native import (
     LINEAR_MPS,
     N_ACTIONS,
@@ -112,7 +113,6 @@ from arena_agent._native import (
     action_angular_radps,
     build_state,
 )
-from arena_agent import control
 from arena_agent.control import EpisodeInfo
 from arena_agent.link import Action, Link, ServerGone
 from arena_agent.transport import ConnectArgs

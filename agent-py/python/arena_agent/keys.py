@@ -1,14 +1,14 @@
 """Every Zenoh key of the protocol, built by ``arena_protocol::keys`` (never by hand)."""
 
+from arena_agent._native import key_agent_token as agent_token
+from arena_agent._native import key_cmd_vel as cmd_vel
+from arena_agent._native import key_control as control
+from arena_agent._native import key_obs as obs
+from arena_agent._native import key_server_token as server_token
+from arena_agent._native import key_status as status
+from arena_agent._native import key_telemetry as telemetry
+from arena_agent._native import key_truth as truth
 from arena_agent._native import (
-    key_agent_token as agent_token,
-    key_cmd_vel as cmd_vel,
-    key_control as control,
-    key_obs as obs,
-    key_server_token as server_token,
-    key_status as status,
-    key_telemetry as telemetry,
-    key_truth as truth,
     robot_of,
     validate_prefix,
 )

@@ -72,7 +72,6 @@ from arena_agent.env import RobotEnv
 from arena_agent.serve import LocalServer
 from arena_agent.transport import ConnectArgs
 
-
 #: The keys of every ``infos[agent]`` of :class:`ArenaParallelEnv` (see the module docs).
 INFO_KEYS = ("arena_episode", "arena_episode_tick", "arena_self_index", "arena_identification")
 
@@ -198,7 +197,7 @@ class ArenaParallelEnv(ParallelEnv[str, np.ndarray, np.int64]):
         self._episode_ended = False
         self._first_ticks = {}
         observations, infos = {}, {}
-        for agent, (state, info) in zip(self.possible_agents, results):
+        for agent, (state, info) in zip(self.possible_agents, results, strict=True):
             self._first_ticks[agent] = int(info["arena_tick"])  # the episode's first, as seen here
             observations[agent] = state
             infos[agent] = self._info(info, self._first_ticks[agent])
@@ -221,7 +220,7 @@ class ArenaParallelEnv(ParallelEnv[str, np.ndarray, np.int64]):
         envs = [self._envs[a] for a in self.agents]
         results = list(self._pool.map(lambda e, a: e.step(actions[a]), envs, self.agents))
         observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
-        for agent, (state, reward, terminated, truncated, info) in zip(self.agents, results):
+        for agent, (state, reward, terminated, truncated, info) in zip(self.agents, results, strict=True):
             observations[agent] = state
             rewards[agent] = float(reward)
             terminations[agent] = bool(terminated)
