@@ -102,7 +102,7 @@ pub fn main(args: RunArgs) -> Result<()> {
         RunOptions {
             config,
             connect: args.connect,
-            out_dir: Some(out_dir),
+            out_dir,
             agents,
             agent_args,
             progress_bar: !args.quiet,

@@ -64,6 +64,10 @@ pub fn main(mut args: ServeArgs) -> Result<()> {
             config.sim.robot_count,
             args.view.view,
         )?;
+        tracing::info!(
+            "secure profile: router over TLS{}, user/password authentication and per-robot access control",
+            if tls.mutual { " (mutual)" } else { "" }
+        );
     }
     let out_dir = args.config.out_dir(&config);
     let out_dir_shown = out_dir.display().to_string();

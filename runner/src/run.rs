@@ -23,8 +23,9 @@ pub struct RunOptions {
     /// The server's connection flags; agents connect to its first listen endpoint, with the
     /// port it was given if it asks for port 0 (no `--listen`: [`LOOPBACK_ANY_PORT`]).
     pub connect: ConnectArgs,
-    /// Run directory; `runs/<id>` when not given.
-    pub out_dir: Option<PathBuf>,
+    /// Run directory (`arena run`'s default, `runs/<id>`, is the command line's:
+    /// `ConfigArgs::out_dir`, from [`run_id`]).
+    pub out_dir: PathBuf,
     /// How to start each robot's agent.
     pub agents: AgentLaunch,
     /// Extra arguments for every agent (policy and its options). `--robot`, `--seed`, the
@@ -76,11 +77,6 @@ impl RunCredentials {
 
     fn credentials(&self) -> PathBuf {
         self.dir.path().join(arena_server::certs::CREDENTIALS)
-    }
-
-    /// The server's `--cfg` items: the secure router over mutual TLS.
-    fn server_cfg(&self, prefix: &str, robot_count: usize) -> Result<Vec<String>> {
-        arena_server::secure::server_cfg(&self.credentials(), prefix, robot_count, &self.tls)
     }
 
     /// Robot `robot`'s Zenoh configuration file (client mode, password, certificates).
@@ -372,9 +368,8 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
             LOOPBACK_ANY_PORT.to_string()
         }];
     }
-    // Refusals before side effects: the endpoints (never all interfaces, …) and the agents'
-    // programs are checked before any credential, directory or record is made.
-    opts.connect.to_config(arena_transport::Role::Server)?;
+    // The agents' programs are checked before any credential or record is made (the endpoints
+    // are: the server opens its link before it writes a record).
     opts.agents.check()?;
     let credentials = if opts.secure {
         if opts.connect.zenoh_config.is_some() {
@@ -391,17 +386,15 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
     let mut server_connect = opts.connect.clone();
     let mut viewer_cfg = Vec::new();
     if let Some(credentials) = &credentials {
-        // After the user's --cfg items: nothing can loosen the profile.
-        server_connect
-            .cfg
-            .extend(credentials.server_cfg(&opts.connect.prefix, opts.config.sim.robot_count)?);
-        viewer_cfg =
-            arena_server::secure::viewer_cfg(&credentials.credentials(), &credentials.tls)?;
+        viewer_cfg = arena_server::secure::apply(
+            &mut server_connect,
+            &credentials.credentials(),
+            &credentials.tls,
+            opts.config.sim.robot_count,
+            opts.view.is_some(),
+        )?;
     }
-    let dir = opts
-        .out_dir
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("runs").join(run_id(opts.config.sim.seed)));
+    let dir = opts.out_dir.clone();
     let progress = opts.progress.clone().unwrap_or_default();
     // This run's own stop flag: set by `cancel` (Ctrl-C, a study being stopped) or by a failed
     // agent. A failed agent stops its run, never the caller's other runs (a study's stages

@@ -330,10 +330,6 @@ pub fn apply(
     check_tls_listen(&connect.listen)?;
     let cfg = server_cfg(credentials, &connect.prefix, robot_count, tls)?;
     connect.cfg.extend(cfg);
-    tracing::info!(
-        "secure profile: router over TLS{}, user/password authentication and per-robot access control",
-        if tls.mutual { " (mutual)" } else { "" }
-    );
     if viewer {
         viewer_cfg(credentials, tls)
     } else {

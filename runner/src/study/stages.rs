@@ -211,7 +211,7 @@ impl Study {
                         prefix: arena_protocol::keys::DEFAULT_PREFIX.into(),
                         ..ConnectArgs::default()
                     },
-                    out_dir: Some(dir.clone()),
+                    out_dir: dir.clone(),
                     agents: self.launch(variant)?,
                     agent_args,
                     progress_bar: false,
