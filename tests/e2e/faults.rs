@@ -10,7 +10,7 @@ use arena_records::RunStatus;
 use arena_tests::{endpoint, free_port, summary, test_session, tick_rows, wait_until, Launch};
 use zenoh::Wait;
 
-use crate::support::{control, plain_run};
+use crate::support::{control, plain_run, plain_server};
 
 const INJECTED_PER_KIND: u64 = 50;
 
@@ -46,14 +46,7 @@ fn garbage_nan_and_wrong_stamps_are_counted_and_change_nothing() {
     std::fs::create_dir_all(&dir).unwrap();
     let port = free_port();
     let out = dir.join("run");
-    let mut server = Launch::serve()
-        .listen(&endpoint(port))
-        .ticks(ticks)
-        .seed(seed)
-        .out(&out)
-        .args(["--lidar-noise-std-m", "0.01"])
-        .start(&out.with_extension("server.log"))
-        .unwrap();
+    let mut server = plain_server(&out, port, ticks, seed).unwrap();
     let session = test_session(port).unwrap();
     arena_transport::wait_for_token(
         &session,

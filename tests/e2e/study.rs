@@ -184,3 +184,68 @@ fn a_study_runs_shared_stages_once_pairs_its_variants_and_reports_them() {
         assert!(md.contains(needle), "report.md lacks `{needle}`:\n{md}");
     }
 }
+
+/// A variant whose agents refuse their flags (danger above caution) fails on every seed; the
+/// variant listed after it still runs on every seed: a failed agent stops its own run, never
+/// the study (it once set the study-wide stop flag, and every later stage was "interrupted").
+#[test]
+fn a_failed_stage_does_not_stop_the_other_stages() {
+    const FAILING: &str = r#"
+name = "failing"
+seeds = 2
+ticks = 300
+
+[[variant]]
+name = "base"
+
+[[variant]]
+name = "refused"
+baseline = "base"
+anticipation = "present"
+agent = { danger_threshold = 0.9, caution_threshold = 0.1 }
+
+[[variant]]
+name = "after"
+baseline = "base"
+anticipation = "present"
+"#;
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("failing.toml");
+    std::fs::write(&file, FAILING).unwrap();
+    let out = tmp.path().join("study");
+    let mut study = Launch::arena("study")
+        .arg(file.display().to_string())
+        .jobs(1)
+        .quiet()
+        .out(&out)
+        .start(&out.with_extension("log"))
+        .unwrap();
+    let status = study.wait(Duration::from_secs(300)).unwrap();
+    let log = study.log_text();
+    assert!(
+        !status.success(),
+        "a study with failed stages succeeded:\n{log}"
+    );
+    assert!(log.contains("2 stage(s) failed"), "{log}");
+    let stages = arena_records::read_json::<StagesFile>(&out.join("stages.json"))
+        .unwrap()
+        .stages;
+    for seed in 0..2 {
+        let status_of = |name: &str| {
+            stages
+                .iter()
+                .find(|s| s.seed == seed && s.stage == name)
+                .map(|s| s.status)
+        };
+        assert_eq!(
+            status_of("refused"),
+            Some(StageStatus::Failed),
+            "seed {seed}"
+        );
+        assert_eq!(
+            status_of("after"),
+            Some(StageStatus::Done),
+            "seed {seed}: {stages:?}"
+        );
+    }
+}

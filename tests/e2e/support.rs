@@ -43,17 +43,23 @@ pub fn control_with(
     Ok(serde_json::from_slice(&sample.payload().to_bytes())?)
 }
 
+/// The server of [`plain_run`]: `arena serve` on `port`, `ticks` ticks of `seed`, lidar noise
+/// 0.01 m, records in `out` (its log beside them).
+pub fn plain_server(out: &Path, port: u16, ticks: u64, seed: u64) -> Result<Proc> {
+    Launch::serve()
+        .listen(&endpoint(port))
+        .ticks(ticks)
+        .seed(seed)
+        .out(out)
+        .args(["--lidar-noise-std-m", "0.01"])
+        .start(&out.with_extension("server.log"))
+}
+
 /// Runs a whole `arena serve` + 2 agents experiment and returns when the server exits.
 pub fn plain_run(dir: &Path, ticks: u64, seed: u64) -> Result<()> {
     let port = arena_tests::free_port();
     let out = dir.join("run");
-    let mut server = Launch::serve()
-        .listen(&endpoint(port))
-        .ticks(ticks)
-        .seed(seed)
-        .out(&out)
-        .args(["--lidar-noise-std-m", "0.01"])
-        .start(&out.with_extension("server.log"))?;
+    let mut server = plain_server(&out, port, ticks, seed)?;
     let mut agents = Vec::new();
     for robot in 0..2 {
         agents.push(
