@@ -81,7 +81,15 @@ fn epoch_loss_row(
     String::from_utf8(out).map_err(|e| PyValueError::new_err(e.to_string()))
 }
 
+/// The agent's options (`arena_agent_rs::options::schema`), as JSON: what `arena_agent.cli`
+/// builds its parsers from.
+#[pyfunction]
+fn agent_options_schema() -> String {
+    arena_agent_rs::options::schema_json()
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(agent_options_schema, m)?)?;
     m.add("SCHEMA_VERSION", SCHEMA_VERSION)?;
     m.add("GIT_COMMIT", env!("ARENA_GIT_COMMIT"))?;
     m.add("EPOCH_LOSS_HEADER", EpochLoss::header())?;

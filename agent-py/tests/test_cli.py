@@ -5,6 +5,7 @@ hyper-parameters."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import re
 import subprocess
@@ -13,7 +14,7 @@ from pathlib import Path
 
 import pytest
 from arena_agent import SCHEMA_VERSION
-from arena_agent.cli import make_policy, run_parser, train_parser
+from arena_agent.cli import SCHEMA, make_policy, run_parser, train_parser
 from harness import PYTHON, ROOT, Proc, binary, free_port
 
 NN_FIXTURES = ROOT / "agent-rs" / "nn" / "tests" / "fixtures"
@@ -39,6 +40,26 @@ def test_train_lstm_options_are_the_rust_options() -> None:
     assert python_options(train_parser("x")) == rust_options("train-lstm")
 
 
+def test_every_option_has_the_rust_default() -> None:
+    """The defaults, types and repeatable flags of both parsers, read from Rust's own help:
+    what `arena-agent --help` prints as `[default: …]` is the value Python's parser gives."""
+    out = subprocess.run([binary("arena-agent"), "--help"], capture_output=True, text=True,
+                         timeout=60, check=True).stdout
+    blocks = re.split(r"^\s{2,6}(?=--[a-z])", out, flags=re.MULTILINE)[1:]
+    rust = {}
+    for block in blocks:
+        flag = block.split()[0]
+        default = re.search(r"\[default: ([^\]]+)\]", block)
+        if default:
+            rust[flag] = default.group(1)
+    parsed = vars(run_parser("x").parse_args([]))
+    assert len(rust) >= 15 and "--robot" not in rust, rust
+    for flag, default in rust.items():
+        option = next(o for o in SCHEMA["run"]["options"] if o["flag"] == flag)
+        value = parsed[option["name"]]
+        assert value == type(value)(default), (flag, default, value)
+
+
 def test_defaults() -> None:
     a = run_parser("x").parse_args(["--robot", "3"])
     assert (a.policy, a.seed, a.speed_mps, a.anticipation, a.metric, a.k, a.pose_order) == (
@@ -60,19 +81,34 @@ def test_bad_combinations_are_refused() -> None:
     with pytest.raises(SystemExit, match="need --policy dqn"):
         make_policy(run_parser("x").parse_args(["--record", "x.csv"]))
     with pytest.raises(SystemExit, match="unknown --policy"):
-        make_policy(run_parser("x").parse_args(["--policy", "greedy"]))
+        make_policy(argparse.Namespace(**{**vars(run_parser("x").parse_args([])),
+                                          "policy": "greedy"}))
     out = subprocess.run([PYTHON, "-m", "arena_agent", "run", "--policy", "random"],
                          capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode != 0 and "--robot K is required" in out.stderr
 
 
+@pytest.mark.parametrize(("flag", "value"), [
+    ("--policy", "greedy"), ("--anticipation", "oracle"), ("--metric", "cosine"),
+    ("--pose-order", "random"), ("--mode", "mesh"),
+])
+def test_a_value_outside_the_choices_is_refused_by_both_parsers(flag, value) -> None:
+    """The choices come from the schema: both command lines refuse the value before anything
+    starts, and both name the allowed ones."""
+    choices = next(o["choices"] for o in SCHEMA["run"]["options"] if o["flag"] == flag)
+    for command in ([binary("arena-agent")], [PYTHON, "-m", "arena_agent", "run"]):
+        out = subprocess.run([*command, "--robot", "1", flag, value],
+                             capture_output=True, text=True, timeout=60, check=False)
+        assert out.returncode == 2 and value in out.stderr, (command, out.stderr)
+        assert all(c in out.stderr for c in choices), (command, out.stderr)
+
+
 @pytest.mark.parametrize(("flags", "message"), [
-    (("--anticipation", "oracle"), "expected one of none, lstm, hindsight, present, constant_velocity"),
     (("--anticipation", "hindsight", "--danger-threshold", "0.5"),
      "danger_threshold (0.5) must not exceed caution_threshold (0.45)"),
     (("--anticipation", "hindsight", "--clear-cr", "nan"), "clear_cr must be finite"),
     (("--anticipation", "hindsight", "--k", "inf"), "k must be finite"),
-], ids=["anticipation", "threshold-order", "nan", "inf"])
+], ids=["threshold-order", "nan", "inf"])
 def test_bad_anticipation_flags_are_refused_in_both_languages(flags, message) -> None:
     with pytest.raises(SystemExit, match=re.escape(message)):
         make_policy(run_parser("x").parse_args(["--policy", "dqn", *flags]))

@@ -16,6 +16,8 @@ pub mod agent_record;
 pub mod learner;
 #[cfg(feature = "link")]
 pub mod link;
+#[cfg(feature = "cli")]
+pub mod options;
 pub mod policy;
 #[cfg(feature = "nn")]
 pub mod train;

@@ -17,24 +17,9 @@ pub struct RunArgs {
     /// Listen endpoint of the server (default: a free port on 127.0.0.1); agents connect to it.
     #[command(flatten)]
     connect: ConnectArgs,
-    /// Policy of every agent: dqn, random, straight, avoid (a reactive baseline) or orca
-    /// (optimal reciprocal collision avoidance, from the anonymous pose lists).
-    #[arg(long, default_value = "random")]
-    policy: String,
-    /// Anticipation of the DQN agents: none, lstm (needs --model), or a control without a
-    /// model: hindsight, present, constant_velocity.
-    #[arg(long, default_value = "none")]
-    anticipation: String,
-    /// LSTM model of each agent; `{robot}` is replaced by the robot index,
-    /// e.g. `runs/base/robot_{robot}/lstm.safetensors`.
-    #[arg(long, value_name = "FILE")]
-    model: Option<String>,
-    /// Distance of the anticipation term: euclidean, manhattan, squared_euclidean.
-    #[arg(long)]
-    metric: Option<String>,
-    /// Weight k of the anticipation term.
-    #[arg(long)]
-    k: Option<f64>,
+    /// The agent options `arena run` takes itself and hands to every agent.
+    #[command(flatten)]
+    agent: AgentFlags,
     /// Do not record each DQN agent's history (robot_<k>/history.csv in the run directory).
     #[arg(long)]
     no_history: bool,
@@ -63,25 +48,86 @@ pub struct RunArgs {
     secure: bool,
 }
 
+/// The agent options `arena run` takes itself, declared by the agent
+/// (`arena_agent_rs::options`): the same names, values, defaults and help as `arena-agent`'s.
+const AGENT_OPTIONS: [&str; 5] = ["policy", "anticipation", "model", "metric", "k"];
+
+/// What `arena run` was given of [`AGENT_OPTIONS`].
+#[derive(Clone, Debug, Default)]
+struct AgentFlags {
+    /// `--policy` (the agent's default if not given).
+    policy: String,
+    /// `--anticipation` (the agent's default if not given).
+    anticipation: String,
+    /// The other options given on the command line, as (flag, value) in [`AGENT_OPTIONS`]'
+    /// order; those not given are left to the agent's defaults.
+    given: Vec<(String, String)>,
+}
+
+impl clap::FromArgMatches for AgentFlags {
+    fn from_arg_matches(matches: &clap::ArgMatches) -> Result<Self, clap::Error> {
+        let mut flags = AgentFlags::default();
+        flags.update_from_arg_matches(matches)?;
+        Ok(flags)
+    }
+
+    fn update_from_arg_matches(&mut self, matches: &clap::ArgMatches) -> Result<(), clap::Error> {
+        for arg in arena_agent_rs::options::run_args(&AGENT_OPTIONS) {
+            let id = arg.get_id().as_str();
+            let Some(value) = matches.get_raw(id).and_then(|mut values| values.next()) else {
+                continue;
+            };
+            let value = value.to_string_lossy().into_owned();
+            match id {
+                "policy" => self.policy = value,
+                "anticipation" => self.anticipation = value,
+                _ if matches.value_source(id) == Some(clap::parser::ValueSource::CommandLine) => {
+                    let flag = format!("--{}", arg.get_long().expect("agent options are long"));
+                    self.given.push((flag, value));
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+}
+
+impl clap::Args for AgentFlags {
+    fn augment_args(cmd: clap::Command) -> clap::Command {
+        cmd.args(
+            arena_agent_rs::options::run_args(&AGENT_OPTIONS)
+                .into_iter()
+                // Listed where `arena run` declares them, not where the agent does.
+                .map(|arg| arg.display_order(None))
+                .map(|arg| match arg.get_id().as_str() {
+                    "model" => arg.help(
+                        "LSTM model of each agent; `{robot}` is replaced by the robot index, \
+                         e.g. `runs/base/robot_{robot}/lstm.safetensors`",
+                    ),
+                    _ => arg,
+                }),
+        )
+    }
+
+    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
+        Self::augment_args(cmd)
+    }
+}
+
 impl RunArgs {
     /// The policy's flags for every agent, or why they cannot work.
     fn agent_args(&self) -> Result<Vec<String>> {
-        let mut agent_args = vec!["--policy".to_string(), self.policy.clone()];
-        if self.policy == "dqn" {
-            agent_args.extend(["--anticipation".into(), self.anticipation.clone()]);
-            if let Some(model) = &self.model {
-                agent_args.extend(["--model".into(), model.clone()]);
-            }
-            if let Some(metric) = &self.metric {
-                agent_args.extend(["--metric".into(), metric.clone()]);
-            }
-            if let Some(k) = self.k {
-                agent_args.extend(["--k".into(), k.to_string()]);
+        let agent = &self.agent;
+        let mut agent_args = vec!["--policy".to_string(), agent.policy.clone()];
+        if agent.policy == "dqn" {
+            agent_args.extend(["--anticipation".into(), agent.anticipation.clone()]);
+            for (flag, value) in &agent.given {
+                agent_args.extend([flag.clone(), value.clone()]);
             }
             if !self.no_history {
                 agent_args.extend(["--record".into(), "{run}/robot_{robot}/history.csv".into()]);
             }
-        } else if self.anticipation != "none" || self.model.is_some() {
+        } else if agent.anticipation != "none" || agent.given.iter().any(|(f, _)| f == "--model") {
             anyhow::bail!("--anticipation and --model need --policy dqn");
         }
         agent_args.extend(self.agent_args.iter().cloned());

@@ -44,6 +44,9 @@ pub enum PoseOrder {
 }
 
 impl PoseOrder {
+    /// Every pose order.
+    pub const ALL: [PoseOrder; 2] = [PoseOrder::SelfFirst, PoseOrder::Received];
+
     /// The configuration spelling: `"self_first"` or `"received"`.
     pub const fn as_str(self) -> &'static str {
         match self {
@@ -67,11 +70,10 @@ pub struct ParsePoseOrderError(pub String);
 impl FromStr for PoseOrder {
     type Err = ParsePoseOrderError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "self_first" => Ok(PoseOrder::SelfFirst),
-            "received" => Ok(PoseOrder::Received),
-            other => Err(ParsePoseOrderError(other.to_owned())),
-        }
+        PoseOrder::ALL
+            .into_iter()
+            .find(|o| o.as_str() == s)
+            .ok_or_else(|| ParsePoseOrderError(s.to_owned()))
     }
 }
 

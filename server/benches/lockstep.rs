@@ -11,8 +11,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
-use arena_agent::link::{self, LinkOptions};
-use arena_agent::policy::Straight;
+use arena_agent_rs::link::{self, LinkOptions};
+use arena_agent_rs::policy::Straight;
 use arena_bag::observe;
 use arena_protocol::cdr::CdrMessage;
 use arena_protocol::keys;

@@ -468,6 +468,13 @@ def write_agent_record(path: _Path, json_text: str) -> None:
     """Parses ``json_text`` as an ``arena_records::AgentRecord`` and writes it to ``path``
     atomically; ``ValueError`` naming the field if one is missing, unknown or mistyped."""
 
+def agent_options_schema() -> str:
+    """The agent's options as JSON (``arena_agent_rs::options::schema``): a list of commands
+    (``run``, ``train-lstm``, ``twin``), each ``{name, about, options}``, each option ``{name,
+    flag, kind, choices, default, repeatable, many, required, value_name, help}`` with ``kind``
+    one of ``int``, ``float``, ``str``, ``path``, ``flag`` and ``default`` as written on the
+    command line. ``arena_agent.cli`` builds its parsers from it."""
+
 def read_serve_ready(path: _Path) -> str | None:
     """An ``arena serve --ready-file`` (``arena_records::ServeReady``, checked as the Rust reader
     checks it) as JSON text, or None while the file does not exist."""

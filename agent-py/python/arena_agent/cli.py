@@ -25,20 +25,16 @@ import numpy as np
 from arena_agent import __version__, twin
 from arena_agent._native import (
     ANTICIPATION_CHOICES,
-    CR_CREDITS,
     CR_SOURCES,
     GIT_COMMIT,
-    LINEAR_MPS,
-    LSTM_INPUTS,
-    METRICS,
     SCHEMA_VERSION,
-    TURN_RADPS,
     AnticipationConfig,
+    agent_options_schema,
     write_agent_record,
 )
 from arena_agent.link import LinkOptions, Policy, run
 from arena_agent.scripted import Avoid, Orca, RandomTurns, Straight
-from arena_agent.transport import MODES, ConnectArgs
+from arena_agent.transport import ConnectArgs
 
 #: The --anticipation sources that need no model (every source but the LSTM).
 MODEL_FREE_SOURCES = tuple(s for s in CR_SOURCES if s != "lstm")
@@ -67,111 +63,45 @@ def use_torch() -> None:
     set_threads()
 
 
-def add_connect_args(p: argparse.ArgumentParser) -> None:
-    """The connection flags every Arena process takes (``arena_transport::ConnectArgs``)."""
-    p.add_argument("--mode", choices=MODES, help="Zenoh mode (default peer)")
-    p.add_argument(
-        "--listen",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help="endpoint to listen on (repeatable); default: an agent listens nowhere",
-    )
-    p.add_argument(
-        "--connect",
-        action="append",
-        default=[],
-        metavar="ENDPOINT",
-        help="endpoint to connect to (repeatable); default tcp/127.0.0.1:7447",
-    )
-    p.add_argument(
-        "--zenoh-config", metavar="FILE", help="Zenoh JSON5 configuration, applied before the flags"
-    )
-    p.add_argument(
-        "--cfg",
-        action="append",
-        default=[],
-        metavar="KEY:VALUE",
-        help="extra Zenoh configuration as KEY:JSON5_VALUE (repeatable), applied last",
-    )
-    p.add_argument("--prefix", default="arena", help="key prefix of the arena (default arena)")
+#: The agent's options, declared once in Rust (``arena_agent_rs::options``): every parser below
+#: is built from this schema, so both agents take the same flags with the same defaults.
+SCHEMA: dict[str, dict] = {c["name"]: c for c in json.loads(agent_options_schema())}
+
+_TYPES = {"int": int, "float": float, "str": str, "path": Path}
+
+
+def parser(command: str, prog: str, description: str | None = None) -> argparse.ArgumentParser:
+    """The ``argparse`` parser of ``command`` (``run``, ``train-lstm`` or ``twin``) from the
+    schema: the Rust agent's names, types, defaults, choices and help texts."""
+    spec = SCHEMA[command]
+    p = argparse.ArgumentParser(prog=prog, description=description or spec["about"],
+                                allow_abbrev=False)
+    for o in spec["options"]:
+        kw: dict[str, object] = {"dest": o["name"], "help": o["help"].replace("%", "%%")}
+        if o["kind"] == "flag":
+            kw["action"] = "store_true"
+        else:
+            kind = _TYPES[o["kind"]]
+            kw["type"] = kind
+            if o["choices"] is not None:
+                kw["choices"] = o["choices"]
+            if o["repeatable"]:
+                kw["action"], kw["default"] = "append", []
+            elif o["default"] is not None:
+                kw["default"] = kind(o["default"])
+            if o["many"]:
+                kw["nargs"] = "+"
+            if o["required"]:
+                kw["required"] = True
+            if o["value_name"] is not None and o["choices"] is None:
+                kw["metavar"] = o["value_name"]
+        p.add_argument(o["flag"], **kw)
+    return p
 
 
 def run_parser(prog: str) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog=prog,
-        description="Arena robot agent (Python): scripted policies or the paper's DQN + LSTM "
-        "anticipation, PyTorch networks over the shared Rust core",
-        allow_abbrev=False,
-    )
-    p.add_argument("--robot", type=int, help="robot index to drive")
-    p.add_argument(
-        "--policy",
-        default="random",
-        help="dqn (the paper's agent), straight, random, avoid (a reactive baseline) or orca "
-        "(optimal reciprocal collision avoidance, mapped to the nearest of the three actions)",
-    )
-    p.add_argument("--seed", type=int, default=0, help="seed of every random draw of the agent")
-    p.add_argument("--speed-mps", type=float, default=LINEAR_MPS, help="forward speed in m/s")
-    p.add_argument(
-        "--turn-radps",
-        type=float,
-        default=TURN_RADPS,
-        help="turn rate of the turning actions in rad/s: [-turn, 0, +turn] (the paper's 0.15)",
-    )
-    p.add_argument(
-        "--anticipation",
-        default="none",
-        help="none, lstm (Cr from the LSTM's prediction; needs --model), or a control without "
-        "a model: hindsight (the positions observed at the predicted tick), present (the present "
-        "positions: distance shaping, no prediction) or constant_velocity (each position "
-        "extrapolated from the last two ticks)",
-    )
-    p.add_argument(
-        "--cr-credit",
-        default="previous_action",
-        choices=CR_CREDITS,
-        help="which transition Cr goes to: previous_action (the paper as implemented) or "
-        "chosen_action (action-aware; with lstm, needs a model trained with --inputs action); "
-        "ignored with none",
-    )
-    p.add_argument("--model", type=Path, metavar="FILE", help="LSTM predictor (safetensors)")
-    p.add_argument("--metric", default="euclidean", choices=METRICS, help="distance of Cr")
-    p.add_argument("--k", type=float, default=1.0, help="weight k of Cr in the Bellman target")
-    p.add_argument("--danger-threshold", type=float, default=0.225,
-                   help="Cr is --danger-cr below this separation (m; m² for squared_euclidean)")
-    p.add_argument("--caution-threshold", type=float, default=0.45,
-                   help="Cr is --caution-cr below this separation")
-    p.add_argument("--danger-cr", type=float, default=-0.2, help="Cr when predicted to collide")
-    p.add_argument("--caution-cr", type=float, default=0.0, help="Cr when predicted close")
-    p.add_argument("--clear-cr", type=float, default=0.2, help="Cr when predicted apart")
-    p.add_argument(
-        "--pose-order", default="self_first", choices=("self_first", "received"), help="poses"
-    )
-    p.add_argument("--record", type=Path, metavar="FILE", help="record the 8 LSTM features")
-    p.add_argument("--save-model", type=Path, metavar="FILE", help="save the DQN at the end")
-    p.add_argument("--load-model", type=Path, metavar="FILE", help="start from this DQN")
-    p.add_argument("--warmup-steps", type=int, default=1000, help="transitions before training")
-    p.add_argument(
-        "--target-sync-steps", type=int, default=1000, help="target sync period (0: none)"
-    )
-    p.add_argument("--buffer-capacity", type=int, default=10_000, help="replay buffer capacity")
-    p.add_argument(
-        "--wait-server-secs",
-        type=float,
-        default=30.0,
-        help="seconds to wait for the server: at the start, and again whenever its token goes "
-        "before the run is over (a lost link; the agent then re-attaches)",
-    )
-    p.add_argument(
-        "--agent-record",
-        type=Path,
-        metavar="FILE",
-        help="describe this agent (robot, version, commit, options, hyper-parameters) in this "
-        "JSON file when it starts, before it looks for the server",
-    )
-    add_connect_args(p)
-    return p
+    return parser("run", prog, "Arena robot agent (Python): scripted policies or the paper's DQN + "
+                  "LSTM anticipation, PyTorch networks over the shared Rust core")
 
 
 def options(a: argparse.Namespace) -> dict[str, object]:
@@ -205,30 +135,7 @@ def record_agent(a: argparse.Namespace, policy: Policy) -> None:
 
 
 def train_parser(prog: str) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog=prog,
-        description="Train the LSTM predictor on recorded histories (--record files)",
-        allow_abbrev=False,
-    )
-    p.add_argument("--data", type=Path, nargs="+", required=True, help="history CSV files")
-    p.add_argument("--out", type=Path, required=True, metavar="MODEL.safetensors")
-    p.add_argument("--losses-csv", type=Path, metavar="FILE", help="default <out>.losses.csv")
-    p.add_argument("--epochs", type=int, default=50)
-    p.add_argument("--batch-size", type=int, default=32)
-    p.add_argument("--lr", type=float, default=5e-4)
-    p.add_argument("--weight-decay", type=float, default=1e-5)
-    p.add_argument("--val-fraction", type=float, default=0.2)
-    p.add_argument("--early-stopping", type=int, metavar="N")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument(
-        "--inputs",
-        default="observed",
-        choices=LSTM_INPUTS,
-        help="what the (v, omega) inputs are: observed (the paper) or action (each row's "
-        "velocity replaced by the next row's; for agents with --cr-credit chosen_action)",
-    )
-    p.add_argument("--quiet", action="store_true", help="no per-epoch progress")
-    return p
+    return parser("train-lstm", prog)
 
 
 def make_policy(a: argparse.Namespace) -> Policy:
@@ -329,9 +236,7 @@ def cmd_run(argv: Sequence[str], prog: str) -> int:
 
 def cmd_twin(argv: Sequence[str], prog: str) -> int:
     """Hidden: decide recorded observations, one JSON line per tick (``arena_agent.twin``)."""
-    p = run_parser(prog)
-    p.add_argument("--observations", type=Path, required=True, metavar="FILE")
-    a = p.parse_args(argv)
+    a = parser("twin", prog).parse_args(argv)
     check_run_args(a)
     observations = twin.read_observations(a.observations)
     use_torch()

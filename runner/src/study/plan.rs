@@ -99,8 +99,9 @@ pub struct VariantFile {
     pub primary: Option<bool>,
 }
 
-/// The policies a variant may run: the learning agent and the scripted baselines.
-pub const POLICIES: [&str; 5] = ["dqn", "avoid", "orca", "random", "straight"];
+/// The policies a variant may run: the learning agent and the scripted baselines (the agent's
+/// declaration).
+pub use arena_agent_rs::options::POLICIES;
 
 /// Agent options a study cannot set: the study sets them per stage.
 const RESERVED_AGENT_OPTIONS: &[&str] = &[
@@ -306,9 +307,10 @@ pub fn plan(opts: &StudyOptions) -> Result<StudyPlan> {
                      where there is one: turn_radps, anticipation, agents)"
                 )));
             }
-            if key.is_empty() || !key.chars().all(|c| c.is_ascii_lowercase() || c == '_') {
+            if !arena_agent_rs::options::is_run_option(key) {
                 bail!(at(format!(
-                    "agent option {key:?}: a long option name with underscores"
+                    "agent option {key:?}: no option of the agent has that name (long names with \
+                     underscores, as in `arena-agent --help`: metric, k, cr_credit, …)"
                 )));
             }
             let value =
@@ -688,7 +690,10 @@ pub(crate) mod tests {
         assert!(error(&v("agents = \"java\"")).contains("rust, python or mixed"));
         assert!(error(&v("anticipation = \"psychic\""))
             .contains("none, lstm, hindsight, present, constant_velocity"));
-        assert!(error(&v("policy = \"telepathy\"")).contains("dqn, avoid, orca"));
+        assert!(error(&v("policy = \"telepathy\"")).contains("dqn, straight, random, avoid, orca"));
+        // Agent options are the agent's own (`arena_agent_rs::options`), refused before any run.
+        assert!(error(&v("agent = { metrics = \"manhattan\" }")).contains("no option of the agent"));
+        assert!(error(&v("agent = { \"cr-credit\" = \"chosen_action\" }")).contains("no option"));
         assert!(error(&v("policy = \"avoid\"\nanticipation = \"present\"")).contains("scripted"));
         assert!(error(&v(
             "policy = \"avoid\"\n[[variant]]\nname = \"y\"\nbaseline = \"base\"\nanticipation = \"lstm\""

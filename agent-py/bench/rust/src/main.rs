@@ -6,8 +6,8 @@
 
 use std::time::Instant;
 
-use arena_agent::learner::{Learner, LearnerConfig};
-use arena_agent::policy::Policy;
+use arena_agent_rs::learner::{Learner, LearnerConfig};
+use arena_agent_rs::policy::Policy;
 use arena_core::{
     build_state, nearest_other, AnticipationConfig, BoltzmannPolicy, HistoryRow, IdentifyConfig,
     Pose2, ReplayBuffer, RewardConfig, RollingHistory, SelfIdentifier, StateConfig,
