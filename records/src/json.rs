@@ -79,11 +79,51 @@ pub fn command_line(mut args: impl Iterator<Item = String>) -> String {
         .join(" ")
 }
 
+/// `path` as a record in `dir` holds it: an absolute path is written relative to `dir` (lexically,
+/// with `..` where it lies outside; `dir` itself made absolute against the working directory),
+/// so that a record names no directory of the machine it was made on and still finds its
+/// neighbours when its tree is moved or copied; a relative path (as typed) is kept.
+pub fn relative_to(path: &str, dir: &Path) -> String {
+    let target = Path::new(path);
+    if !target.is_absolute() {
+        return path.to_string();
+    }
+    let Ok(base) = std::path::absolute(dir) else {
+        return path.to_string();
+    };
+    let (target, base): (Vec<_>, Vec<_>) = (target.components().collect(), base.components().collect());
+    let common = target.iter().zip(&base).take_while(|(a, b)| a == b).count();
+    let mut out = std::path::PathBuf::new();
+    for _ in common..base.len() {
+        out.push("..");
+    }
+    for c in &target[common..] {
+        out.push(c);
+    }
+    if out.as_os_str().is_empty() {
+        ".".to_string()
+    } else {
+        out.display().to_string()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use std::path::Path;
 
-    use crate::{command_line, parse_json, LstmOutcome, RecordError};
+    use crate::{command_line, parse_json, relative_to, LstmOutcome, RecordError};
+
+    #[test]
+    fn absolute_paths_are_written_relative_to_the_records_directory() {
+        let run = Path::new("/data/study/seed_0/baseline/robot_0");
+        assert_eq!(relative_to("/data/study/seed_0/baseline/robot_0/history.csv", run), "history.csv");
+        assert_eq!(
+            relative_to("/data/study/seed_0/lstm/m.safetensors", run),
+            "../../lstm/m.safetensors"
+        );
+        assert_eq!(relative_to("runs/x/history.csv", run), "runs/x/history.csv", "as typed");
+        assert_eq!(relative_to("/data/study/seed_0/baseline/robot_0", run), ".");
+    }
 
     const OUTCOME: &str = r#"{"schema_version": 3, "language": "python", "data": ["h.csv"],
         "settings": {"epochs": 2, "batch_size": 32, "lr": 0.0005, "weight_decay": 1e-5,
