@@ -7,9 +7,8 @@
 use std::path::PathBuf;
 
 use arena_records::{
-    losses_csv_path, lstm_outcome_path, parse_json, read_json_optional, write_json_atomic,
-    AgentRecord, CsvRecord, EpochLoss, JsonRecord, LstmOutcome, RecordError, ServeReady,
-    SCHEMA_VERSION,
+    losses_csv_path, lstm_outcome_path, parse_json, read_json_optional, AgentRecord, CsvRecord,
+    EpochLoss, LstmOutcome, RecordError, ServeReady, SCHEMA_VERSION,
 };
 use pyo3::exceptions::{PyOSError, PyValueError};
 use pyo3::prelude::*;
@@ -21,24 +20,20 @@ fn record_error(e: RecordError) -> PyErr {
     }
 }
 
-/// Parses `json_text` as the record `T` stored at `path` and writes it there atomically.
-fn write_record<T: JsonRecord>(path: PathBuf, json_text: &str) -> PyResult<()> {
-    let record: T = parse_json(&path, json_text).map_err(record_error)?;
-    write_json_atomic(&path, &record).map_err(record_error)
-}
-
 /// Writes `<model>.json`: `json_text` must be an `arena_records::LstmOutcome`.
 #[pyfunction]
 fn write_lstm_outcome(path: PathBuf, json_text: &str) -> PyResult<()> {
-    write_record::<LstmOutcome>(path, json_text)
+    let outcome: LstmOutcome = parse_json(&path, json_text).map_err(record_error)?;
+    arena_records::write_lstm_outcome(&path, outcome).map_err(record_error)
 }
 
-/// Writes `robot_<k>/agent.json`: `json_text` must be an `arena_records::AgentRecord`; its
-/// secrets are redacted as the Rust agent's are (`AgentRecord::without_secrets`).
+/// Writes `robot_<k>/agent.json`: `json_text` must be an `arena_records::AgentRecord`; written
+/// by the Rust agent's writer (`arena_records::write_agent_record`: secrets redacted, paths
+/// relative to the file's directory).
 #[pyfunction]
 fn write_agent_record(path: PathBuf, json_text: &str) -> PyResult<()> {
     let record: AgentRecord = parse_json(&path, json_text).map_err(record_error)?;
-    write_json_atomic(&path, &record.without_secrets()).map_err(record_error)
+    arena_records::write_agent_record(&path, record).map_err(record_error)
 }
 
 /// Reads an `arena serve --ready-file` (`arena_records::ServeReady`): its fields as a JSON

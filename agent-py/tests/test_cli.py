@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import subprocess
 import time
@@ -272,8 +273,11 @@ def agent_records(tmp_path: Path, *flags: object) -> dict[str, dict]:
                 time.sleep(0.05)
             assert proc.popen.poll() is None, "the record comes before the wait for the server"
             records[language] = json.loads(record.read_text())
-            assert records[language]["options"].pop("agent_record") == str(record)
-            assert records[language]["argv"][-len(flags) - 8:-6] == ["--robot", "1", *flags]
+            # Paths are written relative to the record's directory (arena_records::relative_to).
+            assert records[language]["options"].pop("agent_record") == "agent.json"
+            relative = [os.path.relpath(f, record.parent) if os.path.isabs(f) else f for f in flags]
+            assert records[language]["argv"][-len(flags) - 8:-6] == ["--robot", "1", *relative]
+            assert not any(str(tmp_path) in a for a in records[language]["argv"])
     finally:
         for proc, _ in procs.values():
             proc.kill()

@@ -107,9 +107,10 @@ def test_arena_run_agents_mixed_one_command(tmp_path: Path) -> None:
     assert out.returncode == 0, out.stderr
     check_run(run, 2000, warmup=1000, anticipating=False)
     log_1, log_0 = (run / "agent_1.log").read_text(), (run / "agent_0.log").read_text()
-    # Python's logging writes "arena_agent: …"; the Rust agent's tracing "arena_agent::link: …".
-    assert "arena_agent: robot 1" in log_1 and "arena_agent::" not in log_1, log_1
-    assert "arena_agent::link" in log_0, log_0
+    # Python's logging writes "arena_agent: …"; the Rust agent's tracing (its library is
+    # arena_agent_rs) "arena_agent_rs::link: …".
+    assert "arena_agent: robot 1" in log_1 and "arena_agent_rs::" not in log_1, log_1
+    assert "arena_agent_rs::link" in log_0, log_0
     for k in range(2):
         assert len((run / f"robot_{k}" / "history.csv").read_text().splitlines()) == 2001
     # Each agent described itself in robot_<k>/agent.json: same settings in both languages,
@@ -118,7 +119,9 @@ def test_arena_run_agents_mixed_one_command(tmp_path: Path) -> None:
     assert [r["language"] for r in records] == ["rust", "python"]
     assert [r["robot"] for r in records] == [0, 1]
     for r in records:
-        assert r["options"]["record"] == str(run / f"robot_{r['robot']}" / "history.csv")
+        # Relative to the record's directory (robot_<k>/), the program by its name.
+        assert r["options"]["record"] == "history.csv" and r["options"]["agent_record"] == "agent.json"
+        assert "/" not in r["argv"][0] and str(run) not in json.dumps(r), r
         for key in ("robot", "seed", "record", "agent_record"):
             r["options"].pop(key)
         r["hyperparameters"]["dqn"].pop("seed")

@@ -7,6 +7,7 @@ predictions) while it answers recorded observations replayed to it over Zenoh.""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 from pathlib import Path
 
@@ -316,7 +317,9 @@ def test_train_lstm_outcomes_are_one_record_in_both_languages(live_run, python_l
         o = json.loads(model.with_suffix(".json").read_text())
         outcomes[language] = o
         assert o["schema_version"] == aa.SCHEMA_VERSION and o["language"] == language
-        assert o["data"] == [str(data)] and o["seed"] == seed and o["epochs_run"] == 3
+        # The history files relative to the outcome's directory (arena_records::relative_to).
+        assert o["data"] == [os.path.relpath(data, model.parent)], o["data"]
+        assert o["seed"] == seed and o["epochs_run"] == 3
         assert o["settings"] == {"epochs": 3, "batch_size": 32, "lr": 5e-4,
                                  "weight_decay": 1e-5, "val_fraction": 0.2,
                                  "early_stopping": None, "inputs": "observed"}

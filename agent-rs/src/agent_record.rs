@@ -7,13 +7,13 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use arena_records::{write_json_atomic, AgentLanguage, AgentRecord, SCHEMA_VERSION};
+use arena_records::{AgentLanguage, AgentRecord, SCHEMA_VERSION};
 
 /// The commit `arena-agent` was built from (`+dirty` when tracked files differed), or `unknown`.
 pub const GIT_COMMIT: &str = env!("ARENA_GIT_COMMIT");
 
-/// The record of this process driving `robot`, without the secrets of its command line
-/// ([`AgentRecord::without_secrets`]).
+/// The record of this process driving `robot` (its writer takes out the secrets of the command
+/// line and the machine's directories).
 pub fn agent_record(
     robot: usize,
     options: BTreeMap<String, serde_json::Value>,
@@ -29,13 +29,10 @@ pub fn agent_record(
         options,
         hyperparameters,
     }
-    .without_secrets()
 }
 
-/// Writes `record` to `path` atomically, creating its directory.
-pub fn write_agent_record(path: &Path, record: &AgentRecord) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    }
-    write_json_atomic(path, record).context("cannot write the agent record")
+/// Writes `record` to `path` ([`arena_records::write_agent_record`]: atomically, without
+/// secrets, paths relative to its directory).
+pub fn write_agent_record(path: &Path, record: AgentRecord) -> Result<()> {
+    arena_records::write_agent_record(path, record).context("cannot write the agent record")
 }

@@ -41,7 +41,7 @@ fn record_agent(cli: &RunArgs, robot: usize, policy: &dyn Policy) -> Result<()> 
     if let Some(path) = &cli.agent_record {
         let options = cli.options().context("the options do not serialise")?;
         let record = agent_record(robot, options, policy.hyperparameters());
-        write_agent_record(path, &record)
+        write_agent_record(path, record)
             .with_context(|| format!("--agent-record {}", path.display()))?;
     }
     Ok(())

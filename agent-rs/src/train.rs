@@ -16,7 +16,7 @@ use arena_core::{
 };
 use arena_nn::{EpochReport, LstmConfig, LstmPredictor, TrainConfig, TrainReport, Window};
 use arena_records::{
-    losses_csv_path, lstm_outcome_path, write_json_atomic, AgentLanguage, CsvRecord, EpochLoss,
+    losses_csv_path, lstm_outcome_path, write_lstm_outcome, AgentLanguage, CsvRecord, EpochLoss,
     LstmOutcome, LstmSettings, SCHEMA_VERSION,
 };
 
@@ -190,7 +190,7 @@ pub fn train_lstm(
         wall_secs: started.elapsed().as_secs_f64(),
     };
     let outcome_json = lstm_outcome_path(&opts.out);
-    write_json_atomic(&outcome_json, &record)?;
+    write_lstm_outcome(&outcome_json, record.clone())?;
     Ok(TrainLstmOutcome {
         baseline_rmse_m,
         samples: inputs.len(),

@@ -2,9 +2,12 @@
 
 use std::collections::BTreeMap;
 
+use std::path::Path;
+
 use serde::{Deserialize, Serialize};
 
-use crate::json::JsonRecord;
+use crate::json::{relative_to, write_json_atomic, JsonRecord};
+use crate::RecordError;
 
 /// The language of an agent (or of a trainer).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -93,9 +96,106 @@ impl AgentRecord {
     }
 }
 
+impl AgentRecord {
+    /// The record as its file in `dir` holds it: the program (`argv[0]`) by its file name, and
+    /// every absolute path of `argv` (`--flag PATH` or `--flag=PATH`) and of the string options
+    /// relative to `dir` ([`crate::relative_to`]): no directory of the machine it ran on.
+    pub fn with_relative_paths(mut self, dir: &Path) -> Self {
+        if let Some(program) = self.argv.first_mut() {
+            if let Some(name) = Path::new(program.as_str()).file_name() {
+                *program = name.to_string_lossy().into_owned();
+            }
+        }
+        for arg in self.argv.iter_mut().skip(1) {
+            *arg = match arg.split_once('=') {
+                Some((flag, value)) if flag.starts_with("--") => {
+                    format!("{flag}={}", relative_to(value, dir))
+                }
+                _ => relative_to(arg, dir),
+            };
+        }
+        for value in self.options.values_mut() {
+            if let serde_json::Value::String(text) = value {
+                *text = relative_to(text, dir);
+            }
+        }
+        self
+    }
+}
+
+/// Writes `robot_<k>/agent.json` at `path` (atomically, creating its directory), as both
+/// agents do: without secrets ([`AgentRecord::without_secrets`]), paths relative to its
+/// directory ([`AgentRecord::with_relative_paths`]).
+pub fn write_agent_record(path: &Path, record: AgentRecord) -> Result<(), RecordError> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| RecordError::io(dir, e))?;
+    let record = record.without_secrets().with_relative_paths(dir);
+    write_json_atomic(path, &record)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn paths_are_written_relative_to_the_record_and_the_program_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path().join("run");
+        let path = run.join("robot_0").join("agent.json");
+        let history = run
+            .join("robot_0")
+            .join("history.csv")
+            .display()
+            .to_string();
+        let model = dir
+            .path()
+            .join("lstm")
+            .join("m.safetensors")
+            .display()
+            .to_string();
+        let record = AgentRecord {
+            schema_version: crate::SCHEMA_VERSION,
+            robot: 0,
+            language: AgentLanguage::Rust,
+            version: "0".into(),
+            commit: "unknown".into(),
+            argv: vec![
+                "/opt/arena/bin/arena-agent".into(),
+                "--record".into(),
+                history.clone(),
+                format!("--model={model}"),
+                "--connect".into(),
+                "tcp/127.0.0.1:7447".into(),
+            ],
+            options: [
+                ("record".to_string(), serde_json::json!(history)),
+                ("model".to_string(), serde_json::json!(model)),
+                ("k".to_string(), serde_json::json!(1.0)),
+            ]
+            .into(),
+            hyperparameters: BTreeMap::new(),
+        };
+        write_agent_record(&path, record).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(!text.contains(&dir.path().display().to_string()), "{text}");
+        let written: AgentRecord = serde_json::from_str(&text).unwrap();
+        assert_eq!(
+            written.argv,
+            [
+                "arena-agent",
+                "--record",
+                "history.csv",
+                "--model=../../lstm/m.safetensors",
+                "--connect",
+                "tcp/127.0.0.1:7447"
+            ]
+        );
+        assert_eq!(written.options["record"], "history.csv");
+        assert_eq!(written.options["model"], "../../lstm/m.safetensors");
+    }
 
     #[test]
     fn passwords_given_with_cfg_are_redacted_in_argv_and_options() {

@@ -91,7 +91,8 @@ pub fn relative_to(path: &str, dir: &Path) -> String {
     let Ok(base) = std::path::absolute(dir) else {
         return path.to_string();
     };
-    let (target, base): (Vec<_>, Vec<_>) = (target.components().collect(), base.components().collect());
+    let (target, base): (Vec<_>, Vec<_>) =
+        (target.components().collect(), base.components().collect());
     let common = target.iter().zip(&base).take_while(|(a, b)| a == b).count();
     let mut out = std::path::PathBuf::new();
     for _ in common..base.len() {
@@ -116,12 +117,19 @@ mod tests {
     #[test]
     fn absolute_paths_are_written_relative_to_the_records_directory() {
         let run = Path::new("/data/study/seed_0/baseline/robot_0");
-        assert_eq!(relative_to("/data/study/seed_0/baseline/robot_0/history.csv", run), "history.csv");
+        assert_eq!(
+            relative_to("/data/study/seed_0/baseline/robot_0/history.csv", run),
+            "history.csv"
+        );
         assert_eq!(
             relative_to("/data/study/seed_0/lstm/m.safetensors", run),
             "../../lstm/m.safetensors"
         );
-        assert_eq!(relative_to("runs/x/history.csv", run), "runs/x/history.csv", "as typed");
+        assert_eq!(
+            relative_to("runs/x/history.csv", run),
+            "runs/x/history.csv",
+            "as typed"
+        );
         assert_eq!(relative_to("/data/study/seed_0/baseline/robot_0", run), ".");
     }
 

@@ -27,7 +27,7 @@ mod ready;
 mod run;
 mod study;
 
-pub use agent::{redact_cfg_item, AgentLanguage, AgentRecord, REDACTED};
+pub use agent::{redact_cfg_item, write_agent_record, AgentLanguage, AgentRecord, REDACTED};
 pub use config::{
     config_toml, read_config, read_config_optional, RecordedConfig, Versions, CONFIG_FILE,
 };
@@ -37,9 +37,12 @@ pub use csv::{
 };
 pub use error::RecordError;
 pub use json::{
-    command_line, parse_json, read_json, read_json_optional, write_json_atomic, JsonRecord,
+    command_line, parse_json, read_json, read_json_optional, relative_to, write_json_atomic,
+    JsonRecord,
 };
-pub use lstm::{losses_csv_path, lstm_outcome_path, EpochLoss, LstmOutcome, LstmSettings};
+pub use lstm::{
+    losses_csv_path, lstm_outcome_path, write_lstm_outcome, EpochLoss, LstmOutcome, LstmSettings,
+};
 pub use ready::ServeReady;
 pub use run::{
     optimum_segment, EventTotals, Metrics, RobotCounters, RobotSegment, RunStatus, RunSummary,

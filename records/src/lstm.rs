@@ -7,7 +7,7 @@ use arena_core::LstmInputs;
 use serde::{Deserialize, Serialize};
 
 use crate::json::JsonRecord;
-use crate::{AgentLanguage, LOSSES_FILE_SUFFIX};
+use crate::{AgentLanguage, RecordError, LOSSES_FILE_SUFFIX};
 
 /// Where `train-lstm` writes the [`LstmOutcome`] of `model`: its extension replaced by `json`
 /// (`lstm/robot_0.safetensors` → `lstm/robot_0.json`).
@@ -89,6 +89,19 @@ pub struct LstmOutcome {
 }
 
 impl JsonRecord for LstmOutcome {}
+
+/// Writes `<model>.json` at `path` (atomically), as both trainers do: the history files
+/// relative to its directory ([`crate::relative_to`]).
+pub fn write_lstm_outcome(path: &Path, mut outcome: LstmOutcome) -> Result<(), RecordError> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    for file in &mut outcome.data {
+        *file = crate::relative_to(file, dir);
+    }
+    crate::write_json_atomic(path, &outcome)
+}
 
 /// One row of `<model>.losses.csv`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]

@@ -374,15 +374,19 @@ fn assert_no_secret_in(dir: &Path) {
 /// since), in client mode, over TLS.
 fn assert_agents_used_secure_configs(out: &Path) {
     for robot in 0..2 {
-        let record = out.join(format!("robot_{robot}/agent.json"));
+        let dir = out.join(format!("robot_{robot}"));
         let record: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(record).unwrap()).unwrap();
+            serde_json::from_str(&std::fs::read_to_string(dir.join("agent.json")).unwrap())
+                .unwrap();
         let config = record["options"]["zenoh_config"].as_str().unwrap();
         assert!(
             config.ends_with(&format!("robot_{robot}.json5")),
             "{record}"
         );
-        assert!(!Path::new(config).exists(), "{config} outlived the run");
+        // Recorded relative to the record's directory: resolve it there.
+        assert!(Path::new(config).is_relative(), "{config}");
+        let config = dir.join(config);
+        assert!(!config.exists(), "{} outlived the run", config.display());
         assert_eq!(record["options"]["mode"], "client", "{record}");
         let connect = record["options"]["connect"].to_string();
         assert!(connect.contains("tls/127.0.0.1:"), "{record}");
