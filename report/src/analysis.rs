@@ -268,6 +268,11 @@ pub enum Family {
     Secondary,
     /// No variant is marked primary: one family of every comparison.
     All,
+    /// Two primaries of one baseline against each other (the later in the study file minus
+    /// the earlier, paired by seed): is one Cr source better than another — the question a
+    /// comparison with the baseline cannot answer. Holm-adjusted among the contrasts only;
+    /// exploratory, like the secondaries.
+    Contrast,
 }
 
 /// The quantities compared between a variant and its baseline, seed by seed.
@@ -455,6 +460,35 @@ impl Comparison {
     pub fn window(&self) -> &MetricComparison {
         &self.metrics[0]
     }
+
+    /// Its name in a list: the variant, or `later − earlier` for a [`Family::Contrast`].
+    pub fn label(&self) -> String {
+        if self.family == Family::Contrast {
+            format!("{} − {}", self.test, self.baseline)
+        } else {
+            self.test.clone()
+        }
+    }
+}
+
+/// The contrasts between the primaries of each baseline ([`Family::Contrast`]): every pair, in
+/// the order of `tests` (the study file's), the later compared with the earlier.
+pub fn contrasts(tests: &[TestReport]) -> Vec<Comparison> {
+    let mut out = Vec::new();
+    for (i, a) in tests.iter().enumerate() {
+        if !a.spec.primary || a.spec.baseline.is_none() {
+            continue;
+        }
+        for b in &tests[i + 1..] {
+            if b.spec.primary && b.spec.baseline == a.spec.baseline {
+                let mut c = compare(a, b);
+                c.family = Family::Contrast;
+                c.paper_relative_change = None;
+                out.push(c);
+            }
+        }
+    }
+    out
 }
 
 /// One robot's LSTM of one seed.
@@ -845,7 +879,12 @@ pub fn adjust(comparisons: &mut [Comparison]) {
             c.family = Family::All;
         }
     }
-    for family in [Family::Primary, Family::Secondary, Family::All] {
+    for family in [
+        Family::Primary,
+        Family::Secondary,
+        Family::All,
+        Family::Contrast,
+    ] {
         let members: Vec<usize> = (0..comparisons.len())
             .filter(|&i| comparisons[i].family == family)
             .collect();
@@ -883,36 +922,38 @@ pub fn adjust(comparisons: &mut [Comparison]) {
 /// reach in each, the analyses, what the pairing achieved, the A/A checks.
 pub fn design(comparisons: &[Comparison]) -> Design {
     let primaries_declared = comparisons.iter().any(|c| c.family == Family::Primary);
-    let families = [Family::Primary, Family::Secondary, Family::All]
-        .into_iter()
-        .filter_map(|family| {
-            let members: Vec<&Comparison> =
-                comparisons.iter().filter(|c| c.family == family).collect();
-            if members.is_empty() {
-                return None;
-            }
-            let tested: Vec<usize> = members
-                .iter()
-                .filter(|c| c.window().paired.is_some())
-                .map(|c| c.window().seeds.len())
-                .collect();
-            let (min_pairs, max_pairs) =
-                (tested.iter().min().copied(), tested.iter().max().copied());
-            let smallest_exact_p = max_pairs.map(stats::sign_flip_min_p);
-            let smallest_holm_exact_p =
-                smallest_exact_p.map(|p| (p * tested.len() as f64).min(1.0));
-            Some(FamilyDesign {
-                family,
-                comparisons: members.iter().map(|c| c.test.clone()).collect(),
-                tested: tested.len(),
-                min_pairs,
-                max_pairs,
-                smallest_exact_p,
-                smallest_holm_exact_p,
-                exact_can_reject: smallest_holm_exact_p.map(|p| p < ALPHA),
-            })
+    let families = [
+        Family::Primary,
+        Family::Secondary,
+        Family::All,
+        Family::Contrast,
+    ]
+    .into_iter()
+    .filter_map(|family| {
+        let members: Vec<&Comparison> = comparisons.iter().filter(|c| c.family == family).collect();
+        if members.is_empty() {
+            return None;
+        }
+        let tested: Vec<usize> = members
+            .iter()
+            .filter(|c| c.window().paired.is_some())
+            .map(|c| c.window().seeds.len())
+            .collect();
+        let (min_pairs, max_pairs) = (tested.iter().min().copied(), tested.iter().max().copied());
+        let smallest_exact_p = max_pairs.map(stats::sign_flip_min_p);
+        let smallest_holm_exact_p = smallest_exact_p.map(|p| (p * tested.len() as f64).min(1.0));
+        Some(FamilyDesign {
+            family,
+            comparisons: members.iter().map(|c| c.label()).collect(),
+            tested: tested.len(),
+            min_pairs,
+            max_pairs,
+            smallest_exact_p,
+            smallest_holm_exact_p,
+            exact_can_reject: smallest_holm_exact_p.map(|p| p < ALPHA),
         })
-        .collect();
+    })
+    .collect();
     let names = |keep: &dyn Fn(&Comparison) -> bool| -> Vec<String> {
         comparisons
             .iter()
@@ -1118,6 +1159,7 @@ pub fn analyze(dir: &Path) -> Result<(Report, Summaries)> {
             Some(compare(base, t))
         })
         .collect();
+    comparisons.extend(contrasts(&tests));
     adjust(&mut comparisons);
     let design = design(&comparisons);
 

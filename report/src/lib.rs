@@ -507,7 +507,7 @@ fn tradeoff_points(report: &Report) -> Vec<(String, Vec<figures::TradeoffPoint>)
         let compared: Vec<&analysis::Comparison> = report
             .comparisons
             .iter()
-            .filter(|c| c.baseline == base.spec.name)
+            .filter(|c| c.baseline == base.spec.name && c.family != analysis::Family::Contrast)
             .collect();
         if compared.is_empty() {
             continue;

@@ -120,6 +120,7 @@ fn verdict_text(c: &Comparison, paper: bool) -> String {
             Family::Primary => " among the primaries",
             Family::Secondary => " among the secondaries",
             Family::All => "",
+            Family::Contrast => " among the contrasts",
         },
         p_value(holm)
     );
@@ -401,7 +402,7 @@ pub fn render(r: &Report, dir: &Path) -> String {
                 let _ = writeln!(
                     w,
                     "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-                    first(format!("**{}**", c.test)),
+                    first(format!("**{}**", c.label())),
                     first(c.baseline.clone()),
                     first(family_label(c).into()),
                     m.label,
@@ -438,7 +439,7 @@ pub fn render(r: &Report, dir: &Path) -> String {
                     w,
                     "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                     if i == 0 {
-                        format!("**{}**", c.test)
+                        format!("**{}**", c.label())
                     } else {
                         String::new()
                     },
@@ -515,7 +516,7 @@ pub fn render(r: &Report, dir: &Path) -> String {
                 "- **{}** ({what}; {}): {} window collisions on average against {} for {} ({} \
                  by the ratio of means, 95 % CI {}{paper_part}; smallest effect detectable at \
                  80 % power: {}) — {}; {}. Pairing: {}.{aa_part}{lstm_part}",
-                c.test,
+                c.label(),
                 family_words(c),
                 opt(window.variant_mean, 1),
                 opt(window.baseline_mean, 1),
@@ -860,7 +861,7 @@ pub fn render(r: &Report, dir: &Path) -> String {
                 let _ = writeln!(
                     w,
                     "| {} | {seed} | {:.0} | {:.0} | {} |",
-                    c.test,
+                    c.label(),
                     window.baseline_values[i],
                     window.variant_values[i],
                     pct(c.relative_change[i])
@@ -892,6 +893,7 @@ fn family_label(c: &Comparison) -> &'static str {
         Family::Primary => "primary",
         Family::Secondary => "secondary",
         Family::All => "all (none declared)",
+        Family::Contrast => "contrast",
     }
 }
 
@@ -900,6 +902,7 @@ fn family_words(c: &Comparison) -> &'static str {
         Family::Primary => "primary comparison",
         Family::Secondary => "secondary comparison, Holm within the secondaries",
         Family::All => "Holm over all comparisons",
+        Family::Contrast => "contrast between two primaries, Holm within the contrasts",
     }
 }
 
@@ -1080,6 +1083,14 @@ fn design_text(r: &Report, window_label: &str) -> Vec<String> {
                     f.comparisons.len(),
                     f.tested
                 ),
+                Family::Contrast => format!(
+                    "the **contrasts** — each pair of primaries of one baseline against each \
+                     other, the later in the study file minus the earlier, paired by seed: \
+                     {who} ({} with a test), Holm-adjusted among themselves only, so \
+                     exploratory like the secondaries; they say whether one primary differs \
+                     from another, which two comparisons with the baseline cannot",
+                    f.tested
+                ),
             }
         })
         .collect();
@@ -1110,6 +1121,7 @@ fn design_text(r: &Report, window_label: &str) -> Vec<String> {
                     Family::Primary => "primary",
                     Family::Secondary => "secondary",
                     Family::All => "one",
+                    Family::Contrast => "contrast",
                 },
                 f.tested,
                 small_p(p),

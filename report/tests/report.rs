@@ -956,6 +956,37 @@ fn a_study_with_primaries_a_scripted_row_and_an_a_a_row() {
     assert_eq!(primary["exact_can_reject"], false);
     assert_eq!(design["families"][1]["family"], "secondary");
     assert_eq!(design["families"][1]["tested"], 3);
+    // The contrast of the two primaries of one baseline: the later minus the earlier, paired
+    // by seed, Holm-adjusted in a family of its own; it does not enter the trade-off figure.
+    let contrasts = &design["families"][2];
+    assert_eq!(contrasts["family"], "contrast");
+    assert_eq!(
+        contrasts["comparisons"],
+        serde_json::json!(["sqe_k3 − sqe"])
+    );
+    let contrast = json["comparisons"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["family"] == "contrast")
+        .unwrap();
+    assert_eq!(
+        (&contrast["test"], &contrast["baseline"]),
+        (&"sqe_k3".into(), &"sqe".into())
+    );
+    let difference = contrast["metrics"][0]["paired"]["mean_difference"]
+        .as_f64()
+        .unwrap();
+    assert!(close(difference, (290.0 - 365.0) / 4.0), "{difference}");
+    assert_eq!(
+        contrast["metrics"][0]["holm_t_p"], contrast["metrics"][0]["paired"]["p"],
+        "alone in its family: Holm changes nothing"
+    );
+    assert_eq!(json["comparisons"].as_array().unwrap().len(), 6);
+    assert!(
+        md.contains("**sqe_k3 − sqe** (") && md.contains("the **contrasts**"),
+        "{md}"
+    );
     assert_eq!(design["aa_checks"], serde_json::json!(["aa"]));
 
     // Holm within the primaries only: the adjusted p of the smaller raw p is twice it.
