@@ -3,11 +3,11 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{bail, Context, Result};
 use arena_runner::run::{self, AgentKind, AgentLaunch};
-use arena_runner::study::{StudyFile, StudyOptions, PAPER_STUDY};
+use arena_runner::study::{SlurmOptions, StudyFile, StudyOptions, PAPER_STUDY};
 use arena_server::config::ServerConfig;
-use clap::Args;
+use clap::{Args, ValueEnum};
 
 #[derive(Args)]
 pub struct PaperArgs {
@@ -90,12 +90,83 @@ pub struct StudyFlags {
     /// --secure`).
     #[arg(long)]
     secure: bool,
+    #[command(flatten)]
+    executor: ExecutorFlags,
+}
+
+/// Where stages run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum Executor {
+    /// This machine, up to --jobs stages at once.
+    Local,
+    /// A Slurm cluster: one batch job per stage (docs/guide/slurm.md).
+    Slurm,
+}
+
+/// `--executor` and the Slurm executor's flags.
+#[derive(Args)]
+struct ExecutorFlags {
+    /// Where the stages run: `local` (this machine) or `slurm` (one `sbatch` job per stage,
+    /// after the jobs of the stages it needs; the study directory must be on a filesystem
+    /// every node sees).
+    #[arg(long, value_enum, default_value = "local")]
+    executor: Executor,
+    /// Slurm: the partition of every job.
+    #[arg(long)]
+    partition: Option<String>,
+    /// Slurm: the account of every job.
+    #[arg(long)]
+    account: Option<String>,
+    /// Slurm: the time limit of every job, in sbatch's formats (`MM`, `HH:MM:SS`, `D-HH`).
+    #[arg(long, value_name = "TIME")]
+    time_limit: Option<String>,
+    /// Slurm: CPUs of a run's job (default: one per robot plus one for the server).
+    #[arg(long, value_name = "N")]
+    cpus_run: Option<usize>,
+    /// Slurm: CPUs of an LSTM training's job (training is single-threaded).
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    cpus_lstm: usize,
+    /// Slurm: the memory of every job (`--mem`, e.g. 2G; default the cluster's).
+    #[arg(long, value_name = "SIZE")]
+    mem: Option<String>,
+    /// Slurm: another sbatch option for every job, as one argument (`--sbatch-arg=--qos=long`;
+    /// repeatable).
+    #[arg(long = "sbatch-arg", value_name = "OPTION", allow_hyphen_values = true)]
+    sbatch_args: Vec<String>,
+    /// Slurm: print the job scripts and sbatch commands; submit and write nothing.
+    #[arg(long)]
+    dry_run: bool,
+    /// Slurm: wait for every job, then end as the local executor does (the report, the
+    /// failures). Ctrl-C stops waiting, never the jobs.
+    #[arg(long)]
+    wait: bool,
+    /// Print each stage's status from the study directory alone (with the command's other
+    /// flags, so that it finds the same study).
+    #[arg(long)]
+    status: bool,
+    /// Run one stage, SEED/NAME, in the study directory (what each Slurm job runs).
+    #[arg(long, value_name = "SEED/NAME", hide = true)]
+    stage: Option<String>,
+    /// Write stages.json and the report from the stages' records (the last Slurm job).
+    #[arg(long, hide = true)]
+    collect: bool,
+}
+
+/// What a study command was given, again, for the command line of its Slurm jobs.
+enum Source<'a> {
+    Paper,
+    File(&'a std::path::Path),
+}
+
+fn absolute(path: &std::path::Path) -> Result<PathBuf> {
+    std::path::absolute(path).with_context(|| format!("cannot resolve {}", path.display()))
 }
 
 /// `arena paper`.
 pub fn paper(args: PaperArgs) -> Result<()> {
     let study = StudyFile::parse(PAPER_STUDY)?;
     run_study(
+        Source::Paper,
         study,
         PAPER_STUDY.to_string(),
         Some(args.seeds),
@@ -109,6 +180,7 @@ pub fn paper(args: PaperArgs) -> Result<()> {
 pub fn study(args: StudyArgs) -> Result<()> {
     let (study, text) = StudyFile::read(&args.file)?;
     run_study(
+        Source::File(&args.file),
         study,
         text,
         args.seeds,
@@ -120,6 +192,7 @@ pub fn study(args: StudyArgs) -> Result<()> {
 
 /// Checks the flags, runs (or resumes) the study, prints where the report is.
 fn run_study(
+    source: Source,
     study: StudyFile,
     study_text: String,
     seeds: Option<u64>,
@@ -137,10 +210,15 @@ fn run_study(
     // The launch's kind is only a default: each variant's language is in the plan.
     let agents = AgentLaunch::resolve(
         agents_kind.unwrap_or(AgentKind::Rust),
-        args.agent_bin,
-        args.python,
+        args.agent_bin.clone(),
+        args.python.clone(),
     )?;
-    let out = args.out.unwrap_or_else(|| {
+    let exec = &args.executor;
+    let one_stage = exec.stage.is_some() || exec.collect || exec.status;
+    if one_stage && args.out.is_none() {
+        bail!("--stage, --collect and --status need the study's --out DIR");
+    }
+    let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from("runs").join(format!(
             "{}-{}",
             study.name,
@@ -152,34 +230,177 @@ fn run_study(
             .map(|n| n.get())
             .unwrap_or(1)
     });
-    if args.quick {
+    let slurm = exec.executor == Executor::Slurm;
+    // A Slurm job runs elsewhere: every path it is given is absolute.
+    let out = if slurm || one_stage {
+        absolute(&out)?
+    } else {
+        out
+    };
+    if args.quick && !one_stage {
         eprintln!("--quick: the study's small version, NOT the paper's length");
     }
-    let started = std::time::Instant::now();
-    let report = arena_runner::study::study(
-        StudyOptions {
-            study,
-            study_text,
+    let command = if slurm {
+        stage_command(
+            &source,
             seeds,
-            ticks: args.ticks,
-            quick: args.quick,
-            epochs: args.epochs,
             turn_radps,
-            agents_kind: agents_kind.map(|k| k.as_str().to_string()),
-            out,
-            jobs,
-            agents,
-            config,
-            progress_bar: !args.quiet,
-            verbose: args.verbose,
-            secure: args.secure,
-        },
-        crate::cancel_on_ctrl_c(),
-    )?;
-    println!(
-        "done in {:.1} s; report: {}",
-        started.elapsed().as_secs_f64(),
-        report.display()
-    );
+            agents_kind,
+            &args,
+            &agents,
+            &out,
+        )?
+    } else {
+        Vec::new()
+    };
+    let started = std::time::Instant::now();
+    let opts = StudyOptions {
+        study,
+        study_text,
+        seeds,
+        ticks: args.ticks,
+        quick: args.quick,
+        epochs: args.epochs,
+        turn_radps,
+        agents_kind: agents_kind.map(|k| k.as_str().to_string()),
+        out,
+        jobs,
+        agents,
+        config,
+        progress_bar: !args.quiet && !one_stage,
+        verbose: args.verbose,
+        secure: args.secure,
+    };
+    if let Some(stage) = &exec.stage {
+        return arena_runner::study::run_stage(opts, stage, crate::cancel_on_ctrl_c());
+    }
+    if exec.collect {
+        let (report, failed) = arena_runner::study::collect(opts)?;
+        for r in &failed {
+            println!(
+                "seed {} {} {}: {}",
+                r.seed,
+                r.stage,
+                r.status,
+                r.error.as_deref().unwrap_or("")
+            );
+        }
+        println!("report: {}", report.display());
+        return Ok(());
+    }
+    if exec.status {
+        print!("{}", arena_runner::study::status(opts)?);
+        return Ok(());
+    }
+    if !slurm {
+        if exec.dry_run || exec.wait {
+            bail!("--dry-run and --wait are for --executor slurm");
+        }
+        let report = arena_runner::study::study(opts, crate::cancel_on_ctrl_c())?;
+        println!(
+            "done in {:.1} s; report: {}",
+            started.elapsed().as_secs_f64(),
+            report.display()
+        );
+        return Ok(());
+    }
+    let options = SlurmOptions {
+        partition: exec.partition.clone(),
+        account: exec.account.clone(),
+        time_limit: exec.time_limit.clone(),
+        cpus_run: exec.cpus_run,
+        cpus_lstm: exec.cpus_lstm,
+        mem: exec.mem.clone(),
+        sbatch_args: exec.sbatch_args.clone(),
+        dry_run: exec.dry_run,
+        wait: exec.wait,
+        command,
+    };
+    let submitted = arena_runner::study::submit(opts, &options, crate::cancel_on_ctrl_c())?;
+    println!("{}", submitted.message);
+    if let Some(report) = submitted.report {
+        if !submitted.failures.is_empty() {
+            bail!(
+                "{} stage(s) did not complete: {}; report: {}",
+                submitted.failures.len(),
+                submitted.failures.join("; "),
+                report.display()
+            );
+        }
+        println!(
+            "done in {:.1} s; report: {}",
+            started.elapsed().as_secs_f64(),
+            report.display()
+        );
+    }
     Ok(())
+}
+
+/// The command line that runs a piece of this study in a Slurm job: this `arena` binary, the
+/// same study and flags, every path absolute (`--stage SEED/NAME` or `--collect` is appended).
+fn stage_command(
+    source: &Source,
+    seeds: Option<u64>,
+    turn_radps: Option<f64>,
+    agents_kind: Option<AgentKind>,
+    args: &StudyFlags,
+    agents: &AgentLaunch,
+    out: &std::path::Path,
+) -> Result<Vec<String>> {
+    let exe = std::env::current_exe().context("cannot find the arena binary")?;
+    let mut c = vec![exe.display().to_string()];
+    match source {
+        Source::Paper => c.push("paper".into()),
+        Source::File(file) => {
+            c.push("study".into());
+            c.push(absolute(file)?.display().to_string());
+        }
+    }
+    let mut flag = |name: &str, value: String| {
+        c.push(name.to_string());
+        c.push(value);
+    };
+    if let Some(n) = seeds {
+        flag("--seeds", n.to_string());
+    }
+    if let Some(t) = turn_radps {
+        flag("--turn-radps", t.to_string());
+    }
+    if let Some(k) = agents_kind {
+        flag("--agents", k.as_str().to_string());
+    }
+    if let Some(t) = args.ticks {
+        flag("--ticks", t.to_string());
+    }
+    if let Some(e) = args.epochs {
+        flag("--epochs", e.to_string());
+    }
+    flag("--out", out.display().to_string());
+    if let Some(config) = &args.config {
+        flag("--config", absolute(config)?.display().to_string());
+    }
+    for item in &args.set {
+        flag("--set", item.clone());
+    }
+    if !agents.rust_bin.as_os_str().is_empty() {
+        flag(
+            "--agent-bin",
+            absolute(&agents.rust_bin)?.display().to_string(),
+        );
+    }
+    if !agents.python.as_os_str().is_empty() {
+        flag("--python", absolute(&agents.python)?.display().to_string());
+    }
+    for (on, name) in [
+        (args.quick, "--quick"),
+        (args.mcap, "--mcap"),
+        (args.verbose, "--verbose"),
+        (args.secure, "--secure"),
+    ] {
+        if on {
+            c.push(name.into());
+        }
+    }
+    c.push("--quiet".into());
+    Ok(c)
 }

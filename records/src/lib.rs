@@ -6,7 +6,9 @@
 //! ([`AgentRecord`]) and, in a run with several or fixed-length episodes, `episodes.csv`
 //! ([`EpisodeRow`]); an `arena study` (or `arena paper`) directory adds `study.json`
 //! ([`StudyPlan`]), `stages.json` ([`StagesFile`]) and, per LSTM, `<model>.json`
-//! ([`LstmOutcome`]) beside `<model>.losses.csv` ([`EpochLoss`]). Every writer (the server,
+//! ([`LstmOutcome`]) beside `<model>.losses.csv` ([`EpochLoss`]); a study run through Slurm
+//! adds, per stage, `slurm/seed_<s>/<stage>/job.json` ([`StageJob`]) and `state.json`
+//! ([`StageState`]). Every writer (the server,
 //! both agents' `train-lstm`, `arena study`) and every reader (`arena-report`, the tests) uses
 //! these types.
 //!
@@ -46,7 +48,8 @@ pub use run::{
     Segment, SelfIdScore, Window,
 };
 pub use study::{
-    lstm_dir_name, Choice, StageRecord, StageStatus, StagesFile, StudyPlan, VariantPlan,
+    lstm_dir_name, Choice, StageJob, StageRecord, StageRunStatus, StageState, StageStatus,
+    StagesFile, StudyPlan, VariantPlan,
 };
 
 /// Version of every record's schema. Bump it when a field is added, removed, renamed or changes

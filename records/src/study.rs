@@ -222,3 +222,69 @@ impl StagesFile {
         }
     }
 }
+
+/// How far a stage run by a batch job (`arena study --executor slurm`) got, as the stage's own
+/// process records it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StageRunStatus {
+    /// Started and not ended (or its process died: see [`StageState::heartbeat_unix_secs`]).
+    Running,
+    /// Ended with its records complete.
+    Done,
+    /// Ended with an error (`error` says which).
+    Failed,
+}
+
+impl std::fmt::Display for StageRunStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            StageRunStatus::Running => "running",
+            StageRunStatus::Done => "done",
+            StageRunStatus::Failed => "failed",
+        })
+    }
+}
+
+/// `DIR/slurm/seed_<s>/<stage>/job.json`: the batch job submitted for a stage, written by the
+/// submitting command as soon as `sbatch` returns its id. The scheduler forgets jobs; this
+/// record does not.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageJob {
+    /// [`crate::SCHEMA_VERSION`].
+    pub schema_version: u32,
+    /// The job id `sbatch --parsable` printed.
+    pub job_id: String,
+    /// When it was submitted (seconds since the Unix epoch).
+    pub submitted_unix_secs: f64,
+    /// The ids of the jobs it was submitted after (`--dependency`), if any.
+    pub after_job_ids: Vec<String>,
+}
+
+impl JsonRecord for StageJob {}
+
+/// `DIR/slurm/seed_<s>/<stage>/state.json`: what the stage's own process (the batch job's)
+/// says about it: rewritten when it starts, every heartbeat while it runs, and when it ends.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageState {
+    /// [`crate::SCHEMA_VERSION`].
+    pub schema_version: u32,
+    /// The batch job running it (`SLURM_JOB_ID`), if any.
+    pub job_id: Option<String>,
+    /// The node it runs on.
+    pub host: String,
+    /// How far it got.
+    pub status: StageRunStatus,
+    /// When it started (seconds since the Unix epoch).
+    pub started_unix_secs: f64,
+    /// When its process last said it was alive (seconds since the Unix epoch).
+    pub heartbeat_unix_secs: f64,
+    /// When it ended, if it did.
+    pub ended_unix_secs: Option<f64>,
+    /// Why it failed.
+    pub error: Option<String>,
+}
+
+impl JsonRecord for StageState {}

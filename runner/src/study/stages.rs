@@ -97,7 +97,7 @@ impl Study {
     /// Whether the agents of `variant`'s run on `seed` record their history (some variant of
     /// that seed trains LSTMs on it).
     /// The robot count of `variant`'s runs: its world's `sim.robot_count`, else the study's.
-    fn robots_of(&self, variant: usize) -> usize {
+    pub(crate) fn robots_of(&self, variant: usize) -> usize {
         self.plan.variants[variant]
             .world
             .get("sim.robot_count")
