@@ -12,6 +12,7 @@ mod records;
 mod relay;
 mod scale;
 mod secure;
+mod slurm;
 mod study;
 mod support;
 mod tls;

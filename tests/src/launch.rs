@@ -23,6 +23,7 @@ pub struct Launch {
     args: Vec<String>,
     rust_log: String,
     netns: Option<String>,
+    env: Vec<(String, String)>,
 }
 
 impl Launch {
@@ -35,6 +36,7 @@ impl Launch {
             args: Vec::new(),
             rust_log: "info,zenoh=warn".into(),
             netns: None,
+            env: Vec::new(),
         }
     }
 
@@ -106,6 +108,13 @@ impl Launch {
     /// the process's PID is the program's).
     pub fn netns(mut self, ns: &str) -> Launch {
         self.netns = Some(ns.into());
+        self
+    }
+
+    /// Runs it with the environment variable `key` = `value` (e.g. `SLURM_CONF`, which every
+    /// Slurm command reads).
+    pub fn env(mut self, key: &str, value: impl Into<String>) -> Launch {
+        self.env.push((key.into(), value.into()));
         self
     }
 
@@ -270,7 +279,8 @@ impl Launch {
         command
             .args(&self.args)
             .stdin(Stdio::null())
-            .env("RUST_LOG", &self.rust_log);
+            .env("RUST_LOG", &self.rust_log)
+            .envs(self.env.iter().map(|(k, v)| (k, v)));
         command
     }
 

@@ -1024,7 +1024,14 @@ pub fn collect_job(study: &Study) -> Result<(PathBuf, Vec<StageRecord>)> {
 pub fn status(study: &Study) -> Result<String> {
     let tasks = study.tasks();
     let now = now_unix_secs();
-    let p = progress(study, &tasks, now, false)?;
+    // The report job starts once every stage's job ended: after it, nothing runs.
+    let dir = collect_dir(&study.out);
+    let collect_job = read_job(&dir)?;
+    let collect_state = read_state(&dir, collect_job.as_ref())?;
+    let all_ended = collect_state
+        .as_ref()
+        .is_some_and(|s| s.status != StageRunStatus::Running);
+    let p = progress(study, &tasks, now, all_ended)?;
     let width = tasks
         .iter()
         .map(|&t| study.label(t).1.len())
@@ -1070,9 +1077,7 @@ pub fn status(study: &Study) -> Result<String> {
         ));
     }
     text.push_str(&format!("{}\n", counts(&p)));
-    let dir = collect_dir(&study.out);
-    let job = read_job(&dir)?;
-    let report = match (read_state(&dir, job.as_ref())?, job) {
+    let report = match (collect_state, collect_job) {
         (Some(s), _) if s.status == StageRunStatus::Done => format!(
             "report: {} (written by job {})",
             study.out.join("report.md").display(),
