@@ -147,7 +147,6 @@ pub fn submit(
         let plan = plan(&opts)?;
         new_study(&opts, plan)
     } else {
-        check_agents(&opts, &plan(&opts)?)?;
         slurm::check_shared(&opts.out, slurm)?;
         prepare(&opts)?
     };

@@ -567,7 +567,7 @@ pub fn submit(study: &Study, slurm: &SlurmOptions, cancel: &AtomicBool) -> Resul
             let deps: Vec<String> = study
                 .deps(*task)
                 .into_iter()
-                .filter(|d| !matches!(study.finished(*d), Some(_)))
+                .filter(|d| study.finished(*d).is_none())
                 .map(|d| format!("<job of {}>", stage_name(study, d)))
                 .collect();
             waits_for.push(format!("<job of {}>", stage_name(study, *task)));
@@ -690,16 +690,12 @@ pub fn submit(study: &Study, slurm: &SlurmOptions, cancel: &AtomicBool) -> Resul
     }
     let new_ids: Vec<String> = submitted.iter().map(|(_, id)| id.clone()).collect();
     if interrupted {
-        return Ok(Submitted {
-            message: format!(
-                "interrupted: {} job(s) submitted keep running{}; run the same command again \
-                 to submit the rest",
-                new_ids.len(),
-                cancel_hint(&new_ids)
-            ),
-            report: None,
-            failures: Vec::new(),
-        });
+        bail!(
+            "interrupted: the {} job(s) submitted keep running{}; run the same command again \
+             to submit the rest",
+            new_ids.len(),
+            cancel_hint(&new_ids)
+        );
     }
     let mut all_ids: Vec<String> = ids.values().cloned().collect();
     all_ids.sort_by_key(|id| (id.len(), id.clone()));
