@@ -462,7 +462,7 @@ fn a_study_through_slurm_gives_the_local_records_and_report() {
 const FAULTS: &str = r#"
 name = "slurm_faults"
 seeds = 1
-ticks = 4000
+ticks = 12000
 turn_radps = 0.5
 
 [[variant]]
@@ -615,6 +615,6 @@ fn a_failed_stage_cancels_its_dependents_and_a_killed_job_is_redone() {
             "{stage}"
         );
         let summary = arena_tests::summary(&out.join("seed_0").join(stage)).unwrap();
-        assert_eq!(summary.ticks_completed, 4000);
+        assert_eq!(summary.ticks_completed, 12000);
     }
 }
