@@ -404,3 +404,98 @@ fn stage_command(
     c.push("--quiet".into());
     Ok(c)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    fn study_args<S: AsRef<str>>(line: &[S]) -> StudyArgs {
+        let line: Vec<&str> = line.iter().map(AsRef::as_ref).collect();
+        match crate::Cli::try_parse_from(line).unwrap().command {
+            crate::Cmd::Study(args) => args,
+            _ => panic!("not arena study"),
+        }
+    }
+
+    /// A job's command line asks for the same study as the submitting one: every flag that
+    /// changes a stage comes through (a forgotten `--set` would change the records without
+    /// changing the plan that the job checks), every path absolute, the job itself local.
+    #[test]
+    fn a_jobs_command_line_is_the_same_study() {
+        let line = [
+            "arena",
+            "study",
+            "s.toml",
+            "--seeds",
+            "3",
+            "--turn-radps",
+            "0.3",
+            "--agents",
+            "mixed",
+            "--ticks",
+            "500",
+            "--quick",
+            "--epochs",
+            "2",
+            "--out",
+            "runs/x",
+            "--config",
+            "c.toml",
+            "--set",
+            "sim.lidar_noise_std_m=0.02",
+            "--set",
+            "run.flush_every_ticks=10",
+            "--mcap",
+            "--verbose",
+            "--secure",
+            "--executor",
+            "slurm",
+            "--partition",
+            "p",
+            "--jobs",
+            "2",
+        ];
+        let args = study_args(&line);
+        let agents = AgentLaunch {
+            kind: AgentKind::Mixed,
+            rust_bin: "bin/arena-agent".into(),
+            python: "venv/python".into(),
+        };
+        let abs = |p: &str| absolute(std::path::Path::new(p)).unwrap();
+        let command = stage_command(
+            &Source::File(&args.file),
+            args.seeds,
+            args.turn_radps,
+            args.agents,
+            &args.common,
+            &agents,
+            &abs("runs/x"),
+        )
+        .unwrap();
+        assert!(std::path::Path::new(&command[0]).is_absolute());
+        let job = study_args(&command);
+        assert_eq!(job.file, abs("s.toml"));
+        assert_eq!(
+            (job.seeds, job.turn_radps, job.agents),
+            (Some(3), Some(0.3), Some(AgentKind::Mixed))
+        );
+        let (a, b) = (&args.common, &job.common);
+        assert_eq!((b.ticks, b.quick, b.epochs), (a.ticks, a.quick, a.epochs));
+        assert_eq!(b.out, Some(abs("runs/x")));
+        assert_eq!(b.config, Some(abs("c.toml")));
+        assert_eq!(b.set, a.set);
+        assert_eq!(b.agent_bin, Some(abs("bin/arena-agent")));
+        assert_eq!(b.python, Some(abs("venv/python")));
+        assert_eq!(
+            (b.mcap, b.verbose, b.secure, b.quiet),
+            (true, true, true, true)
+        );
+        assert_eq!(
+            b.executor.executor,
+            Executor::Local,
+            "a job runs its stage where it is"
+        );
+        assert_eq!(b.executor.partition, None);
+    }
+}
