@@ -62,7 +62,7 @@ impl Cluster {
     fn start() -> Result<Option<Cluster>> {
         let (munged, slurmctld, slurmd) =
             (program("munged"), program("slurmctld"), program("slurmd"));
-        for tool in ["sbatch", "squeue", "scancel", "sinfo"] {
+        for tool in ["sbatch", "squeue", "scancel", "sinfo", "scontrol"] {
             program(tool);
         }
         if !is_root() {
@@ -199,7 +199,11 @@ impl Cluster {
             .map(|o| {
                 String::from_utf8_lossy(&o.stdout)
                     .lines()
-                    .filter(|l| l.contains("PENDING") || l.contains("RUNNING"))
+                    .filter(|l| {
+                        ["PENDING", "RUNNING", "SUSPENDED"]
+                            .iter()
+                            .any(|s| l.contains(s))
+                    })
                     .filter_map(|l| l.split_whitespace().next().map(String::from))
                     .collect()
             })
@@ -486,7 +490,8 @@ policy = "avoid"
 
 /// A stage whose agents refuse their options fails, its dependent is cancelled and the report
 /// says which and why; a job killed with `scancel` while its stage runs is lost, and the next
-/// invocation redoes it and what needs it, and only those.
+/// invocation redoes it and what needs it, and only those. Ctrl-C of a waiting submitter leaves
+/// the jobs alone and says how to cancel them.
 #[test]
 fn a_failed_stage_cancels_its_dependents_and_a_killed_job_is_redone() {
     let _one = ONE_CLUSTER.lock().unwrap_or_else(|e| e.into_inner());
@@ -496,21 +501,16 @@ fn a_failed_stage_cancels_its_dependents_and_a_killed_job_is_redone() {
     let tmp = tempfile::tempdir().unwrap();
     let file = write_study(tmp.path(), "faults", FAULTS);
     let out = tmp.path().join("study");
-    let first = cluster
+    let mut first = cluster
         .study(&file, &out)
-        .output(Duration::from_secs(60))
+        .arg("--wait")
+        .start(&tmp.path().join("first.log"))
         .unwrap();
-    assert!(
-        first.status.success(),
-        "{}",
-        String::from_utf8_lossy(&first.stderr)
-    );
     let job_of = |stage: &str| -> String {
         arena_records::read_json::<StageJob>(&slurm_dir(&out, stage).join("job.json"))
             .unwrap()
             .job_id
     };
-    // Kill the baseline's job while it runs.
     let base_state = slurm_dir(&out, "base").join("state.json");
     wait_until(
         Duration::from_secs(120),
@@ -520,7 +520,33 @@ fn a_failed_stage_cancels_its_dependents_and_a_killed_job_is_redone() {
                 .is_ok_and(|s| s.status == StageRunStatus::Running)
         },
     )
-    .unwrap();
+    .unwrap_or_else(|e| panic!("{e}\n{}\n{}", first.log_text(), cluster.logs()));
+    // Suspended, the baseline's run cannot end before it is killed, however fast the machine.
+    let base_job = job_of("base");
+    let suspend = cluster
+        .tool("scontrol")
+        .args(["suspend", &base_job])
+        .output(Duration::from_secs(10))
+        .unwrap();
+    assert!(
+        suspend.status.success(),
+        "{}",
+        String::from_utf8_lossy(&suspend.stderr)
+    );
+    // Ctrl-C of the waiting submitter: it stops waiting, says how to cancel, the jobs go on.
+    Launch::new("kill -INT", "kill")
+        .args(["-INT", &first.pid().to_string()])
+        .output(Duration::from_secs(10))
+        .unwrap();
+    let status = first.wait(Duration::from_secs(30)).unwrap();
+    let log = first.log_text();
+    assert!(!status.success(), "{log}");
+    assert!(
+        log.contains("stopped waiting; the jobs keep running (cancel them with: scancel "),
+        "{log}"
+    );
+    assert!(cluster.jobs().contains(&job_of("base")), "{log}");
+    // Kill the baseline's job while it runs.
     let killed = job_of("base");
     cluster
         .tool("scancel")

@@ -846,7 +846,13 @@ fn wait_for(study: &Study, collect_id: &str, every: &[String], cancel: &AtomicBo
             eprintln!("{line}");
             last_line = line;
         }
-        std::thread::sleep(Duration::from_secs(WAIT_POLL_SECS));
+        // Ctrl-C is seen within 200 ms.
+        for _ in 0..WAIT_POLL_SECS * 5 {
+            if cancel.load(Ordering::Relaxed) {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
     }
 }
 
