@@ -2,9 +2,10 @@
 # The Slurm executor against the local one: `arena paper --quick` on this machine (--jobs =
 # the cores) and through a one-node Slurm cluster started here (--executor slurm --wait,
 # --cpus-run 1: as many stages at once as the local executor), interleaved (local, slurm,
-# local, …). Prints each round's wall time, the medians, and per stage of the Slurm rounds the
-# delay from submission (or, for a stage that waits for others, from the end of the last of
-# them) to its start, read from DIR/slurm/seed_*/*/job.json and state.json.
+# local, …). Prints each round's wall time, whether its ticks.csv, telemetry.csv and
+# segments.csv are byte-identical between the two executors, the medians, and per stage of the
+# Slurm rounds the delay from submission (or, for a stage that waits for others, from the end of
+# the last of them) to its start, read from DIR/slurm/seed_*/*/job.json and state.json.
 #
 #   scripts/bench-slurm.sh [ROUNDS]      # default 3
 #
@@ -97,7 +98,11 @@ locals=() slurms=()
 for i in $(seq 1 "$rounds"); do
     l=$(wall "$arena" paper --quick --quiet --out "$tmp/local_$i")
     s=$(wall "$arena" paper --quick --quiet --out "$tmp/slurm_$i" --executor slurm --cpus-run 1 --wait)
-    printf '%5d  %9.1f  %9.1f\n' "$i" "$l" "$s"
+    same=yes
+    for f in "$tmp/local_$i"/seed_*/*/ticks.csv "$tmp/local_$i"/seed_*/*/telemetry.csv "$tmp/local_$i"/seed_*/*/segments.csv; do
+        cmp -s "$f" "${f/local_$i/slurm_$i}" || same="NO ($f)"
+    done
+    printf '%5d  %9.1f  %9.1f   records identical: %s\n' "$i" "$l" "$s" "$same"
     locals+=("$l") slurms+=("$s")
 done
 printf 'median %9.1f  %9.1f\n' "$(printf '%s\n' "${locals[@]}" | median)" "$(printf '%s\n' "${slurms[@]}" | median)"
