@@ -359,6 +359,22 @@ fn a_study_through_slurm_gives_the_local_records_and_report() {
         .unwrap()
         .expect_success(Duration::from_secs(300));
 
+    // A stage no node can hold is refused before anything is submitted (Slurm would keep it
+    // pending for ever).
+    let too_big = tmp.path().join("too_big");
+    let refused = Launch::arena("study")
+        .env("SLURM_CONF", cluster.conf.display().to_string())
+        .arg(file.display().to_string())
+        .out(&too_big)
+        .args(["--executor", "slurm", "--cpus-run", "100000"])
+        .output(Duration::from_secs(60))
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success(), "{stderr}");
+    assert!(stderr.contains("seed 0 base needs 100000 CPUs"), "{stderr}");
+    assert!(!slurm_dir(&too_big, "base").join("job.json").exists());
+    assert!(cluster.jobs().is_empty());
+
     let slurm = tmp.path().join("slurm");
     let mut submit = cluster
         .study(&file, &slurm)

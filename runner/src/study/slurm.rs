@@ -539,6 +539,42 @@ pub fn check_shared(out: &Path, slurm: &SlurmOptions) -> Result<()> {
     Ok(())
 }
 
+/// The most CPUs a node of the partition has (`sinfo --format=%c`: `2`, or `2+` when nodes
+/// differ), if it says.
+fn parse_max_cpus(sinfo: &str) -> Option<usize> {
+    sinfo
+        .split_whitespace()
+        .filter_map(|w| w.trim_end_matches('+').parse().ok())
+        .max()
+}
+
+/// Refuses a stage that needs more CPUs than any node of the partition has: Slurm accepts such a
+/// job and leaves it pending for ever.
+fn check_cpus(study: &Study, progress: &[(Task, Progress)], slurm: &SlurmOptions) -> Result<()> {
+    let mut args = vec!["--noheader".to_string(), "--format=%c".into()];
+    if let Some(p) = &slurm.partition {
+        args.push(format!("--partition={p}"));
+    }
+    let Some(most) = parse_max_cpus(&run_tool("sinfo", &args)?) else {
+        return Ok(());
+    };
+    for (task, p) in progress {
+        let needed = cpus(study, *task, slurm);
+        if !matches!(p, Progress::Done { .. }) && needed > most {
+            bail!(
+                "{} needs {needed} CPUs ({}), and the partition's nodes have at most {most}: \
+                 give --cpus-run {most} (its processes then share them) or another --partition",
+                stage_name(study, *task),
+                match task {
+                    Task::Run { .. } => "its server and one agent per robot",
+                    Task::Lstm { .. } => "--cpus-lstm",
+                }
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Submits the study's incomplete stages (see the module's documentation) and the report job.
 pub fn submit(study: &Study, slurm: &SlurmOptions, cancel: &AtomicBool) -> Result<Submitted> {
     let tasks = study.tasks();
@@ -605,6 +641,7 @@ pub fn submit(study: &Study, slurm: &SlurmOptions, cancel: &AtomicBool) -> Resul
         });
     }
 
+    check_cpus(study, &progress, slurm)?;
     let alive = alive_jobs()?;
     let mut ids: BTreeMap<Task, String> = BTreeMap::new();
     let (mut kept, mut submitted, mut done) = (Vec::new(), Vec::new(), 0usize);
@@ -1329,6 +1366,9 @@ anticipation = "hindsight"
         assert_eq!(parse_job_id("42\n").unwrap(), "42");
         assert_eq!(parse_job_id("42;cluster\n").unwrap(), "42");
         assert!(parse_job_id("Submitted batch job 42").is_err());
+        assert_eq!(parse_max_cpus("2\n"), Some(2));
+        assert_eq!(parse_max_cpus("4+\n64\n"), Some(64));
+        assert_eq!(parse_max_cpus(""), None);
         let alive = parse_alive("7 RUNNING\n8 PENDING\n9 COMPLETED\n10 CANCELLED\n11 COMPLETING\n");
         assert_eq!(alive, BTreeSet::from(["7".to_string(), "8".to_string()]));
     }
