@@ -18,6 +18,7 @@ from pathlib import Path
 import zenoh
 from arena_agent import keys
 from arena_agent._native import decode_to_json
+from arena_agent.serve import serve_command
 from arena_agent.transport import ConnectArgs, Role, declare_publisher, wait_for_token
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -106,8 +107,9 @@ def python_agent(robot: int, ep: str, log: Path, *extra: object) -> Proc:
 
 
 def serve(ep: str, out: Path, ticks: int, seed: int, log: Path, *extra: object) -> Proc:
-    args = [binary("arena"), "serve", "--listen", ep, "--ticks", ticks, "--seed", seed,
-            "--out", out, *extra]
+    """``arena serve`` as ``LocalServer`` starts it (``arena_agent.serve.serve_command``)."""
+    args = serve_command(listen=ep, out_dir=out, ticks=ticks, seed=seed, extra=extra,
+                         program=binary("arena"))
     return Proc("arena serve", args, log)
 
 

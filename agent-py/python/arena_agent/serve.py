@@ -15,6 +15,7 @@ import signal
 import subprocess
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 
@@ -30,6 +31,23 @@ def agent_seed(seed: int, robot: int) -> int:
     """The seed of robot ``robot``'s agent under run seed ``seed``: ``derive_seed(seed, "agent",
     robot)``, as ``arena run`` seeds its agents (``arena_runner::run::agent_seed``)."""
     return derive_seed(seed, "agent", robot)
+
+
+def serve_command(*, listen: str, out_dir: Path, ticks: int, seed: int,
+                  robots: int | None = None, ready_file: Path | None = None,
+                  extra: Sequence[object] = (), program: Path | None = None) -> list[str]:
+    """The command line of ``arena serve`` as Python starts it — :class:`LocalServer` and the
+    test harness alike: listening on ``listen`` (a loopback endpoint), records in ``out_dir``,
+    ``ticks`` ticks of world seed ``seed``; ``ready_file``: where it says it listens
+    (``--ready-file``); ``extra``: more flags; ``program``: the ``arena`` executable (default
+    :func:`arena_agent.binaries.find`)."""
+    args = [str(program or binaries.find("arena")), "serve", "--listen", listen, "--ticks",
+            str(ticks), "--seed", str(seed), "--out", str(out_dir)]
+    if robots is not None:
+        args += ["--robots", str(robots)]
+    if ready_file is not None:
+        args += ["--ready-file", str(ready_file)]
+    return args + [str(a) for a in extra]
 
 
 class LocalServer:
@@ -64,11 +82,11 @@ class LocalServer:
         self.log_path = out_dir.parent / f"{out_dir.name}.serve.log"
         self.ready_path = out_dir.parent / f"{out_dir.name}.ready.json"
         self.ready_path.unlink(missing_ok=True)
-        args = [str(binaries.find("arena")), "serve", "--robots", str(robots), "--seed",
-                str(seed), "--ticks", str(ticks), "--listen", "tcp/127.0.0.1:0", "--no-mcap",
-                "--out", str(out_dir), "--ready-file", str(self.ready_path), *extra_args]
+        flags = ["--no-mcap", *extra_args]
         if episode_ticks is not None:
-            args += ["--episode-ticks", str(episode_ticks)]
+            flags += ["--episode-ticks", str(episode_ticks)]
+        args = serve_command(listen="tcp/127.0.0.1:0", out_dir=out_dir, ticks=ticks, seed=seed,
+                             robots=robots, ready_file=self.ready_path, extra=flags)
         self._log = open(self.log_path, "wb")
         self.process: subprocess.Popen[bytes] | None = subprocess.Popen(
             args, stdout=self._log, stderr=subprocess.STDOUT)
