@@ -5,9 +5,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo fmt --all -- --check
+cargo fmt --manifest-path tests/hiroz-node/Cargo.toml -- --check
 # The end-to-end tests start the real binaries: build them first (same profile, so nothing is
 # compiled twice).
 cargo build --release --workspace
+# The ROS 2 node of tests/e2e/ros2.rs (hiroz, outside the workspace).
+./scripts/build-hiroz-node.sh
 # The patched zenoh-link-tls is the published crate plus its recorded patch, and in the build.
 ./scripts/check-vendor.sh
 # Lints of every target, as errors (same profile: the dependencies compiled above are reused).

@@ -191,9 +191,7 @@ impl McapRecorder {
             tf,
             tf_static: Some(tf_static),
             clock,
-            child_frames: (0..robot_count)
-                .map(|k| format!("robot_{k}/base_link"))
-                .collect(),
+            child_frames: child_frames(robot_count),
             buf: Vec::with_capacity(4096),
         })
     }
@@ -225,26 +223,7 @@ impl McapRecorder {
                 push(&mut batch, channels.cmd_vel, bytes);
             }
         }
-        let tf = TFMessage {
-            transforms: t
-                .truth
-                .iter()
-                .zip(&self.child_frames)
-                .map(|(truth, child)| TransformStamped {
-                    header: Header::new(t.stamp, ARENA_FRAME),
-                    child_frame_id: child.clone(),
-                    transform: Transform {
-                        translation: Vector3 {
-                            x: truth.pose.x_m,
-                            y: truth.pose.y_m,
-                            z: 0.0,
-                        },
-                        rotation: Quaternion::from_yaw(truth.pose.heading_rad),
-                    },
-                })
-                .collect(),
-        };
-        tf.encode_into(&mut self.buf);
+        truth_tf(t.stamp, t.truth, &self.child_frames).encode_into(&mut self.buf);
         push(&mut batch, self.tf, &self.buf);
         if let Some(channel) = self.tf_static.take() {
             static_frames(t.stamp, t.truth.len()).encode_into(&mut self.buf);
@@ -312,10 +291,40 @@ impl McapRecorder {
     }
 }
 
+/// `robot_<k>/base_link` for each of `robot_count` robots: the child frames of [`truth_tf`].
+pub fn child_frames(robot_count: usize) -> Vec<String> {
+    (0..robot_count)
+        .map(|k| format!("robot_{k}/base_link"))
+        .collect()
+}
+
+/// The ground truth at `stamp` as `/tf`: one transform per robot, [`ARENA_FRAME`] →
+/// `child_frames[k]` (see [`child_frames`]), at the robot's pose.
+pub fn truth_tf(stamp: Time, truth: &[RobotTruth], child_frames: &[String]) -> TFMessage {
+    TFMessage {
+        transforms: truth
+            .iter()
+            .zip(child_frames)
+            .map(|(truth, child)| TransformStamped {
+                header: Header::new(stamp, ARENA_FRAME),
+                child_frame_id: child.clone(),
+                transform: Transform {
+                    translation: Vector3 {
+                        x: truth.pose.x_m,
+                        y: truth.pose.y_m,
+                        z: 0.0,
+                    },
+                    rotation: Quaternion::from_yaw(truth.pose.heading_rad),
+                },
+            })
+            .collect(),
+    }
+}
+
 /// Each robot's fixed frames, for `/tf_static`: `robot_<k>/base_link` → `robot_<k>/base_scan`
 /// (the frame of its scans: the simulated lidar is at the centre of the robot) and →
 /// `robot_<k>/base_footprint` (the child frame of its odometry), both the identity.
-fn static_frames(stamp: Time, robot_count: usize) -> TFMessage {
+pub fn static_frames(stamp: Time, robot_count: usize) -> TFMessage {
     let identity = |parent: String, child: String| TransformStamped {
         header: Header::new(stamp, &parent),
         child_frame_id: child,

@@ -25,6 +25,52 @@ impl ViewFlags {
     }
 }
 
+/// `--ros2`, `--ros-domain-id` and `--ros2-agent` of `serve` and `run` (docs/guide/ros2.md).
+#[derive(Args)]
+pub struct Ros2Flags {
+    /// Also be a node, /arena, on the ROS 2 graph (rmw_zenoh): publish each robot's scan, odom
+    /// and poses, /tf, /tf_static and /clock, on the server's own Zenoh endpoint. Off by
+    /// default; refused with --secure.
+    #[arg(long)]
+    pub ros2: bool,
+    /// The ROS domain of --ros2 (ROS_DOMAIN_ID of the ROS 2 nodes), 0 to 232.
+    #[arg(long, value_name = "ID", default_value_t = 0, requires = "ros2",
+          value_parser = clap::value_parser!(u32).range(0..=232))]
+    pub ros_domain_id: u32,
+    /// Robot K takes its commands from /robot_<K>/cmd_vel on the ROS 2 graph (Twist or
+    /// TwistStamped) instead of an Arena agent (repeatable; needs --ros2). `arena run` starts
+    /// no agent for it.
+    #[arg(long = "ros2-agent", value_name = "K", requires = "ros2")]
+    pub ros2_agents: Vec<usize>,
+}
+
+impl Ros2Flags {
+    /// The mirror's configuration, if `--ros2` was given.
+    pub fn config(&self) -> Option<arena_server::net::Ros2Config> {
+        self.ros2.then(|| {
+            let mut agents = self.ros2_agents.clone();
+            agents.sort_unstable();
+            agents.dedup();
+            arena_server::net::Ros2Config {
+                domain_id: self.ros_domain_id,
+                agents,
+            }
+        })
+    }
+}
+
+/// What `--secure` says of `--ros2`: refused, with the reason.
+pub fn refuse_ros2_under_secure(secure: bool, ros2: &Ros2Flags) -> Result<()> {
+    if secure && ros2.ros2 {
+        anyhow::bail!(
+            "--ros2 is refused with --secure: ROS 2 nodes (rmw_zenoh) have no user of the \
+             profile's access-control list, so any of them could read every robot's topics and \
+             drive a robot given to --ros2-agent; run without --secure, on a trusted link"
+        );
+    }
+    Ok(())
+}
+
 /// Configuration flags shared by `serve` and `run`; each overrides the config file, and
 /// `--set` items override them.
 #[derive(Args)]

@@ -8,7 +8,7 @@ use arena_runner::run::{self, AgentKind, AgentLaunch, RunOptions};
 use arena_transport::ConnectArgs;
 use clap::Args;
 
-use crate::flags::{ConfigArgs, ViewFlags};
+use crate::flags::{ConfigArgs, Ros2Flags, ViewFlags};
 
 #[derive(Args)]
 pub struct RunArgs {
@@ -56,6 +56,8 @@ pub struct RunArgs {
     quiet: bool,
     #[command(flatten)]
     view: ViewFlags,
+    #[command(flatten)]
+    ros2: Ros2Flags,
     /// The secure profile with credentials made for this run (mutual TLS, a random password
     /// per robot, the access-control list), in a private temporary directory removed at the
     /// end: none of them goes into the run directory.
@@ -95,6 +97,7 @@ pub fn main(args: RunArgs) -> Result<()> {
         print!("{}", config.to_toml());
         return Ok(());
     }
+    crate::flags::refuse_ros2_under_secure(args.secure, &args.ros2)?;
     let agent_args = args.agent_args()?;
     let agents = AgentLaunch::resolve(args.agents, args.agent_bin, args.python)?;
     let out_dir = args.config.out_dir(&config);
@@ -109,6 +112,7 @@ pub fn main(args: RunArgs) -> Result<()> {
             progress: None,
             view: args.view.address(),
             secure: args.secure,
+            ros2: args.ros2.config(),
         },
         crate::cancel_on_ctrl_c(),
     )

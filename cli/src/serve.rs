@@ -10,7 +10,7 @@ use arena_server::net::{self, ServeOptions};
 use arena_transport::ConnectArgs;
 use clap::Args;
 
-use crate::flags::{ConfigArgs, ViewFlags};
+use crate::flags::{ConfigArgs, Ros2Flags, ViewFlags};
 
 #[derive(Args)]
 pub struct ServeArgs {
@@ -35,6 +35,8 @@ pub struct ServeArgs {
     mtls: bool,
     #[command(flatten)]
     view: ViewFlags,
+    #[command(flatten)]
+    ros2: Ros2Flags,
     /// Write FILE (JSON, `arena_records::ServeReady`: the endpoints with their bound ports,
     /// the prefix, the pid) once the listeners are bound, before waiting for agents: how a
     /// program that starts a server learns that it is up and where.
@@ -48,6 +50,7 @@ pub fn main(mut args: ServeArgs) -> Result<()> {
         print!("{}", config.to_toml());
         return Ok(());
     }
+    crate::flags::refuse_ros2_under_secure(args.secure.is_some(), &args.ros2)?;
     let mut viewer_cfg = Vec::new();
     if let Some(credentials) = &args.secure {
         let tls = arena_server::secure::Tls {
@@ -77,6 +80,7 @@ pub fn main(mut args: ServeArgs) -> Result<()> {
         out_dir,
         progress: Arc::new(AtomicU64::new(0)),
         cancel: crate::cancel_on_ctrl_c(),
+        ros2: args.ros2.config(),
     })?;
     let viewer = match args.view.address() {
         Some(http) => {

@@ -855,6 +855,20 @@ impl CdrMessage for TwistStamped {
     }
 }
 
+/// `geometry_msgs/msg/Twist` on its own: what ROS 2 tools publish on `cmd_vel` (teleop, Nav2),
+/// which `--ros2-agent` accepts beside Arena's `TwistStamped`.
+impl CdrMessage for Twist {
+    const TYPE_NAME: &'static str = "geometry_msgs/msg/Twist";
+
+    fn encode_into(&self, out: &mut Vec<u8>) {
+        encode_with(out, 48 + ALIGN_SLACK, |w| write_twist(w, self));
+    }
+
+    fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
+        decode_with(bytes, |r| read_twist(r, &twist_names!("")))
+    }
+}
+
 impl CdrMessage for PoseArray {
     const TYPE_NAME: &'static str = "geometry_msgs/msg/PoseArray";
 

@@ -42,6 +42,9 @@ pub struct RunOptions {
     /// mutual TLS, a password per robot, the access-control list. They live in a private
     /// temporary directory removed when the run ends; the run directory gets none of them.
     pub secure: bool,
+    /// Also be a node on the ROS 2 graph (`--ros2`); robots of its `agents` get no Arena agent:
+    /// their commands come from the graph.
+    pub ros2: Option<net::Ros2Config>,
 }
 
 /// The credentials of one `arena run --secure` ([`arena_server::certs::generate`]), in a private
@@ -276,7 +279,12 @@ impl Agents {
         credentials: Option<&RunCredentials>,
     ) -> Result<Agents> {
         let mut children = Vec::new();
+        let from_graph = opts.ros2.as_ref().map_or(&[][..], |r| &r.agents[..]);
         for robot in 0..opts.config.sim.robot_count {
+            if from_graph.contains(&robot) {
+                tracing::info!("robot {robot} takes its commands from the ROS 2 graph");
+                continue;
+            }
             let log_path = dir.join(format!("agent_{robot}.log"));
             let log = File::create(&log_path)
                 .with_context(|| format!("cannot create {}", log_path.display()))?;
@@ -371,6 +379,11 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
     // The agents' programs are checked before any credential or record is made (the endpoints
     // are: the server opens its link before it writes a record).
     opts.agents.check()?;
+    if opts.secure && opts.ros2.is_some() {
+        bail!(
+            "--ros2 is refused with --secure (its nodes have no user of the access-control list)"
+        );
+    }
     let credentials = if opts.secure {
         if opts.connect.zenoh_config.is_some() {
             bail!("--secure gives every agent its own Zenoh configuration: drop --zenoh-config");
@@ -406,6 +419,7 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
         out_dir: dir.clone(),
         progress: progress.clone(),
         cancel: stop.clone(),
+        ros2: opts.ros2.clone(),
     };
     // Bound before any agent starts, so that they are given the port the listener really got.
     let listening = net::listen(serve_opts)?;

@@ -37,6 +37,7 @@ fn full_run(ticks: u64) -> f64 {
         out_dir: dir.path().join("run"),
         progress: Arc::new(AtomicU64::new(0)),
         cancel: Arc::new(AtomicBool::new(false)),
+        ros2: None,
     })
     .unwrap();
     let endpoint = listening.endpoint(LOOPBACK_ANY_PORT).unwrap();

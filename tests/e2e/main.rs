@@ -10,6 +10,7 @@ mod outage;
 mod paper;
 mod records;
 mod relay;
+mod ros2;
 mod scale;
 mod secure;
 mod study;

@@ -218,6 +218,7 @@ impl Study {
                     progress: Some(progress.clone()),
                     view: None,
                     secure: self.secure,
+                    ros2: None,
                 },
                 cancel.clone(),
             )

@@ -25,19 +25,23 @@ impl Server {
                     }
                 }
             }
-            Err(reject) => {
-                match reject {
-                    Reject::Undecodable(_) => counters.rejected_undecodable += 1,
-                    Reject::NonFinite(_) => counters.rejected_non_finite += 1,
-                    Reject::OutOfRange { .. } => counters.rejected_out_of_range += 1,
-                    Reject::WrongStamp { .. } => counters.rejected_wrong_stamp += 1,
-                }
-                let rejected = counters.rejected();
-                // Log the first few and then every thousandth, so garbage cannot flood the log.
-                if rejected <= 5 || rejected.is_multiple_of(1000) {
-                    tracing::warn!("robot {robot}: command rejected ({reject}); {rejected} so far");
-                }
-            }
+            Err(reject) => self.count_reject(robot, &reject),
+        }
+    }
+
+    /// Counts a rejected command of `robot` by kind, logging the first few.
+    pub(super) fn count_reject(&mut self, robot: usize, reject: &Reject) {
+        let counters = &mut self.records.summary.robots[robot];
+        match reject {
+            Reject::Undecodable(_) => counters.rejected_undecodable += 1,
+            Reject::NonFinite(_) => counters.rejected_non_finite += 1,
+            Reject::OutOfRange { .. } => counters.rejected_out_of_range += 1,
+            Reject::WrongStamp { .. } => counters.rejected_wrong_stamp += 1,
+        }
+        let rejected = counters.rejected();
+        // Log the first few and then every thousandth, so garbage cannot flood the log.
+        if rejected <= 5 || rejected.is_multiple_of(1000) {
+            tracing::warn!("robot {robot}: command rejected ({reject}); {rejected} so far");
         }
     }
 

@@ -1,7 +1,8 @@
 //! Validation of the commands agents send: nothing from the network is trusted.
 
 use arena_protocol::cdr::{CdrMessage, DecodeError};
-use arena_protocol::msg::{Time, TwistStamped};
+use arena_protocol::msg::{Time, Twist, TwistStamped};
+use arena_ros2::CommandType;
 use arena_sim::{Command, SimConfig};
 
 /// Why a command was not applied.
@@ -55,4 +56,88 @@ pub fn check_command(payload: &[u8], stamp: Time, sim: &SimConfig) -> Result<Com
         linear_mps,
         angular_radps,
     })
+}
+
+/// Decodes and checks one command from the ROS 2 graph (`/robot_<k>/cmd_vel`, a `Twist` or a
+/// `TwistStamped` as `ty` says) against the robot's limits. It answers the current tick by
+/// arriving while it is current: a `Twist` has no stamp, and a `TwistStamped`'s is the
+/// sender's clock, not checked.
+pub fn check_ros2_command(
+    payload: &[u8],
+    ty: CommandType,
+    sim: &SimConfig,
+) -> Result<Command, Reject> {
+    let reject = |e| match e {
+        DecodeError::NonFinite { .. } => Reject::NonFinite(e),
+        other => Reject::Undecodable(other),
+    };
+    let twist = match ty {
+        CommandType::Twist => Twist::decode(payload).map_err(reject)?,
+        CommandType::TwistStamped => TwistStamped::decode(payload).map_err(reject)?.twist,
+    };
+    let linear_mps = twist.linear.x;
+    let angular_radps = twist.angular.z;
+    if linear_mps.abs() > sim.max_linear_mps || angular_radps.abs() > sim.max_angular_radps {
+        return Err(Reject::OutOfRange {
+            linear_mps,
+            angular_radps,
+        });
+    }
+    Ok(Command {
+        linear_mps,
+        angular_radps,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use arena_protocol::msg::{Header, Vector3};
+
+    fn twist(linear_mps: f64, angular_radps: f64) -> Twist {
+        Twist {
+            linear: Vector3 {
+                x: linear_mps,
+                y: 0.0,
+                z: 0.0,
+            },
+            angular: Vector3 {
+                x: 0.0,
+                y: 0.0,
+                z: angular_radps,
+            },
+        }
+    }
+
+    #[test]
+    fn ros2_commands_are_checked_like_arena_ones_but_for_the_stamp() {
+        let sim = SimConfig::default();
+        let ok = check_ros2_command(&twist(0.1, -0.2).encode(), CommandType::Twist, &sim).unwrap();
+        assert_eq!((ok.linear_mps, ok.angular_radps), (0.1, -0.2));
+        let stamped = TwistStamped {
+            header: Header::new(Time::new(99, 0), "anything"),
+            twist: twist(0.05, 0.0),
+        };
+        let ok = check_ros2_command(&stamped.encode(), CommandType::TwistStamped, &sim).unwrap();
+        assert_eq!(ok.linear_mps, 0.05);
+        let mut nan = twist(0.0, 0.0).encode();
+        nan[4..12].copy_from_slice(&f64::NAN.to_le_bytes());
+        assert!(matches!(
+            check_ros2_command(&nan, CommandType::Twist, &sim),
+            Err(Reject::NonFinite(_))
+        ));
+        assert!(matches!(
+            check_ros2_command(&[0, 1, 0, 0, 1], CommandType::Twist, &sim),
+            Err(Reject::Undecodable(_))
+        ));
+        assert!(matches!(
+            check_ros2_command(&twist(0.0, 0.0).encode(), CommandType::TwistStamped, &sim),
+            Err(Reject::Undecodable(_))
+        ));
+        let fast = twist(10.0 * sim.max_linear_mps, 0.0).encode();
+        assert!(matches!(
+            check_ros2_command(&fast, CommandType::Twist, &sim),
+            Err(Reject::OutOfRange { .. })
+        ));
+    }
 }

@@ -11,6 +11,7 @@
 use std::time::Duration;
 
 use arena_protocol::keys::ControlOp;
+use arena_ros2::{CommandType, Ros2Topic};
 
 /// A key the server publishes on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -23,6 +24,8 @@ pub(super) enum Topic {
     Truth,
     /// `<arena>/status`.
     Status,
+    /// A topic of the ROS 2 graph (`--ros2`).
+    Ros2(Ros2Topic),
 }
 
 /// What the link hands the tick loop, in arrival order.
@@ -37,6 +40,15 @@ pub(super) enum Event {
     Token { robot: usize, alive: bool },
     /// A query on `control/<op>`, to be answered by the loop.
     Control(ControlOp, ControlQuery),
+    /// A sample on `/robot_<k>/cmd_vel` of the ROS 2 graph, for a robot driven from it
+    /// (`--ros2-agent`), not yet decoded.
+    Ros2Cmd {
+        robot: usize,
+        ty: CommandType,
+        payload: Vec<u8>,
+    },
+    /// A publisher on `/robot_<k>/cmd_vel` of the ROS 2 graph appeared (`alive`) or went.
+    Ros2Agent { robot: usize, alive: bool },
 }
 
 /// The answer to a control query: a JSON reply, or the message of an error reply.

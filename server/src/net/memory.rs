@@ -62,6 +62,9 @@ pub(super) struct MemoryLink {
     due: Vec<(Duration, Event, Option<u64>)>,
     /// Ticks whose first observation to robot 0 takes that much manual time to publish.
     stall: Vec<(u64, Duration)>,
+    /// Robots driven from the ROS 2 graph, with the tick period their agent reads stamps in:
+    /// their agent answers `/robot_<k>/odom` with a `Twist` instead of the observation.
+    ros2_agents: Vec<(usize, f64)>,
     log: Log,
 }
 
@@ -74,6 +77,7 @@ impl MemoryLink {
             answered: vec![None; robot_count],
             due: Vec::new(),
             stall: Vec::new(),
+            ros2_agents: Vec::new(),
             log: Log::default(),
         }
     }
@@ -82,6 +86,58 @@ impl MemoryLink {
     pub(super) fn stall(mut self, tick: u64, work: Duration) -> MemoryLink {
         self.stall.push((tick, work));
         self
+    }
+
+    /// Robot `robot` is driven from the ROS 2 graph: its agent's publisher appears at `at`, and
+    /// it answers each `/robot_<robot>/odom` (stamps in ticks of `period_secs`) with its
+    /// script's command as a `Twist`, never the Arena observation.
+    pub(super) fn ros2_agent(mut self, robot: usize, at: Duration, period_secs: f64) -> MemoryLink {
+        self.ros2_agents.push((robot, period_secs));
+        self.schedule(at, Event::Ros2Agent { robot, alive: true }, None);
+        self
+    }
+
+    /// A sample of `payload` on robot `robot`'s ROS 2 `cmd_vel` (as a `Twist`) arrives at `at`.
+    pub(super) fn ros2_sample(
+        mut self,
+        robot: usize,
+        at: Duration,
+        payload: Vec<u8>,
+    ) -> MemoryLink {
+        let ty = arena_ros2::CommandType::Twist;
+        self.schedule(at, Event::Ros2Cmd { robot, ty, payload }, None);
+        self
+    }
+
+    /// A ROS 2 agent sees `/robot_<robot>/odom`: it answers its tick once.
+    fn observe_odom(&mut self, robot: usize, period_secs: f64, payload: &[u8]) {
+        let odom = arena_protocol::msg::Odometry::decode(payload).expect("valid odometry");
+        let tick = (odom.header.stamp.as_secs_f64() / period_secs).round() as u64;
+        if self.answered[robot].is_some_and(|t| t >= tick) {
+            return;
+        }
+        self.answered[robot] = Some(tick);
+        if let Some((delay, command)) = (self.script)(robot, tick) {
+            let twist = Twist {
+                linear: Vector3 {
+                    x: command.linear_mps,
+                    y: 0.0,
+                    z: 0.0,
+                },
+                angular: Vector3 {
+                    x: 0.0,
+                    y: 0.0,
+                    z: command.angular_radps,
+                },
+            };
+            let at = self.time.elapsed() + delay;
+            let event = Event::Ros2Cmd {
+                robot,
+                ty: arena_ros2::CommandType::Twist,
+                payload: twist.encode(),
+            };
+            self.schedule(at, event, Some(tick));
+        }
     }
 
     /// The log, to read once the run is over.
@@ -95,6 +151,9 @@ impl MemoryLink {
 
     /// An agent sees an observation: the first of its tick gets its script's answer.
     fn observe(&mut self, robot: usize, payload: &[u8]) {
+        if self.ros2_agents.iter().any(|&(r, _)| r == robot) {
+            return;
+        }
         let obs = Observation::decode(payload).expect("the server publishes valid observations");
         if self.answered[robot].is_some_and(|t| t >= obs.tick) {
             return;
@@ -148,6 +207,11 @@ impl Link for MemoryLink {
     fn put(&mut self, topic: Topic, payload: Vec<u8>) {
         let at = self.time.elapsed();
         let mut work = Duration::ZERO;
+        if let Topic::Ros2(arena_ros2::Ros2Topic::Odom(robot)) = topic {
+            if let Some(&(_, period)) = self.ros2_agents.iter().find(|(r, _)| *r == robot) {
+                self.observe_odom(robot, period, &payload);
+            }
+        }
         if let Topic::Obs(robot) = topic {
             self.observe(robot, &payload);
             if robot == 0 {
@@ -167,7 +231,9 @@ impl Link for MemoryLink {
             Some((at, _, _)) if *at <= now + timeout => {
                 let (at, event, tick) = self.due.remove(0);
                 self.time.advance(at.saturating_sub(now));
-                if let (Event::Cmd { robot, .. }, Some(tick)) = (&event, tick) {
+                if let (Event::Cmd { robot, .. } | Event::Ros2Cmd { robot, .. }, Some(tick)) =
+                    (&event, tick)
+                {
                     self.record(Entry::Cmd {
                         at: self.time.elapsed(),
                         robot: *robot,
@@ -206,6 +272,17 @@ pub(super) fn server(
     link: MemoryLink,
     time: &ManualClock,
 ) -> Server {
+    server_with(config, dir, link, time, None)
+}
+
+/// [`server`] with `--ros2` as `ros2` says.
+pub(super) fn server_with(
+    config: ServerConfig,
+    dir: &Path,
+    link: MemoryLink,
+    time: &ManualClock,
+    ros2: Option<arena_ros2::Ros2Config>,
+) -> Server {
     let opts = ServeOptions {
         config,
         connect: ConnectArgs {
@@ -215,6 +292,7 @@ pub(super) fn server(
         out_dir: dir.join("run"),
         progress: Arc::new(AtomicU64::new(0)),
         cancel: Arc::new(AtomicBool::new(false)),
+        ros2,
     };
     Server::new(opts, Box::new(time.clone()), |_| Ok(Box::new(link))).expect("a valid test run")
 }

@@ -25,6 +25,7 @@
 //! | `control` | the control queryables and `<arena>/status` |
 //! | `episodes` | the current episode, its time limit, the reset asked for (docs/design.md §4.9) |
 //! | `truth` | the ground-truth JSON of `<arena>/truth` |
+//! | `ros2` | `--ros2`: the tick's messages on the ROS 2 graph, commands of robots driven from it |
 //! | `memory` | (tests only) an in-memory link and scripted agents on a manual clock; the loop's unit tests |
 
 mod agents;
@@ -38,10 +39,12 @@ mod lockstep;
 mod memory;
 mod outbox;
 mod realtime;
+mod ros2;
 mod serve;
 mod tick;
 mod truth;
 mod zenoh_link;
 
-pub use command::{check_command, Reject};
+pub use arena_ros2::Ros2Config;
+pub use command::{check_command, check_ros2_command, Reject};
 pub use serve::{listen, serve, Listening, Outcome, ServeOptions};

@@ -21,6 +21,7 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use arena_ros2::{Ros2Node, Ros2Topic};
 use arena_transport::put_logged;
 use zenoh::pubsub::Publisher;
 
@@ -45,16 +46,25 @@ pub(super) struct Publishers {
     pub(super) truth: Publisher<'static>,
     /// `<arena>/status`.
     pub(super) status: Publisher<'static>,
+    /// The ROS 2 node's publishers (`--ros2`; `None` without).
+    pub(super) ros2: Option<Ros2Node>,
 }
 
 impl Publishers {
-    fn get(&self, topic: Topic) -> &Publisher<'static> {
-        match topic {
+    fn put(&self, topic: Topic, payload: Vec<u8>) {
+        let publisher = match topic {
             Topic::Obs(k) => &self.obs[k],
             Topic::TruthObs(k) => &self.truth_obs[k],
             Topic::Truth => &self.truth,
             Topic::Status => &self.status,
-        }
+            Topic::Ros2(topic) => {
+                if let Some(node) = &self.ros2 {
+                    node.put(topic, self.obs.len(), payload);
+                }
+                return;
+            }
+        };
+        put_logged(publisher, payload);
     }
 }
 
@@ -65,17 +75,24 @@ trait Sink: Send + 'static {
 
 impl Sink for Publishers {
     fn send(&self, topic: Topic, payload: Vec<u8>) {
-        put_logged(self.get(topic), payload);
+        self.put(topic, payload);
     }
 }
 
-/// The slot of each topic in the box: observations, truth copies, truth, status.
+/// Slots in the box for `robot_count` robots: observations, truth copies, truth, status, then
+/// the ROS 2 topics (unused without `--ros2`).
+fn slot_count(robot_count: usize) -> usize {
+    2 * robot_count + 2 + Ros2Topic::count(robot_count)
+}
+
+/// The slot of each topic in the box: observations, truth copies, truth, status, ROS 2 topics.
 fn slot_of(topic: Topic, robot_count: usize) -> usize {
     match topic {
         Topic::Obs(k) => k,
         Topic::TruthObs(k) => robot_count + k,
         Topic::Truth => 2 * robot_count,
         Topic::Status => 2 * robot_count + 1,
+        Topic::Ros2(topic) => 2 * robot_count + 2 + topic.slot(robot_count),
     }
 }
 
@@ -84,7 +101,8 @@ fn topic_of(slot: usize, robot_count: usize) -> Topic {
         k if k < robot_count => Topic::Obs(k),
         k if k < 2 * robot_count => Topic::TruthObs(k - robot_count),
         k if k == 2 * robot_count => Topic::Truth,
-        _ => Topic::Status,
+        k if k == 2 * robot_count + 1 => Topic::Status,
+        k => Topic::Ros2(Ros2Topic::from_slot(k - 2 * robot_count - 2, robot_count)),
     }
 }
 
@@ -111,7 +129,7 @@ impl Outbox {
     /// replaces it first.
     pub(super) fn put(&self, topic: Topic, payload: Vec<u8>) {
         match self {
-            Outbox::Direct(publishers) => put_logged(publishers.get(topic), payload),
+            Outbox::Direct(publishers) => publishers.put(topic, payload),
             Outbox::Conflating(conflating) => conflating.put(topic, payload),
         }
     }
@@ -200,7 +218,7 @@ impl Conflating {
     fn start(sink: impl Sink, robot_count: usize) -> Conflating {
         let shared = Arc::new(Shared {
             state: Mutex::new(State {
-                pending: vec![None; 2 * robot_count + 2],
+                pending: vec![None; slot_count(robot_count)],
                 replies: VecDeque::new(),
                 next_order: 0,
                 sending: false,
@@ -555,12 +573,13 @@ mod tests {
             }
             topics.push(Topic::Truth);
             topics.push(Topic::Status);
+            topics.extend(arena_ros2::Ros2Topic::all(robot_count).map(Topic::Ros2));
             let mut slots: Vec<usize> = topics.iter().map(|&t| slot_of(t, robot_count)).collect();
             for (&topic, &slot) in topics.iter().zip(&slots) {
                 assert_eq!(topic_of(slot, robot_count), topic);
             }
             slots.sort_unstable();
-            assert_eq!(slots, (0..2 * robot_count + 2).collect::<Vec<_>>());
+            assert_eq!(slots, (0..slot_count(robot_count)).collect::<Vec<_>>());
         }
     }
 }

@@ -13,12 +13,14 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use arena_protocol::msg::Observation;
 use arena_protocol::telemetry::Telemetry;
+use arena_ros2::Ros2Config;
 use arena_sim::{Command, World};
 use arena_transport::ConnectArgs;
 
 use super::clock::{SystemClock, TickClock, TimeSource};
 use super::episodes::Episodes;
 use super::link::{Event, Link};
+use super::ros2::Ros2Mirror;
 use super::truth::Watch;
 use super::zenoh_link::ZenohLink;
 use crate::config::{ClockMode, ServerConfig};
@@ -38,6 +40,8 @@ pub struct ServeOptions {
     pub progress: Arc<AtomicU64>,
     /// Set by the caller to end the run early (Ctrl-C, a dead agent): records are kept.
     pub cancel: Arc<AtomicBool>,
+    /// Also be a node on the ROS 2 graph (`--ros2`); `None`: nothing is published there.
+    pub ros2: Option<Ros2Config>,
 }
 
 /// How a run ended.
@@ -59,6 +63,8 @@ pub(super) struct Server {
     pub(super) records: Records,
     /// The writer of `run.mcap` (`run.mcap = false`: none).
     pub(super) mcap: Option<McapRecorder>,
+    /// The ROS 2 mirror (`--ros2`: none without).
+    pub(super) ros2: Option<Ros2Mirror>,
     /// Where publications go and events come from ([`ZenohLink`] outside the unit tests).
     pub(super) link: Box<dyn Link>,
     /// When real-time ticks are due (lockstep: never late), and the time every other wait and
@@ -115,7 +121,7 @@ pub fn listen(opts: ServeOptions) -> Result<Listening> {
     let out_dir = opts.out_dir.clone();
     let mut session = None;
     let server = Server::new(opts, Box::new(SystemClock), |opts| {
-        let link = ZenohLink::open(&opts.config, &opts.connect)?;
+        let link = ZenohLink::open(&opts.config, &opts.connect, opts.ros2.as_ref())?;
         session = Some(link.session.clone());
         Ok(Box::new(link))
     })?;
@@ -180,6 +186,12 @@ impl Server {
             None
         };
         let robot_count = opts.config.sim.robot_count;
+        if let Some(ros2) = &opts.ros2 {
+            if let Some(&k) = ros2.agents.iter().find(|&&k| k >= robot_count) {
+                anyhow::bail!("--ros2-agent {k}: there is no robot {k} ({robot_count} robots)");
+            }
+        }
+        let ros2 = opts.ros2.as_ref().map(|c| Ros2Mirror::new(c, robot_count));
         let truth_rate_hz = opts.config.run.truth_rate_hz;
         let episodes = Episodes::new(
             opts.config.sim.seed,
@@ -193,6 +205,7 @@ impl Server {
             world,
             records,
             mcap,
+            ros2,
             link,
             clock,
             attached: vec![false; robot_count],
@@ -303,6 +316,8 @@ impl Server {
             Event::UnknownRobot => self.records.summary.rejected_unknown_robot += 1,
             Event::Token { robot, alive } => self.on_token(robot, alive),
             Event::Control(op, query) => self.on_control(op, query),
+            Event::Ros2Cmd { robot, ty, payload } => self.on_ros2_command(robot, ty, &payload),
+            Event::Ros2Agent { robot, alive } => self.on_ros2_agent(robot, alive),
         }
     }
 }

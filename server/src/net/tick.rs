@@ -28,9 +28,12 @@ impl Server {
             );
             observation.encode_into(buf);
             self.link.put(Topic::Obs(robot), buf.clone());
-            if self.mcap.is_some() {
+            if self.mcap.is_some() || self.ros2.is_some() {
                 self.observations.push(observation);
             }
+        }
+        if self.ros2.is_some() {
+            self.publish_ros2();
         }
     }
 

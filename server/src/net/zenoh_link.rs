@@ -10,6 +10,7 @@ use std::time::Duration;
 
 use anyhow::{anyhow, Result};
 use arena_protocol::keys::{self, ControlOp};
+use arena_ros2::{Ros2Config, Ros2Event, Ros2Node};
 use arena_transport::{declare_publisher, ConnectArgs, Role};
 use zenoh::pubsub::Publisher;
 use zenoh::query::Query;
@@ -37,8 +38,14 @@ pub(super) struct ZenohLink {
 }
 
 impl ZenohLink {
-    /// Opens the server's session and declares everything, the server's token last.
-    pub(super) fn open(config: &ServerConfig, connect: &ConnectArgs) -> Result<ZenohLink> {
+    /// Opens the server's session and declares everything, the server's token last; with
+    /// `ros2`, the arena's ROS 2 node too (on the same session: a ROS 2 user connects to the
+    /// arena's endpoint).
+    pub(super) fn open(
+        config: &ServerConfig,
+        connect: &ConnectArgs,
+        ros2: Option<&Ros2Config>,
+    ) -> Result<ZenohLink> {
         let prefix = connect.prefix.as_str();
         let robot_count = config.sim.robot_count;
         let session = connect.open(Role::Server)?;
@@ -125,6 +132,27 @@ impl ZenohLink {
                 .map_err(|e| anyhow!("cannot declare control queryable: {e}"))?;
             declared.push(Box::new(queryable));
         }
+        let ros2 = match ros2 {
+            Some(ros2) => {
+                let ros2_tx = tx.clone();
+                let node = Ros2Node::declare(&session, robot_count, ros2, move |event| {
+                    let event = match event {
+                        Ros2Event::Command { robot, ty, payload } => {
+                            Event::Ros2Cmd { robot, ty, payload }
+                        }
+                        Ros2Event::Agent { robot, alive } => Event::Ros2Agent { robot, alive },
+                    };
+                    let _ = ros2_tx.send(event);
+                })?;
+                tracing::info!(
+                    "on the ROS 2 graph as /{} (domain {})",
+                    arena_ros2::node::NODE_NAME,
+                    ros2.domain_id
+                );
+                Some(node)
+            }
+            None => None,
+        };
         let token = session
             .liveliness()
             .declare_token(keys::server_token(prefix))
@@ -136,6 +164,7 @@ impl ZenohLink {
             truth_obs,
             truth,
             status,
+            ros2,
         };
         let conflate = config.run.clock == ClockMode::Realtime;
         Ok(ZenohLink {
