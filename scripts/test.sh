@@ -23,6 +23,8 @@ cargo clippy --release --workspace --all-targets -- -D warnings
 # Every Rust test binary, even if one fails, then the Python agent's pytest suite (which starts
 # the release binaries built above).
 cargo test --release --workspace --no-fail-fast "$@"
+# arena-ros2's keys and tokens against hiroz-protocol (outside the workspace, see the script).
+./scripts/build-hiroz-node.sh --test
 (cd agent-py && ../.venv/bin/python -m pytest)
 # The wheel: built from the artefacts above, installed into a fresh virtual environment outside
 # the checkout and run from there (third-party packages borrowed from .venv; see the script).

@@ -1,7 +1,8 @@
 //! rmw_zenoh's conventions (Jazzy ≥ 0.2.4, Kilted, Rolling ≥ 0.6.0), as strings and bytes:
 //! data key expressions, liveliness tokens, the QoS string in them, and the attachment every
-//! put carries. Pure functions, tested against `hiroz-protocol`'s parser and golden vectors
-//! (`ros2/tests/rmw_zenoh.rs`).
+//! put carries. Pure functions, tested against rmw_zenoh_cpp's golden QoS strings
+//! (`ros2/tests/rmw_zenoh.rs`) and `hiroz-protocol`'s formatter and parser
+//! (`tests/hiroz-node/tests/hiroz_protocol.rs`).
 
 use sha2::{Digest, Sha256};
 
