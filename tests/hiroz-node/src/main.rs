@@ -2,7 +2,7 @@
 //! Arena's code) that looks at a running arena the way a ROS 2 user's node would:
 //!
 //! 1. finds the topics, their types and the nodes through hiroz's graph (liveliness tokens),
-//!    and writes what it found to `OUT/graph.json`;
+//!    and writes what it found to `OUT/graph.json` (each topic: name, ROS type, DDS type);
 //! 2. subscribes to `/robot_<scan-robot>/scan` and writes every sample it receives (key
 //!    expression, payload and attachment, in hex) to `OUT/scans.jsonl`;
 //! 3. with `--drive-robot K`: subscribes to `/robot_<K>/odom` and answers each odometry
@@ -124,7 +124,14 @@ fn main() -> Result<()> {
         }
         std::thread::sleep(Duration::from_millis(50));
     };
-    let mut topics = topics;
+    // As `ros2 topic list -t` shows them: rmw_zenoh_cpp demangles the DDS names of the graph.
+    let mut topics: Vec<(String, String, String)> = topics
+        .into_iter()
+        .map(|(name, dds)| {
+            let ros = hiroz_protocol::format::rmw_zenoh::ros_type_name(&dds);
+            (name, ros, dds)
+        })
+        .collect();
     topics.sort();
     let mut nodes = nodes;
     nodes.sort();
