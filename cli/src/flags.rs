@@ -42,6 +42,12 @@ pub struct Ros2Flags {
     /// no agent for it.
     #[arg(long = "ros2-agent", value_name = "K", requires = "ros2")]
     pub ros2_agents: Vec<usize>,
+    /// Serve the same topics live to the Foxglove app over its WebSocket protocol on HOST:PORT
+    /// (default 127.0.0.1:8765; never all interfaces). Its Teleop panel can drive a robot of
+    /// --ros2-agent. Refused with --secure.
+    #[arg(long, value_name = "HOST:PORT", num_args = 0..=1,
+          default_missing_value = arena_foxglove::DEFAULT_ADDRESS)]
+    pub foxglove: Option<String>,
 }
 
 impl Ros2Flags {
@@ -59,8 +65,25 @@ impl Ros2Flags {
     }
 }
 
-/// What `--secure` says of `--ros2`: refused, with the reason.
+impl Ros2Flags {
+    /// `--foxglove`'s address, checked (never all interfaces).
+    pub fn foxglove(&self) -> Result<Option<std::net::SocketAddr>> {
+        self.foxglove
+            .as_deref()
+            .map(arena_foxglove::parse_address)
+            .transpose()
+    }
+}
+
+/// What `--secure` says of `--ros2` and `--foxglove`: refused, with the reason.
 pub fn refuse_ros2_under_secure(secure: bool, ros2: &Ros2Flags) -> Result<()> {
+    if secure && ros2.foxglove.is_some() {
+        anyhow::bail!(
+            "--foxglove is refused with --secure: a Foxglove client is no user of the profile's \
+             access-control list (anyone reaching the port sees every robot and can drive a \
+             robot given to --ros2-agent); run without --secure"
+        );
+    }
     if secure && ros2.ros2 {
         anyhow::bail!(
             "--ros2 is refused with --secure: ROS 2 nodes (rmw_zenoh) have no user of the \

@@ -113,6 +113,7 @@ pub fn main(args: RunArgs) -> Result<()> {
             view: args.view.address(),
             secure: args.secure,
             ros2: args.ros2.config(),
+            foxglove: args.ros2.foxglove()?,
         },
         crate::cancel_on_ctrl_c(),
     )

@@ -81,6 +81,7 @@ pub fn main(mut args: ServeArgs) -> Result<()> {
         progress: Arc::new(AtomicU64::new(0)),
         cancel: crate::cancel_on_ctrl_c(),
         ros2: args.ros2.config(),
+        foxglove: args.ros2.foxglove()?,
     })?;
     let viewer = match args.view.address() {
         Some(http) => {

@@ -104,6 +104,9 @@ fn qos_strings_are_rmw_zenoh_cpps() {
         (Qos::SENSOR_DATA, "2::,5:,:,:,,"),
         (Qos::STATIC_TF, ":1:,1:,:,:,,"),
     ] {
-        assert!(rows.iter().any(|(q, s)| q == &qos && s == expected), "{expected}");
+        assert!(
+            rows.iter().any(|(q, s)| q == &qos && s == expected),
+            "{expected}"
+        );
     }
 }

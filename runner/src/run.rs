@@ -45,6 +45,8 @@ pub struct RunOptions {
     /// Also be a node on the ROS 2 graph (`--ros2`); robots of its `agents` get no Arena agent:
     /// their commands come from the graph.
     pub ros2: Option<net::Ros2Config>,
+    /// Serve the ROS 2 mirror's topics to Foxglove on this address (`--foxglove`).
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 /// The credentials of one `arena run --secure` ([`arena_server::certs::generate`]), in a private
@@ -379,9 +381,10 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
     // The agents' programs are checked before any credential or record is made (the endpoints
     // are: the server opens its link before it writes a record).
     opts.agents.check()?;
-    if opts.secure && opts.ros2.is_some() {
+    if opts.secure && (opts.ros2.is_some() || opts.foxglove.is_some()) {
         bail!(
-            "--ros2 is refused with --secure (its nodes have no user of the access-control list)"
+            "--ros2 and --foxglove are refused with --secure (their clients have no user of the \
+             access-control list)"
         );
     }
     let credentials = if opts.secure {
@@ -420,6 +423,7 @@ pub fn run(mut opts: RunOptions, cancel: Arc<AtomicBool>) -> Result<Outcome> {
         progress: progress.clone(),
         cancel: stop.clone(),
         ros2: opts.ros2.clone(),
+        foxglove: opts.foxglove,
     };
     // Bound before any agent starts, so that they are given the port the listener really got.
     let listening = net::listen(serve_opts)?;

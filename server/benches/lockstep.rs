@@ -38,6 +38,7 @@ fn full_run(ticks: u64) -> f64 {
         progress: Arc::new(AtomicU64::new(0)),
         cancel: Arc::new(AtomicBool::new(false)),
         ros2: None,
+        foxglove: None,
     })
     .unwrap();
     let endpoint = listening.endpoint(LOOPBACK_ANY_PORT).unwrap();

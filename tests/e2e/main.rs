@@ -4,6 +4,7 @@
 mod distributed;
 mod episodes;
 mod faults;
+mod foxglove;
 mod learning;
 mod lockstep;
 mod outage;

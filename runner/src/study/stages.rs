@@ -219,6 +219,7 @@ impl Study {
                     view: None,
                     secure: self.secure,
                     ros2: None,
+                    foxglove: None,
                 },
                 cancel.clone(),
             )

@@ -293,6 +293,7 @@ pub(super) fn server_with(
         progress: Arc::new(AtomicU64::new(0)),
         cancel: Arc::new(AtomicBool::new(false)),
         ros2,
+        foxglove: None,
     };
     Server::new(opts, Box::new(time.clone()), |_| Ok(Box::new(link))).expect("a valid test run")
 }

@@ -48,6 +48,8 @@ pub(super) struct Publishers {
     pub(super) status: Publisher<'static>,
     /// The ROS 2 node's publishers (`--ros2`; `None` without).
     pub(super) ros2: Option<Ros2Node>,
+    /// The Foxglove server's channels (`--foxglove`; `None` without).
+    pub(super) foxglove: Option<arena_foxglove::FoxgloveLive>,
 }
 
 impl Publishers {
@@ -58,6 +60,9 @@ impl Publishers {
             Topic::Truth => &self.truth,
             Topic::Status => &self.status,
             Topic::Ros2(topic) => {
+                if let Some(live) = &self.foxglove {
+                    live.log(topic, &payload);
+                }
                 if let Some(node) = &self.ros2 {
                     node.put(topic, self.obs.len(), payload);
                 }

@@ -42,6 +42,8 @@ pub struct ServeOptions {
     pub cancel: Arc<AtomicBool>,
     /// Also be a node on the ROS 2 graph (`--ros2`); `None`: nothing is published there.
     pub ros2: Option<Ros2Config>,
+    /// Also serve the mirror's topics to Foxglove on this address (`--foxglove`).
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 /// How a run ended.
@@ -121,7 +123,12 @@ pub fn listen(opts: ServeOptions) -> Result<Listening> {
     let out_dir = opts.out_dir.clone();
     let mut session = None;
     let server = Server::new(opts, Box::new(SystemClock), |opts| {
-        let link = ZenohLink::open(&opts.config, &opts.connect, opts.ros2.as_ref())?;
+        let link = ZenohLink::open(
+            &opts.config,
+            &opts.connect,
+            opts.ros2.as_ref(),
+            opts.foxglove,
+        )?;
         session = Some(link.session.clone());
         Ok(Box::new(link))
     })?;
@@ -191,7 +198,14 @@ impl Server {
                 anyhow::bail!("--ros2-agent {k}: there is no robot {k} ({robot_count} robots)");
             }
         }
-        let ros2 = opts.ros2.as_ref().map(|c| Ros2Mirror::new(c, robot_count));
+        // Foxglove shows the mirror's messages: with --foxglove alone, no robot is driven.
+        let mirrored = opts.ros2.clone().or_else(|| {
+            opts.foxglove.map(|_| Ros2Config {
+                domain_id: 0,
+                agents: Vec::new(),
+            })
+        });
+        let ros2 = mirrored.as_ref().map(|c| Ros2Mirror::new(c, robot_count));
         let truth_rate_hz = opts.config.run.truth_rate_hz;
         let episodes = Episodes::new(
             opts.config.sim.seed,

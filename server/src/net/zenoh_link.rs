@@ -9,6 +9,7 @@ use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
+use arena_foxglove::{FoxgloveEvent, FoxgloveLive};
 use arena_protocol::keys::{self, ControlOp};
 use arena_ros2::{Ros2Config, Ros2Event, Ros2Node};
 use arena_transport::{declare_publisher, ConnectArgs, Role};
@@ -45,6 +46,7 @@ impl ZenohLink {
         config: &ServerConfig,
         connect: &ConnectArgs,
         ros2: Option<&Ros2Config>,
+        foxglove: Option<std::net::SocketAddr>,
     ) -> Result<ZenohLink> {
         let prefix = connect.prefix.as_str();
         let robot_count = config.sim.robot_count;
@@ -132,6 +134,8 @@ impl ZenohLink {
                 .map_err(|e| anyhow!("cannot declare control queryable: {e}"))?;
             declared.push(Box::new(queryable));
         }
+        // Robots whose commands come from outside, from the graph or a Foxglove client.
+        let driven: Vec<usize> = ros2.map_or_else(Vec::new, |r| r.agents.clone());
         let ros2 = match ros2 {
             Some(ros2) => {
                 let ros2_tx = tx.clone();
@@ -153,6 +157,23 @@ impl ZenohLink {
             }
             None => None,
         };
+        let foxglove = match foxglove {
+            Some(address) => {
+                let fox_tx = tx.clone();
+                let live = FoxgloveLive::start(address, robot_count, &driven, move |event| {
+                    let event = match event {
+                        FoxgloveEvent::Command { robot, ty, payload } => {
+                            Event::Ros2Cmd { robot, ty, payload }
+                        }
+                        FoxgloveEvent::Agent { robot, alive } => Event::Ros2Agent { robot, alive },
+                    };
+                    let _ = fox_tx.send(event);
+                })?;
+                tracing::info!("foxglove: ws://{}:{}", address.ip(), live.port());
+                Some(live)
+            }
+            None => None,
+        };
         let token = session
             .liveliness()
             .declare_token(keys::server_token(prefix))
@@ -165,6 +186,7 @@ impl ZenohLink {
             truth,
             status,
             ros2,
+            foxglove,
         };
         let conflate = config.run.clock == ClockMode::Realtime;
         Ok(ZenohLink {

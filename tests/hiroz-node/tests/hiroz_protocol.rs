@@ -138,6 +138,10 @@ fn data_keys_and_endpoint_tokens_are_hiroz_protocols() {
 #[test]
 fn hiroz_reads_the_mirrors_qos_strings_as_declared() {
     for qos in [Qos::DEFAULT, Qos::SENSOR_DATA, Qos::STATIC_TF] {
-        assert_eq!(QosProfile::decode(&qos.encode()), Ok(hiroz_qos(&qos)), "{qos:?}");
+        assert_eq!(
+            QosProfile::decode(&qos.encode()),
+            Ok(hiroz_qos(&qos)),
+            "{qos:?}"
+        );
     }
 }
