@@ -5,6 +5,7 @@
 # is left out), the medians, and the median of the per-round ratios with / without.
 #
 #   scripts/bench-ros2.sh [ROUNDS] [TICKS]      # default 7 rounds of 20 000 ticks
+#   FLAGS="--foxglove 127.0.0.1:0" scripts/bench-ros2.sh   # another mirror (default FLAGS=--ros2)
 #
 # Needs the release binaries (cargo build --release --workspace) and jq. Runs in a temporary
 # directory it removes; everything on loopback.
@@ -13,6 +14,7 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 arena="${CARGO_TARGET_DIR:-$root/target}/release/arena"
 rounds="${1:-7}"
 ticks="${2:-20000}"
+read -r -a flags <<<"${FLAGS:---ros2}"
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
 
@@ -25,19 +27,19 @@ one() { # $1: out dir, rest: extra flags; prints ticks/s
 
 median() { sort -g | awk '{ v[NR] = $1 } END { print (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2 }'; }
 
-echo "round  with-ros2  without  ratio   (ticks/s, $ticks ticks, --policy straight, 2 robots, nobody on the graph)"
+echo "round  with  without  ratio   (ticks/s, $ticks ticks, --policy straight, 2 robots, with: ${flags[*]}, no client)"
 with=() without=() ratios=()
 for i in $(seq 1 "$rounds"); do
-    a="$(one "$tmp/with-$i" --ros2)"
+    a="$(one "$tmp/with-$i" "${flags[@]}")"
     rm -rf "$tmp/with-$i"
     b="$(one "$tmp/without-$i")"
     rm -rf "$tmp/without-$i"
     r="$(awk -v a="$a" -v b="$b" 'BEGIN { printf "%.3f", a / b }')"
-    printf '%5d  %9.0f  %7.0f  %s\n' "$i" "$a" "$b" "$r"
+    printf '%5d  %4.0f  %7.0f  %s\n' "$i" "$a" "$b" "$r"
     with+=("$a") without+=("$b") ratios+=("$r")
 done
 mw="$(printf '%s\n' "${with[@]}" | median)"
 mo="$(printf '%s\n' "${without[@]}" | median)"
 mr="$(printf '%s\n' "${ratios[@]}" | median)"
-printf 'median %9.0f  %7.0f  %s   (cost %.1f %%)\n' "$mw" "$mo" "$mr" \
+printf 'median %4.0f  %7.0f  %s   (cost %.1f %%)\n' "$mw" "$mo" "$mr" \
     "$(awk -v r="$mr" 'BEGIN { print (1 - r) * 100 }')"
