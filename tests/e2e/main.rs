@@ -4,12 +4,14 @@
 mod distributed;
 mod episodes;
 mod faults;
+mod foxglove;
 mod learning;
 mod lockstep;
 mod outage;
 mod paper;
 mod records;
 mod relay;
+mod ros2;
 mod scale;
 mod secure;
 mod slurm;

@@ -218,6 +218,8 @@ impl Study {
                     progress: Some(progress.clone()),
                     view: None,
                     secure: self.secure,
+                    ros2: None,
+                    foxglove: None,
                 },
                 cancel.clone(),
             )
