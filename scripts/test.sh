@@ -9,8 +9,6 @@ cargo fmt --manifest-path tests/hiroz-node/Cargo.toml -- --check
 # The end-to-end tests start the real binaries: build them first (same profile, so nothing is
 # compiled twice).
 cargo build --release --workspace
-# The ROS 2 node of tests/e2e/ros2.rs (hiroz, outside the workspace).
-./scripts/build-hiroz-node.sh
 # The patched zenoh-link-tls is the published crate plus its recorded patch, and in the build.
 ./scripts/check-vendor.sh
 # Lints of every target, as errors (same profile: the dependencies compiled above are reused).
@@ -23,8 +21,8 @@ cargo clippy --release --workspace --all-targets -- -D warnings
 # Every Rust test binary, even if one fails, then the Python agent's pytest suite (which starts
 # the release binaries built above).
 cargo test --release --workspace --no-fail-fast "$@"
-# arena-ros2's keys and tokens against hiroz-protocol (outside the workspace, see the script).
-./scripts/build-hiroz-node.sh --test
+# Not here: the tests against the hiroz node (a second Zenoh build of its own, over 10 minutes
+# cold on 2 cores): scripts/test-ros2.sh runs them.
 (cd agent-py && ../.venv/bin/python -m pytest)
 # The wheel: built from the artefacts above, installed into a fresh virtual environment outside
 # the checkout and run from there (third-party packages borrowed from .venv; see the script).

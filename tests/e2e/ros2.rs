@@ -21,7 +21,7 @@ fn hiroz_node() -> PathBuf {
         .join("hiroz-node/release/arena-hiroz-node");
     assert!(
         path.is_file(),
-        "{} is missing: run scripts/build-hiroz-node.sh (scripts/test.sh does)",
+        "{} is missing: run scripts/build-hiroz-node.sh (scripts/test-ros2.sh does)",
         path.display()
     );
     path
@@ -74,6 +74,7 @@ fn hiroz_command(tick: u64) -> (f64, f64) {
 /// `/robot_1/odom` with a Twist. The scans it got are `run.mcap`'s, byte for byte, with
 /// rmw_zenoh's key and attachment; robot 1's rows of `ticks.csv` are its commands, tick by tick.
 #[test]
+#[ignore = "needs the hiroz node (its own Zenoh build): scripts/test-ros2.sh runs it"]
 fn a_hiroz_node_finds_the_arena_receives_its_scans_and_drives_robot_1_in_lockstep() -> Result<()> {
     const TICKS: u64 = 30;
     let dir = tempfile::tempdir()?;
