@@ -1,6 +1,7 @@
 //! End-to-end tests: real `arena` and `arena-agent` processes talking over real Zenoh sessions
 //! on loopback. Every wait is bounded; every process is killed by PID if a test fails.
 
+mod batch;
 mod distributed;
 mod episodes;
 mod faults;

@@ -39,7 +39,11 @@ pub fn check_command(payload: &[u8], stamp: Time, sim: &SimConfig) -> Result<Com
     })?;
     let linear_mps = msg.twist.linear.x;
     let angular_radps = msg.twist.angular.z;
-    if linear_mps.abs() > sim.max_linear_mps || angular_radps.abs() > sim.max_angular_radps {
+    let command = Command {
+        linear_mps,
+        angular_radps,
+    };
+    if !arena_step::within_limits(&command, sim) {
         return Err(Reject::OutOfRange {
             linear_mps,
             angular_radps,
@@ -51,8 +55,5 @@ pub fn check_command(payload: &[u8], stamp: Time, sim: &SimConfig) -> Result<Com
             expected: stamp,
         });
     }
-    Ok(Command {
-        linear_mps,
-        angular_radps,
-    })
+    Ok(command)
 }

@@ -23,7 +23,7 @@
 //! | `agents` | commands, telemetry and liveliness tokens from agents |
 //! | `command` | [`check_command`]: validation of a command's bytes |
 //! | `control` | the control queryables and `<arena>/status` |
-//! | `episodes` | the current episode, its time limit, the reset asked for (docs/design.md §4.9) |
+//! | `arena_step::Episodes` | the current episode, its time limit, the reset asked for (docs/design.md §4.9), in arena-step with the world's part of a tick (`advance_world`), shared with the batched mode |
 //! | `truth` | the ground-truth JSON of `<arena>/truth` |
 //! | `memory` | (tests only) an in-memory link and scripted agents on a manual clock; the loop's unit tests |
 
@@ -31,7 +31,6 @@ mod agents;
 pub mod clock;
 mod command;
 mod control;
-mod episodes;
 mod link;
 mod lockstep;
 #[cfg(test)]

@@ -17,7 +17,6 @@ use arena_sim::{Command, World};
 use arena_transport::ConnectArgs;
 
 use super::clock::{SystemClock, TickClock, TimeSource};
-use super::episodes::Episodes;
 use super::link::{Event, Link};
 use super::truth::Watch;
 use super::zenoh_link::ZenohLink;
@@ -25,6 +24,7 @@ use crate::config::{ClockMode, ServerConfig};
 use crate::records::{Records, RunSummary};
 use arena_bag::write::McapRecorder;
 use arena_records::RunStatus;
+use arena_step::Episodes;
 
 /// What a caller of [`serve`] gives it.
 pub struct ServeOptions {

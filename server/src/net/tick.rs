@@ -3,7 +3,7 @@
 
 use std::sync::atomic::Ordering;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use arena_protocol::cdr::CdrMessage;
 use arena_sim::{Command, RobotTruth};
 
@@ -20,12 +20,7 @@ impl Server {
         for robot in 0..self.robot_count() {
             let buf = &mut self.obs_bytes[robot];
             buf.clear();
-            let observation = observe::observation(
-                &self.world,
-                robot,
-                self.episodes.episode,
-                self.episodes.truncates_at(self.world.tick()),
-            );
+            let observation = arena_step::observation(&self.world, &self.episodes, robot);
             observation.encode_into(buf);
             self.link.put(Topic::Obs(robot), buf.clone());
             if self.mcap.is_some() {
@@ -55,27 +50,18 @@ impl Server {
         let before: Vec<RobotTruth> = (0..self.robot_count())
             .map(|r| *self.world.truth(r))
             .collect();
-        let boundary = self.episodes.boundary(tick);
-        let events = match boundary {
-            None => self
-                .world
-                .step(commands)
-                .context("simulation step failed")?,
-            Some((end, seed)) => {
-                let events = self
-                    .world
-                    .respawn(seed)
-                    .with_context(|| format!("cannot respawn the world from seed {seed}"))?;
-                let ended = self.episodes.begin_next(tick, end, seed);
-                tracing::info!(
-                    "episode {} ended at tick {tick} ({end}); episode {} from seed {seed}",
-                    ended.episode,
-                    self.episodes.episode
-                );
-                self.records.record_episode(&ended)?;
-                events
-            }
-        };
+        let advanced = arena_step::advance_world(&mut self.world, &mut self.episodes, commands)?;
+        if let Some(ended) = &advanced.ended {
+            tracing::info!(
+                "episode {} ended at tick {tick} ({}); episode {} from seed {}",
+                ended.episode,
+                ended.end,
+                self.episodes.episode,
+                self.episodes.seed
+            );
+            self.records.record_episode(ended)?;
+        }
+        let events = advanced.events;
         self.commands.iter_mut().for_each(|c| *c = None);
         let command_bytes: Vec<Option<Vec<u8>>> =
             self.command_bytes.iter_mut().map(Option::take).collect();
@@ -98,7 +84,7 @@ impl Server {
             near_threshold_m: self.config.run.reward_near_m,
             ..arena_core::RewardConfig::default()
         };
-        let truth_rewards: Option<Vec<f64>> = boundary.is_none().then(|| {
+        let truth_rewards: Option<Vec<f64>> = advanced.ended.is_none().then(|| {
             (0..self.robot_count())
                 .map(|r| reward.reward(self.world.truth(r).frontal_min_m))
                 .collect()

@@ -9,25 +9,25 @@ use arena_records::{EpisodeEnd, EpisodeRow};
 
 /// The episodes of one run.
 #[derive(Clone, Debug)]
-pub(super) struct Episodes {
+pub struct Episodes {
     run_seed: u64,
     /// `run.episode_ticks` (0: no time limit).
     episode_ticks: u64,
     /// `run.ticks`.
     run_ticks: u64,
     /// The current episode.
-    pub(super) episode: u32,
+    pub episode: u32,
     /// Its world seed.
-    pub(super) seed: u64,
+    pub seed: u64,
     /// Its first tick.
-    pub(super) first_tick: u64,
+    pub first_tick: u64,
     /// The next episode's seed, when a reset was asked for at the current tick.
     pending: Option<u64>,
 }
 
 impl Episodes {
     /// Episode 0 from tick 0, spawned from the run seed.
-    pub(super) fn new(run_seed: u64, episode_ticks: u64, run_ticks: u64) -> Episodes {
+    pub fn new(run_seed: u64, episode_ticks: u64, run_ticks: u64) -> Episodes {
         Episodes {
             run_seed,
             episode_ticks,
@@ -40,13 +40,13 @@ impl Episodes {
     }
 
     /// Whether the run has fixed-length episodes.
-    pub(super) fn fixed_length(&self) -> bool {
+    pub fn fixed_length(&self) -> bool {
         self.episode_ticks > 0
     }
 
     /// Whether `tick` is the last tick of its episode by the time limit: its observation says
     /// `truncated`.
-    pub(super) fn truncates_at(&self, tick: u64) -> bool {
+    pub fn truncates_at(&self, tick: u64) -> bool {
         self.fixed_length() && tick + 1 == self.first_tick + self.episode_ticks
     }
 
@@ -65,7 +65,7 @@ impl Episodes {
     /// at `tick + 1`. `can_spawn` says whether that seed spawns (a config crowded enough can
     /// fail), so a bad request never reaches the world. A second request for the same tick joins
     /// the first if it names no seed or the same one; another seed is refused.
-    pub(super) fn request_reset(
+    pub fn request_reset(
         &mut self,
         tick: u64,
         seed: Option<u64>,
@@ -108,7 +108,7 @@ impl Episodes {
 
     /// Whether the episode ends at `tick` (a reset asked for, or the time limit), with the
     /// next episode's seed.
-    pub(super) fn boundary(&self, tick: u64) -> Option<(EpisodeEnd, u64)> {
+    pub fn boundary(&self, tick: u64) -> Option<(EpisodeEnd, u64)> {
         let end = if self.truncates_at(tick) {
             EpisodeEnd::Truncated
         } else if self.pending.is_some() {
@@ -121,7 +121,7 @@ impl Episodes {
 
     /// After the boundary at `tick`: the next episode begins at `tick + 1` from `seed`.
     /// Returns the ended episode's row.
-    pub(super) fn begin_next(&mut self, tick: u64, end: EpisodeEnd, seed: u64) -> EpisodeRow {
+    pub fn begin_next(&mut self, tick: u64, end: EpisodeEnd, seed: u64) -> EpisodeRow {
         let ended = self.row(tick, end);
         self.episode += 1;
         self.seed = seed;
@@ -132,7 +132,7 @@ impl Episodes {
 
     /// The current episode's row when the run ends after `ticks_completed` ticks; `None` if it
     /// has no tick (the run ended on the boundary before it).
-    pub(super) fn final_row(&self, ticks_completed: u64) -> Option<EpisodeRow> {
+    pub fn final_row(&self, ticks_completed: u64) -> Option<EpisodeRow> {
         (self.first_tick < ticks_completed)
             .then(|| self.row(ticks_completed - 1, EpisodeEnd::RunEnd))
     }
