@@ -37,11 +37,11 @@ fi
 
 # Everything the native module is built from, and the commit it reports (`GIT_COMMIT`).
 mapfile -t sources < <(find agent-py/src protocol/src protocol/msg core/src records/src \
-    build-info/src agent-rs/src transport/src -type f | sort)
+    build-info/src agent-rs/src transport/src step/src sim/src bag/src -type f | sort)
 native_hash="$({
     hash_of agent-py/Cargo.toml agent-py/Cargo.lock agent-py/pyproject.toml agent-py/build.rs \
         protocol/Cargo.toml core/Cargo.toml records/Cargo.toml build-info/Cargo.toml \
-        agent-rs/Cargo.toml transport/Cargo.toml \
+        agent-rs/Cargo.toml transport/Cargo.toml step/Cargo.toml sim/Cargo.toml bag/Cargo.toml \
         "${sources[@]}"
     git -C "$root" rev-parse HEAD 2>/dev/null || true
 } | sha256sum | cut -d' ' -f1)"

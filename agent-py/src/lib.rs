@@ -11,6 +11,7 @@
 //! Python loop); errors of the Rust code become `ValueError` (`OSError` for file errors) with the
 //! Rust message.
 
+mod batch;
 mod conv;
 mod core;
 mod protocol;
@@ -22,6 +23,7 @@ use pyo3::prelude::*;
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     protocol::register(m)?;
+    batch::register(m)?;
     core::register(m)?;
     records::register(m)?;
     Ok(())

@@ -495,3 +495,43 @@ def epoch_loss_row(
     epoch: int, train_loss: float, val_loss: float | None, val_rmse_m: float | None
 ) -> str:
     """One ``<model>.losses.csv`` row (``arena_records::EpochLoss``), newline included."""
+
+@final
+class Batch:
+    """The batched in-process mode (Rust ``arena_step::Batch``): one arena per seed, each as
+    ``arena serve --seed S --episode-ticks E`` serves it in lockstep, stepped in one call with
+    the GIL released and the arenas spread over ``threads`` threads (0: one per core). Row
+    ``i·R + r`` of every array is robot ``r`` of arena ``i``. ``arena_agent.batch.BatchRobotEnv``
+    is the Gymnasium vector env over it."""
+
+    def __init__(
+        self,
+        seeds: list[int],
+        *,
+        episode_ticks: int = 0,
+        threads: int = 0,
+        sim_json: str | None = None,
+        pose_order: str = "self_first",
+    ) -> None: ...
+    @property
+    def n_arenas(self) -> int: ...
+    @property
+    def robots(self) -> int: ...
+    def reset(self, seeds: list[int]) -> npt.NDArray[np.float32]:
+        """Every arena from its seed again; the ``[N·R, 11]`` states of tick 0."""
+    def step_actions(
+        self, actions: npt.NDArray[np.int64], *, linear_mps: float, turn_radps: float
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+        """One tick with discrete actions; ``(states, rewards, truncated)``."""
+    def step_commands(
+        self, commands: npt.NDArray[np.float64]
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+        """One tick with ``[N·R, 2]`` (linear m/s, angular rad/s); ``(states, rewards,
+        truncated)``. A command off the robot's limits raises ``ValueError``."""
+    def states(self) -> npt.NDArray[np.float32]: ...
+    def poses(self) -> npt.NDArray[np.float64]:
+        """Ground-truth ``[N·R, 3]`` (x_m, y_m, heading_rad)."""
+    def scans(self) -> npt.NDArray[np.float32]:
+        """The current observations' scans ``[N·R, rays]``."""
+    def ticks(self) -> list[tuple[int, int]]:
+        """Each arena's ``(tick, episode)``."""
