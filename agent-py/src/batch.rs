@@ -11,6 +11,9 @@ use pyo3::prelude::*;
 
 use crate::conv::{array1, array2, value_error};
 
+/// With `threads=0`, the fewest arenas a thread is given.
+const MIN_ARENAS_PER_THREAD: usize = 64;
+
 /// States `[N·R, 11]` float32, rewards `[N·R]` float64, truncations `[N·R]` bool.
 type StepArrays<'py> = (
     Bound<'py, PyArray2<f32>>,
@@ -37,7 +40,11 @@ impl PyBatch {
         ))
     }
 
-    fn step_with<'py>(&mut self, py: Python<'py>, commands: Vec<Command>) -> PyResult<StepArrays<'py>> {
+    fn step_with<'py>(
+        &mut self,
+        py: Python<'py>,
+        commands: Vec<Command>,
+    ) -> PyResult<StepArrays<'py>> {
         let batch = &mut self.inner;
         py.detach(|| batch.step(&commands)).map_err(value_error)?;
         self.arrays(py)
@@ -48,7 +55,8 @@ impl PyBatch {
 impl PyBatch {
     /// `seeds`: one arena per seed. `sim_json`: the world's `[sim]` as JSON (None: the
     /// defaults of `arena serve`; its seed is replaced by each arena's). `threads` 0: one per
-    /// available core.
+    /// available core, each given at least 64 arenas (fewer
+    /// arenas: one thread).
     #[new]
     #[pyo3(signature = (seeds, *, episode_ticks=0, threads=0, sim_json=None,
                         pose_order="self_first"))]
@@ -75,7 +83,10 @@ impl PyBatch {
             ..config.state
         };
         let threads = if threads == 0 {
-            std::thread::available_parallelism().map_or(1, |n| n.get())
+            // Threads are spawned at each step: worth it only with enough arenas each
+            // (docs/benchmarks.md, "Batched in-process mode").
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            cores.min(seeds.len() / MIN_ARENAS_PER_THREAD).max(1)
         } else {
             threads
         };
@@ -98,7 +109,11 @@ impl PyBatch {
     }
 
     /// Starts every arena again from `seeds` (one per arena); returns the states of tick 0.
-    fn reset<'py>(&mut self, py: Python<'py>, seeds: Vec<u64>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seeds: Vec<u64>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let batch = &mut self.inner;
         py.detach(|| batch.reset(&seeds)).map_err(value_error)?;
         array2(py, self.inner.states().to_vec(), self.rows(), STATE_LEN)
@@ -184,7 +199,10 @@ impl PyBatch {
             .inner
             .arenas()
             .iter()
-            .flat_map(|a| (0..self.inner.robots()).flat_map(move |r| a.observation(r).scan.ranges.iter().copied()))
+            .flat_map(|a| {
+                (0..self.inner.robots())
+                    .flat_map(move |r| a.observation(r).scan.ranges.iter().copied())
+            })
             .collect();
         array2(py, flat, self.rows(), rays)
     }
