@@ -18,7 +18,6 @@ use arena_sim::{Command, World};
 use arena_transport::ConnectArgs;
 
 use super::clock::{SystemClock, TickClock, TimeSource};
-use super::episodes::Episodes;
 use super::link::{Event, Link};
 use super::ros2::Ros2Mirror;
 use super::truth::Watch;
@@ -27,6 +26,7 @@ use crate::config::{ClockMode, ServerConfig};
 use crate::records::{Records, RunSummary};
 use arena_bag::write::McapRecorder;
 use arena_records::RunStatus;
+use arena_step::Episodes;
 
 /// What a caller of [`serve`] gives it.
 pub struct ServeOptions {
