@@ -24,7 +24,9 @@ fn record_error(e: RecordError) -> PyErr {
 #[pyfunction]
 fn write_lstm_outcome(path: PathBuf, json_text: &str) -> PyResult<()> {
     let outcome: LstmOutcome = parse_json(&path, json_text).map_err(record_error)?;
-    arena_records::write_lstm_outcome(&path, outcome).map_err(record_error)
+    arena_records::write_lstm_outcome(&path, outcome)
+        .map(|_| ())
+        .map_err(record_error)
 }
 
 /// Writes `robot_<k>/agent.json`: `json_text` must be an `arena_records::AgentRecord`; written

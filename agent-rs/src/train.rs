@@ -190,7 +190,8 @@ pub fn train_lstm(
         wall_secs: started.elapsed().as_secs_f64(),
     };
     let outcome_json = lstm_outcome_path(&opts.out);
-    write_lstm_outcome(&outcome_json, record.clone())?;
+    // The record as written: its history files relative to its directory.
+    let record = write_lstm_outcome(&outcome_json, record)?;
     Ok(TrainLstmOutcome {
         baseline_rmse_m,
         samples: inputs.len(),
@@ -263,7 +264,13 @@ mod tests {
             }
         );
         assert_eq!(record.language, AgentLanguage::Rust);
-        assert_eq!(record.data, vec![history.display().to_string()]);
+        // Relative to the outcome's directory (the model's), not the machine's absolute path.
+        let relative = arena_records::relative_to(
+            &history.display().to_string(),
+            outcome.outcome_json.parent().unwrap(),
+        );
+        assert_eq!(record.data, vec![relative.clone()]);
+        assert!(!relative.starts_with('/'), "{relative}");
         assert_eq!((record.seed, record.epochs_run), (3, 2));
         assert_eq!(record.settings.epochs, 2);
         assert_eq!(record.settings.inputs, LstmInputs::Observed);

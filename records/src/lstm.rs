@@ -91,8 +91,11 @@ pub struct LstmOutcome {
 impl JsonRecord for LstmOutcome {}
 
 /// Writes `<model>.json` at `path` (atomically), as both trainers do: the history files
-/// relative to its directory ([`crate::relative_to`]).
-pub fn write_lstm_outcome(path: &Path, mut outcome: LstmOutcome) -> Result<(), RecordError> {
+/// relative to its directory ([`crate::relative_to`]). Returns the record as written.
+pub fn write_lstm_outcome(
+    path: &Path,
+    mut outcome: LstmOutcome,
+) -> Result<LstmOutcome, RecordError> {
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -100,7 +103,8 @@ pub fn write_lstm_outcome(path: &Path, mut outcome: LstmOutcome) -> Result<(), R
     for file in &mut outcome.data {
         *file = crate::relative_to(file, dir);
     }
-    crate::write_json_atomic(path, &outcome)
+    crate::write_json_atomic(path, &outcome)?;
+    Ok(outcome)
 }
 
 /// One row of `<model>.losses.csv`.
