@@ -3,7 +3,7 @@
 use arena_protocol::cdr::CdrMessage;
 use arena_protocol::keys::{self, ControlOp};
 use arena_protocol::msg::{
-    Header, LaserScan, Observation, Odometry, PoseArray, Time, Twist, TwistStamped, Vector3,
+    Header, LaserScan, Observation, Odometry, PoseArray, Time, Twist, TwistStamped,
 };
 use arena_protocol::telemetry::Telemetry;
 use numpy::{PyArray1, PyArray2};
@@ -159,18 +159,7 @@ fn encode_cmd_vel<'py>(
             stamp: Time::new(stamp.0, stamp.1),
             frame_id: frame_id.to_string(),
         },
-        twist: Twist {
-            linear: Vector3 {
-                x: linear_mps,
-                y: 0.0,
-                z: 0.0,
-            },
-            angular: Vector3 {
-                x: 0.0,
-                y: 0.0,
-                z: angular_radps,
-            },
-        },
+        twist: Twist::planar(linear_mps, angular_radps),
     };
     PyBytes::new(py, &cmd.encode())
 }

@@ -29,7 +29,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Result};
 use arena_protocol::cdr::CdrMessage;
 use arena_protocol::keys;
-use arena_protocol::msg::{Header, Observation, Twist, TwistStamped, Vector3};
+use arena_protocol::msg::{Header, Observation, Twist, TwistStamped};
 use arena_transport::{declare_publisher, put_logged, wait_for_token, ConnectArgs, Role};
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
@@ -227,18 +227,7 @@ pub fn run(opts: &LinkOptions, policy: &mut dyn Policy) -> Result<LinkStats> {
                 stamp: obs.header.stamp,
                 frame_id: frame_id.clone(),
             },
-            twist: Twist {
-                linear: Vector3 {
-                    x: action.linear_mps,
-                    y: 0.0,
-                    z: 0.0,
-                },
-                angular: Vector3 {
-                    x: 0.0,
-                    y: 0.0,
-                    z: action.angular_radps,
-                },
-            },
+            twist: Twist::planar(action.linear_mps, action.angular_radps),
         };
         buf.clear();
         cmd.encode_into(&mut buf);

@@ -3,7 +3,7 @@
 
 use arena_protocol::msg::{
     Header, LaserScan, Observation, Odometry, Point, Pose, PoseArray, PoseWithCovariance,
-    Quaternion, Time, Twist, TwistWithCovariance, Vector3,
+    Quaternion, Time, Twist, TwistWithCovariance,
 };
 use arena_sim::{Pose2, World};
 
@@ -61,18 +61,7 @@ pub fn observation(world: &World, robot: usize, episode: u32, truncated: bool) -
                 covariance: [0.0; 36],
             },
             twist: TwistWithCovariance {
-                twist: Twist {
-                    linear: Vector3 {
-                        x: odom.twist.linear_mps,
-                        y: 0.0,
-                        z: 0.0,
-                    },
-                    angular: Vector3 {
-                        x: 0.0,
-                        y: 0.0,
-                        z: odom.twist.angular_radps,
-                    },
-                },
+                twist: Twist::planar(odom.twist.linear_mps, odom.twist.angular_radps),
                 covariance: [0.0; 36],
             },
         },

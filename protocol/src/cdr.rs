@@ -969,18 +969,7 @@ mod tests {
     fn twist_stamped() -> TwistStamped {
         TwistStamped {
             header: Header::new(Time::new(12, 500_000_000), "robot_3"),
-            twist: Twist {
-                linear: Vector3 {
-                    x: 0.15,
-                    y: 0.0,
-                    z: 0.0,
-                },
-                angular: Vector3 {
-                    x: 0.0,
-                    y: 0.0,
-                    z: -0.75,
-                },
-            },
+            twist: Twist::planar(0.15, -0.75),
         }
     }
 

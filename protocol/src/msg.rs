@@ -189,6 +189,23 @@ pub struct Twist {
     pub angular: Vector3,
 }
 
+impl Twist {
+    /// The twist of a planar robot: `linear_mps` along its heading (`linear.x`) and
+    /// `angular_radps` about the vertical (`angular.z`), every other component 0.
+    pub fn planar(linear_mps: f64, angular_radps: f64) -> Self {
+        Self {
+            linear: Vector3 {
+                x: linear_mps,
+                ..Vector3::default()
+            },
+            angular: Vector3 {
+                z: angular_radps,
+                ..Vector3::default()
+            },
+        }
+    }
+}
+
 /// A row-major 6×6 covariance matrix, over (x, y, z, rot x, rot y, rot z).
 pub type Covariance = [f64; 36];
 

@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use arena_protocol::cdr::CdrMessage;
 use arena_protocol::keys::{self, ControlOp, DEFAULT_PREFIX};
-use arena_protocol::msg::{Header, Time, Twist, TwistStamped, Vector3};
+use arena_protocol::msg::{Header, Time, Twist, TwistStamped};
 use arena_records::RunStatus;
 use arena_tests::{endpoint, free_port, summary, test_session, tick_rows, wait_until, Launch};
 use zenoh::Wait;
@@ -20,18 +20,7 @@ fn twist(stamp: Time, linear_mps: f64, angular_radps: f64) -> Vec<u8> {
             stamp,
             frame_id: "intruder".into(),
         },
-        twist: Twist {
-            linear: Vector3 {
-                x: linear_mps,
-                y: 0.0,
-                z: 0.0,
-            },
-            angular: Vector3 {
-                x: 0.0,
-                y: 0.0,
-                z: angular_radps,
-            },
-        },
+        twist: Twist::planar(linear_mps, angular_radps),
     }
     .encode()
 }

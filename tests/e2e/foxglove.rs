@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use arena_protocol::cdr::CdrMessage;
-use arena_protocol::msg::{LaserScan, Twist, Vector3};
+use arena_protocol::msg::{LaserScan, Twist};
 use arena_records::{read_csv, TickRow};
 use arena_tests::{endpoint, free_port, Launch};
 use tungstenite::client::IntoClientRequest;
@@ -129,18 +129,7 @@ fn a_foxglove_client_decodes_the_scans_and_drives_robot_1() -> Result<()> {
             "schemaName": "geometry_msgs/msg/Twist"}]})
         .to_string(),
     ))?;
-    let twist = Twist {
-        linear: Vector3 {
-            x: 0.1,
-            y: 0.0,
-            z: 0.0,
-        },
-        angular: Vector3 {
-            x: 0.0,
-            y: 0.0,
-            z: 0.2,
-        },
-    };
+    let twist = Twist::planar(0.1, 0.2);
     let mut data = vec![0x01];
     data.extend_from_slice(&3u32.to_le_bytes());
     data.extend_from_slice(&twist.encode());

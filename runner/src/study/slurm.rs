@@ -931,14 +931,10 @@ fn heartbeat(path: PathBuf, mut state: StageState, stop: Arc<AtomicBool>) {
     }
 }
 
-/// Runs the stage labelled `SEED/NAME` (in a batch job), its state in its `state.json`; a
-/// failure cancels the jobs of the stages that need it.
-pub fn run_stage(study: &Study, label: &str, cancel: &Arc<AtomicBool>) -> Result<()> {
-    let task = find_task(study, label)?;
-    let (seed, stage) = study.label(task);
-    let dir = stage_dir(&study.out, seed, &stage);
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let path = dir.join("state.json");
+/// Runs `work` with its `state.json` at `path` ([`StageState`]): written as running when it
+/// starts, its heartbeat renewed every [`HEARTBEAT_SECS`] by a thread while it runs, and as done
+/// or failed (with the error) when it ends. Returns what `work` returned.
+fn with_state<T>(path: &Path, work: impl FnOnce() -> Result<T>) -> Result<T> {
     let started = now_unix_secs();
     let mut state = StageState {
         schema_version: SCHEMA_VERSION,
@@ -950,26 +946,39 @@ pub fn run_stage(study: &Study, label: &str, cancel: &Arc<AtomicBool>) -> Result
         ended_unix_secs: None,
         error: None,
     };
-    write_json_atomic(&path, &state)?;
+    write_json_atomic(path, &state)?;
     let stop = Arc::new(AtomicBool::new(false));
     let beat = {
-        let (path, state, stop) = (path.clone(), state.clone(), stop.clone());
+        let (path, state, stop) = (path.to_path_buf(), state.clone(), stop.clone());
         std::thread::spawn(move || heartbeat(path, state, stop))
     };
-    let result = study.execute(task, &Arc::new(AtomicU64::new(0)), cancel);
+    let result = work();
     stop.store(true, Ordering::Relaxed);
     let _ = beat.join();
     let ended = now_unix_secs();
     state.heartbeat_unix_secs = ended;
     state.ended_unix_secs = Some(ended);
     match &result {
-        Ok(()) => state.status = StageRunStatus::Done,
+        Ok(_) => state.status = StageRunStatus::Done,
         Err(e) => {
             state.status = StageRunStatus::Failed;
             state.error = Some(format!("{e:#}"));
         }
     }
-    write_json_atomic(&path, &state)?;
+    write_json_atomic(path, &state)?;
+    result
+}
+
+/// Runs the stage labelled `SEED/NAME` (in a batch job), its state in its `state.json`; a
+/// failure cancels the jobs of the stages that need it.
+pub fn run_stage(study: &Study, label: &str, cancel: &Arc<AtomicBool>) -> Result<()> {
+    let task = find_task(study, label)?;
+    let (seed, stage) = study.label(task);
+    let dir = stage_dir(&study.out, seed, &stage);
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let result = with_state(&dir.join("state.json"), || {
+        study.execute(task, &Arc::new(AtomicU64::new(0)), cancel)
+    });
     if result.is_err() {
         let doomed = dependents_jobs(study, task)?;
         if !doomed.is_empty() {
@@ -1025,29 +1034,7 @@ pub fn collect(study: &Study) -> Result<(PathBuf, Vec<String>)> {
 pub fn collect_job(study: &Study) -> Result<(PathBuf, Vec<StageRecord>)> {
     let dir = collect_dir(&study.out);
     std::fs::create_dir_all(&dir)?;
-    let path = dir.join("state.json");
-    let started = now_unix_secs();
-    let mut state = StageState {
-        schema_version: SCHEMA_VERSION,
-        job_id: std::env::var("SLURM_JOB_ID").ok(),
-        host: host_name(),
-        status: StageRunStatus::Running,
-        started_unix_secs: started,
-        heartbeat_unix_secs: started,
-        ended_unix_secs: None,
-        error: None,
-    };
-    write_json_atomic(&path, &state)?;
-    let result = collect(study);
-    state.ended_unix_secs = Some(now_unix_secs());
-    match &result {
-        Ok(_) => state.status = StageRunStatus::Done,
-        Err(e) => {
-            state.status = StageRunStatus::Failed;
-            state.error = Some(format!("{e:#}"));
-        }
-    }
-    write_json_atomic(&path, &state)?;
+    let result = with_state(&dir.join("state.json"), || collect(study));
     let (report, _) = result?;
     let records = arena_records::read_json::<StagesFile>(&study.out.join("stages.json"))?.stages;
     Ok((

@@ -94,8 +94,6 @@ impl Study {
         self.plan.variants.iter().position(|v| v.name == name)
     }
 
-    /// Whether the agents of `variant`'s run on `seed` record their history (some variant of
-    /// that seed trains LSTMs on it).
     /// The robot count of `variant`'s runs: its world's `sim.robot_count`, else the study's.
     pub(crate) fn robots_of(&self, variant: usize) -> usize {
         self.plan.variants[variant]
@@ -105,6 +103,8 @@ impl Study {
             .unwrap_or(self.robots)
     }
 
+    /// Whether the agents of `variant`'s run on `seed` record their history (some variant of
+    /// that seed trains LSTMs on it).
     fn records_history(&self, variant: usize, seed: u64) -> bool {
         (0..self.plan.variants.len()).any(|i| {
             self.plan.variants[i].seeds.contains(&seed)

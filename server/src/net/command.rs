@@ -93,35 +93,21 @@ pub fn check_ros2_command(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use arena_protocol::msg::{Header, Vector3};
-
-    fn twist(linear_mps: f64, angular_radps: f64) -> Twist {
-        Twist {
-            linear: Vector3 {
-                x: linear_mps,
-                y: 0.0,
-                z: 0.0,
-            },
-            angular: Vector3 {
-                x: 0.0,
-                y: 0.0,
-                z: angular_radps,
-            },
-        }
-    }
+    use arena_protocol::msg::Header;
 
     #[test]
     fn ros2_commands_are_checked_like_arena_ones_but_for_the_stamp() {
         let sim = SimConfig::default();
-        let ok = check_ros2_command(&twist(0.1, -0.2).encode(), CommandType::Twist, &sim).unwrap();
+        let ok = check_ros2_command(&Twist::planar(0.1, -0.2).encode(), CommandType::Twist, &sim)
+            .unwrap();
         assert_eq!((ok.linear_mps, ok.angular_radps), (0.1, -0.2));
         let stamped = TwistStamped {
             header: Header::new(Time::new(99, 0), "anything"),
-            twist: twist(0.05, 0.0),
+            twist: Twist::planar(0.05, 0.0),
         };
         let ok = check_ros2_command(&stamped.encode(), CommandType::TwistStamped, &sim).unwrap();
         assert_eq!(ok.linear_mps, 0.05);
-        let mut nan = twist(0.0, 0.0).encode();
+        let mut nan = Twist::planar(0.0, 0.0).encode();
         nan[4..12].copy_from_slice(&f64::NAN.to_le_bytes());
         assert!(matches!(
             check_ros2_command(&nan, CommandType::Twist, &sim),
@@ -132,10 +118,14 @@ mod tests {
             Err(Reject::Undecodable(_))
         ));
         assert!(matches!(
-            check_ros2_command(&twist(0.0, 0.0).encode(), CommandType::TwistStamped, &sim),
+            check_ros2_command(
+                &Twist::planar(0.0, 0.0).encode(),
+                CommandType::TwistStamped,
+                &sim
+            ),
             Err(Reject::Undecodable(_))
         ));
-        let fast = twist(10.0 * sim.max_linear_mps, 0.0).encode();
+        let fast = Twist::planar(10.0 * sim.max_linear_mps, 0.0).encode();
         assert!(matches!(
             check_ros2_command(&fast, CommandType::Twist, &sim),
             Err(Reject::OutOfRange { .. })

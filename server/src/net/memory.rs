@@ -16,7 +16,7 @@ use std::time::Duration;
 
 use arena_protocol::cdr::CdrMessage;
 use arena_protocol::keys::ControlOp;
-use arena_protocol::msg::{Header, Observation, Twist, TwistStamped, Vector3};
+use arena_protocol::msg::{Header, Observation, Twist, TwistStamped};
 use arena_sim::Command;
 use arena_transport::ConnectArgs;
 
@@ -118,18 +118,7 @@ impl MemoryLink {
         }
         self.answered[robot] = Some(tick);
         if let Some((delay, command)) = (self.script)(robot, tick) {
-            let twist = Twist {
-                linear: Vector3 {
-                    x: command.linear_mps,
-                    y: 0.0,
-                    z: 0.0,
-                },
-                angular: Vector3 {
-                    x: 0.0,
-                    y: 0.0,
-                    z: command.angular_radps,
-                },
-            };
+            let twist = Twist::planar(command.linear_mps, command.angular_radps);
             let at = self.time.elapsed() + delay;
             let event = Event::Ros2Cmd {
                 robot,
@@ -187,18 +176,7 @@ fn command_bytes(obs: &Observation, robot: usize, command: Command) -> Vec<u8> {
             stamp: obs.header.stamp,
             frame_id: format!("robot_{robot}"),
         },
-        twist: Twist {
-            linear: Vector3 {
-                x: command.linear_mps,
-                y: 0.0,
-                z: 0.0,
-            },
-            angular: Vector3 {
-                x: 0.0,
-                y: 0.0,
-                z: command.angular_radps,
-            },
-        },
+        twist: Twist::planar(command.linear_mps, command.angular_radps),
     }
     .encode()
 }
