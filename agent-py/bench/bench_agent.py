@@ -70,12 +70,13 @@ def us(start: float) -> float:
 def python_compute(observations: list[bytes]) -> dict[str, float]:
     learner = Learner(LearnerConfig(seed=1, warmup_steps=32, model=LSTM))
     decoded = [Observation.decode(raw) for raw in observations]
-    ticks = []
+    ticks, cpu = [], []
     for i, obs in enumerate(decoded):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         learner.decide(obs)
         if i >= SKIP:
             ticks.append(us(start))
+            cpu.append((time.thread_time() - start_cpu) * 1e6)
     # The parts, as the Rust bench times them.
     lstm, dqn = LstmPredictor.load(LSTM), Dqn(DqnConfig())
     identifier, state_config, reward_config = SelfIdentifier(), StateConfig(), RewardConfig()
@@ -115,7 +116,8 @@ def python_compute(observations: list[bytes]) -> dict[str, float]:
             parts["lstm"].append(lstm_t)
             if train_t is not None:
                 parts["train"].append(train_t)
-    out = {"ticks": len(ticks), "tick_us": statistics.median(ticks)}
+    out = {"ticks": len(ticks), "tick_us": statistics.median(ticks),
+           "tick_cpu_us": statistics.median(cpu)}
     out.update({f"{k}_us": statistics.median(v) for k, v in parts.items()})
     return out
 
@@ -169,6 +171,8 @@ def main() -> None:
                            ("act_us", "act: Q + Boltzmann"), ("train_us", "train: sample + step"),
                            ("lstm_us", "LSTM inference")]:
             print(f"{label:28}{py[key]:>10.1f}{rs[key]:>10.1f}{rs[key] / py[key]:>13.3f}")
+        print(f"(Python's whole tick in its thread's CPU time: {py['tick_cpu_us']:.1f} µs, the "
+              "figure a loaded machine disturbs least)")
         print(f"\nlockstep runs of {a.ticks} ticks (DQN, warm-up 100; server steady ticks/s)")
         lstm = ["--anticipation", "lstm", "--model", str(LSTM)]
         for name, python_robot1, extra in [

@@ -11,10 +11,16 @@ Benchmarks (medians of per-call times, µs):
   optimiser of ``arena_agent.train`` (``zero_grad``, ``backward``, ``step``, ``loss.item()``, as
   ``train.train`` does); Rust: ``LstmPredictor::train_batch`` with a dropout generator.
 * **DQN train step**: a batch of 32 transitions (11-dim states, actions, rewards, Cr, next
-  states), target network, MSE, Adam lr 0.0075. PyTorch: ``arena_agent.models.Dqn.train_step``;
-  Rust: ``Dqn::train_step``.
-* **LSTM inference**: one raw window to metres. PyTorch: ``LstmPredictor.predict`` (eval mode,
-  inference mode); Rust: ``LstmPredictor::predict``.
+  states), target network, MSE, Adam lr 0.0075. PyTorch: the step as PyTorch is usually written
+  (:func:`autograd_dqn_step`: the modules' forward, ``mse_loss``, ``backward``, the optimiser's
+  ``step``) on ``arena_agent.models.Dqn``'s networks; Rust: ``Dqn::train_step``.
+* **LSTM inference**: one raw window to metres. PyTorch: the modules' forward in eval and
+  inference mode (:func:`module_predict`); Rust: ``LstmPredictor::predict``.
+
+The PyTorch side is PyTorch as a user writes it, not the Python agent's own per-tick path
+(``Dqn.train_step`` back-propagates by hand through the same kernels, bit for bit autograd's
+gradients; ``LstmPredictor.predict`` calls the LSTM kernel directly): that path is measured by
+``bench_agent.py``.
 
 The PyTorch-initialised models (statistics fitted to the generated windows) are written with
 safetensors and loaded by both sides (``LstmPredictor::load``, ``Dqn::load``); the inputs (``K``
@@ -110,6 +116,34 @@ def timed(n: int, f) -> list[float]:
     return out
 
 
+def autograd_dqn_step(dqn: Dqn, states: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+                      crs: np.ndarray, next_states: np.ndarray) -> float:
+    """``Dqn.train_step`` as PyTorch is usually written: autograd and ``opt.step()`` (MSE, target
+    network; the same result, bit for bit)."""
+    c = dqn.config
+    s, a = torch.from_numpy(states), torch.from_numpy(actions)
+    with torch.no_grad():
+        max_next = dqn.target(torch.from_numpy(next_states)).max(dim=1).values
+        y = (torch.from_numpy(rewards) + c.anticipation_weight * torch.from_numpy(crs)
+             + c.gamma * max_next)
+    q = dqn.online(s).gather(1, a.unsqueeze(1)).squeeze(1)
+    loss = nn.functional.mse_loss(q, y)
+    dqn.opt.zero_grad(set_to_none=True)
+    loss.backward()
+    dqn.opt.step()
+    dqn.steps += 1
+    if c.target_sync_steps > 0 and dqn.steps % c.target_sync_steps == 0:
+        dqn.sync_target()
+    return float(loss.item())
+
+
+@torch.inference_mode()
+def module_predict(model: LstmPredictor, window: np.ndarray) -> np.ndarray:
+    """``LstmPredictor.predict`` through the modules' forward (eval mode, inference mode)."""
+    x = torch.as_tensor(window, dtype=torch.float32).unsqueeze(0)
+    return model.norm.unstandardize_target(model(model.norm.standardize_input(x))).numpy()[0]
+
+
 def python_round(d: Path, inputs: dict[str, np.ndarray], steps: dict[str, int], warmup: int,
                  seed: int) -> dict:
     torch.manual_seed(seed)  # the dropout masks
@@ -149,7 +183,7 @@ def python_round(d: Path, inputs: dict[str, np.ndarray], steps: dict[str, int], 
     def dqn_step() -> float:
         batch = dqn_batches[j[0] % len(dqn_batches)]
         j[0] += 1
-        return dqn.train_step(*batch)
+        return autograd_dqn_step(dqn, *batch)
 
     out["dqn_first_loss"] = dqn_step()
     for _ in range(warmup - 1):
@@ -159,10 +193,10 @@ def python_round(d: Path, inputs: dict[str, np.ndarray], steps: dict[str, int], 
     # (c) LSTM inference of one window, initial weights.
     model = LstmPredictor.load(d / "lstm.safetensors")
     window = inputs["infer_window"]
-    out["prediction"] = model.predict(window).tolist()
+    out["prediction"] = module_predict(model, window).tolist()
     for _ in range(warmup):
-        model.predict(window)
-    out["lstm_infer_us"] = timed(steps["lstm_infer"], lambda: model.predict(window))
+        module_predict(model, window)
+    out["lstm_infer_us"] = timed(steps["lstm_infer"], lambda: module_predict(model, window))
     return out
 
 

@@ -105,6 +105,66 @@ def test_dqn_train_step_is_the_reference_step() -> None:
     assert np.max(np.abs(q - e["q_after"])) < TOL
 
 
+def random_batch(rng: np.random.Generator, n: int = 32) -> tuple[np.ndarray, ...]:
+    """A replay batch as ``ReplayBuffer.sample`` returns it (rewards large enough that the
+    Huber loss has samples on both of its branches)."""
+    return (
+        rng.standard_normal((n, 11)).astype(np.float32),
+        rng.integers(0, 3, n).astype(np.int64),
+        (3.0 * rng.standard_normal(n)).astype(np.float32),
+        rng.standard_normal(n).astype(np.float32),
+        rng.standard_normal((n, 11)).astype(np.float32),
+    )
+
+
+@pytest.mark.parametrize("loss", ["mse", "huber"])
+def test_dqn_gradients_are_autograds_bit_for_bit(loss: str) -> None:
+    """The hand back-propagation of Dqn.train_step gives autograd's gradients (the same
+    PyTorch kernels, the same order), and its direct Adam step the optimiser's weights, bit for
+    bit, over steps that cross target synchronisations."""
+    rng = np.random.default_rng(5)
+    torch.manual_seed(5)
+    fast = Dqn(DqnConfig(loss=loss, target_sync_steps=3))
+    reference_online = QNetwork()
+    reference_online.load_state_dict(fast.online.state_dict())
+    reference = Dqn(DqnConfig(loss=loss, target_sync_steps=3), reference_online)
+    for step in range(8):
+        batch = random_batch(rng)
+        # Autograd's gradients on the reference network, as the step used to compute them.
+        s, a, r, cr, s2 = (torch.from_numpy(x) for x in batch)
+        with torch.no_grad():
+            y = r + cr + 0.9 * reference.target(s2).max(dim=1).values
+        q = reference.online(s).gather(1, a.unsqueeze(1)).squeeze(1)
+        objective = (nn.functional.mse_loss(q, y) if loss == "mse"
+                     else nn.functional.huber_loss(q, y, delta=1.0))
+        reference.opt.zero_grad(set_to_none=True)
+        objective.backward()
+        expected = [p.grad.clone() for p in reference.online.parameters()]
+        reference.opt.step()
+        reference.steps += 1
+        if reference.steps % 3 == 0:
+            reference.sync_target()
+        assert fast.train_step(*batch) == float(objective.detach()), step
+        for g, e in zip((p.grad for p in fast.online.parameters()), expected, strict=True):
+            assert torch.equal(g, e), step
+        for p, e in zip(fast.online.parameters(), reference.online.parameters(), strict=True):
+            assert torch.equal(p, e), step
+
+
+def test_lstm_predict_is_the_modules_forward_bit_for_bit() -> None:
+    """LstmPredictor.predict (the LSTM kernel called directly) equals standardise → module
+    forward → unstandardise, for one window and for a batch."""
+    lstm = LstmPredictor.load(NN_FIXTURES / "lstm_torch.safetensors")
+    rng = np.random.default_rng(6)
+    for shape in [(20, 8), (5, 20, 8)]:
+        windows = rng.standard_normal(shape).astype(np.float32)
+        with torch.inference_mode():
+            x = torch.from_numpy(windows).reshape(-1, 20, 8)
+            z = lstm(lstm.norm.standardize_input(x))
+            expected = lstm.norm.unstandardize_target(z).numpy().reshape(*shape[:-2], 4)
+        assert np.array_equal(lstm.predict(windows), expected)
+
+
 def test_lstm_train_step_is_the_reference_step() -> None:
     """Two steps without dropout, Adam 5e-4 with L2 1e-5, statistics fixed: make_fixtures.py's
     numbers (the same the Rust trainer is tested against)."""

@@ -27,10 +27,12 @@ parting is accepted as a discontinuity only if that tick's step had one within `
 times the largest |ΔQ| met before (the drift bounds how far the two libraries' pre-activations
 are apart); the comparison of the networks then stops there, after at least ``MIN_TRAINED``
 agreeing train steps. Anything else — a jump without such a pre-activation — fails with both
-sides' numbers. Measured (the tests print theirs): the plain DQN stream parts at tick 218 after a
-step with a pre-activation 8.2e-8 from 0 (largest |ΔQ| before 3.6e-7, 119 steps); with LSTM
-anticipation the twins agree over all 1 200 ticks (|ΔQ| ≤ 3.5e-6, |Δπ| ≤ 5.9e-7, relative loss
-difference ≤ 1.9e-6, |Δprediction| ≤ 1.2e-7 m).
+sides' numbers. Measured (the tests print theirs) on an AMD EPYC with AVX2 (where a stream parts
+depends on the machine's kernels; the same figures with the Python step's gradients from
+autograd and from the hand back-propagation, which give the same bits): the plain DQN stream
+agrees over all 1 200 ticks (|ΔQ| ≤ 4.0e-6, |Δπ| ≤ 4.0e-7, relative loss difference ≤ 2.9e-6);
+with LSTM anticipation the twins part at tick 664 after a step with a pre-activation 7.5e-9 from
+0 (|ΔQ| before ≤ 1.1e-6, 565 steps, |Δprediction| ≤ 1.2e-7 m).
 
 Both draw from the same RNG stream, so each tick's uniform draw is the same number (checked);
 an action may then differ only if that draw fell between the two languages' positions of a

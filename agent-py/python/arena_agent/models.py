@@ -138,20 +138,31 @@ class LstmPredictor(nn.Module):
     @torch.inference_mode()
     def predict(self, windows: np.ndarray | torch.Tensor) -> np.ndarray:
         """Raw windows ``[T, 8]`` or ``[B, T, 8]`` to positions in metres (``[4]`` or ``[B, 4]``),
-        in eval mode (no dropout) whatever the module's mode."""
+        in eval mode (no dropout) whatever the module's mode.
+
+        The per-tick path: the LSTM kernel is called directly (``torch._VF.lstm``, what
+        ``nn.LSTM.forward`` calls, without the module's per-call checks and zero states), and
+        the standardisation and head are tensor operations; ``test_models.py`` checks it
+        equals the modules' forward bit for bit."""
         x = torch.as_tensor(windows, dtype=torch.float32)
         single = x.dim() == 2
         if single:
             x = x.unsqueeze(0)
-        if not self.training:
-            z = self(self.norm.standardize_input(x))
-        else:
-            self.eval()
-            try:
-                z = self(self.norm.standardize_input(x))
-            finally:
-                self.train()
-        y = self.norm.unstandardize_target(z).numpy()
+        lstm, norm = self.lstm, self.norm
+        zeros = torch.zeros(lstm.num_layers, x.shape[0], lstm.hidden_size)
+        out = torch._VF.lstm(  # type: ignore[attr-defined]
+            (x - norm.input_mean) / norm.input_std,
+            (zeros, zeros),
+            lstm._flat_weights,
+            lstm.bias,
+            lstm.num_layers,
+            0.0,  # dropout: eval mode
+            False,  # training
+            lstm.bidirectional,
+            lstm.batch_first,
+        )[0]
+        z = torch.addmm(self.head.bias, out[:, -1], self.head.weight.t())
+        y = (z * norm.target_std + norm.target_mean).numpy()
         return y[0] if single else y
 
     def save(self, path: str | Path) -> None:
@@ -213,6 +224,9 @@ class Dqn:
         self.target = copy.deepcopy(self.online).requires_grad_(False)
         # fused: the same algorithm in one kernel per step (~30 % faster here than the loop).
         self.opt = torch.optim.Adam(self.online.parameters(), lr=config.lr, fused=True)
+        self._adam: tuple[list[torch.Tensor], ...] | None = None
+        self._online_layers = self._layers(self.online)
+        self._target_layers = self._layers(self.target)
         self.steps = 0
         self.track_relu_margin = False
         """When set (the twin tests), each train step also records ``relu_margin``."""
@@ -238,19 +252,23 @@ class Dqn:
         tensors = {k: v.detach().contiguous() for k, v in self.online.state_dict().items()}
         save_file(tensors, str(path), metadata={"format": "arena-dqn"})
 
+    @staticmethod
+    def _layers(net: QNetwork) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """(weight, bias) of each linear layer: the tensors themselves, which loading and target
+        synchronisation update in place."""
+        return [(m.weight, m.bias) for m in net.net if isinstance(m, nn.Linear)]
+
     @torch.inference_mode()
     def q_values(self, state: np.ndarray) -> np.ndarray:
-        """Q(s, ·) of the online network, float32 ``[3]``."""
-        return self.online(torch.from_numpy(state)).numpy()
-
-    @torch.no_grad()
-    def _relu_margin(self, s: torch.Tensor) -> float:
-        margin, h = float("inf"), s
-        for layer in self.online.net:
-            if isinstance(layer, nn.ReLU):
-                margin = min(margin, float(h.abs().min()))
-            h = layer(h)
-        return margin
+        """Q(s, ·) of the online network, float32 ``[3]`` (the layers applied directly: the
+        module call costs more than the network here)."""
+        h = torch.from_numpy(state)
+        layers = self._online_layers
+        for i, (w, b) in enumerate(layers):
+            h = torch.addmv(b, w, h)
+            if i + 1 < len(layers):
+                h = torch.relu_(h)
+        return h.numpy()
 
     def sync_target(self) -> None:
         """Copies the online network into the target network now."""
@@ -267,32 +285,102 @@ class Dqn:
         """One gradient step on a batch (arrays as ``ReplayBuffer.sample`` returns them): target
         y = r + k·Cr + γ·max_a Q_target(s′, a) without gradient, loss on Q(s, a_taken) averaged
         over the batch, Adam step; syncs the target network every ``target_sync_steps`` steps.
-        Returns the loss before the step."""
+        Returns the loss before the step.
+
+        The gradients are back-propagated by hand through the four linear layers and three ReLUs
+        (no autograd graph per tick, the cost of this step for a network this small);
+        ``test_models.py`` checks them against autograd's on the same batches, and the step
+        against the PyTorch reference fixtures."""
         c = self.config
-        s = torch.from_numpy(states)
-        a = torch.from_numpy(actions)
         with torch.no_grad():
-            net = self.target if c.target_sync_steps > 0 else self.online
-            max_next = net(torch.from_numpy(next_states)).max(dim=1).values
+            s = torch.from_numpy(states)
+            a = torch.from_numpy(actions).unsqueeze(1)
+            h = torch.from_numpy(next_states)
+            target_layers = (self._target_layers if c.target_sync_steps > 0
+                             else self._online_layers)
+            for i, (w, b) in enumerate(target_layers):
+                h = torch.addmm(b, h, w.t())
+                if i + 1 < len(target_layers):
+                    h = torch.relu_(h)
             y = (
                 torch.from_numpy(rewards)
                 + c.anticipation_weight * torch.from_numpy(crs)
-                + c.gamma * max_next
+                + c.gamma * h.max(dim=1).values
             )
-        if self.track_relu_margin:
-            self.relu_margin = self._relu_margin(s)
-        q = self.online(s).gather(1, a.unsqueeze(1)).squeeze(1)
-        if c.loss == "mse":
-            loss = nn.functional.mse_loss(q, y)
-        else:
-            loss = nn.functional.huber_loss(q, y, delta=1.0)
-        self.opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.opt.step()
+            layers = self._online_layers
+            inputs, pre = [s], []
+            h = s
+            for i, (w, b) in enumerate(layers):
+                z = torch.addmm(b, h, w.t())
+                if i + 1 < len(layers):
+                    pre.append(z)
+                    h = torch.relu(z)
+                    inputs.append(h)
+                else:
+                    h = z
+            if self.track_relu_margin:
+                self.relu_margin = min(float(z.abs().min()) for z in pre)
+            d = h.gather(1, a).squeeze(1) - y
+            n = d.shape[0]
+            if c.loss == "mse":
+                loss = d.square().mean()
+                grad_q = d * (2.0 / n)
+            else:
+                loss = torch.where(d.abs() < 1.0, 0.5 * d.square(), d.abs() - 0.5).mean()
+                grad_q = d.clamp(-1.0, 1.0) / n
+            grad = torch.zeros_like(h).scatter_(1, a, grad_q.unsqueeze(1))
+            for i in range(len(layers) - 1, -1, -1):
+                w, b = layers[i]
+                w.grad = grad.t().mm(inputs[i])
+                b.grad = grad.sum(0)
+                if i > 0:
+                    # ReLU's backward, as autograd computes it (0 where z ≤ 0).
+                    grad = torch.ops.aten.threshold_backward(grad.mm(w), pre[i - 1], 0)
+        self._adam_step()
         self.steps += 1
         if c.target_sync_steps > 0 and self.steps % c.target_sync_steps == 0:
             self.sync_target()
-        return float(loss.item())
+        return float(loss)
+
+    def _adam_step(self) -> None:
+        """``self.opt.step()``: the first call through the optimiser (which creates its state),
+        the next ones straight to the same fused kernel with the same arguments — what
+        ``torch.optim.adam._fused_adam`` does for one CPU float32 group, without the per-call
+        grouping and checks (a fifth of this step's cost here); ``test_models.py`` checks that
+        both give the same weights bit for bit."""
+        if self._adam is None:
+            self.opt.step()
+            group = self.opt.param_groups[0]
+            params = list(group["params"])
+            state = [self.opt.state[p] for p in params]
+            self._adam = (
+                params,
+                [st["exp_avg"] for st in state],
+                [st["exp_avg_sq"] for st in state],
+                [st["step"] for st in state],
+            )
+            return
+        params, exp_avgs, exp_avg_sqs, steps = self._adam
+        group = self.opt.param_groups[0]
+        beta1, beta2 = group["betas"]
+        torch._foreach_add_(steps, 1)
+        torch._fused_adam_(  # type: ignore[attr-defined]
+            params,
+            [p.grad for p in params],
+            exp_avgs,
+            exp_avg_sqs,
+            [],
+            steps,
+            amsgrad=False,
+            lr=group["lr"],
+            beta1=beta1,
+            beta2=beta2,
+            weight_decay=group["weight_decay"],
+            eps=group["eps"],
+            maximize=False,
+            grad_scale=None,
+            found_inf=None,
+        )
 
 
 __all__ = [
