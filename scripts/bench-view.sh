@@ -6,7 +6,7 @@
 # issue's goal: ratio >= 0.95. "viewer" alone is what the viewer itself costs the run; the
 # browser's own CPU competes with the run when both share this machine's cores.
 #
-#   scripts/bench-view.sh [PAIRS=5] [TICKS=20000]
+#   scripts/bench-view.sh [PAIRS=5] [TICKS=20000]     # ARENA=path/to/arena: another build (before/after)
 #
 # `--policy straight` keeps the agents cheap, so the server's own work (where the viewer's
 # cost would show) dominates each tick: the least favourable case for the viewer.
@@ -14,7 +14,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 pairs=${1:-5}
 ticks=${2:-20000}
-arena=target/release/arena
+arena=${ARENA:-target/release/arena}
 chromium=${ARENA_CHROMIUM:-chromium}
 [ -x "$arena" ] || { echo "build first: cargo build --release --workspace" >&2; exit 1; }
 command -v "$chromium" >/dev/null || { echo "needs chromium (apt-get install chromium)" >&2; exit 1; }
