@@ -1,4 +1,5 @@
-//! `arena-agent`: drive robot K of an arena with a policy, or train an LSTM predictor.
+//! `arena-agent`: drive robot K of an arena with a policy (or several robots, one thread each:
+//! `--robots`), or train an LSTM predictor.
 
 use std::time::Duration;
 
@@ -6,10 +7,10 @@ use anyhow::{bail, Context, Result};
 use arena_agent_rs::agent_record::{agent_record, write_agent_record};
 use arena_agent_rs::learner::{Learner, LearnerConfig};
 use arena_agent_rs::link::{self, LinkOptions};
-use arena_agent_rs::options::{Cli, Cmd, RunArgs, TrainArgs, TwinArgs};
+use arena_agent_rs::options::{self, Cli, Cmd, RunArgs, TrainArgs, TwinArgs};
 use arena_agent_rs::policy::{Avoid, Orca, Policy, RandomTurns, Straight};
 use arena_agent_rs::train::{train_lstm, TrainLstmOptions};
-use arena_core::{AnticipationConfig, CrSource};
+use arena_core::{agent_seed, AnticipationConfig, CrSource};
 use arena_nn::TrainConfig;
 use clap::Parser;
 
@@ -48,6 +49,10 @@ fn record_agent(cli: &RunArgs, robot: usize, policy: &dyn Policy) -> Result<()> 
 }
 
 fn run(cli: RunArgs) -> Result<()> {
+    if let Some(list) = &cli.robots {
+        let run_seed = cli.run_seed.context("--robots needs --run-seed")?;
+        return run_many(list, run_seed);
+    }
     let Some(robot) = cli.robot else {
         bail!("--robot K is required (or use the train-lstm subcommand)");
     };
@@ -60,6 +65,48 @@ fn run(cli: RunArgs) -> Result<()> {
     };
     link::run(&opts, policy.as_mut())?;
     Ok(())
+}
+
+/// `--robots LIST`: every robot of the list on a thread of its own, each run from the command
+/// line it would have as its own process ([`options::robot_command_line`]): its own Zenoh
+/// session, policy, random streams and records; the threads share nothing mutable. Returns when
+/// every robot's run has ended; fails with the first robot's error.
+fn run_many(list: &str, run_seed: u64) -> Result<()> {
+    let robots = options::parse_robot_list(list).map_err(anyhow::Error::msg)?;
+    let args: Vec<String> = std::env::args().collect();
+    let runs = robots
+        .iter()
+        .map(|&robot| {
+            let line = options::robot_command_line(&args, robot, agent_seed(run_seed, robot));
+            Cli::try_parse_from(line)
+                .map(|cli| cli.run)
+                .with_context(|| format!("robot {robot}'s command line"))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    std::thread::scope(|scope| {
+        let threads: Vec<_> = robots
+            .iter()
+            .zip(runs)
+            .map(|(&robot, cli)| {
+                let thread = std::thread::Builder::new().name(format!("robot_{robot}"));
+                thread
+                    .spawn_scoped(scope, move || run(cli))
+                    .with_context(|| format!("cannot start robot {robot}'s thread"))
+            })
+            .collect::<Result<_>>()?;
+        let mut first_error = None;
+        for (robot, thread) in robots.iter().zip(threads) {
+            let result = match thread.join() {
+                Ok(result) => result.with_context(|| format!("robot {robot}")),
+                Err(_) => Err(anyhow::anyhow!("robot {robot}: its thread panicked")),
+            };
+            if let Err(e) = result {
+                eprintln!("error: {e:#}");
+                first_error.get_or_insert(e);
+            }
+        }
+        first_error.map_or(Ok(()), Err)
+    })
 }
 
 fn twin(args: TwinArgs) -> Result<()> {

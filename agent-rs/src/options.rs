@@ -76,6 +76,18 @@ pub struct RunArgs {
     /// Robot index to drive.
     #[arg(long)]
     pub robot: Option<usize>,
+    /// Drive several robots from this one process (`0-15`, `0,2,5`, `0-3,8`): each on its own
+    /// thread with its own Zenoh session, policy and random streams, exactly as if each were its
+    /// own process given `--robot K --seed <agent seed of K>` with `{robot}` in every argument
+    /// replaced by K (nothing is shared between them). Needs --run-seed. Rust agent only.
+    #[arg(long, value_name = "LIST", conflicts_with_all = ["robot", "seed"], requires = "run_seed")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robots: Option<String>,
+    /// With --robots: the run's seed; robot K's --seed is derived from it as `arena run`
+    /// derives it (arena_core::agent_seed).
+    #[arg(long, requires = "robots")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub run_seed: Option<u64>,
     /// Policy: `dqn` (the paper's agent), `straight`, `random` (uniform over the paper's
     /// three turn rates), `avoid` (a reactive baseline: turn towards the open side) or `orca`
     /// (optimal reciprocal collision avoidance, mapped to the nearest of the three actions).
@@ -213,6 +225,56 @@ impl RunArgs {
     pub fn options(&self) -> serde_json::Result<BTreeMap<String, serde_json::Value>> {
         serde_json::from_value(serde_json::to_value(self)?)
     }
+}
+
+/// The robots of a `--robots` list (`0-15`, `0,2,5`, `0-3,8`): ascending, each once.
+pub fn parse_robot_list(list: &str) -> Result<Vec<usize>, String> {
+    let mut robots = std::collections::BTreeSet::new();
+    for part in list.split(',').map(str::trim) {
+        let index = |s: &str| {
+            s.trim()
+                .parse::<usize>()
+                .map_err(|_| format!("--robots {list:?}: {s:?} is not a robot index"))
+        };
+        let (first, last) = match part.split_once('-') {
+            Some((a, b)) => (index(a)?, index(b)?),
+            None => (index(part)?, index(part)?),
+        };
+        if first > last {
+            return Err(format!("--robots {list:?}: the range {part:?} is empty"));
+        }
+        robots.extend(first..=last);
+    }
+    Ok(robots.into_iter().collect())
+}
+
+/// The command line of robot `robot` of a `--robots` process, as one process of its own would
+/// be started: `args` (the whole command line, program first) without `--robots`/`--run-seed`,
+/// `{robot}` replaced by the index in every argument, and `--robot K --seed SEED` added.
+pub fn robot_command_line(args: &[String], robot: usize, seed: u64) -> Vec<String> {
+    let mut out = Vec::with_capacity(args.len() + 4);
+    let mut skip_value = false;
+    for (i, arg) in args.iter().enumerate() {
+        if skip_value {
+            skip_value = false;
+            continue;
+        }
+        if i > 0 && (arg == "--robots" || arg == "--run-seed") {
+            skip_value = true;
+            continue;
+        }
+        if i > 0 && (arg.starts_with("--robots=") || arg.starts_with("--run-seed=")) {
+            continue;
+        }
+        out.push(arg.replace("{robot}", &robot.to_string()));
+    }
+    out.extend([
+        "--robot".to_string(),
+        robot.to_string(),
+        "--seed".to_string(),
+        seed.to_string(),
+    ]);
+    out
 }
 
 /// The run options named `ids` (their long names with underscores), as `arena-agent` declares
@@ -365,6 +427,78 @@ mod tests {
     use super::*;
 
     #[test]
+    fn robot_lists_parse_and_bad_ones_are_refused() {
+        assert_eq!(parse_robot_list("0-3").unwrap(), vec![0, 1, 2, 3]);
+        assert_eq!(parse_robot_list("5, 0-1,1").unwrap(), vec![0, 1, 5]);
+        assert!(parse_robot_list("3-1").unwrap_err().contains("empty"));
+        assert!(parse_robot_list("a")
+            .unwrap_err()
+            .contains("not a robot index"));
+        assert!(parse_robot_list("").is_err());
+    }
+
+    #[test]
+    fn each_robot_of_a_robots_process_gets_the_command_line_of_its_own_process() {
+        let args: Vec<String> = [
+            "arena-agent",
+            "--robots",
+            "0-1",
+            "--run-seed=7",
+            "--policy",
+            "dqn",
+            "--agent-record",
+            "out/robot_{robot}/agent.json",
+        ]
+        .map(String::from)
+        .to_vec();
+        let one = robot_command_line(&args, 1, 42);
+        assert_eq!(
+            one,
+            [
+                "arena-agent",
+                "--policy",
+                "dqn",
+                "--agent-record",
+                "out/robot_1/agent.json",
+                "--robot",
+                "1",
+                "--seed",
+                "42"
+            ]
+        );
+        let parsed = Cli::try_parse_from(&one).unwrap().run;
+        assert_eq!(
+            (parsed.robot, parsed.seed, parsed.robots),
+            (Some(1), 42, None)
+        );
+        // --robots needs --run-seed, and excludes --robot and --seed.
+        for bad in [
+            &["arena-agent", "--robots", "0-1"][..],
+            &[
+                "arena-agent",
+                "--robots",
+                "0-1",
+                "--run-seed",
+                "1",
+                "--robot",
+                "0",
+            ],
+            &[
+                "arena-agent",
+                "--robots",
+                "0-1",
+                "--run-seed",
+                "1",
+                "--seed",
+                "3",
+            ],
+            &["arena-agent", "--run-seed", "1"],
+        ] {
+            assert!(Cli::try_parse_from(bad).is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
     fn the_command_line_is_well_formed() {
         Cli::command().debug_assert();
     }
@@ -411,11 +545,18 @@ mod tests {
         for o in &run.options {
             assert!(twin.options.contains(o), "{}", o.name);
         }
+        // (--robots and --run-seed only when given: a robot's record is that of its own
+        // process.)
         let cli = Cli::try_parse_from(["arena-agent"]).unwrap();
         let recorded: Vec<_> = cli.run.options().unwrap().into_keys().collect();
         let mut declared: Vec<_> = run.options.iter().map(|o| o.name.clone()).collect();
+        declared.retain(|name| name != "robots" && name != "run_seed");
         declared.sort();
         assert_eq!(recorded, declared);
+        let cli = Cli::try_parse_from(["arena-agent", "--robots", "0-1", "--run-seed", "3"]);
+        let recorded = cli.unwrap().run.options().unwrap();
+        assert_eq!(recorded["robots"], "0-1");
+        assert_eq!(recorded["run_seed"], 3);
     }
 
     #[test]

@@ -33,6 +33,12 @@ pub struct RunArgs {
     /// in the virtual environment the wheel installed it in, else <repo>/.venv/bin/python).
     #[arg(long, value_name = "FILE")]
     python: Option<PathBuf>,
+    /// Robots driven by each agent process: 1 (default) starts a process per robot; N > 1 one
+    /// `arena-agent --robots …` per N robots, each robot on its own thread with its own Zenoh
+    /// session and state (the same decisions as separate processes). Rust agents only.
+    #[arg(long, value_name = "N", default_value_t = 1,
+          value_parser = clap::value_parser!(u64).range(1..))]
+    agents_per_process: u64,
     /// Extra argument passed to every agent (repeatable), e.g. `--agent-arg=--speed-mps=0.2`.
     #[arg(long = "agent-arg", value_name = "ARG", allow_hyphen_values = true)]
     agent_args: Vec<String>,
@@ -160,6 +166,7 @@ pub fn main(args: RunArgs) -> Result<()> {
             secure: args.secure,
             ros2: args.ros2.config(),
             foxglove: args.ros2.foxglove()?,
+            agents_per_process: args.agents_per_process as usize,
         },
         crate::cancel_on_ctrl_c(),
     )

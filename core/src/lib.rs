@@ -101,7 +101,7 @@ pub use policy::{
 pub use pose::{wrap_angle_rad, Pose2};
 pub use replay::{ReplayBuffer, Transition, ZeroCapacityError};
 pub use reward::RewardConfig;
-pub use seed::{derive_seed, splitmix64, ParseSeedPurposeError, SeedPurpose};
+pub use seed::{agent_seed, derive_seed, splitmix64, ParseSeedPurposeError, SeedPurpose};
 pub use state::{
     build_state, nearest_other, state_poses, ParsePoseOrderError, PoseOrder, State, StateConfig,
     StateError, STATE_LEN,

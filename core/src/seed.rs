@@ -138,6 +138,12 @@ impl FromStr for SeedPurpose {
     }
 }
 
+/// The `--seed` of robot `robot`'s agent in a run seeded `run_seed` (what `arena run` passes
+/// each agent process, and what `arena-agent --robots … --run-seed` derives for each robot).
+pub const fn agent_seed(run_seed: u64, robot: usize) -> u64 {
+    derive_seed(run_seed, SeedPurpose::Agent, robot as u64)
+}
+
 /// The seed for `purpose` number `index` under `parent` (a run seed, an agent's seed, …; see
 /// the [module](self)). Pure and total; distinct `(purpose, index)` with `index < 2⁵⁶` give
 /// distinct seeds for every parent.

@@ -10,7 +10,6 @@ use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{anyhow, bail, Context, Result};
-use arena_core::{derive_seed, SeedPurpose};
 use arena_transport::ConnectArgs;
 
 use arena_server::config::ServerConfig;
@@ -47,6 +46,10 @@ pub struct RunOptions {
     pub ros2: Option<net::Ros2Config>,
     /// Serve the ROS 2 mirror's topics to Foxglove on this address (`--foxglove`).
     pub foxglove: Option<std::net::SocketAddr>,
+    /// Robots driven by one agent process (`--agents-per-process`; 1: a process per robot). A
+    /// process of several robots runs each on its own thread with its own session and state
+    /// (`arena-agent --robots`); Rust agents only, not with `secure`.
+    pub agents_per_process: usize,
 }
 
 /// The credentials of one `arena run --secure` ([`arena_server::certs::generate`]), in a private
@@ -270,7 +273,8 @@ pub fn sibling_binary(name: &str) -> Result<PathBuf> {
 }
 
 struct Agents {
-    children: Vec<(usize, Child)>,
+    /// Each agent process and what it drives ("robot 3", "robots 0-15").
+    children: Vec<(String, Child)>,
 }
 
 impl Agents {
@@ -280,14 +284,40 @@ impl Agents {
         endpoint: &str,
         credentials: Option<&RunCredentials>,
     ) -> Result<Agents> {
-        let mut children = Vec::new();
         let from_graph = opts.ros2.as_ref().map_or(&[][..], |r| &r.agents[..]);
-        for robot in 0..opts.config.sim.robot_count {
-            if from_graph.contains(&robot) {
-                tracing::info!("robot {robot} takes its commands from the ROS 2 graph");
-                continue;
+        let robots: Vec<usize> = (0..opts.config.sim.robot_count)
+            .filter(|robot| {
+                let graph = from_graph.contains(robot);
+                if graph {
+                    tracing::info!("robot {robot} takes its commands from the ROS 2 graph");
+                }
+                !graph
+            })
+            .collect();
+        let per_process = opts.agents_per_process.max(1);
+        if per_process > 1 {
+            if robots.iter().any(|&robot| opts.agents.is_python(robot)) {
+                bail!("--agents-per-process needs Rust agents (the Python agent drives one robot)");
             }
-            let log_path = dir.join(format!("agent_{robot}.log"));
+            if credentials.is_some() {
+                bail!(
+                    "--agents-per-process is not available with --secure: each robot's \
+                     credentials are its own, for its own process"
+                );
+            }
+        }
+        let mut children = Vec::new();
+        for group in robots.chunks(per_process) {
+            let (first, last) = (group[0], group[group.len() - 1]);
+            let (label, log_name) = if group.len() == 1 {
+                (format!("robot {first}"), format!("agent_{first}.log"))
+            } else {
+                (
+                    format!("robots {first}-{last}"),
+                    format!("agents_{first}-{last}.log"),
+                )
+            };
+            let log_path = dir.join(log_name);
             let log = File::create(&log_path)
                 .with_context(|| format!("cannot create {}", log_path.display()))?;
             let mut connect = opts.connect.clone();
@@ -298,38 +328,57 @@ impl Agents {
                 // A file, not --cfg items: the password is not on a command line (`ps`), nor in
                 // the agent's record (robot_<k>/agent.json lists its options).
                 connect.mode = Some(arena_transport::Mode::Client);
-                connect.zenoh_config = Some(credentials.agent_config(robot));
+                connect.zenoh_config = Some(credentials.agent_config(first));
             }
-            let child = opts
-                .agents
-                .command(robot)
-                .arg("--robot")
-                .arg(robot.to_string())
-                .arg("--seed")
-                .arg(agent_seed(opts.config.sim.seed, robot).to_string())
+            let mut command = opts.agents.command(first);
+            if group.len() == 1 {
+                command
+                    .arg("--robot")
+                    .arg(first.to_string())
+                    .arg("--seed")
+                    .arg(agent_seed(opts.config.sim.seed, first).to_string());
+            } else {
+                // The agent derives each robot's seed and replaces `{robot}` itself.
+                let list: Vec<String> = group.iter().map(usize::to_string).collect();
+                command
+                    .arg("--robots")
+                    .arg(list.join(","))
+                    .arg("--run-seed")
+                    .arg(opts.config.sim.seed.to_string());
+            }
+            let robot_dir = if group.len() == 1 {
+                format!("robot_{first}")
+            } else {
+                "robot_{robot}".to_string()
+            };
+            let child = command
                 .args(connect.to_cli_args())
                 .arg("--agent-record")
-                .arg(dir.join(format!("robot_{robot}")).join("agent.json"))
+                .arg(dir.join(robot_dir).join("agent.json"))
                 .args(opts.agent_args.iter().map(|a| {
-                    a.replace("{robot}", &robot.to_string())
-                        .replace("{run}", &dir.display().to_string())
+                    let a = a.replace("{run}", &dir.display().to_string());
+                    if group.len() == 1 {
+                        a.replace("{robot}", &first.to_string())
+                    } else {
+                        a
+                    }
                 }))
                 .stdin(Stdio::null())
                 .stdout(log.try_clone()?)
                 .stderr(log)
                 .spawn()
-                .with_context(|| format!("cannot start the agent of robot {robot}"))?;
-            children.push((robot, child));
+                .with_context(|| format!("cannot start the agent of {label}"))?;
+            children.push((label, child));
         }
         Ok(Agents { children })
     }
 
     /// The first agent that exited with a failure, if any.
     fn failed(&mut self) -> Option<String> {
-        for (robot, child) in &mut self.children {
+        for (label, child) in &mut self.children {
             if let Ok(Some(status)) = child.try_wait() {
                 if !status.success() {
-                    return Some(format!("the agent of robot {robot} exited with {status}"));
+                    return Some(format!("the agent of {label} exited with {status}"));
                 }
             }
         }
@@ -340,7 +389,7 @@ impl Agents {
     /// kills, by PID, any that did not within `grace`.
     fn reap(mut self, grace: Duration) {
         let deadline = Instant::now() + grace;
-        for (robot, child) in &mut self.children {
+        for (label, child) in &mut self.children {
             loop {
                 match child.try_wait() {
                     Ok(Some(_)) => break,
@@ -348,7 +397,7 @@ impl Agents {
                         std::thread::sleep(Duration::from_millis(20))
                     }
                     _ => {
-                        tracing::warn!("agent of robot {robot} did not exit; killing it");
+                        tracing::warn!("agent of {label} did not exit; killing it");
                         let _ = child.kill();
                         let _ = child.wait();
                         break;
@@ -359,11 +408,7 @@ impl Agents {
     }
 }
 
-/// The seed of robot `robot`'s agent (its `--seed`), derived from the run's seed:
-/// `derive_seed(seed, SeedPurpose::Agent, robot)` (see `arena_core::seed`).
-pub fn agent_seed(seed: u64, robot: usize) -> u64 {
-    derive_seed(seed, SeedPurpose::Agent, robot as u64)
-}
+pub use arena_core::agent_seed;
 
 /// How long `run` waits for the server to stop once asked to before it gives up on it.
 const STOP_GRACE: Duration = Duration::from_secs(30);

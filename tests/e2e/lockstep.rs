@@ -181,3 +181,61 @@ fn print_config_shows_every_section_and_overrides() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("no_such_key"));
 }
+
+/// `arena run --agents-per-process 2` (two `arena-agent --robots` processes, each robot on a
+/// thread of its own) gives the records of one process per robot, byte for byte: DQN agents
+/// that learn, so every decision of every robot is in them. A Python agent cannot join such a
+/// process: refused before the run.
+#[test]
+fn robots_sharing_an_agent_process_decide_as_in_processes_of_their_own() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |name: &str, per_process: &str| {
+        let out = tmp.path().join(name);
+        Launch::run()
+            .robots(4)
+            .ticks(400)
+            .seed(9)
+            .policy("dqn")
+            // Training from tick 50: 350 train steps per robot are in the records.
+            .arg("--agent-arg=--warmup-steps=50")
+            .args(["--agents-per-process", per_process])
+            .quiet()
+            .out(&out)
+            .start(&out.with_extension("log"))
+            .unwrap()
+            .expect_success(Duration::from_secs(240));
+        out
+    };
+    let (separate, shared) = (run("separate", "1"), run("shared", "2"));
+    for log in ["agents_0-1.log", "agents_2-3.log"] {
+        assert!(shared.join(log).is_file(), "{log} missing");
+    }
+    assert!(!shared.join("agent_0.log").exists());
+    let mut files = vec!["ticks.csv".to_string(), "telemetry.csv".into(), "run.mcap".into()];
+    files.extend((0..4).map(|k| format!("robot_{k}/history.csv")));
+    for file in &files {
+        let (a, b) = (
+            std::fs::read(separate.join(file)).unwrap(),
+            std::fs::read(shared.join(file)).unwrap(),
+        );
+        assert!(a == b, "{file} differs between separate and shared agent processes");
+    }
+    for k in 0..4 {
+        let record: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(shared.join(format!("robot_{k}/agent.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(record["robot"], k, "robot_{k}/agent.json");
+    }
+    let refused = Launch::run()
+        .robots(2)
+        .ticks(10)
+        .args(["--agents", "mixed", "--agents-per-process", "2"])
+        .quiet()
+        .out(&tmp.path().join("mixed"))
+        .output(Duration::from_secs(60))
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success());
+    assert!(stderr.contains("--agents-per-process needs Rust agents"), "{stderr}");
+}

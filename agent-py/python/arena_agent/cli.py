@@ -111,8 +111,15 @@ def options(a: argparse.Namespace) -> dict[str, object]:
     for action in run_parser("x")._actions:
         if action.option_strings and action.dest != "help":
             value = getattr(a, action.dest)
+            if value is None and action.dest in MULTI_ROBOT_OPTIONS:
+                continue  # as the Rust record: absent unless given
             out[action.dest] = str(value) if isinstance(value, Path) else value
     return out
+
+
+MULTI_ROBOT_OPTIONS = ("robots", "run_seed")
+"""The Rust agent's options for several robots in one process: not the Python agent's, and left
+out of ``agent.json`` when not given (as the Rust agent leaves them out)."""
 
 
 def record_agent(a: argparse.Namespace, policy: Policy) -> None:
@@ -206,6 +213,9 @@ def make_policy(a: argparse.Namespace) -> Policy:
 
 
 def check_run_args(a: argparse.Namespace) -> None:
+    if a.robots is not None or a.run_seed is not None:
+        raise SystemExit("error: --robots/--run-seed: the Python agent drives one robot per "
+                         "process (--robot K); several robots per process is the Rust agent's")
     if a.robot is None:
         raise SystemExit("error: --robot K is required (or use the train-lstm subcommand)")
     if not (math.isfinite(a.wait_server_secs) and a.wait_server_secs > 0):

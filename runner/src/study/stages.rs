@@ -220,6 +220,7 @@ impl Study {
                     secure: self.secure,
                     ros2: None,
                     foxglove: None,
+                    agents_per_process: 1,
                 },
                 cancel.clone(),
             )
