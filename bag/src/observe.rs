@@ -23,6 +23,41 @@ fn pose(p: &Pose2) -> Pose {
     }
 }
 
+/// [`observation`] written over `obs`, reusing its buffers: no allocation once `obs` holds an
+/// observation of the same robot of the same world (of any tick), which only the tick's
+/// fields then change in; a default (empty) `obs` is built whole.
+pub fn observation_into(
+    obs: &mut Observation,
+    world: &World,
+    robot: usize,
+    episode: u32,
+    truncated: bool,
+) {
+    if obs.header.frame_id.is_empty() {
+        *obs = observation(world, robot, episode, truncated);
+        return;
+    }
+    let tick = world.tick();
+    let stamp = tick_stamp(tick, world.config().period_secs);
+    obs.header.stamp = stamp;
+    obs.scan.header.stamp = stamp;
+    obs.odom.header.stamp = stamp;
+    obs.poses.header.stamp = stamp;
+    obs.tick = tick;
+    obs.episode = episode;
+    obs.truncated = truncated;
+    obs.scan.ranges.clear();
+    obs.scan.ranges.extend_from_slice(world.scan(robot));
+    let odom = world.odometry(robot);
+    obs.odom.pose.pose = pose(&odom.pose);
+    obs.odom.twist.twist.linear.x = odom.twist.linear_mps;
+    obs.odom.twist.twist.angular.z = odom.twist.angular_radps;
+    obs.poses.poses.clear();
+    obs.poses
+        .poses
+        .extend(world.shuffled_poses().iter().map(pose));
+}
+
 /// Robot `robot`'s observation of the world's current tick, which belongs to episode `episode`
 /// and is that episode's final, `truncated` one if so (docs/design.md §4.9).
 pub fn observation(world: &World, robot: usize, episode: u32, truncated: bool) -> Observation {
@@ -80,5 +115,33 @@ pub fn observation(world: &World, robot: usize, episode: u32, truncated: bool) -
             header: header("arena"),
             poses: world.shuffled_poses().iter().map(pose).collect(),
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use arena_sim::{Command, SimConfig};
+
+    #[test]
+    fn an_observation_written_over_the_last_is_the_one_built_anew() {
+        let mut world = World::new(SimConfig::default()).unwrap();
+        let mut reused = vec![Observation::default(); 2];
+        for tick in 0..20u64 {
+            for (robot, obs) in reused.iter_mut().enumerate() {
+                let (episode, truncated) = ((tick / 7) as u32, tick % 7 == 6);
+                observation_into(obs, &world, robot, episode, truncated);
+                assert_eq!(
+                    *obs,
+                    observation(&world, robot, episode, truncated),
+                    "tick {tick}, robot {robot}"
+                );
+            }
+            let command = Command {
+                linear_mps: 0.2,
+                angular_radps: 0.3 * (tick % 3) as f64 - 0.3,
+            };
+            world.step(&[command, command]).unwrap();
+        }
     }
 }

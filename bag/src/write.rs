@@ -10,11 +10,15 @@
 //! expects.
 //!
 //! Chunks are zstd-compressed, by a writer thread that owns the file (the tick thread only
-//! encodes: compression on it cost about 40 % of lockstep ticks/s). [`McapRecorder::flush`]
-//! waits for it, ends the open chunk and flushes the file:
-//! the server calls it at every records flush, before `ticks.csv` is appended, so a killed
-//! server leaves an MCAP file that a streaming reader recovers at least up to the ticks
-//! `ticks.csv` holds. [`McapRecorder::finish`] writes the summary and footer.
+//! encodes, into buffers the writer gives back: compression on it cost about 40 % of lockstep
+//! ticks/s). The queue to the writer is bounded: when the writer lags
+//! `BACKLOG_HANDOFFS` handoffs behind, the tick thread waits for it (nothing is dropped).
+//! [`McapRecorder::flush`] waits for the writer to end the open chunk and flush the file
+//! ([`McapRecorder::request_flush`] asks for it without waiting, and gives the wait,
+//! [`McapFlush`]): the server asks at every records flush and its records' writer appends
+//! `ticks.csv` only once it is done, so a killed server leaves an MCAP file that a streaming
+//! reader recovers at least up to the ticks `ticks.csv` holds. [`McapRecorder::finish`] writes
+//! the summary and footer.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -77,7 +81,9 @@ const TICKS_PER_HANDOFF: usize = 32;
 /// Handoffs the writer thread may lag behind before `record_tick` waits for it.
 const BACKLOG_HANDOFFS: usize = 64;
 
-/// One tick's messages, encoded, on their way to the writer thread.
+/// One tick's messages, encoded, on their way to the writer thread (and back, emptied, for
+/// reuse).
+#[derive(Default)]
 struct Batch {
     sequence: u32,
     time_ns: u64,
@@ -99,8 +105,15 @@ enum Job {
 pub struct McapRecorder {
     jobs: Option<mpsc::SyncSender<Job>>,
     thread: Option<JoinHandle<Result<()>>>,
+    /// Handoffs the writer thread wrote, given back for reuse.
+    written: mpsc::Receiver<Vec<Batch>>,
+    /// Emptied batches and handoff vectors, ready for the next ticks.
+    free_batches: Vec<Batch>,
+    free_handoffs: Vec<Vec<Batch>>,
     /// Ticks encoded but not yet handed to the writer thread.
     pending: Vec<Batch>,
+    /// The last `/tf` message, written over at each tick.
+    tf_message: TFMessage,
     robots: Vec<RobotChannels>,
     tf: u16,
     /// `/tf_static`, written once, with the first tick; `None` once written.
@@ -179,14 +192,19 @@ impl McapRecorder {
         let tf_static = channel("/tf_static", TFMessage::TYPE_NAME)?;
         let clock = channel("/clock", Clock::TYPE_NAME)?;
         let (jobs, queue) = mpsc::sync_channel(BACKLOG_HANDOFFS);
+        let (give_back, written) = mpsc::sync_channel(BACKLOG_HANDOFFS + 2);
         let thread = std::thread::Builder::new()
             .name("run.mcap".into())
-            .spawn(move || write_jobs(writer, queue))
+            .spawn(move || write_jobs(writer, queue, give_back))
             .context("cannot start the run.mcap writer thread")?;
         Ok(McapRecorder {
             jobs: Some(jobs),
             thread: Some(thread),
+            written,
+            free_batches: Vec::with_capacity(TICKS_PER_HANDOFF * (BACKLOG_HANDOFFS + 3)),
+            free_handoffs: Vec::with_capacity(BACKLOG_HANDOFFS + 3),
             pending: Vec::with_capacity(TICKS_PER_HANDOFF),
+            tf_message: TFMessage::default(),
             robots,
             tf,
             tf_static: Some(tf_static),
@@ -199,13 +217,22 @@ impl McapRecorder {
     /// Records one tick: each robot's scan, odometry, pose list and command, then `/tf` and
     /// `/clock`, all at the tick's simulated time (encoded here, written by the writer thread).
     pub fn record_tick(&mut self, t: &TickRecord) -> Result<()> {
-        let mut batch = Batch {
-            // The tick, as the messages' sequence number (it wraps after 2³² ticks).
-            sequence: t.tick as u32,
-            time_ns: u64::try_from(t.stamp.as_nanos()).unwrap_or(0),
+        if self.free_batches.is_empty() {
+            while let Ok(mut handoff) = self.written.try_recv() {
+                self.free_batches.append(&mut handoff);
+                self.free_handoffs.push(handoff);
+            }
+        }
+        let mut batch = self.free_batches.pop().unwrap_or_else(|| Batch {
             data: Vec::with_capacity(8192),
-            parts: Vec::with_capacity(4 * self.robots.len() + 2),
-        };
+            parts: Vec::with_capacity(4 * self.robots.len() + 3),
+            ..Batch::default()
+        });
+        // The tick, as the messages' sequence number (it wraps after 2³² ticks).
+        batch.sequence = t.tick as u32;
+        batch.time_ns = u64::try_from(t.stamp.as_nanos()).unwrap_or(0);
+        batch.data.clear();
+        batch.parts.clear();
         let push = |batch: &mut Batch, channel: u16, bytes: &[u8]| {
             batch.data.extend_from_slice(bytes);
             batch.parts.push((channel, batch.data.len()));
@@ -223,7 +250,12 @@ impl McapRecorder {
                 push(&mut batch, channels.cmd_vel, bytes);
             }
         }
-        truth_tf(t.stamp, t.truth, &self.child_frames).encode_into(&mut self.buf);
+        if self.tf_message.transforms.len() == t.truth.len() {
+            update_truth_tf(&mut self.tf_message, t.stamp, t.truth);
+        } else {
+            self.tf_message = truth_tf(t.stamp, t.truth, &self.child_frames);
+        }
+        self.tf_message.encode_into(&mut self.buf);
         push(&mut batch, self.tf, &self.buf);
         if let Some(channel) = self.tf_static.take() {
             static_frames(t.stamp, t.truth.len()).encode_into(&mut self.buf);
@@ -243,20 +275,31 @@ impl McapRecorder {
         if self.pending.is_empty() {
             return Ok(());
         }
-        let ticks = std::mem::replace(&mut self.pending, Vec::with_capacity(TICKS_PER_HANDOFF));
+        let next = self
+            .free_handoffs
+            .pop()
+            .unwrap_or_else(|| Vec::with_capacity(TICKS_PER_HANDOFF));
+        let ticks = std::mem::replace(&mut self.pending, next);
         self.send(Job::Ticks(ticks))
     }
 
     /// Waits until every tick recorded so far is written, ends the open chunk and flushes the
     /// file: all of it is readable even if the process dies now.
     pub fn flush(&mut self) -> Result<()> {
-        self.hand_off()?;
-        let (reply, answer) = mpsc::sync_channel(1);
-        self.send(Job::Flush(reply))?;
-        match answer.recv() {
+        let flushed = self.request_flush()?;
+        match flushed.answer.recv() {
             Ok(result) => result.map_err(anyhow::Error::msg),
             Err(_) => Err(self.stopped()),
         }
+    }
+
+    /// Asks the writer thread for [`McapRecorder::flush`]'s work, behind every tick recorded
+    /// so far, without waiting for it: [`McapFlush::wait`] does.
+    pub fn request_flush(&mut self) -> Result<McapFlush> {
+        self.hand_off()?;
+        let (reply, answer) = mpsc::sync_channel(1);
+        self.send(Job::Flush(reply))?;
+        Ok(McapFlush { answer })
     }
 
     /// Writes what is left, the summary (schemas, channels, statistics, indexes) and the
@@ -291,6 +334,24 @@ impl McapRecorder {
     }
 }
 
+/// A flush of `run.mcap` asked for ([`McapRecorder::request_flush`]), to wait for.
+pub struct McapFlush {
+    answer: mpsc::Receiver<std::result::Result<(), String>>,
+}
+
+impl McapFlush {
+    /// Waits until the writer thread has written every tick recorded before the request and
+    /// flushed the file; its error if it could not.
+    pub fn wait(self) -> Result<()> {
+        match self.answer.recv() {
+            Ok(result) => result.map_err(anyhow::Error::msg),
+            Err(_) => Err(anyhow::anyhow!(
+                "the run.mcap writer stopped before flushing (its error ends the run)"
+            )),
+        }
+    }
+}
+
 /// `robot_<k>/base_link` for each of `robot_count` robots: the child frames of [`truth_tf`].
 pub fn child_frames(robot_count: usize) -> Vec<String> {
     (0..robot_count)
@@ -301,23 +362,28 @@ pub fn child_frames(robot_count: usize) -> Vec<String> {
 /// The ground truth at `stamp` as `/tf`: one transform per robot, [`ARENA_FRAME`] →
 /// `child_frames[k]` (see [`child_frames`]), at the robot's pose.
 pub fn truth_tf(stamp: Time, truth: &[RobotTruth], child_frames: &[String]) -> TFMessage {
-    TFMessage {
-        transforms: truth
+    let mut tf = TFMessage {
+        transforms: child_frames[..truth.len().min(child_frames.len())]
             .iter()
-            .zip(child_frames)
-            .map(|(truth, child)| TransformStamped {
+            .map(|child| TransformStamped {
                 header: Header::new(stamp, ARENA_FRAME),
                 child_frame_id: child.clone(),
-                transform: Transform {
-                    translation: Vector3 {
-                        x: truth.pose.x_m,
-                        y: truth.pose.y_m,
-                        z: 0.0,
-                    },
-                    rotation: Quaternion::from_yaw(truth.pose.heading_rad),
-                },
+                transform: Transform::default(),
             })
             .collect(),
+    };
+    update_truth_tf(&mut tf, stamp, truth);
+    tf
+}
+
+/// Writes the ground truth at `stamp` over `tf`, a [`truth_tf`] message of as many robots
+/// (its frames kept): what [`truth_tf`] would build, without allocating.
+pub fn update_truth_tf(tf: &mut TFMessage, stamp: Time, truth: &[RobotTruth]) {
+    for (transform, truth) in tf.transforms.iter_mut().zip(truth) {
+        transform.header.stamp = stamp;
+        transform.transform.translation.x = truth.pose.x_m;
+        transform.transform.translation.y = truth.pose.y_m;
+        transform.transform.rotation = Quaternion::from_yaw(truth.pose.heading_rad);
     }
 }
 
@@ -352,7 +418,11 @@ pub fn static_frames(stamp: Time, robot_count: usize) -> TFMessage {
 
 /// The writer thread: writes every job until the recorder is dropped or finished, then
 /// finishes the file. Returns at the first error (the recorder then reports it).
-fn write_jobs(mut writer: mcap::Writer<BufWriter<File>>, jobs: mpsc::Receiver<Job>) -> Result<()> {
+fn write_jobs(
+    mut writer: mcap::Writer<BufWriter<File>>,
+    jobs: mpsc::Receiver<Job>,
+    give_back: mpsc::SyncSender<Vec<Batch>>,
+) -> Result<()> {
     for job in jobs {
         match job {
             Job::Ticks(ticks) => {
@@ -371,6 +441,9 @@ fn write_jobs(mut writer: mcap::Writer<BufWriter<File>>, jobs: mpsc::Receiver<Jo
                         start = end;
                     }
                 }
+                // Back to the recorder for reuse; if its return queue is full, it has
+                // batches enough and these are freed.
+                let _ = give_back.try_send(ticks);
             }
             Job::Flush(reply) => {
                 let result = writer

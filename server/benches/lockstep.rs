@@ -3,7 +3,9 @@
 //!
 //! Every process role is a thread with its own Zenoh session over TCP loopback, so both loops
 //! pay the same transport costs. Rounds alternate (bare, full, bare, full, …) and medians are
-//! printed with their ratio.
+//! printed with their ratio, and with where the full arena's ticks went: the server's
+//! per-tick breakdown (`Listening::profile_ticks`), each phase's median over the round's ticks,
+//! then the median over the rounds of each phase's median.
 //!
 //! `cargo bench -p arena-server --bench lockstep [-- TICKS ROUNDS]`
 
@@ -17,7 +19,7 @@ use arena_bag::observe;
 use arena_protocol::cdr::CdrMessage;
 use arena_protocol::keys;
 use arena_server::config::ServerConfig;
-use arena_server::net::{self, ServeOptions};
+use arena_server::net::{self, ServeOptions, TickBreakdown};
 use arena_sim::World;
 use arena_transport::LOOPBACK_ANY_PORT;
 use arena_transport::{bound_endpoint, declare_publisher, ConnectArgs, Role};
@@ -25,13 +27,14 @@ use zenoh::Wait;
 
 const ROBOTS: usize = 2;
 
-/// One full lockstep run of `ticks`; returns ticks per second as measured by the server.
-fn full_run(ticks: u64) -> f64 {
+/// One full lockstep run of `ticks`; returns ticks per second as measured by the server, and
+/// where the ticks' time went.
+fn full_run(ticks: u64) -> (f64, TickBreakdown) {
     let mut config = ServerConfig::default();
     config.run.ticks = ticks;
     config.sim.robot_count = ROBOTS;
     let dir = tempfile::tempdir().unwrap();
-    let listening = net::listen(ServeOptions {
+    let mut listening = net::listen(ServeOptions {
         config,
         connect: ConnectArgs::loopback(Role::Server, LOOPBACK_ANY_PORT),
         out_dir: dir.path().join("run"),
@@ -41,6 +44,7 @@ fn full_run(ticks: u64) -> f64 {
         foxglove: None,
     })
     .unwrap();
+    listening.profile_ticks();
     let endpoint = listening.endpoint(LOOPBACK_ANY_PORT).unwrap();
     let agents: Vec<_> = (0..ROBOTS)
         .map(|robot| {
@@ -59,7 +63,10 @@ fn full_run(ticks: u64) -> f64 {
         a.join().unwrap();
     }
     // Attaching takes a few hundred milliseconds: time the loop from the first completed tick.
-    outcome.summary.steady_ticks_per_sec
+    (
+        outcome.summary.steady_ticks_per_sec,
+        outcome.breakdown.expect("profiled"),
+    )
 }
 
 /// The same exchange with nothing but Zenoh: publish one observation-sized message per robot,
@@ -159,23 +166,49 @@ fn main() {
     println!("lockstep bench: {ROBOTS} robots, {ticks} ticks per round, {rounds} rounds");
     println!("message sizes: observation {obs_len} B, command {cmd_len} B");
     let (mut bare, mut full, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    let mut breakdowns = Vec::new();
     for round in 0..rounds {
         let b = bare_run(ticks, obs_len, cmd_len);
-        let f = full_run(ticks);
+        let (f, breakdown) = full_run(ticks);
         println!(
             "round {round}: bare zenoh loop {b:8.0} ticks/s   full arena {f:8.0} ticks/s   \
              full/bare {:.2}",
             f / b
         );
+        println!("  full arena per tick (µs): {breakdown}");
         bare.push(b);
         full.push(f);
         ratios.push(f / b);
+        breakdowns.push(breakdown);
     }
     let (b, f) = (median(&mut bare), median(&mut full));
     println!(
-        "median: bare {b:.0} ticks/s, full {f:.0} ticks/s, full/bare = {:.2}; \
-         median of the rounds' full/bare = {:.2}",
+        "median: bare {b:.0} ticks/s ({:.1} µs/tick), full {f:.0} ticks/s ({:.1} µs/tick), \
+         full/bare = {:.2}; median of the rounds' full/bare = {:.2}",
+        1e6 / b,
+        1e6 / f,
         f / b,
         median(&mut ratios)
+    );
+    println!(
+        "full arena per tick, median over the rounds of each phase's median (and of its mean), µs:"
+    );
+    let of = |pick: &dyn Fn(&TickBreakdown) -> f64| {
+        median(&mut breakdowns.iter().map(pick).collect::<Vec<_>>())
+    };
+    for (i, (name, _)) in breakdowns[0].phases_us.iter().enumerate() {
+        println!(
+            "  {name:>14} {:7.1} ({:7.1})",
+            of(&|t| t.phases_us[i].1),
+            of(&|t| t.means_us[i])
+        );
+    }
+    println!(
+        "  {:>14} {:7.1}\n  {:>14} {:7.1}   (bare loop: {:.1} µs/tick)",
+        "work",
+        of(&|t| t.work_us),
+        "tick",
+        of(&|t| t.total_us),
+        1e6 / b
     );
 }

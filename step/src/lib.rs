@@ -72,6 +72,18 @@ pub fn observation(world: &World, episodes: &Episodes, robot: usize) -> Observat
     )
 }
 
+/// [`observation`] written over `obs`, reusing its buffers
+/// ([`arena_bag::observe::observation_into`]): the server's per-tick path.
+pub fn observation_into(obs: &mut Observation, world: &World, episodes: &Episodes, robot: usize) {
+    arena_bag::observe::observation_into(
+        obs,
+        world,
+        robot,
+        episodes.episode,
+        episodes.truncates_at(world.tick()),
+    )
+}
+
 /// Whether a command is within the robot's limits (`max_linear_mps`, `max_angular_radps`); a
 /// NaN is not. The server refuses a command off its limits; so does the batch.
 pub fn within_limits(command: &Command, sim: &SimConfig) -> bool {

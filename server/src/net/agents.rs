@@ -21,7 +21,10 @@ impl Server {
                 } else {
                     self.commands[robot] = Some(command);
                     if self.mcap.is_some() {
-                        self.command_bytes[robot] = Some(payload.to_vec());
+                        let mut bytes = self.spare_command_bytes.pop().unwrap_or_default();
+                        bytes.clear();
+                        bytes.extend_from_slice(payload);
+                        self.command_bytes[robot] = Some(bytes);
                     }
                 }
             }

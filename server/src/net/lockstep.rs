@@ -6,7 +6,6 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
-use arena_sim::Command;
 
 use super::serve::Server;
 
@@ -17,6 +16,9 @@ impl Server {
     /// the run.
     pub(super) fn run_lockstep(&mut self) -> Result<()> {
         self.publish_observations();
+        // For the profile: when the last tick's work ended (the first tick's wait, for the
+        // agents to attach, is not a tick's).
+        let mut work_ended: Option<std::time::Instant> = None;
         while !self.done() {
             let mut wait_started = self.clock.now();
             while self.commands.iter().any(Option::is_none) || self.paused {
@@ -47,12 +49,17 @@ impl Server {
                     ));
                 }
             }
-            let commands: Vec<Command> = self
-                .commands
-                .iter()
-                .map(|c| c.unwrap_or_default())
-                .collect();
-            self.advance(&commands)?;
+            if let Some(ended) = work_ended {
+                self.profile.push(ended.elapsed().as_nanos() as u64);
+            }
+            self.profile.begin_tick();
+            let mut commands = std::mem::take(&mut self.tick_commands);
+            commands.clear();
+            commands.extend(self.commands.iter().map(|c| c.unwrap_or_default()));
+            let advanced = self.advance(&commands);
+            self.tick_commands = commands;
+            advanced?;
+            work_ended = self.profile.end_tick();
         }
         Ok(())
     }

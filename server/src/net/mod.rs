@@ -19,6 +19,7 @@
 //! | `lockstep`, `realtime` | the two tick loops |
 //! | `outbox` | the Zenoh link's publishing: directly in lockstep, through a conflating outbox and its thread in real time |
 //! | [`clock`] | when real-time ticks are due, late ticks; the time source every wait of the loop reads |
+//! | `profile` | (the lockstep bench) where each tick's time goes, phase by phase: [`TickBreakdown`] |
 //! | `tick` | one tick's work: step, publish the next observations and the truth, record |
 //! | `agents` | commands, telemetry and liveliness tokens from agents |
 //! | `command` | [`check_command`]: validation of a command's bytes |
@@ -37,6 +38,7 @@ mod lockstep;
 #[cfg(test)]
 mod memory;
 mod outbox;
+mod profile;
 mod realtime;
 mod ros2;
 mod serve;
@@ -46,4 +48,5 @@ mod zenoh_link;
 
 pub use arena_ros2::Ros2Config;
 pub use command::{check_command, check_ros2_command, Reject};
+pub use profile::TickBreakdown;
 pub use serve::{listen, serve, Listening, Outcome, ServeOptions};

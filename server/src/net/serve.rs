@@ -19,6 +19,7 @@ use arena_transport::ConnectArgs;
 
 use super::clock::{SystemClock, TickClock, TimeSource};
 use super::link::{Event, Link};
+use super::profile::{Profile, TickBreakdown};
 use super::ros2::Ros2Mirror;
 use super::truth::Watch;
 use super::zenoh_link::ZenohLink;
@@ -53,6 +54,8 @@ pub struct Outcome {
     pub summary: RunSummary,
     /// The run directory.
     pub dir: PathBuf,
+    /// Where the lockstep ticks' time went ([`Listening::profile_ticks`]; `None` without).
+    pub breakdown: Option<TickBreakdown>,
 }
 
 /// Where the loop reads the time: [`SystemClock`], or a manual clock in tests.
@@ -76,14 +79,30 @@ pub(super) struct Server {
     pub(super) attached: Vec<bool>,
     /// Encoded observations of the current tick, kept for re-sending to a (re)joining agent.
     pub(super) obs_bytes: Vec<Vec<u8>>,
-    /// The current tick's observations, kept for `run.mcap` (empty without it).
+    /// The current tick's observations, indexed by robot (for `run.mcap` and the ROS 2
+    /// mirror), written over the buffers of two ticks before ([`Server::advance`]).
     pub(super) observations: Vec<Observation>,
+    /// The observations of the tick being recorded (the previous one, once the current one is
+    /// published).
+    pub(super) recorded_observations: Vec<Observation>,
     pub(super) commands: Vec<Option<Command>>,
+    /// The lockstep tick's commands, one per robot (a buffer reused every tick).
+    pub(super) tick_commands: Vec<Command>,
     /// The bytes of each robot's valid command for the current tick, as received, kept for
     /// `run.mcap` (always `None` without it).
     pub(super) command_bytes: Vec<Option<Vec<u8>>>,
+    /// The command bytes of the tick being recorded.
+    pub(super) recorded_commands: Vec<Option<Vec<u8>>>,
+    /// Buffers of recorded commands, for the next ones received.
+    pub(super) spare_command_bytes: Vec<Vec<u8>>,
     /// Telemetry of the current tick per robot, with its self-identification score.
     pub(super) telemetry: Vec<Option<(Telemetry, Option<bool>)>>,
+    /// The telemetry of the tick being recorded.
+    pub(super) recorded_telemetry: Vec<Option<(Telemetry, Option<bool>)>>,
+    /// Each robot's ground truth at the tick being recorded (before its step).
+    pub(super) before: Vec<arena_sim::RobotTruth>,
+    /// The server's reward of each robot's command at the tick being recorded.
+    pub(super) truth_rewards: Vec<f64>,
     /// What watchers are sent, and when.
     pub(super) watch: Watch,
     /// The current episode, the time limit and any reset asked for.
@@ -97,6 +116,8 @@ pub(super) struct Server {
     pub(super) ticks_per_sec: f64,
     pub(super) opts_progress: Arc<AtomicU64>,
     pub(super) cancel: Arc<AtomicBool>,
+    /// Where each lockstep tick's time goes (off unless [`Listening::profile_ticks`]).
+    pub(super) profile: Profile,
 }
 
 /// Runs one experiment: creates the records, serves ticks until the configured count, a stop
@@ -149,6 +170,12 @@ impl Listening {
     /// else the one Zenoh bound (`tcp/127.0.0.1:0` → `tcp/127.0.0.1:41234`).
     pub fn endpoint(&self, requested: &str) -> Result<String> {
         arena_transport::bound_endpoint(&self.session, requested)
+    }
+
+    /// Times each phase of every lockstep tick (the lockstep bench's breakdown, in
+    /// [`Outcome::breakdown`]): a clock read per phase and tick, nothing else changes.
+    pub fn profile_ticks(&mut self) {
+        self.server.profile.enable(self.server.config.run.ticks);
     }
 
     /// Serves the run to its end (see [`serve`]).
@@ -224,10 +251,17 @@ impl Server {
             clock,
             attached: vec![false; robot_count],
             obs_bytes: vec![Vec::new(); robot_count],
-            observations: Vec::with_capacity(robot_count),
+            observations: vec![Observation::default(); robot_count],
+            recorded_observations: vec![Observation::default(); robot_count],
             commands: vec![None; robot_count],
+            tick_commands: Vec::with_capacity(robot_count),
             command_bytes: vec![None; robot_count],
+            recorded_commands: vec![None; robot_count],
+            spare_command_bytes: Vec::with_capacity(2 * robot_count),
             telemetry: vec![None; robot_count],
+            recorded_telemetry: vec![None; robot_count],
+            before: Vec::with_capacity(robot_count),
+            truth_rewards: Vec::with_capacity(robot_count),
             watch: Watch::new(robot_count, truth_rate_hz),
             episodes,
             paused: false,
@@ -238,6 +272,7 @@ impl Server {
             ticks_per_sec: 0.0,
             opts_progress: opts.progress,
             cancel: opts.cancel,
+            profile: Profile::default(),
         })
     }
 
@@ -275,9 +310,14 @@ impl Server {
         });
         let summary = self.records.summary.clone();
         let dir = self.records.dir().to_path_buf();
+        let breakdown = self.profile.breakdown();
         let Server { link, .. } = self;
         link.close();
-        result.map(|()| Outcome { summary, dir })
+        result.map(|()| Outcome {
+            summary,
+            dir,
+            breakdown,
+        })
     }
 
     /// Seconds since the server was built, on its clock.

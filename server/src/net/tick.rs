@@ -5,27 +5,30 @@ use std::sync::atomic::Ordering;
 
 use anyhow::Result;
 use arena_protocol::cdr::CdrMessage;
-use arena_sim::{Command, RobotTruth};
+use arena_sim::Command;
 
 use super::link::Topic;
+use super::profile::Phase;
 use super::serve::Server;
 use arena_bag::observe;
 use arena_bag::write::TickRecord;
 
 impl Server {
     /// Encodes and publishes the current tick's observation of every robot, keeping the bytes
-    /// for re-sending to an agent that (re)joins (and the observations, for `run.mcap`).
+    /// for re-sending to an agent that (re)joins and the observations (for `run.mcap` and the
+    /// ROS 2 mirror): both written over the last tick's buffers.
     pub(super) fn publish_observations(&mut self) {
-        self.observations.clear();
+        let mut lap = self.profile.start();
         for robot in 0..self.robot_count() {
+            let observation = &mut self.observations[robot];
+            arena_step::observation_into(observation, &self.world, &self.episodes, robot);
+            self.profile.lap(Phase::Observation, &mut lap);
             let buf = &mut self.obs_bytes[robot];
             buf.clear();
-            let observation = arena_step::observation(&self.world, &self.episodes, robot);
             observation.encode_into(buf);
+            self.profile.lap(Phase::Encoding, &mut lap);
             self.link.put(Topic::Obs(robot), buf.clone());
-            if self.mcap.is_some() || self.ros2.is_some() {
-                self.observations.push(observation);
-            }
+            self.profile.lap(Phase::Publishing, &mut lap);
         }
         if self.ros2.is_some() {
             self.publish_ros2();
@@ -35,8 +38,10 @@ impl Server {
     /// Steps the world with `commands` — or, at an episode's last tick, respawns it for the
     /// next episode without applying them (docs/design.md §4.9) — publishes the next tick's
     /// observations, then records the tick: recording and ground truth happen while the agents
-    /// compute their next answer, off the lockstep critical path.
+    /// compute their next answer, off the lockstep critical path. In the steady state it
+    /// allocates nothing itself: every per-tick buffer is the server's, reused.
     pub(super) fn advance(&mut self, commands: &[Command]) -> Result<()> {
+        let mut lap = self.profile.start();
         let tick = self.world.tick();
         let stamp = observe::tick_stamp(tick, self.config.sim.period_secs);
         let watched = self.config.run.publish_truth
@@ -49,11 +54,14 @@ impl Server {
             for (robot, bytes) in self.obs_bytes.iter().enumerate() {
                 self.link.put(Topic::TruthObs(robot), bytes.clone());
             }
+            self.profile.lap(Phase::Truth, &mut lap);
         }
-        let before: Vec<RobotTruth> = (0..self.robot_count())
-            .map(|r| *self.world.truth(r))
-            .collect();
+        self.before.clear();
+        self.before
+            .extend((0..self.attached.len()).map(|r| *self.world.truth(r)));
+        self.profile.lap(Phase::Other, &mut lap);
         let advanced = arena_step::advance_world(&mut self.world, &mut self.episodes, commands)?;
+        self.profile.lap(Phase::Physics, &mut lap);
         if let Some(ended) = &advanced.ended {
             tracing::info!(
                 "episode {} ended at tick {tick} ({}); episode {} from seed {}",
@@ -66,20 +74,37 @@ impl Server {
         }
         let events = advanced.events;
         self.commands.iter_mut().for_each(|c| *c = None);
-        let command_bytes: Vec<Option<Vec<u8>>> =
-            self.command_bytes.iter_mut().map(Option::take).collect();
-        let observations = std::mem::take(&mut self.observations);
+        // This tick's commands, telemetry and observations move to the recording side; the
+        // buffers they leave are the next tick's.
+        for (recorded, received) in self
+            .recorded_commands
+            .iter_mut()
+            .zip(&mut self.command_bytes)
+        {
+            if let Some(spare) = recorded.take() {
+                self.spare_command_bytes.push(spare);
+            }
+            *recorded = received.take();
+        }
+        std::mem::swap(&mut self.telemetry, &mut self.recorded_telemetry);
+        self.telemetry.iter_mut().for_each(|t| *t = None);
+        std::mem::swap(&mut self.observations, &mut self.recorded_observations);
+        self.profile.lap(Phase::Other, &mut lap);
         if !self.done() {
             self.publish_observations();
         }
-        let telemetry: Vec<_> = self.telemetry.iter_mut().map(Option::take).collect();
+        let mut lap = self.profile.start();
+        let telemetry = &self.recorded_telemetry;
         if self.config.run.publish_truth {
-            self.watch.count(tick, &events, &telemetry);
+            self.watch.count(tick, &events, telemetry);
         }
         if watched {
-            let truth = self.watch.message(&self.config.sim, tick, &before, &events);
+            let truth = self
+                .watch
+                .message(&self.config.sim, tick, &self.before, &events);
             self.link.put(Topic::Truth, truth.encode());
         }
+        self.profile.lap(Phase::Truth, &mut lap);
         // The same reward function the agents use, on the noiseless ground truth; none at an
         // episode's last tick, whose command was not applied.
         let reward = arena_core::RewardConfig {
@@ -87,40 +112,45 @@ impl Server {
             near_threshold_m: self.config.run.reward_near_m,
             ..arena_core::RewardConfig::default()
         };
-        let truth_rewards: Option<Vec<f64>> = advanced.ended.is_none().then(|| {
-            (0..self.robot_count())
-                .map(|r| reward.reward(self.world.truth(r).frontal_min_m))
-                .collect()
-        });
-        self.records.record_tick(
-            tick,
-            &before,
-            commands,
-            &events,
-            truth_rewards.as_deref(),
-            &telemetry,
-        )?;
+        self.truth_rewards.clear();
+        self.truth_rewards.extend(
+            (0..self.attached.len()).map(|r| reward.reward(self.world.truth(r).frontal_min_m)),
+        );
+        let truth_rewards = advanced.ended.is_none().then_some(&self.truth_rewards[..]);
+        self.records
+            .record_tick(tick, &self.before, commands, &events, telemetry)?;
+        self.profile.lap(Phase::Records, &mut lap);
+        self.records
+            .record_metrics(tick, &events, truth_rewards, telemetry)?;
+        self.profile.lap(Phase::Metrics, &mut lap);
         if let Some(mcap) = &mut self.mcap {
             mcap.record_tick(&TickRecord {
                 tick,
                 stamp,
-                observations: &observations,
-                commands: &command_bytes,
-                truth: &before,
+                observations: &self.recorded_observations,
+                commands: &self.recorded_commands,
+                truth: &self.before,
             })?;
         }
+        self.profile.lap(Phase::Mcap, &mut lap);
         let completed = tick + 1;
         if completed == 1 {
             self.records.set_startup_secs(self.elapsed_secs());
         }
         self.opts_progress.store(completed, Ordering::Relaxed);
         if completed.is_multiple_of(self.config.run.flush_every_ticks) {
-            // run.mcap first, so that it always holds at least the ticks of ticks.csv.
-            if let Some(mcap) = &mut self.mcap {
-                mcap.flush()?;
-            }
-            self.records.flush(self.elapsed_secs())?;
+            // run.mcap first, so that it always holds at least the ticks of ticks.csv: the
+            // records' writer appends ticks.csv once run.mcap's writer has flushed.
+            self.profile.lap(Phase::Other, &mut lap);
+            let mcap_flushed = match &mut self.mcap {
+                Some(mcap) => Some(mcap.request_flush()?),
+                None => None,
+            };
+            self.profile.lap(Phase::Mcap, &mut lap);
+            self.records.flush(self.elapsed_secs(), mcap_flushed)?;
+            self.profile.lap(Phase::Records, &mut lap);
         }
+        self.profile.lap(Phase::Other, &mut lap);
         Ok(())
     }
 }
