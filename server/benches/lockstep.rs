@@ -5,21 +5,21 @@
 //! pay the same transport costs. Rounds alternate (bare, full, bare, full, …) and medians are
 //! printed with their ratio, and with where the full arena's ticks went: the server's
 //! per-tick breakdown (`Listening::profile_ticks`), each phase's median over the round's ticks,
-//! then the median over the rounds of each phase's median.
+//! then the median over the rounds of each phase's median. Beside the rates' ratio (the mean
+//! ticks'), the ratio of the median ticks, bare / full: on a loaded machine the mean is the
+//! preempted ticks', the median the loop's own.
 //!
-//! `cargo bench -p arena-server --bench lockstep [-- TICKS ROUNDS]`
+//! `cargo bench --workspace --bench lockstep [-- TICKS ROUNDS]`
 
-use std::sync::atomic::{AtomicBool, AtomicU64};
+use std::sync::atomic::AtomicBool;
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
-use arena_agent_rs::link::{self, LinkOptions};
-use arena_agent_rs::policy::Straight;
 use arena_bag::observe;
 use arena_protocol::cdr::CdrMessage;
 use arena_protocol::keys;
 use arena_server::config::ServerConfig;
-use arena_server::net::{self, ServeOptions, TickBreakdown};
+use arena_server::net::TickBreakdown;
 use arena_sim::World;
 use arena_transport::LOOPBACK_ANY_PORT;
 use arena_transport::{bound_endpoint, declare_publisher, ConnectArgs, Role};
@@ -27,41 +27,19 @@ use zenoh::Wait;
 
 const ROBOTS: usize = 2;
 
+#[path = "../tests/support/straight_run.rs"]
+mod straight_run;
+
 /// One full lockstep run of `ticks`; returns ticks per second as measured by the server, and
 /// where the ticks' time went.
 fn full_run(ticks: u64) -> (f64, TickBreakdown) {
     let mut config = ServerConfig::default();
     config.run.ticks = ticks;
     config.sim.robot_count = ROBOTS;
-    let dir = tempfile::tempdir().unwrap();
-    let mut listening = net::listen(ServeOptions {
-        config,
-        connect: ConnectArgs::loopback(Role::Server, LOOPBACK_ANY_PORT),
-        out_dir: dir.path().join("run"),
-        progress: Arc::new(AtomicU64::new(0)),
-        cancel: Arc::new(AtomicBool::new(false)),
-        ros2: None,
-        foxglove: None,
-    })
-    .unwrap();
-    listening.profile_ticks();
-    let endpoint = listening.endpoint(LOOPBACK_ANY_PORT).unwrap();
-    let agents: Vec<_> = (0..ROBOTS)
-        .map(|robot| {
-            let opts = LinkOptions {
-                robot,
-                connect: ConnectArgs::loopback(Role::Agent, &endpoint),
-                wait_server: Duration::from_secs(30),
-            };
-            std::thread::spawn(move || {
-                link::run(&opts, &mut Straight { linear_mps: 0.25 }).unwrap();
-            })
-        })
-        .collect();
-    let outcome = listening.run().unwrap();
-    for a in agents {
-        a.join().unwrap();
-    }
+    let outcome = straight_run::straight_run(config, 0.25, |mut listening| {
+        listening.profile_ticks();
+        listening.run()
+    });
     // Attaching takes a few hundred milliseconds: time the loop from the first completed tick.
     (
         outcome.summary.steady_ticks_per_sec,
@@ -70,8 +48,9 @@ fn full_run(ticks: u64) -> (f64, TickBreakdown) {
 }
 
 /// The same exchange with nothing but Zenoh: publish one observation-sized message per robot,
-/// wait for one command-sized reply from each, repeat.
-fn bare_run(ticks: u64, obs_len: usize, cmd_len: usize) -> f64 {
+/// wait for one command-sized reply from each, repeat. Returns ticks per second and the median
+/// tick, µs.
+fn bare_run(ticks: u64, obs_len: usize, cmd_len: usize) -> (f64, f64) {
     let server = ConnectArgs::loopback(Role::Server, LOOPBACK_ANY_PORT)
         .open(Role::Server)
         .unwrap();
@@ -136,16 +115,19 @@ fn bare_run(ticks: u64, obs_len: usize, cmd_len: usize) -> f64 {
         }
         while rx.try_recv().is_ok() {}
     }
+    let mut tick_us = Vec::with_capacity(ticks as usize);
     let start = Instant::now();
     for _ in 0..ticks {
+        let began = Instant::now();
         assert!(tick(Duration::from_secs(5)), "bare loop stalled");
+        tick_us.push(began.elapsed().as_secs_f64() * 1e6);
     }
     let rate = ticks as f64 / start.elapsed().as_secs_f64();
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     for a in agents {
         a.join().unwrap();
     }
-    rate
+    (rate, median(&mut tick_us))
 }
 
 fn median(values: &mut [f64]) -> f64 {
@@ -166,19 +148,25 @@ fn main() {
     println!("lockstep bench: {ROBOTS} robots, {ticks} ticks per round, {rounds} rounds");
     println!("message sizes: observation {obs_len} B, command {cmd_len} B");
     let (mut bare, mut full, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut bare_ticks, mut median_ratios) = (Vec::new(), Vec::new());
     let mut breakdowns = Vec::new();
     for round in 0..rounds {
-        let b = bare_run(ticks, obs_len, cmd_len);
+        let (b, bare_tick) = bare_run(ticks, obs_len, cmd_len);
         let (f, breakdown) = full_run(ticks);
         println!(
             "round {round}: bare zenoh loop {b:8.0} ticks/s   full arena {f:8.0} ticks/s   \
-             full/bare {:.2}",
-            f / b
+             full/bare {:.2}   median ticks: bare {bare_tick:.1} µs, full {:.1} µs, \
+             bare/full {:.2}",
+            f / b,
+            breakdown.total_us,
+            bare_tick / breakdown.total_us
         );
         println!("  full arena per tick (µs): {breakdown}");
         bare.push(b);
         full.push(f);
         ratios.push(f / b);
+        bare_ticks.push(bare_tick);
+        median_ratios.push(bare_tick / breakdown.total_us);
         breakdowns.push(breakdown);
     }
     let (b, f) = (median(&mut bare), median(&mut full));
@@ -189,6 +177,13 @@ fn main() {
         1e6 / f,
         f / b,
         median(&mut ratios)
+    );
+    println!(
+        "median tick: bare {:.1} µs; median of the rounds' (median bare tick / median full \
+         tick) = {:.2} (the rates' ratio is the means', which a loaded machine's rare long \
+         waits dominate; the medians' is not)",
+        median(&mut bare_ticks),
+        median(&mut median_ratios)
     );
     println!(
         "full arena per tick, median over the rounds of each phase's median (and of its mean), µs:"
@@ -204,11 +199,10 @@ fn main() {
         );
     }
     println!(
-        "  {:>14} {:7.1}\n  {:>14} {:7.1}   (bare loop: {:.1} µs/tick)",
+        "  {:>14} {:7.1}\n  {:>14} {:7.1}",
         "work",
         of(&|t| t.work_us),
         "tick",
         of(&|t| t.total_us),
-        1e6 / b
     );
 }

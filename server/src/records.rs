@@ -122,7 +122,7 @@ impl Writer {
         let (jobs, queue) = mpsc::sync_channel(WRITER_BACKLOG);
         let (spare_tx, spare) = mpsc::sync_channel(2 * (WRITER_BACKLOG + 1));
         let thread = std::thread::Builder::new()
-            .name("arena-records".into())
+            .name("records-writer".into())
             .spawn(move || files.write(queue, spare_tx))
             .context("cannot start the records' writer thread")?;
         Ok(Writer {

@@ -13,16 +13,12 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use arena_agent_rs::link::{self, LinkOptions};
-use arena_agent_rs::policy::Straight;
 use arena_protocol::cdr::CdrMessage;
 use arena_protocol::msg::TwistStamped;
 use arena_server::config::ServerConfig;
-use arena_server::net::{self, ServeOptions};
 use arena_sim::{Command, World};
 use arena_transport::{bound_endpoint, declare_publisher, ConnectArgs, Role, LOOPBACK_ANY_PORT};
 use zenoh::Wait;
@@ -63,6 +59,11 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+mod support {
+    pub mod straight_run;
+}
+use support::straight_run;
+
 const ROBOTS: usize = 2;
 
 /// The agents' one command: lockstep is deterministic, so the world of the run is the one
@@ -78,45 +79,16 @@ fn allocations_of_run(ticks: u64) -> u64 {
     config.run.status_period_secs = 3_600.0;
     config.run.flush_every_ticks = 500;
     config.sim.robot_count = ROBOTS;
-    let dir = tempfile::tempdir().unwrap();
-    let listening = net::listen(ServeOptions {
-        config,
-        connect: ConnectArgs::loopback(Role::Server, LOOPBACK_ANY_PORT),
-        out_dir: dir.path().join("run"),
-        progress: Arc::new(AtomicU64::new(0)),
-        cancel: Arc::new(AtomicBool::new(false)),
-        ros2: None,
-        foxglove: None,
-    })
-    .unwrap();
-    let endpoint = listening.endpoint(LOOPBACK_ANY_PORT).unwrap();
-    let agents: Vec<_> = (0..ROBOTS)
-        .map(|robot| {
-            let opts = LinkOptions {
-                robot,
-                connect: ConnectArgs::loopback(Role::Agent, &endpoint),
-                wait_server: Duration::from_secs(30),
-            };
-            std::thread::spawn(move || {
-                link::run(
-                    &opts,
-                    &mut Straight {
-                        linear_mps: SPEED_MPS,
-                    },
-                )
-                .unwrap();
-            })
-        })
-        .collect();
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    COUNTED.with(|c| c.set(true));
-    let outcome = listening.run();
-    COUNTED.with(|c| c.set(false));
-    let counted = ALLOCATIONS.load(Ordering::Relaxed) - before;
-    assert_eq!(outcome.unwrap().summary.ticks_completed, ticks);
-    for agent in agents {
-        agent.join().unwrap();
-    }
+    let mut counted = 0;
+    let outcome = straight_run::straight_run(config, SPEED_MPS, |listening| {
+        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        COUNTED.with(|c| c.set(true));
+        let outcome = listening.run();
+        COUNTED.with(|c| c.set(false));
+        counted = ALLOCATIONS.load(Ordering::Relaxed) - before;
+        outcome
+    });
+    assert_eq!(outcome.summary.ticks_completed, ticks);
     counted
 }
 
