@@ -2,9 +2,11 @@
 of arenas, random discrete actions, 2 robots per arena — beside the networked ``RobotEnv`` (a
 real lockstep ``arena serve`` on loopback, a Rust ``random`` agent on robot 1) in the same run.
 
-    .venv/bin/python agent-py/bench/bench_batch.py [--arenas 1,2,4,...,256] [--repeats 3]
+    .venv/bin/python agent-py/bench/bench_batch.py [--arenas 1,2,4,...,256] [--threads 1,2]
+        [--repeats 3]
 
-Prints one line per configuration (median of the repeats) and the machine's load average, and
+Prints one line per configuration (arenas × threads; median of the repeats: robot-steps per
+wall second and per CPU-second of the process, all its threads) and the machine's load average, and
 the resident memory per arena (RSS growth when building the largest batch, divided by its
 arenas). Needs the release binaries (``cargo build --release``) for the networked row.
 """
@@ -38,9 +40,10 @@ def rss_bytes() -> int:
     raise RuntimeError("no VmRSS")
 
 
-def batch_rate(n_arenas: int, robot_steps: int, seed: int) -> tuple[float, float]:
-    """(robot-steps per wall second, per CPU second of this process) of ``n_arenas``."""
-    env = BatchRobotEnv(n_arenas, seed=seed, episode_ticks=200)
+def batch_rate(n_arenas: int, threads: int, robot_steps: int, seed: int) -> tuple[float, float]:
+    """(robot-steps per wall second, per CPU second of this process) of ``n_arenas`` stepped by
+    ``threads`` threads."""
+    env = BatchRobotEnv(n_arenas, seed=seed, episode_ticks=200, threads=threads)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     steps = max(10, robot_steps // env.num_envs)
@@ -96,12 +99,14 @@ def networked_rate(steps: int, seed: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--arenas", default="1,2,4,8,16,32,64,128,256")
+    parser.add_argument("--threads", default="1,2", help="thread counts of the batch")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--robot-steps", type=int, default=20_000,
                         help="robot-steps per measurement (per configuration and repeat)")
     parser.add_argument("--networked-steps", type=int, default=1000)
     args = parser.parse_args()
     arenas = [int(a) for a in args.arenas.split(",")]
+    thread_counts = [int(t) for t in args.threads.split(",")]
     print(f"cores {os.cpu_count()}, load average at start {os.getloadavg()}")
     before = rss_bytes()
     big = BatchRobotEnv(max(arenas), episode_ticks=200)
@@ -115,12 +120,13 @@ def main() -> None:
               f"{statistics.median(rates):,.0f} steps/s (median of {args.repeats})")
     else:
         print(f"networked RobotEnv: skipped, {TARGET / 'arena'} missing", file=sys.stderr)
-    print("arenas  robot-steps/s (median)  robot-steps per CPU-second (median)")
+    print("arenas  threads  robot-steps/s (median)  robot-steps per CPU-second (median)")
     for n in arenas:
-        rates = [batch_rate(n, args.robot_steps, r) for r in range(args.repeats)]
-        wall = statistics.median(r[0] for r in rates)
-        cpu = statistics.median(r[1] for r in rates)
-        print(f"{n:6d}  {wall:,.0f}  {cpu:,.0f}")
+        for threads in thread_counts:
+            rates = [batch_rate(n, threads, args.robot_steps, r) for r in range(args.repeats)]
+            wall = statistics.median(r[0] for r in rates)
+            cpu = statistics.median(r[1] for r in rates)
+            print(f"{n:6d}  {threads:7d}  {wall:,.0f}  {cpu:,.0f}", flush=True)
     print(f"load average at end {os.getloadavg()}")
 
 

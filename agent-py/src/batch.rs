@@ -29,7 +29,7 @@ pub struct PyBatch {
 
 impl PyBatch {
     fn rows(&self) -> usize {
-        self.inner.arenas().len() * self.inner.robots()
+        self.inner.n_arenas() * self.inner.robots()
     }
 
     fn arrays<'py>(&self, py: Python<'py>) -> PyResult<StepArrays<'py>> {
@@ -99,7 +99,7 @@ impl PyBatch {
     /// Number of arenas.
     #[getter]
     fn n_arenas(&self) -> usize {
-        self.inner.arenas().len()
+        self.inner.n_arenas()
     }
 
     /// Robots per arena.
@@ -181,7 +181,6 @@ impl PyBatch {
         let flat: Vec<f64> = self
             .inner
             .arenas()
-            .iter()
             .flat_map(|a| {
                 (0..self.inner.robots()).flat_map(move |r| {
                     let p = a.world().truth(r).pose;
@@ -198,7 +197,6 @@ impl PyBatch {
         let flat: Vec<f32> = self
             .inner
             .arenas()
-            .iter()
             .flat_map(|a| {
                 (0..self.inner.robots())
                     .flat_map(move |r| a.observation(r).scan.ranges.iter().copied())
@@ -211,7 +209,6 @@ impl PyBatch {
     fn ticks(&self) -> Vec<(u64, u32)> {
         self.inner
             .arenas()
-            .iter()
             .map(|a| (a.world().tick(), a.episode().0))
             .collect()
     }

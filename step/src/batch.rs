@@ -13,7 +13,12 @@
 //! said `truncated`) the commands are not applied, the world respawns and the step returns the
 //! first observation of the next episode with reward 0: Gymnasium's next-step autoreset.
 
-use anyhow::{bail, Context, Result};
+use std::panic::AssertUnwindSafe;
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+use anyhow::{anyhow, bail, Context, Result};
 use arena_core::{
     build_state, IdentifyConfig, Pose2, RewardConfig, SelfIdentifier, StateConfig, STATE_LEN,
 };
@@ -173,24 +178,42 @@ impl Arena {
     }
 }
 
-/// The arenas one thread steps, their commands and their rows of the outputs.
-struct Chunk<'a> {
-    arenas: &'a mut [Arena],
-    commands: &'a [Command],
-    out: Out<'a>,
+/// A share of a batch's arenas, stepped by one thread: the arenas, their commands and their
+/// rows of the outputs (robot r of the part's arena i is its row `i·R + r`). It moves to its
+/// worker and back at each step (a move of its vectors, no copy), so the worker owns what it
+/// steps and no state is shared between threads.
+#[derive(Default)]
+struct Part {
+    arenas: Vec<Arena>,
+    commands: Vec<Command>,
+    states: Vec<f32>,
+    rewards: Vec<f64>,
+    truncated: Vec<bool>,
 }
 
-impl Chunk<'_> {
-    fn step(self, config: &BatchConfig, robots: usize) -> Result<()> {
+impl Part {
+    /// A part for `arenas` arenas of `robots` robots, none built yet.
+    fn with_rows(arenas: usize, robots: usize) -> Part {
+        let rows = arenas * robots;
+        Part {
+            arenas: Vec::with_capacity(arenas),
+            commands: vec![Command::default(); rows],
+            states: vec![0.0; rows * STATE_LEN],
+            rewards: vec![0.0; rows],
+            truncated: vec![false; rows],
+        }
+    }
+
+    fn step(&mut self, config: &BatchConfig, robots: usize) -> Result<()> {
         for (i, arena) in self.arenas.iter_mut().enumerate() {
             let rows = i * robots..(i + 1) * robots;
             arena.step(
                 config,
                 &self.commands[rows.clone()],
                 Out {
-                    states: &mut self.out.states[rows.start * STATE_LEN..rows.end * STATE_LEN],
-                    rewards: &mut self.out.rewards[rows.clone()],
-                    truncated: &mut self.out.truncated[rows],
+                    states: &mut self.states[rows.start * STATE_LEN..rows.end * STATE_LEN],
+                    rewards: &mut self.rewards[rows.clone()],
+                    truncated: &mut self.truncated[rows],
                 },
             )?;
         }
@@ -198,31 +221,99 @@ impl Chunk<'_> {
     }
 }
 
+/// A persistent thread of a batch: parked in `recv` between steps, it steps each part it is
+/// sent and sends it back with the result.
+struct Worker {
+    jobs: Option<SyncSender<Part>>,
+    /// In a mutex only so that a batch is `Sync` (a receiver is not); never contended.
+    done: Mutex<Receiver<(Part, Result<()>)>>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Worker {
+    fn spawn(index: usize, config: Arc<BatchConfig>) -> Result<Worker> {
+        // Capacity 1: one part in flight, no allocation per message.
+        let (jobs, inbox) = sync_channel::<Part>(1);
+        let (outbox, done) = sync_channel(1);
+        let handle = std::thread::Builder::new()
+            .name(format!("arena-batch-{index}"))
+            .spawn(move || {
+                let robots = config.sim.robot_count;
+                while let Ok(mut part) = inbox.recv() {
+                    let result =
+                        std::panic::catch_unwind(AssertUnwindSafe(|| part.step(&config, robots)))
+                            .unwrap_or_else(|_| Err(anyhow!("an arena's thread panicked")));
+                    if outbox.send((part, result)).is_err() {
+                        break;
+                    }
+                }
+            })
+            .context("cannot start a batch thread")?;
+        Ok(Worker {
+            jobs: Some(jobs),
+            done: Mutex::new(done),
+            handle: Some(handle),
+        })
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        // Closing the channel ends the worker's loop.
+        self.jobs = None;
+        if let Some(handle) = self.handle.take() {
+            let _ = handle.join();
+        }
+    }
+}
+
 /// N arenas of R robots; robot r of arena i is row `i·R + r` of every output.
+///
+/// The arenas are split once, in order, into at most `threads` parts of `⌈N / threads⌉`
+/// arenas; the first part is stepped by the calling thread, each other by its own persistent
+/// thread, created with the batch, parked between steps and ended when the batch is dropped.
+/// Each arena is stepped alone, so the results do not depend on the number of threads.
 pub struct Batch {
-    config: BatchConfig,
-    arenas: Vec<Arena>,
-    threads: usize,
+    config: Arc<BatchConfig>,
+    /// `parts[0]`: the calling thread's; `parts[k]`: `workers[k − 1]`'s.
+    parts: Vec<Part>,
+    workers: Vec<Worker>,
+    n_arenas: usize,
     states: Vec<f32>,
     rewards: Vec<f64>,
     truncated: Vec<bool>,
+    /// A worker that vanished took its arenas: every later step is refused.
+    broken: bool,
 }
 
 impl Batch {
     /// `seeds.len()` arenas, arena i seeded `seeds[i]`, stepped over at most `threads` threads
-    /// (at least one).
+    /// (at least one; the calling thread is one of them).
     pub fn new(config: BatchConfig, seeds: &[u64], threads: usize) -> Result<Batch> {
         if seeds.is_empty() {
             bail!("a batch needs at least one arena");
         }
-        let rows = seeds.len() * config.sim.robot_count;
+        let robots = config.sim.robot_count;
+        let n = seeds.len();
+        let per_part = n.div_ceil(threads.clamp(1, n));
+        let config = Arc::new(config);
+        let parts: Vec<Part> = (0..n)
+            .step_by(per_part)
+            .map(|start| Part::with_rows(per_part.min(n - start), robots))
+            .collect();
+        let workers = (1..parts.len())
+            .map(|k| Worker::spawn(k, Arc::clone(&config)))
+            .collect::<Result<Vec<_>>>()?;
+        let rows = n * robots;
         let mut batch = Batch {
             config,
-            arenas: Vec::new(),
-            threads: threads.max(1),
+            parts,
+            workers,
+            n_arenas: n,
             states: vec![0.0; rows * STATE_LEN],
             rewards: vec![0.0; rows],
             truncated: vec![false; rows],
+            broken: false,
         };
         batch.reset(seeds)?;
         Ok(batch)
@@ -231,23 +322,43 @@ impl Batch {
     /// Starts every arena again, arena i as `arena serve --seed seeds[i]` (the number of arenas
     /// stays); the states are those of tick 0, rewards 0.
     pub fn reset(&mut self, seeds: &[u64]) -> Result<()> {
-        if !self.arenas.is_empty() && seeds.len() != self.arenas.len() {
-            bail!("{} seeds for {} arenas", seeds.len(), self.arenas.len());
+        if seeds.len() != self.n_arenas {
+            bail!("{} seeds for {} arenas", seeds.len(), self.n_arenas);
+        }
+        if self.broken {
+            bail!("a thread of this batch vanished with its arenas: build a new batch");
         }
         let robots = self.robots();
-        let mut arenas = Vec::with_capacity(seeds.len());
-        for (i, &seed) in seeds.iter().enumerate() {
-            let mut arena = Arena::new(&self.config, seed)?;
-            arena.perceive(
-                &self.config,
-                &mut self.states[i * robots * STATE_LEN..(i + 1) * robots * STATE_LEN],
-            )?;
-            arenas.push(arena);
+        let mut seeds = seeds.iter();
+        for part in &mut self.parts {
+            let count = part.rewards.len() / robots;
+            let mut arenas = Vec::with_capacity(count);
+            for (i, &seed) in seeds.by_ref().take(count).enumerate() {
+                let mut arena = Arena::new(&self.config, seed)?;
+                arena.perceive(
+                    &self.config,
+                    &mut part.states[i * robots * STATE_LEN..(i + 1) * robots * STATE_LEN],
+                )?;
+                arenas.push(arena);
+            }
+            part.arenas = arenas;
+            part.rewards.iter_mut().for_each(|r| *r = 0.0);
+            part.truncated.iter_mut().for_each(|t| *t = false);
         }
-        self.arenas = arenas;
-        self.rewards.iter_mut().for_each(|r| *r = 0.0);
-        self.truncated.iter_mut().for_each(|t| *t = false);
+        self.gather();
         Ok(())
+    }
+
+    /// Copies the parts' outputs into the batch's rows.
+    fn gather(&mut self) {
+        let (mut row, robots) = (0, self.robots());
+        for part in &self.parts {
+            let rows = part.arenas.len() * robots;
+            self.states[row * STATE_LEN..(row + rows) * STATE_LEN].copy_from_slice(&part.states);
+            self.rewards[row..row + rows].copy_from_slice(&part.rewards);
+            self.truncated[row..row + rows].copy_from_slice(&part.truncated);
+            row += rows;
+        }
     }
 
     /// Robots per arena.
@@ -255,9 +366,26 @@ impl Batch {
         self.config.sim.robot_count
     }
 
-    /// The arenas.
-    pub fn arenas(&self) -> &[Arena] {
-        &self.arenas
+    /// Number of arenas.
+    pub fn n_arenas(&self) -> usize {
+        self.n_arenas
+    }
+
+    /// Arena `i`.
+    pub fn arena(&self, i: usize) -> &Arena {
+        self.arenas()
+            .nth(i)
+            .unwrap_or_else(|| panic!("arena {i} of {}", self.n_arenas))
+    }
+
+    /// The arenas, in order.
+    pub fn arenas(&self) -> impl Iterator<Item = &Arena> {
+        self.parts.iter().flat_map(|p| &p.arenas)
+    }
+
+    /// The number of threads that step the arenas (the calling one included).
+    pub fn threads(&self) -> usize {
+        self.parts.len()
     }
 
     /// The shared configuration.
@@ -269,11 +397,11 @@ impl Batch {
     /// robot's limits is refused before any arena moves.
     pub fn step(&mut self, commands: &[Command]) -> Result<()> {
         let robots = self.robots();
-        if commands.len() != self.arenas.len() * robots {
+        if commands.len() != self.n_arenas * robots {
             bail!(
                 "{} commands for {} arenas of {robots} robots",
                 commands.len(),
-                self.arenas.len()
+                self.n_arenas
             );
         }
         if let Some((row, c)) = commands
@@ -287,41 +415,45 @@ impl Batch {
                 c.angular_radps
             );
         }
-        let config = &self.config;
-        let threads = self.threads.min(self.arenas.len());
-        let per_thread = self.arenas.len().div_ceil(threads);
-        let chunks = self
-            .arenas
-            .chunks_mut(per_thread)
-            .zip(commands.chunks(per_thread * robots))
-            .zip(self.states.chunks_mut(per_thread * robots * STATE_LEN))
-            .zip(self.rewards.chunks_mut(per_thread * robots))
-            .zip(self.truncated.chunks_mut(per_thread * robots))
-            .map(
-                |((((arenas, commands), states), rewards), truncated)| Chunk {
-                    arenas,
-                    commands,
-                    out: Out {
-                        states,
-                        rewards,
-                        truncated,
-                    },
-                },
-            );
-        if threads == 1 {
-            return chunks
-                .into_iter()
-                .try_for_each(|chunk| chunk.step(config, robots));
+        if self.broken {
+            bail!("a thread of this batch vanished with its arenas: build a new batch");
         }
-        std::thread::scope(|scope| {
-            let handles: Vec<_> = chunks
-                .map(|chunk| scope.spawn(move || chunk.step(config, robots)))
-                .collect();
-            handles.into_iter().try_for_each(|h| {
-                h.join()
-                    .unwrap_or_else(|_| bail!("an arena's thread panicked"))
-            })
-        })
+        let mut row = 0;
+        for part in &mut self.parts {
+            let rows = part.commands.len();
+            part.commands.copy_from_slice(&commands[row..row + rows]);
+            row += rows;
+        }
+        // Hand the other parts to their workers, step the first here, take them back in order.
+        let mut sent = 0;
+        for (part, worker) in self.parts[1..].iter_mut().zip(&self.workers) {
+            let jobs = worker.jobs.as_ref().expect("open until dropped");
+            if jobs.send(std::mem::take(part)).is_err() {
+                self.broken = true;
+                break;
+            }
+            sent += 1;
+        }
+        let mut result = self.parts[0].step(&self.config, robots);
+        for (part, worker) in self.parts[1..].iter_mut().zip(&self.workers).take(sent) {
+            let back = worker
+                .done
+                .lock()
+                .map_err(|_| ())
+                .and_then(|d| d.recv().map_err(|_| ()));
+            match back {
+                Ok((back, r)) => {
+                    *part = back;
+                    result = result.and(r);
+                }
+                Err(_) => self.broken = true,
+            }
+        }
+        if self.broken {
+            bail!("a thread of this batch vanished with its arenas: build a new batch");
+        }
+        self.gather();
+        result
     }
 
     /// The state vectors, `[N·R, STATE_LEN]` row-major.
@@ -353,19 +485,24 @@ mod tests {
             .collect()
     }
 
-    /// The same seeds and commands give the same states and rewards, bit for bit, on one thread
-    /// or three; arena i of a batch is the arena of its seed alone.
+    /// The same seeds and commands give the same states and rewards, bit for bit, on one thread,
+    /// three or one per arena (the workers persist across steps and resets); arena i of a batch
+    /// is the arena of its seed alone.
     #[test]
     fn threads_change_nothing_and_arenas_are_independent() {
         let config = BatchConfig::new(SimConfig::default(), 6);
         let seeds = [3, 4, 5, 6, 7];
         let mut one = Batch::new(config.clone(), &seeds, 1).unwrap();
         let mut three = Batch::new(config.clone(), &seeds, 3).unwrap();
+        // More threads than arenas: one arena per thread.
+        let mut eight = Batch::new(config.clone(), &seeds, 8).unwrap();
         let mut alone = Batch::new(config, &[5], 1).unwrap();
+        assert_eq!((one.threads(), three.threads(), eight.threads()), (1, 3, 5));
         for tick in 0..15 {
             let commands = turning(tick, 10);
             one.step(&commands).unwrap();
             three.step(&commands).unwrap();
+            eight.step(&commands).unwrap();
             alone.step(&commands[4..6]).unwrap();
             let bits = |b: &Batch| {
                 (
@@ -375,11 +512,18 @@ mod tests {
                 )
             };
             assert_eq!(bits(&one), bits(&three), "tick {tick}");
+            assert_eq!(bits(&one), bits(&eight), "tick {tick}");
             assert_eq!(
-                one.arenas()[2].world().state_fingerprint(),
-                alone.arenas()[0].world().state_fingerprint()
+                one.arena(2).world().state_fingerprint(),
+                alone.arena(0).world().state_fingerprint()
             );
             assert_eq!(&one.states()[44..66], alone.states());
+            if tick == 7 {
+                for b in [&mut one, &mut three, &mut eight] {
+                    b.reset(&seeds).unwrap();
+                }
+                alone.reset(&[5]).unwrap();
+            }
         }
     }
 
@@ -403,20 +547,20 @@ mod tests {
         }
         assert_eq!(truncations, [false, false, true, false]);
         assert_eq!(batch.rewards(), [0.0, 0.0]);
-        assert_eq!(batch.arenas()[0].episode().0, 1);
+        assert_eq!(batch.arena(0).episode().0, 1);
         let seed = arena_core::derive_seed(9, arena_core::SeedPurpose::Episode, 1);
         let fresh = World::new(SimConfig { seed, ..sim }).unwrap();
         for robot in 0..2 {
             assert_eq!(
-                batch.arenas()[0].world().truth(robot).pose,
+                batch.arena(0).world().truth(robot).pose,
                 fresh.truth(robot).pose
             );
         }
         // Off the limits: refused, nothing moves.
-        let tick = batch.arenas()[0].world().tick();
+        let tick = batch.arena(0).world().tick();
         let mut commands = turning(0, 2);
         commands[1].linear_mps = 1.0;
         assert!(batch.step(&commands).is_err());
-        assert_eq!(batch.arenas()[0].world().tick(), tick);
+        assert_eq!(batch.arena(0).world().tick(), tick);
     }
 }

@@ -10,8 +10,8 @@
 //! messages, not a re-implementation. The tests in tests/e2e (`batch.rs`) compare the two bit for
 //! bit.
 //!
-//! *Layering:* no Zenoh, no I/O, no clock; threads only in [`batch::Batch::step`]
-//! (`std::thread::scope`). The Python native module (agent-py) links this crate.
+//! *Layering:* no Zenoh, no I/O, no clock; threads only in [`batch::Batch`] (its persistent
+//! workers, created with it and joined when it is dropped). The Python native module (agent-py) links this crate.
 #![warn(missing_docs)]
 
 pub mod batch;

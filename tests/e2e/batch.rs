@@ -86,7 +86,7 @@ fn the_batch_agrees_with_a_lockstep_server_bit_for_bit() {
     let reward = RewardConfig::default();
     let mut respawns = 0;
     for tick in 0..TICKS {
-        let arena = &batch.arenas()[1];
+        let arena = batch.arena(1);
         assert_eq!(arena.world().tick(), tick);
         for robot in 0..2 {
             let obs = arena.observation(robot);
@@ -139,7 +139,7 @@ fn the_batch_agrees_with_a_lockstep_server_bit_for_bit() {
         }
         let mut commands = Vec::new();
         for (row, policy) in policies.iter_mut().enumerate() {
-            let obs = batch.arenas()[row / 2].observation(row % 2);
+            let obs = batch.arena(row / 2).observation(row % 2);
             let action = policy.decide(obs).unwrap().action;
             commands.push(Command {
                 linear_mps: action.linear_mps,
@@ -161,10 +161,10 @@ fn the_batch_agrees_with_a_lockstep_server_bit_for_bit() {
                 "tick {tick}, robot {robot}"
             );
         }
-        let episode = batch.arenas()[1].episode().0;
+        let episode = batch.arena(1).episode().0;
         if tick + 1 < TICKS {
             batch.step(&commands).unwrap();
-            respawns += u32::from(batch.arenas()[1].episode().0 != episode);
+            respawns += u32::from(batch.arena(1).episode().0 != episode);
         }
     }
     assert_eq!(respawns, 2, "two episode boundaries in 30 ticks of 10");
