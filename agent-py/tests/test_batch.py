@@ -93,3 +93,21 @@ def test_vector_env_contract() -> None:
     assert obs.shape == (2, 11)
     with pytest.raises(ValueError, match="off the limits"):
         cont.step(np.array([[1.0, 0.0], [0.0, 0.0]]))
+
+
+def test_reset_without_a_seed_continues_the_seeded_stream() -> None:
+    def first_obs(env: BatchRobotEnv, **kwargs: object) -> bytes:
+        return env.reset(**kwargs)[0].tobytes()
+
+    env = BatchRobotEnv(2, seed=3, episode_ticks=0)
+    built = BatchRobotEnv(2, seed=3, episode_ticks=0)
+    # The first reset() is the constructor's seed: reset(seed=3).
+    assert first_obs(env) == first_obs(built, seed=3)
+    # Later ones draw new arenas (never the constructor's again), each reset another world…
+    later = [first_obs(env) for _ in range(3)]
+    assert len({first_obs(built, seed=3), *later}) == 4
+    # …from a stream the seed determines: after reset(seed=s), the same resets follow.
+    a, b = BatchRobotEnv(2, seed=0, episode_ticks=0), BatchRobotEnv(2, seed=1, episode_ticks=0)
+    assert first_obs(a, seed=8) == first_obs(b, seed=8)
+    assert [first_obs(a) for _ in range(2)] == [first_obs(b) for _ in range(2)]
+    assert first_obs(a, seed=9) != first_obs(b, seed=8)

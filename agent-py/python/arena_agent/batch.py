@@ -13,7 +13,11 @@ Sub-environment ``i·R + r`` is robot ``r`` of arena ``i`` (``num_envs = N·R``)
 all of them is a shared policy; slicing rows ``r::R`` gives a per-robot policy.
 
 * ``reset(seed=s)``: arena ``i`` starts as ``arena serve --seed s+i`` (a list: one seed per
-  arena); ``reset()`` without a seed starts them from the constructor's ``seed`` the same way.
+  arena), and the env's generator (``np_random``) is seeded from ``s``. The first ``reset()``
+  without a seed is ``reset(seed=seed)`` with the constructor's ``seed``; every later one
+  continues the seeded stream, as Gymnasium expects: every arena starts again from a new seed
+  drawn from ``np_random``, so successive resets give new worlds — the same ones for the same
+  seeds and calls — and never restart the constructor's.
 * ``step(actions)``: ``actions`` ``[N·R]`` ints (angular speed ``[-turn, 0, +turn][a]`` at
   ``linear_mps``), or ``[N·R, 2]`` floats (linear m/s, angular rad/s) with
   ``action_type="continuous"``. Every arena advances one tick.
@@ -36,13 +40,11 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from arena_agent._native import LINEAR_MPS, N_ACTIONS, STATE_LEN, Batch
+from arena_agent._native import LINEAR_MPS, N_ACTIONS, STATE_LEN, TURN_RADPS, Batch
 from arena_agent.env import _HIGH, _LOW
-
-#: The paper's turn rate of the turning actions, rad/s.
-TURN_RADPS = 0.15
 
 
 class BatchRobotEnv(VectorEnv):
@@ -77,6 +79,8 @@ class BatchRobotEnv(VectorEnv):
         self.action_type = action_type
         self.num_envs = n_arenas * robots
         self.render_mode = None
+        self._np_random, self._np_random_seed = seeding.np_random(seed)
+        self._reset_done = False
         self._batch = Batch(
             [seed + i for i in range(n_arenas)],
             episode_ticks=episode_ticks,
@@ -111,15 +115,21 @@ class BatchRobotEnv(VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         if options:
             raise ValueError(f"unknown reset options {sorted(options)}")
-        if seed is None:
+        if seed is None and not self._reset_done:
             seed = self.seed
-        if isinstance(seed, int):
+        self._reset_done = True
+        if seed is None:
+            # The seeded stream goes on: new arenas, drawn from the generator.
+            seeds = [int(s) for s in self.np_random.integers(0, 2**63, size=self.n_arenas)]
+        elif isinstance(seed, int):
             seeds = [seed + i for i in range(self.n_arenas)]
+            self._np_random, self._np_random_seed = seeding.np_random(seed)
         else:
             seeds = [int(s) for s in seed]
             if len(seeds) != self.n_arenas:
                 raise ValueError(f"{len(seeds)} seeds for {self.n_arenas} arenas")
-        self._np_random_seed = seeds[0]
+            self._np_random = np.random.Generator(np.random.PCG64(seeds))
+            self._np_random_seed = seeds[0]
         states = self._batch.reset(seeds)
         return states, self._info()
 
