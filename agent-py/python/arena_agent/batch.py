@@ -147,6 +147,14 @@ class BatchRobotEnv(VectorEnv):
         terminated = np.zeros(self.num_envs, dtype=bool)
         return states, rewards, terminated, truncated, self._info()
 
+    def states(self) -> np.ndarray:
+        """The current observations' states ``[N·R, 11]`` (what the last reset or step returned)."""
+        return self._batch.states()
+
+    def info(self) -> dict[str, Any]:
+        """The current observations' ``info`` (what the last reset or step returned)."""
+        return self._info()
+
     def poses(self) -> np.ndarray:
         """Ground-truth poses ``[N·R, 3]`` (x_m, y_m, heading_rad) of the current tick."""
         return self._batch.poses()

@@ -53,6 +53,12 @@ sends anyone the next tick, so they cannot be stepped one after the other).
   that attached to a running arena (``connect``) attaches to that same arena and the same
   robots: there it is a way to move the environment (e.g. into a subprocess), and only one of
   the two may be stepped.
+
+**Batched, in process.** :func:`batch_parallel_env` is the same ``ParallelEnv`` over one arena
+of the batched in-process mode (:class:`BatchParallelEnv`, over
+:class:`arena_agent.batch.BatchRobotEnv`): no server, no network, the same simulation and rules
+(the server's tick code, ``arena-step``) and the same observations and rewards as
+:class:`~arena_agent.env.RobotEnv`'s, robot by robot.
 """
 
 from __future__ import annotations
@@ -67,6 +73,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from arena_agent import control
+from arena_agent.batch import BatchRobotEnv
 from arena_agent.control import EpisodeInfo
 from arena_agent.env import RobotEnv
 from arena_agent.serve import LocalServer
@@ -260,3 +267,129 @@ def parallel_env(robots: int = 2, seed: int = 0, **kwargs: Any) -> ArenaParallel
     """An :class:`ArenaParallelEnv` of ``robots`` robots (see the module docs for ``kwargs``:
     ``episode_ticks``, ``connect``, ``out_dir``, ``ticks``, ``obs_timeout_secs``)."""
     return ArenaParallelEnv(robots, seed, **kwargs)
+
+
+#: The keys of every ``infos[agent]`` of :class:`BatchParallelEnv`.
+BATCH_INFO_KEYS = ("arena_episode", "arena_episode_tick")
+
+
+class BatchParallelEnv(ParallelEnv[str, np.ndarray, np.int64]):
+    """Every robot of one arena of the batched in-process mode as a PettingZoo ``ParallelEnv``.
+
+    What :class:`ArenaParallelEnv` is, without a server: agents ``robot_0`` …, the DQN's
+    11-variable state and the reward R per robot (the same as :class:`~arena_agent.env.RobotEnv`
+    computes), ``terminated`` never, ``truncated`` for every agent at the end of a fixed-length
+    episode (``episode_ticks``; None: one continuing episode), then no agents until ``reset``.
+
+    * ``reset(seed=s)``: the arena starts as ``arena serve --seed s`` (tick 0, episode 0);
+      ``reset()`` continues the episode in progress or, once it has ended, returns the first
+      observation of the next one (spawned from the seed the server derives for it: the arena
+      takes the step that respawns it). The same seed and actions give the same observations,
+      rewards and infos. ``options`` are ignored.
+    * ``infos[agent]``: ``arena_episode`` (int) and ``arena_episode_tick`` (int, 0 at the
+      episode's first observation); :data:`BATCH_INFO_KEYS`.
+    * **Copies** (``pickle``, ``copy.deepcopy``, as SuperSuit makes them) are new arenas built
+      from the constructor arguments, at the constructor's seed; nothing of the original's
+      episode is copied.
+    * ``actions``: discrete (``[-turn, 0, +turn][a]`` at ``linear_mps``; ``turn_radps`` as in
+      :class:`~arena_agent.batch.BatchRobotEnv`).
+    """
+
+    metadata: dict[str, Any] = {"name": "arena_batch_v0", "render_modes": [],
+                                "is_parallelizable": True}
+    render_mode: str | None = None
+
+    def __init__(self, robots: int = 2, seed: int = 0, *, episode_ticks: int | None = None,
+                 **batch_kwargs: Any):
+        self._init_kwargs: dict[str, Any] = {"robots": robots, "seed": seed,
+                                             "episode_ticks": episode_ticks, **batch_kwargs}
+        if batch_kwargs.get("action_type", "discrete") != "discrete":
+            raise ValueError("BatchParallelEnv's actions are discrete")
+        self.render_mode = None
+        self._env = BatchRobotEnv(1, robots=robots, seed=seed, episode_ticks=episode_ticks or 0,
+                                  **batch_kwargs)
+        self.possible_agents = [f"robot_{k}" for k in range(robots)]
+        self.agents = list(self.possible_agents)
+        self.observation_spaces = {a: self._env.single_observation_space
+                                   for a in self.possible_agents}
+        self.action_spaces = {a: spaces.Discrete(self._env.single_action_space.n)
+                              for a in self.possible_agents}
+        self._episode_ended = False
+        self._first_tick = 0
+
+    def observation_space(self, agent: str) -> spaces.Space[Any]:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space[Any]:
+        return self.action_spaces[agent]
+
+    def render(self) -> None:
+        """Nothing to render (``render_mode`` is None): returns None."""
+        return None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The constructor arguments: a copy is a new arena built from them."""
+        return dict(self._init_kwargs)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state)  # type: ignore[misc]
+
+    def _out(self, states: np.ndarray, info: dict[str, Any]) -> tuple[
+            dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        tick, episode = int(info["arena_tick"][0]), int(info["arena_episode"][0])
+        observations = {a: states[k] for k, a in enumerate(self.possible_agents)}
+        infos = {a: {"arena_episode": episode, "arena_episode_tick": tick - self._first_tick}
+                 for a in self.possible_agents}
+        return observations, infos
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        if seed is not None:
+            states, info = self._env.reset(seed=int(seed))
+        elif self._episode_ended:
+            # The batch's autoreset step: no action applied, the next episode's first tick.
+            states, _, _, _, info = self._env.step(np.ones(self._env.num_envs, dtype=np.int64))
+        else:
+            states, info = self._env.states(), self._env.info()
+        if seed is not None or self._episode_ended:
+            self._first_tick = int(info["arena_tick"][0])
+        self.agents = list(self.possible_agents)
+        self._episode_ended = False
+        return self._out(states, info)
+
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        if not self.agents:
+            raise RuntimeError("the episode ended: call reset() before step()")
+        missing = set(self.agents) - set(actions)
+        if missing:
+            raise ValueError(f"no action for {sorted(missing)}: every robot acts each tick")
+        a = np.array([int(actions[agent]) for agent in self.possible_agents], dtype=np.int64)
+        states, rewards, terminated, truncated, info = self._env.step(a)
+        observations, infos = self._out(states, info)
+        agents = self.possible_agents
+        rewards_d = {agent: float(rewards[k]) for k, agent in enumerate(agents)}
+        terminations = {agent: bool(terminated[k]) for k, agent in enumerate(agents)}
+        truncations = {agent: bool(truncated[k]) for k, agent in enumerate(agents)}
+        if truncated.any() or terminated.any():
+            self.agents = []
+            self._episode_ended = True
+        return observations, rewards_d, terminations, truncations, infos
+
+    def close(self) -> None:
+        """Nothing to stop: no process, no session."""
+
+
+def batch_parallel_env(robots: int = 2, seed: int = 0, **kwargs: Any) -> BatchParallelEnv:
+    """A :class:`BatchParallelEnv` of ``robots`` robots (``episode_ticks``, and
+    :class:`~arena_agent.batch.BatchRobotEnv`'s ``linear_mps``, ``turn_radps``, ``sim``,
+    ``pose_order``, ``threads``)."""
+    return BatchParallelEnv(robots, seed, **kwargs)
