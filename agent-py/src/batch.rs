@@ -83,7 +83,8 @@ impl PyBatch {
             ..config.state
         };
         let threads = if threads == 0 {
-            // Threads are spawned at each step: worth it only with enough arenas each
+            // Each step hands the workers their parts and waits for them: on a loaded machine
+            // a woken worker waits to be scheduled, so a thread pays only with enough arenas
             // (docs/benchmarks.md, "Batched in-process mode").
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
             cores.min(seeds.len() / MIN_ARENAS_PER_THREAD).max(1)
