@@ -1,8 +1,9 @@
 """``BatchRobotEnv`` (the batched in-process mode) against a real lockstep ``arena serve``: a
 ``RobotEnv`` on robot 0 and a Rust ``straight`` agent on robot 1, episodes of 10 ticks, scripted
-actions; the batch, given the same seed and actions, returns the same states and rewards bit for
-bit, and respawns at the same ticks. Then the vector env's own contract: shapes, next-step
-autoreset, seeds per arena, continuous actions."""
+actions at turns of ±0.15 and ±0.5 rad/s (``turn_radps`` of both); the batch, given the same seed
+and actions, returns the same states and rewards bit for bit, and respawns at the same ticks.
+Then the vector env's own contract: shapes, next-step autoreset, seeds per arena, continuous
+actions."""
 
 from __future__ import annotations
 
@@ -25,15 +26,18 @@ def action_of(tick: int) -> int:
     return (tick * 7 + tick // 4) % 3
 
 
-def test_the_batch_gives_what_robot_env_gives_against_a_lockstep_server(procs, tmp_path: Path) -> None:
+@pytest.mark.parametrize("turn_radps", [0.15, 0.5])
+def test_the_batch_gives_what_robot_env_gives_against_a_lockstep_server(
+        procs, tmp_path: Path, turn_radps: float) -> None:
     ep = endpoint(free_port())
     procs.append(serve(ep, tmp_path / "run", TICKS, SEED, tmp_path / "server.log",
                        "--episode-ticks", EPISODE_TICKS, "--no-mcap"))
     procs.append(rust_agent(1, ep, tmp_path / "agent1.log", "--policy", "straight",
                             "--speed-mps", 0.25))
     env = RobotEnv(robot=0, connect=ConnectArgs.loopback(Role.AGENT, ep), wait_server_secs=20,
-                   linear_mps=0.25)
-    batch = BatchRobotEnv(1, seed=SEED, episode_ticks=EPISODE_TICKS, linear_mps=0.25)
+                   linear_mps=0.25, turn_radps=turn_radps)
+    batch = BatchRobotEnv(1, seed=SEED, episode_ticks=EPISODE_TICKS, linear_mps=0.25,
+                          turn_radps=turn_radps)
     try:
         state, info = env.reset()
         bstate, binfo = batch.reset()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -42,3 +43,18 @@ def test_sb3_ppo_supersuit_pettingzoo_in_two_processes() -> None:
     out = run("sb3_ppo_pettingzoo.py", "--robots", "2", "--copies", "2", "--num-cpus", "2",
               "--total-timesteps", "512", "--n-steps", "64", "--episode-ticks", "50")
     assert "done: 512 steps of 4 robots" in out and "episodes of mean length 49" in out, out
+
+
+def test_ppo_trained_batched_then_driving_a_networked_robot(tmp_path: Path) -> None:
+    out = run("ppo_batched.py", "--arenas", "2", "--total-timesteps", "2048", "--n-steps",
+              "256", "--batch-size", "256", "--episode-ticks", "100", "--eval-ticks", "200",
+              "--out", str(tmp_path))
+    assert "done: 2048 steps" in out and "networked eval: 200 steps" in out, out
+    record = json.loads((tmp_path / "curve.json").read_text())
+    # One point per rollout of 2 arenas × 2 robots × 256 steps; the networked run took its
+    # 200 steps on a real server, with the exported policy.
+    assert [p["timesteps"] for p in record["curve"]] == [1024, 2048]
+    assert record["eval_networked"]["steps"] == 200
+    assert -1.0 <= record["eval_networked"]["mean_reward"] <= 1.0
+    assert (tmp_path / "policy.zip").stat().st_size > 0
+    assert (tmp_path / "curve.svg").read_text().startswith("<svg")

@@ -16,9 +16,10 @@ the world in lockstep and waits for this robot's command every tick. Over the Ze
 * after a ``step`` that returned ``truncated=True`` at the end of a fixed-length episode
   (``arena serve --episode-ticks N``), ``reset()`` returns the first observation of the next
   episode (the server's seed for it, unless a seed is given);
-* ``step(action)`` answers the current tick with angular speed ``ACTIONS_RADPS[action]`` at the
-  linear speed, waits for the next tick and returns its state, the reward R of the action (from
-  the new scan), ``terminated=False`` (nothing inside this MDP ends it: a robot never leaves the
+* ``step(action)`` answers the current tick with angular speed ``[-turn, 0, +turn][action]``
+  (``turn_radps``: the paper's 0.15 rad/s, :data:`ACTIONS_RADPS`, by default) at the linear
+  speed, waits for the next tick and returns its state, the reward R of the action (from the new
+  scan), ``terminated=False`` (nothing inside this MDP ends it: a robot never leaves the
   arena, a collision only fires its reflex) and ``truncated=True`` when that observation is the
   final one of a fixed-length episode (its time limit) or the server has finished; then call
   ``reset()``.
@@ -106,6 +107,7 @@ from arena_agent._native import (
     LINEAR_MPS,
     N_ACTIONS,
     STATE_LEN,
+    TURN_RADPS,
     Observation,
     RewardConfig,
     SelfIdentifier,
@@ -163,6 +165,7 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
         obs_timeout_secs: float = 60.0,
         linear_mps: float = LINEAR_MPS,
         pose_order: str = "self_first",
+        turn_radps: float = TURN_RADPS,
     ):
         # What a copy is made from (__getstate__).
         self._init_kwargs: dict[str, Any] = {
@@ -172,6 +175,7 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
             "obs_timeout_secs": obs_timeout_secs,
             "linear_mps": linear_mps,
             "pose_order": pose_order,
+            "turn_radps": turn_radps,
         }
         self.render_mode = None
         self.robot = robot
@@ -179,6 +183,7 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
         self.wait_server_secs = wait_server_secs
         self.obs_timeout_secs = obs_timeout_secs
         self.linear_mps = linear_mps
+        self.turn_radps = turn_radps
         self.action_space = spaces.Discrete(N_ACTIONS)
         self.observation_space = spaces.Box(_LOW, _HIGH, shape=(STATE_LEN,), dtype=np.float32)
         self.spec = EnvSpec(
@@ -192,6 +197,7 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
                 "obs_timeout_secs": obs_timeout_secs,
                 "linear_mps": linear_mps,
                 "pose_order": pose_order,
+                "turn_radps": turn_radps,
             },
         )
         self._state_config = StateConfig(order=pose_order)
@@ -415,7 +421,7 @@ class RobotEnv(gym.Env[np.ndarray, np.int64]):
         obs, state, info = self._pending
         if self._server_gone:
             return state.copy(), 0.0, False, True, {**info, "arena_observation": obs}
-        angular = action_angular_radps(int(action))
+        angular = action_angular_radps(int(action), self.turn_radps)
         if angular is None:
             raise ValueError(f"action {action} out of range 0..{N_ACTIONS}")
         cmd = self._link.send(obs, Action(self.linear_mps, angular))

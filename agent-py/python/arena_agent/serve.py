@@ -56,7 +56,8 @@ class LocalServer:
     ``out_dir``: its records (default: a temporary directory, removed by :meth:`stop`);
     ``episode_ticks``: fixed-length episodes (``--episode-ticks``); ``agents``: robots driven
     by an ``arena-agent`` process of the given policy (``random``, ``straight``, ``avoid``,
-    ``dqn``), seeded as ``arena run`` seeds its agents (:func:`agent_seed`); ``extra_args``: more
+    ``dqn``), seeded as ``arena run`` seeds its agents (:func:`agent_seed`); ``agent_args``: more
+    flags of every such ``arena-agent`` (e.g. ``("--turn-radps", "0.5")``); ``extra_args``: more
     flags of ``arena serve``. The server says where it listens through its ready file
     (``arena serve --ready-file``), never through its log.
     :attr:`connect` is what a client passes to reach it."""
@@ -70,6 +71,7 @@ class LocalServer:
         episode_ticks: int | None = None,
         out_dir: Path | None = None,
         agents: dict[int, str] | None = None,
+        agent_args: tuple[str, ...] = (),
         extra_args: tuple[str, ...] = (),
     ):
         self.agents: list[subprocess.Popen[bytes]] = []
@@ -95,7 +97,7 @@ class LocalServer:
         for robot, policy in sorted((agents or {}).items()):
             self.agents.append(subprocess.Popen(
                 [str(binaries.find("arena-agent")), "--robot", str(robot), "--policy", policy,
-                 "--seed", str(agent_seed(seed, robot)), "--connect", endpoint],
+                 "--seed", str(agent_seed(seed, robot)), "--connect", endpoint, *agent_args],
                 stdout=self._log, stderr=subprocess.STDOUT))
 
     def _endpoint(self) -> str:
