@@ -5,12 +5,13 @@ lockstep ``arena serve`` through ``RobotEnv`` (a Rust ``arena-agent`` on robot 1
 trained in-process driving a networked robot.
 
     .venv/bin/python agent-py/examples/ppo_batched.py --total-timesteps 1000000 \\
-        --out docs/results/ppo-batched
+        --out docs/results/ppo-batched/4-normalized
 
 ``--eval-only POLICY.zip`` skips the training and writes the evaluations of that policy to
 ``--out``/``eval-greedy.json`` (``eval-sampled.json`` with ``--eval-sample``).
 
-Writes to ``--out``: ``policy.zip`` (the final policy, ``PPO.load``), ``curve.json`` (the
+Writes to ``--out``: ``policy.zip`` (the final policy, ``PPO.load``) and ``obs_norm.json``
+(the observation normaliser it needs; none with ``--no-normalize-obs``), ``curve.json`` (the
 learning curve — the mean reward per robot-step of each rollout against the steps — the wall
 times, the steps per second and both evaluations) and ``curve.svg`` (the curve as a figure,
 beside the ``avoid`` rule's and the paper-size DQN's mean rewards at ±0.5 rad/s).
@@ -38,7 +39,7 @@ from arena_agent.env import RobotEnv
 from arena_agent.serve import LocalServer
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 #: Mean reward per robot-step at ±0.5 rad/s of the references (docs/results/README.md): the
 #: reactive ``avoid`` rule (``arena run``, second 10 000-tick segment) and the paper's DQN
@@ -95,19 +96,25 @@ class Sb3BatchVecEnv(VecEnv):
 
 
 class Curve(BaseCallback):
-    """After each rollout: the steps so far, the rollout's mean reward per robot-step, the wall
-    time since training started."""
+    """After each rollout: the steps so far, the rollout's mean reward per robot-step (the
+    environment's rewards as they come, read at each step before SB3 adds the bootstrapped
+    value of a time-limit truncation to them in place), the wall time since training started."""
 
     def __init__(self) -> None:
         super().__init__()
         self.points: list[dict[str, float]] = []
         self.started = time.monotonic()
+        self._sum, self._count = 0.0, 0
 
     def _on_step(self) -> bool:
+        rewards = self.locals["rewards"]
+        self._sum += float(np.sum(rewards))
+        self._count += len(rewards)
         return True
 
     def _on_rollout_end(self) -> None:
-        mean = float(self.model.rollout_buffer.rewards.mean())
+        mean = self._sum / max(self._count, 1)
+        self._sum, self._count = 0.0, 0
         secs = time.monotonic() - self.started
         self.points.append({"timesteps": self.num_timesteps, "mean_reward": mean,
                             "wall_secs": round(secs, 2)})
@@ -154,7 +161,30 @@ def svg_curve(points: list[dict[str, float]], references: dict[str, float], titl
     return "\n".join(out) + "\n"
 
 
-def evaluate_networked(model: PPO, args: argparse.Namespace) -> dict[str, Any]:
+class NormalizedPolicy:
+    """The exported policy with ``--normalize-obs``: SB3's ``VecNormalize`` observation
+    normalisation (its running mean and variance at the end of training, saved beside the
+    policy as ``obs_norm.json``) before the network."""
+
+    def __init__(self, model: PPO, norm: dict[str, Any]):
+        self.model = model
+        self.mean = np.array(norm["mean"])
+        self.std = np.sqrt(np.array(norm["var"]) + norm["epsilon"])
+        self.clip = norm["clip_obs"]
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[Any, Any]:
+        x = np.clip((obs - self.mean) / self.std, -self.clip, self.clip).astype(np.float32)
+        return self.model.predict(x, deterministic=deterministic)
+
+
+def load_policy(path: Path) -> Any:
+    """``policy.zip`` (and its ``obs_norm.json``, when there is one beside it)."""
+    model = PPO.load(path, device="cpu")
+    norm = path.with_name("obs_norm.json")
+    return NormalizedPolicy(model, json.loads(norm.read_text())) if norm.exists() else model
+
+
+def evaluate_networked(model: Any, args: argparse.Namespace) -> dict[str, Any]:
     """Robot 0 of a lockstep ``arena serve`` (one continuing episode) driven by the policy
     through ``RobotEnv`` (greedy actions, or sampled with ``--eval-sample``), robot 1 by
     ``arena-agent --policy args.partner``."""
@@ -185,7 +215,7 @@ def evaluate_networked(model: PPO, args: argparse.Namespace) -> dict[str, Any]:
             "wall_secs": round(secs, 2), "steps_per_sec": round(len(rewards) / secs, 1)}
 
 
-def evaluate_batched(model: PPO, args: argparse.Namespace) -> dict[str, Any]:
+def evaluate_batched(model: Any, args: argparse.Namespace) -> dict[str, Any]:
     """The policy on every robot of ``args.arenas`` fresh arenas (one continuing episode of
     ``args.eval_ticks`` ticks each; greedy actions, or sampled with ``--eval-sample``)."""
     env = BatchRobotEnv(args.arenas, seed=args.eval_seed, episode_ticks=0,
@@ -216,6 +246,9 @@ def main() -> None:
                    help="Adam's step size at the start; --lr-decay: falls linearly to 0")
     p.add_argument("--lr-decay", action="store_true")
     p.add_argument("--ent-coef", type=float, default=0.0, help="PPO's entropy bonus")
+    p.add_argument("--normalize-obs", action=argparse.BooleanOptionalAction, default=True,
+                   help="SB3's VecNormalize on the observations (saved as obs_norm.json); "
+                   "without it PPO settles on turning left at every tick")
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--eval-ticks", type=int, default=10_000)
     p.add_argument("--eval-seed", type=int, default=100)
@@ -230,7 +263,7 @@ def main() -> None:
                             text=True, cwd=Path(__file__).parent).stdout.strip()
     args.out.mkdir(parents=True, exist_ok=True)
     if args.eval_only:
-        policy = PPO.load(args.eval_only, device="cpu")
+        policy = load_policy(args.eval_only)
         record = {"policy": str(args.eval_only), "commit": commit,
                   "greedy": not args.eval_sample, "eval_batched": evaluate_batched(policy, args),
                   "eval_networked": evaluate_networked(policy, args),
@@ -241,7 +274,9 @@ def main() -> None:
         return
     batch = BatchRobotEnv(args.arenas, seed=args.seed, episode_ticks=args.episode_ticks,
                           turn_radps=args.turn_radps)
-    venv = VecMonitor(Sb3BatchVecEnv(batch))
+    venv: VecEnv = VecMonitor(Sb3BatchVecEnv(batch))
+    if args.normalize_obs:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=False)
     lr = args.learning_rate
     model = PPO("MlpPolicy", venv, n_steps=args.n_steps, batch_size=args.batch_size,
                 n_epochs=args.n_epochs, learning_rate=(lambda left: lr * left) if args.lr_decay
@@ -251,9 +286,14 @@ def main() -> None:
     model.learn(total_timesteps=args.total_timesteps, callback=curve)
     secs, cpu_secs = time.monotonic() - started, time.process_time() - cpu
     model.save(args.out / "policy.zip")
+    if isinstance(venv, VecNormalize):
+        rms = venv.obs_rms
+        (args.out / "obs_norm.json").write_text(json.dumps(
+            {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "epsilon": venv.epsilon,
+             "clip_obs": venv.clip_obs}) + "\n")
     print(f"done: {model.num_timesteps} steps in {secs:.1f} s ({model.num_timesteps / secs:,.0f} "
           f"steps/s), final rollout mean reward {curve.points[-1]['mean_reward']:+.3f}", flush=True)
-    policy = PPO.load(args.out / "policy.zip", device="cpu")  # the exported policy
+    policy = load_policy(args.out / "policy.zip")  # the exported policy
     batched = evaluate_batched(policy, args)
     print(f"batched eval: mean reward {batched['mean_reward']:+.3f} per robot-step", flush=True)
     networked = evaluate_networked(policy, args)

@@ -57,4 +57,5 @@ def test_ppo_trained_batched_then_driving_a_networked_robot(tmp_path: Path) -> N
     assert record["eval_networked"]["steps"] == 200
     assert -1.0 <= record["eval_networked"]["mean_reward"] <= 1.0
     assert (tmp_path / "policy.zip").stat().st_size > 0
+    assert len(json.loads((tmp_path / "obs_norm.json").read_text())["mean"]) == 11
     assert (tmp_path / "curve.svg").read_text().startswith("<svg")
