@@ -501,8 +501,10 @@ class Batch:
     """The batched in-process mode (Rust ``arena_step::Batch``): one arena per seed, each as
     ``arena serve --seed S --episode-ticks E`` serves it in lockstep, stepped in one call with
     the GIL released and the arenas spread over ``threads`` threads (0: one per core, each
-    given at least 64 arenas). Row ``i·R + r`` of every array is robot ``r`` of arena ``i``.
-    ``arena_agent.batch.BatchRobotEnv`` is the Gymnasium vector env over it."""
+    given at least 64 arenas; persistent: created with the batch, the calling thread one of
+    them, parked between steps, each stepping the same consecutive arenas). Row ``i·R + r``
+    of every array is robot ``r`` of arena ``i``. ``arena_agent.batch.BatchRobotEnv`` is the
+    Gymnasium vector env over it."""
 
     def __init__(
         self,
