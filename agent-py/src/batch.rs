@@ -29,7 +29,7 @@ pub struct PyBatch {
 
 impl PyBatch {
     fn rows(&self) -> usize {
-        self.inner.arenas().len() * self.inner.robots()
+        self.inner.n_arenas() * self.inner.robots()
     }
 
     fn arrays<'py>(&self, py: Python<'py>) -> PyResult<StepArrays<'py>> {
@@ -83,7 +83,8 @@ impl PyBatch {
             ..config.state
         };
         let threads = if threads == 0 {
-            // Threads are spawned at each step: worth it only with enough arenas each
+            // Each step hands the workers their parts and waits for them: on a loaded machine
+            // a woken worker waits to be scheduled, so a thread pays only with enough arenas
             // (docs/benchmarks.md, "Batched in-process mode").
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
             cores.min(seeds.len() / MIN_ARENAS_PER_THREAD).max(1)
@@ -99,7 +100,7 @@ impl PyBatch {
     /// Number of arenas.
     #[getter]
     fn n_arenas(&self) -> usize {
-        self.inner.arenas().len()
+        self.inner.n_arenas()
     }
 
     /// Robots per arena.
@@ -181,7 +182,6 @@ impl PyBatch {
         let flat: Vec<f64> = self
             .inner
             .arenas()
-            .iter()
             .flat_map(|a| {
                 (0..self.inner.robots()).flat_map(move |r| {
                     let p = a.world().truth(r).pose;
@@ -198,7 +198,6 @@ impl PyBatch {
         let flat: Vec<f32> = self
             .inner
             .arenas()
-            .iter()
             .flat_map(|a| {
                 (0..self.inner.robots())
                     .flat_map(move |r| a.observation(r).scan.ranges.iter().copied())
@@ -211,7 +210,6 @@ impl PyBatch {
     fn ticks(&self) -> Vec<(u64, u32)> {
         self.inner
             .arenas()
-            .iter()
             .map(|a| (a.world().tick(), a.episode().0))
             .collect()
     }
