@@ -211,14 +211,21 @@ fn robots_sharing_an_agent_process_decide_as_in_processes_of_their_own() {
         assert!(shared.join(log).is_file(), "{log} missing");
     }
     assert!(!shared.join("agent_0.log").exists());
-    let mut files = vec!["ticks.csv".to_string(), "telemetry.csv".into(), "run.mcap".into()];
+    let mut files = vec![
+        "ticks.csv".to_string(),
+        "telemetry.csv".into(),
+        "run.mcap".into(),
+    ];
     files.extend((0..4).map(|k| format!("robot_{k}/history.csv")));
     for file in &files {
         let (a, b) = (
             std::fs::read(separate.join(file)).unwrap(),
             std::fs::read(shared.join(file)).unwrap(),
         );
-        assert!(a == b, "{file} differs between separate and shared agent processes");
+        assert!(
+            a == b,
+            "{file} differs between separate and shared agent processes"
+        );
     }
     for k in 0..4 {
         let record: serde_json::Value = serde_json::from_slice(
@@ -237,5 +244,8 @@ fn robots_sharing_an_agent_process_decide_as_in_processes_of_their_own() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&refused.stderr);
     assert!(!refused.status.success());
-    assert!(stderr.contains("--agents-per-process needs Rust agents"), "{stderr}");
+    assert!(
+        stderr.contains("--agents-per-process needs Rust agents"),
+        "{stderr}"
+    );
 }
