@@ -202,11 +202,13 @@ fn assert_scan_of(frame: &Value, robot: usize, rows: &[TickRow]) {
 fn live_view_of_a_run_draws_the_truth_and_advances() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    // Real time at 10 ticks/s: the page is watched while the run goes. DQN agents report a
-    // reward in their telemetry, which the page must show (through the server's truth).
+    // Real time at 10 ticks/s: the page is watched while the run goes (24 s: two headless
+    // Chromium page loads fit in it on a loaded machine, where one can take several seconds
+    // to start). DQN agents report a reward in their telemetry, which the page must show
+    // (through the server's truth).
     let mut run = Launch::run()
         .realtime(10)
-        .ticks(120)
+        .ticks(240)
         .seed(5)
         .policy("dqn")
         .quiet()
