@@ -18,6 +18,12 @@ cargo clippy --release --workspace --all-targets -- -D warnings
 ./scripts/setup-python.sh
 # The Python agent's lint (ruff, pinned in agent-py/requirements.txt; rules in its pyproject.toml).
 .venv/bin/ruff check agent-py
+# Foxglove's client library under Node.js, for the Foxglove end-to-end test and
+# scripts/bench-ros2.sh (tests/foxglove-node; pinned by its package-lock.json): installed when
+# missing or older than the lock file.
+if [[ tests/foxglove-node/package-lock.json -nt tests/foxglove-node/node_modules/.package-lock.json ]]; then
+  npm ci --prefix tests/foxglove-node --no-audit --no-fund
+fi
 # Every Rust test binary, even if one fails, then the Python agent's pytest suite (which starts
 # the release binaries built above).
 cargo test --release --workspace --no-fail-fast "$@"

@@ -7,12 +7,14 @@
 //! decoded here.
 //!
 //! Logging a message only queues it for each subscribed client (the crate's per-client backlog,
-//! oldest dropped when full): a slow client loses messages, it never holds the tick loop back.
+//! oldest dropped when full): a slow client loses messages, it never holds the tick loop back,
+//! nor the server's exit (stopping waits a bounded time for the connections to close).
 
 #![warn(missing_docs)]
 
 use std::net::SocketAddr;
 use std::sync::Arc;
+use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context as _, Result};
 use arena_ros2::{CommandType, Ros2Topic};
@@ -26,6 +28,9 @@ pub const DEFAULT_ADDRESS: &str = "127.0.0.1:8765";
 
 /// Messages each client may have queued before the oldest are dropped.
 const CLIENT_BACKLOG: usize = 1024;
+
+/// How long stopping the server waits for the clients' connections to close.
+const SHUTDOWN_WAIT: Duration = Duration::from_secs(2);
 
 /// What a Foxglove client sent that the tick loop must see.
 #[derive(Debug)]
@@ -184,9 +189,23 @@ impl FoxgloveLive {
 }
 
 impl Drop for FoxgloveLive {
+    /// Stops the server and waits at most [`SHUTDOWN_WAIT`] for its clients' connections to
+    /// close: a client that stopped reading never completes the closing handshake, and must
+    /// not keep the arena from exiting (its connection is left to the process's end).
     fn drop(&mut self) {
         if let Some(server) = self.server.take() {
-            server.stop().wait_blocking();
+            let shutdown = server.stop();
+            let (done, finished) = std::sync::mpsc::channel();
+            std::thread::spawn(move || {
+                shutdown.wait_blocking();
+                let _ = done.send(());
+            });
+            if finished.recv_timeout(SHUTDOWN_WAIT).is_err() {
+                tracing::warn!(
+                    "a Foxglove client did not close its connection within {SHUTDOWN_WAIT:?}: \
+                     left to the end of the process"
+                );
+            }
         }
     }
 }

@@ -1,9 +1,13 @@
 //! `--foxglove`: a WebSocket client speaking Foxglove's protocol (`foxglove.sdk.v1`, written
 //! here from the protocol's specification on top of `tungstenite`, none of Arena's or the
 //! `foxglove` crate's code) sees the advertised channels, subscribes to a robot's scans and
-//! decodes them, and drives a robot with Twist messages as the Teleop panel does.
+//! decodes them, and drives a robot with Twist messages as the Teleop panel does; a client that
+//! stops reading does not hold back a lockstep run; and Foxglove's own client library
+//! (`@foxglove/ws-protocol` under Node, `tests/foxglove-node/client.mjs`) decodes the scans with
+//! the advertised schemas and drives a robot in lockstep.
 
 use std::net::TcpStream;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
@@ -13,6 +17,8 @@ use arena_records::{read_csv, TickRow};
 use arena_tests::{endpoint, free_port, Launch};
 use tungstenite::client::IntoClientRequest;
 use tungstenite::{Message, WebSocket};
+
+use crate::support::{assert_driven_by, driven_from_outside, json_lines, mcap_messages, unhex};
 
 /// Connects to `ws://127.0.0.1:<port>` with the subprotocol, retrying for up to 30 s while the
 /// server starts; reads time out after 100 ms.
@@ -186,6 +192,141 @@ fn a_foxglove_client_decodes_the_scans_and_drives_robot_1() -> Result<()> {
     let summary = arena_tests::summary(&out)?;
     assert_eq!(summary.robots[1].rejected(), 0);
     Ok(())
+}
+
+/// A lockstep `arena serve --foxglove` whose one client subscribes to every advertised channel
+/// before the agents start, then reads nothing: the server's queue for it fills (the server logs
+/// it) and drops its oldest messages, and the run goes on — it completes, with the `ticks.csv` of
+/// the same run without `--foxglove`.
+#[test]
+fn a_client_that_stops_reading_does_not_hold_back_a_lockstep_run() -> Result<()> {
+    const TICKS: u64 = 4000;
+    let dir = tempfile::tempdir()?;
+    let mut csvs = Vec::new();
+    for foxglove in [true, false] {
+        let (zenoh_port, fox_port) = (free_port(), free_port());
+        let out = dir.path().join(if foxglove { "foxglove" } else { "plain" });
+        let mut serve = Launch::serve()
+            .listen(&endpoint(zenoh_port))
+            .robots(2)
+            .ticks(TICKS)
+            .seed(11)
+            .out(&out);
+        if foxglove {
+            serve = serve.arg("--foxglove").arg(format!("127.0.0.1:{fox_port}"));
+        }
+        let log = dir.path().join(format!("server-{foxglove}.log"));
+        let mut server = serve.start(&log)?;
+        // Subscribed to everything, then silent: its socket fills, then the server's queue.
+        let ws = if foxglove {
+            let mut ws = connect(fox_port)?;
+            let mut subscriptions = Vec::new();
+            let deadline = Instant::now() + Duration::from_secs(20);
+            while subscriptions.len() < 9 {
+                anyhow::ensure!(Instant::now() < deadline, "advertised: {subscriptions:?}");
+                if let Some(Message::Text(text)) = next(&mut ws)? {
+                    let json: serde_json::Value = serde_json::from_str(&text)?;
+                    if json["op"] == "advertise" {
+                        for channel in json["channels"].as_array().context("channels")? {
+                            let id = subscriptions.len();
+                            subscriptions.push(serde_json::json!(
+                                {"id": id, "channelId": channel["id"]}));
+                        }
+                    }
+                }
+            }
+            ws.send(Message::text(
+                serde_json::json!({"op": "subscribe", "subscriptions": subscriptions}).to_string(),
+            ))?;
+            Some(ws)
+        } else {
+            None
+        };
+        let mut agents = (0..2)
+            .map(|k| {
+                Launch::random_agent(k, 40 + k as u64, &endpoint(zenoh_port))
+                    .start(&dir.path().join(format!("agent-{foxglove}-{k}.log")))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let status = server.wait(Duration::from_secs(240))?;
+        anyhow::ensure!(status.success(), "server failed: {}", server.log_text());
+        for agent in &mut agents {
+            agent.wait(Duration::from_secs(30))?;
+        }
+        drop(ws);
+        let summary = arena_tests::summary(&out)?;
+        assert_eq!(summary.status, arena_records::RunStatus::Completed);
+        if foxglove {
+            let log = server.log_text();
+            assert!(
+                log.contains("outbox for client") && log.contains("full"),
+                "the client's queue never filled, so this tested nothing: {log}"
+            );
+        }
+        csvs.push(std::fs::read(out.join("ticks.csv"))?);
+    }
+    assert!(
+        csvs[0] == csvs[1],
+        "ticks.csv differs with a Foxglove client"
+    );
+    Ok(())
+}
+
+/// `tests/foxglove-node`'s client, installed by `npm ci` (.ci/run does it).
+fn node_client() -> PathBuf {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("foxglove-node");
+    assert!(
+        dir.join("node_modules/@foxglove/ws-protocol").is_dir(),
+        "Foxglove's client is not installed: npm ci --prefix tests/foxglove-node (.ci/run does)"
+    );
+    dir.join("client.mjs")
+}
+
+/// `arena run --ros2 --ros2-agent 1 --foxglove 127.0.0.1:P`, 30 lockstep ticks, and Foxglove's
+/// own client under Node (`@foxglove/ws-protocol`; schemas parsed with `@foxglove/rosmsg`, CDR
+/// read and written with `@foxglove/rosmsg2-serialization`): it decodes `/robot_0/scan` with the
+/// advertised schema — each scan `run.mcap`'s, byte for byte — and answers each `/robot_1/odom`
+/// with a Twist, which robot 1's rows of `ticks.csv` show, tick by tick.
+#[test]
+fn foxglove_s_own_client_decodes_the_scans_and_drives_robot_1_in_lockstep() -> Result<()> {
+    const TICKS: u64 = 30;
+    let client = node_client();
+    let dir = tempfile::tempdir()?;
+    let fox_port = free_port();
+    let run_dir = dir.path().join("run");
+    let mut run = driven_from_outside(TICKS, &run_dir)
+        .arg("--foxglove")
+        .arg(format!("127.0.0.1:{fox_port}"))
+        .start(&dir.path().join("run.log"))?;
+    let client_dir = dir.path().join("client");
+    let mut node = Launch::new("foxglove client", "node")
+        .arg(client.display().to_string())
+        .args(["drive", "--port", &fox_port.to_string(), "--out"])
+        .arg(client_dir.display().to_string())
+        .args(["--scans", "20", "--drive-robot", "1", "--commands"])
+        .arg(TICKS.to_string())
+        .args(["--period-secs", "1", "--timeout-secs", "90"])
+        .start(&dir.path().join("client.log"))?;
+    let status = node.wait(Duration::from_secs(120))?;
+    anyhow::ensure!(status.success(), "client failed: {}", node.log_text());
+    let status = run.wait(Duration::from_secs(60))?;
+    anyhow::ensure!(status.success(), "arena run failed: {}", run.log_text());
+
+    let recorded = mcap_messages(&run_dir.join("run.mcap"), "/robot_0/scan")?;
+    let scans = json_lines(&client_dir.join("scans.jsonl"))?;
+    assert!(scans.len() >= 20, "{} scans", scans.len());
+    for scan in &scans {
+        assert_eq!(scan["frame_id"], "robot_0/base_scan");
+        assert_eq!(scan["ranges"], 360);
+        let stamp_ns: u64 = scan["stamp_ns"].as_str().context("stamp")?.parse()?;
+        let payload = unhex(scan["payload"].as_str().context("payload")?);
+        assert_eq!(
+            recorded.get(&stamp_ns),
+            Some(&payload),
+            "the scan of {stamp_ns} ns is run.mcap's"
+        );
+    }
+    assert_driven_by(&run_dir, 1, TICKS, &client_dir.join("commands.jsonl"))
 }
 
 /// `--foxglove` on all interfaces is refused, and under the secure profile.

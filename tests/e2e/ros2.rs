@@ -7,9 +7,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use anyhow::{Context, Result};
-use arena_records::{read_csv, TickRow};
+use anyhow::Result;
 use arena_tests::{endpoint, free_port, Launch};
+
+use crate::support::{assert_driven_by, driven_from_outside, json_lines, mcap_messages, unhex};
 
 /// The hiroz node's executable: built outside the workspace into `target/hiroz-node/`.
 fn hiroz_node() -> PathBuf {
@@ -35,44 +36,13 @@ fn rihs01(type_name: &str) -> String {
     table[type_name].as_str().unwrap().to_string()
 }
 
-fn unhex(hex: &str) -> Vec<u8> {
-    (0..hex.len())
-        .step_by(2)
-        .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
-        .collect()
-}
-
-fn lines(path: &Path) -> Result<Vec<serde_json::Value>> {
-    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
-    text.lines().map(|l| Ok(serde_json::from_str(l)?)).collect()
-}
-
-/// The messages of `topic` in a `run.mcap`, by log time (ns): their CDR bytes.
-fn mcap_messages(path: &Path, topic: &str) -> Result<BTreeMap<u64, Vec<u8>>> {
-    let bytes = std::fs::read(path)?;
-    let mut out = BTreeMap::new();
-    for message in mcap::MessageStream::new(&bytes)? {
-        let message = message?;
-        if message.channel.topic == topic {
-            out.insert(message.log_time, message.data.into_owned());
-        }
-    }
-    Ok(out)
-}
-
-/// The command the hiroz node sends for `tick` (its `command`, written again here).
-fn hiroz_command(tick: u64) -> (f64, f64) {
-    (
-        0.05 + 0.01 * (tick % 5) as f64,
-        0.1 * ((tick % 3) as f64 - 1.0),
-    )
-}
-
 /// `arena run --ros2 --ros-domain-id 7 --ros2-agent 1`, 30 lockstep ticks: robot 0 has an
 /// Arena agent, robot 1 is driven by the hiroz node, which first finds the arena through the
 /// graph (its node, its topics and their types), then records `/robot_0/scan` and answers each
 /// `/robot_1/odom` with a Twist. The scans it got are `run.mcap`'s, byte for byte, with
-/// rmw_zenoh's key and attachment; robot 1's rows of `ticks.csv` are its commands, tick by tick.
+/// rmw_zenoh's key and attachment; robot 1's rows of `ticks.csv` are its commands, tick by tick;
+/// and `/tf_static`, published with tick 0 only, reaches its subscription declared after 20
+/// scans (transient local).
 #[test]
 #[ignore = "needs the hiroz node (its own Zenoh build): scripts/test-ros2.sh runs it"]
 fn a_hiroz_node_finds_the_arena_receives_its_scans_and_drives_robot_1_in_lockstep() -> Result<()> {
@@ -80,15 +50,9 @@ fn a_hiroz_node_finds_the_arena_receives_its_scans_and_drives_robot_1_in_lockste
     let dir = tempfile::tempdir()?;
     let port = free_port();
     let run_dir = dir.path().join("run");
-    let mut run = Launch::run()
+    let mut run = driven_from_outside(TICKS, &run_dir)
         .listen(&endpoint(port))
-        .robots(2)
-        .ticks(TICKS)
-        .seed(5)
-        .policy("straight")
-        .out(&run_dir)
-        .quiet()
-        .args(["--ros2", "--ros-domain-id", "7", "--ros2-agent", "1"])
+        .args(["--ros-domain-id", "7"])
         .start(&dir.path().join("run.log"))?;
     let hiroz_dir = dir.path().join("hiroz");
     let mut node = Launch::new("hiroz node", hiroz_node())
@@ -147,7 +111,7 @@ fn a_hiroz_node_finds_the_arena_receives_its_scans_and_drives_robot_1_in_lockste
         "7/robot_0/scan/sensor_msgs::msg::dds_::LaserScan_/{}",
         rihs01("sensor_msgs/msg/LaserScan")
     );
-    let scans = lines(&hiroz_dir.join("scans.jsonl"))?;
+    let scans = json_lines(&hiroz_dir.join("scans.jsonl"))?;
     assert!(scans.len() >= 20, "{} scans", scans.len());
     let mut last_sequence = 0;
     let mut gid = None;
@@ -182,32 +146,29 @@ fn a_hiroz_node_finds_the_arena_receives_its_scans_and_drives_robot_1_in_lockste
         );
     }
 
-    // Robot 1 drove as the hiroz node said, every tick.
-    let commands = lines(&hiroz_dir.join("commands.jsonl"))?;
-    let ticks: Vec<u64> = commands
-        .iter()
-        .map(|c| c["tick"].as_u64().unwrap())
-        .collect();
+    // /tf_static, published once with tick 0, reached the subscriber that joined after 20
+    // scans (tick 19 or later): transient local, as tf2's listeners expect.
+    let tf_static = mcap_messages(&run_dir.join("run.mcap"), "/tf_static")?;
+    assert_eq!(tf_static.len(), 1, "one /tf_static message in run.mcap");
+    let late: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(hiroz_dir.join("tf_static.json"))?)?;
+    assert!(late["after_scans"].as_u64() >= Some(20), "{late}");
     assert_eq!(
-        ticks,
-        (0..TICKS).collect::<Vec<_>>(),
-        "one command per observation"
+        late["key"],
+        format!(
+            "7/tf_static/tf2_msgs::msg::dds_::TFMessage_/{}",
+            rihs01("tf2_msgs/msg/TFMessage")
+        )
+        .as_str()
     );
-    let rows: Vec<TickRow> = read_csv(&run_dir.join("ticks.csv"))?.context("ticks.csv")?;
-    let robot_1: Vec<&TickRow> = rows.iter().filter(|r| r.robot == 1).collect();
-    assert_eq!(robot_1.len(), TICKS as usize);
-    for row in robot_1 {
-        assert_eq!(
-            (row.cmd_linear_mps, row.cmd_angular_radps),
-            hiroz_command(row.tick),
-            "tick {}",
-            row.tick
-        );
-    }
-    let summary = arena_tests::summary(&run_dir)?;
-    assert_eq!(summary.status, arena_records::RunStatus::Completed);
-    assert_eq!(summary.robots[1].rejected(), 0);
-    assert_eq!(summary.robots[1].duplicates, 0);
+    assert_eq!(
+        Some(&unhex(late["payload"].as_str().unwrap())),
+        tf_static.values().next(),
+        "the late joiner's /tf_static is run.mcap's"
+    );
+
+    // Robot 1 drove as the hiroz node said, every tick.
+    assert_driven_by(&run_dir, 1, TICKS, &hiroz_dir.join("commands.jsonl"))?;
     assert!(
         !run_dir.join("agent_1.log").exists(),
         "no Arena agent for robot 1"

@@ -1,14 +1,16 @@
 //! What several tests share: control queries, whole plain runs, the secure profile's
-//! credentials, undecodable commands.
+//! credentials, undecodable commands, the messages of a `run.mcap` and the JSON lines and hex
+//! that the ROS 2 and Foxglove clients write.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
 use arena_protocol::keys::{self, ControlOp};
-use arena_records::{RunStatus, RunSummary};
+use arena_records::{read_csv, RunStatus, RunSummary, TickRow};
 use arena_tests::{endpoint, summary, Launch, Proc};
 use zenoh::Wait;
 
@@ -156,4 +158,84 @@ pub fn finish_under_garbage(
     assert_eq!(s.status, RunStatus::Completed);
     assert_eq!(s.ticks_completed, ticks);
     s
+}
+
+/// The messages of `topic` in a `run.mcap`, by log time (ns): their CDR bytes.
+pub fn mcap_messages(path: &Path, topic: &str) -> Result<BTreeMap<u64, Vec<u8>>> {
+    let bytes = std::fs::read(path)?;
+    let mut out = BTreeMap::new();
+    for message in mcap::MessageStream::new(&bytes)? {
+        let message = message?;
+        if message.channel.topic == topic {
+            out.insert(message.log_time, message.data.into_owned());
+        }
+    }
+    Ok(out)
+}
+
+/// The bytes of a hex string (as the clients write payloads).
+pub fn unhex(hex: &str) -> Vec<u8> {
+    (0..hex.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+        .collect()
+}
+
+/// The JSON values of a file of JSON lines.
+pub fn json_lines(path: &Path) -> Result<Vec<serde_json::Value>> {
+    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+    text.lines().map(|l| Ok(serde_json::from_str(l)?)).collect()
+}
+
+/// Checks that robot `robot` of the lockstep run in `run_dir` (`ticks` ticks, completed) took
+/// the commands an outside client wrote to `commands` (JSON lines of `tick`, `linear_mps`,
+/// `angular_radps`): one per observation, and its rows of `ticks.csv` those, tick by tick, none
+/// rejected or duplicated.
+pub fn assert_driven_by(run_dir: &Path, robot: usize, ticks: u64, commands: &Path) -> Result<()> {
+    let commands: BTreeMap<u64, (f64, f64)> = json_lines(commands)?
+        .into_iter()
+        .map(|c| {
+            Ok((
+                c["tick"].as_u64().context("tick")?,
+                (
+                    c["linear_mps"].as_f64().context("linear")?,
+                    c["angular_radps"].as_f64().context("angular")?,
+                ),
+            ))
+        })
+        .collect::<Result<_>>()?;
+    assert_eq!(
+        commands.keys().copied().collect::<Vec<_>>(),
+        (0..ticks).collect::<Vec<_>>(),
+        "one command per observation"
+    );
+    let rows: Vec<TickRow> = read_csv(&run_dir.join("ticks.csv"))?.context("ticks.csv")?;
+    let driven: Vec<&TickRow> = rows.iter().filter(|r| r.robot == robot).collect();
+    assert_eq!(driven.len(), ticks as usize);
+    for row in driven {
+        assert_eq!(
+            Some(&(row.cmd_linear_mps, row.cmd_angular_radps)),
+            commands.get(&row.tick),
+            "tick {}",
+            row.tick
+        );
+    }
+    let summary = summary(run_dir)?;
+    assert_eq!(summary.status, RunStatus::Completed);
+    assert_eq!(summary.robots[robot].rejected(), 0);
+    assert_eq!(summary.robots[robot].duplicates, 0);
+    Ok(())
+}
+
+/// `arena run --ros2 --ros2-agent 1` into `run_dir`: `ticks` lockstep ticks, 2 robots, seed 5,
+/// robot 0 an Arena agent (`straight`), robot 1 waiting for an agent from outside.
+pub fn driven_from_outside(ticks: u64, run_dir: &Path) -> Launch {
+    Launch::run()
+        .robots(2)
+        .ticks(ticks)
+        .seed(5)
+        .policy("straight")
+        .out(run_dir)
+        .quiet()
+        .args(["--ros2", "--ros2-agent", "1"])
 }
