@@ -1,44 +1,17 @@
 #!/usr/bin/env bash
-# What run.mcap costs: lockstep `arena run` with and without it (--no-mcap), interleaved
-# (with, without, with, …) so that a drift of the machine's speed hits both alike. Prints each
-# round's ticks/s (summary.json's steady_ticks_per_sec: after the first tick, so agent start-up
-# is left out), the medians, and the median of the per-round ratios with / without.
+# What run.mcap costs: lockstep `arena run` with and without it (--no-mcap), in interleaved
+# pairs (scripts/bench-pairs.sh: ticks/s and CPU time of each run, the medians of the ratios).
 #
 #   scripts/bench-mcap.sh [ROUNDS] [TICKS]      # default 7 rounds of 20 000 ticks
 #
-# Needs the release binaries (cargo build --release --workspace) and jq. Runs in a temporary
-# directory it removes; everything on loopback.
+# Needs the release binaries (cargo build --release --workspace), jq and /usr/bin/time. Runs in
+# a temporary directory it removes; everything on loopback.
 set -euo pipefail
-root="$(cd "$(dirname "$0")/.." && pwd)"
-arena="${CARGO_TARGET_DIR:-$root/target}/release/arena"
+source "$(dirname "$0")/bench-pairs.sh"
 rounds="${1:-7}"
 ticks="${2:-20000}"
-tmp="$(mktemp -d)"
-trap 'rm -rf "$tmp"' EXIT
 
-one() { # $1: out dir, rest: extra flags; prints ticks/s
-    local out="$1"
-    shift
-    "$arena" run --ticks "$ticks" --policy straight --seed 1 --quiet --out "$out" "$@" >/dev/null
-    jq -r .steady_ticks_per_sec "$out/summary.json"
-}
+with_round() { echo "$(bench_run "$1") (run.mcap $(du -m "$1/run.mcap" | cut -f1) MB)"; }
+without_round() { bench_run "$1" --no-mcap; }
 
-median() { sort -g | awk '{ v[NR] = $1 } END { print (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2 }'; }
-
-echo "round  with-mcap  without  ratio   (ticks/s, $ticks ticks, --policy straight, 2 robots)"
-with=() without=() ratios=()
-for i in $(seq 1 "$rounds"); do
-    a="$(one "$tmp/with-$i")"
-    size="$(du -m "$tmp/with-$i/run.mcap" | cut -f1)"
-    rm -rf "$tmp/with-$i"
-    b="$(one "$tmp/without-$i" --no-mcap)"
-    rm -rf "$tmp/without-$i"
-    r="$(awk -v a="$a" -v b="$b" 'BEGIN { printf "%.3f", a / b }')"
-    printf '%5d  %9.0f  %7.0f  %s   (run.mcap %s MB)\n' "$i" "$a" "$b" "$r" "$size"
-    with+=("$a") without+=("$b") ratios+=("$r")
-done
-mw="$(printf '%s\n' "${with[@]}" | median)"
-mo="$(printf '%s\n' "${without[@]}" | median)"
-mr="$(printf '%s\n' "${ratios[@]}" | median)"
-printf 'median %9.0f  %7.0f  %s   (cost %.1f %%)\n' "$mw" "$mo" "$mr" \
-    "$(awk -v r="$mr" 'BEGIN { print (1 - r) * 100 }')"
+bench_pairs "$rounds" "$ticks ticks, --policy straight, 2 robots; with: run.mcap, without: --no-mcap"

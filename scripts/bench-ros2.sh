@@ -1,45 +1,46 @@
 #!/usr/bin/env bash
-# What the ROS 2 mirror costs: lockstep `arena run` with and without --ros2, interleaved
-# (with, without, with, …) so that a drift of the machine's speed hits both alike. Prints each
-# round's ticks/s (summary.json's steady_ticks_per_sec: after the first tick, so agent start-up
-# is left out), the medians, and the median of the per-round ratios with / without.
+# What the ROS 2 mirror costs: lockstep `arena run` with and without it, in interleaved pairs
+# (scripts/bench-pairs.sh: ticks/s and CPU time of each run, the medians of the ratios).
 #
-#   scripts/bench-ros2.sh [ROUNDS] [TICKS]      # default 7 rounds of 20 000 ticks
-#   FLAGS="--foxglove 127.0.0.1:0" scripts/bench-ros2.sh   # another mirror (default FLAGS=--ros2)
-#
-# Needs the release binaries (cargo build --release --workspace) and jq. Runs in a temporary
-# directory it removes; everything on loopback.
+#   scripts/bench-ros2.sh [ROUNDS] [TICKS]                 # --ros2, nobody on the graph
+#   MIRROR=foxglove scripts/bench-ros2.sh [ROUNDS] [TICKS] # --foxglove, one client subscribed
+#                                                          # to every channel
+# Default 7 rounds of 20 000 ticks. The Foxglove client is tests/foxglove-node/client.mjs
+# (`watch`: Foxglove's own client library under Node; `npm ci --prefix tests/foxglove-node`
+# first); it connects while the run starts, so it misses at most the first few hundred ticks,
+# and it prints how many messages it got. Needs the release binaries (cargo build --release
+# --workspace), jq and /usr/bin/time. Runs in a temporary directory it removes; everything on
+# loopback.
 set -euo pipefail
-root="$(cd "$(dirname "$0")/.." && pwd)"
-arena="${CARGO_TARGET_DIR:-$root/target}/release/arena"
+source "$(dirname "$0")/bench-pairs.sh"
 rounds="${1:-7}"
 ticks="${2:-20000}"
-read -r -a flags <<<"${FLAGS:---ros2}"
-tmp="$(mktemp -d)"
-trap 'rm -rf "$tmp"' EXIT
+mirror="${MIRROR:-ros2}"
 
-one() { # $1: out dir, rest: extra flags; prints ticks/s
-    local out="$1"
-    shift
-    "$arena" run --ticks "$ticks" --policy straight --seed 1 --quiet --out "$out" "$@" >/dev/null
-    jq -r .steady_ticks_per_sec "$out/summary.json"
-}
+without_round() { bench_run "$1"; }
 
-median() { sort -g | awk '{ v[NR] = $1 } END { print (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2 }'; }
+case "$mirror" in
+ros2)
+    with_round() { bench_run "$1" --ros2; }
+    ;;
+foxglove)
+    client="$bench_root/tests/foxglove-node/client.mjs"
+    [[ -d "$bench_root/tests/foxglove-node/node_modules" ]] ||
+        { echo "run: npm ci --prefix tests/foxglove-node" >&2; exit 2; }
+    with_round() {
+        local port pid line
+        port="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
+        node "$client" watch --port "$port" --timeout-secs 600 >"$1.client" 2>&1 &
+        pid=$!
+        line="$(bench_run "$1" --foxglove "127.0.0.1:$port")"
+        wait "$pid"
+        echo "$line (client: $(cat "$1.client"))"
+    }
+    ;;
+*)
+    echo "MIRROR is ros2 or foxglove" >&2
+    exit 2
+    ;;
+esac
 
-echo "round  with  without  ratio   (ticks/s, $ticks ticks, --policy straight, 2 robots, with: ${flags[*]}, no client)"
-with=() without=() ratios=()
-for i in $(seq 1 "$rounds"); do
-    a="$(one "$tmp/with-$i" "${flags[@]}")"
-    rm -rf "$tmp/with-$i"
-    b="$(one "$tmp/without-$i")"
-    rm -rf "$tmp/without-$i"
-    r="$(awk -v a="$a" -v b="$b" 'BEGIN { printf "%.3f", a / b }')"
-    printf '%5d  %4.0f  %7.0f  %s\n' "$i" "$a" "$b" "$r"
-    with+=("$a") without+=("$b") ratios+=("$r")
-done
-mw="$(printf '%s\n' "${with[@]}" | median)"
-mo="$(printf '%s\n' "${without[@]}" | median)"
-mr="$(printf '%s\n' "${ratios[@]}" | median)"
-printf 'median %4.0f  %7.0f  %s   (cost %.1f %%)\n' "$mw" "$mo" "$mr" \
-    "$(awk -v r="$mr" 'BEGIN { print (1 - r) * 100 }')"
+bench_pairs "$rounds" "$ticks ticks, --policy straight, 2 robots; with: --$mirror, without: neither"
