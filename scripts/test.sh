@@ -27,8 +27,9 @@ fi
 # Every Rust test binary, even if one fails, then the Python agent's pytest suite (which starts
 # the release binaries built above).
 cargo test --release --workspace --no-fail-fast "$@"
-# Not here: the tests against the hiroz node (a second Zenoh build of its own, over 10 minutes
-# cold on 2 cores): scripts/test-ros2.sh runs them.
+# Not here: the tests against the hiroz node, a second Zenoh build of its own, over CI's budget
+# (cold on 2 cores: over 10 minutes in release; a profile at opt-level 1 with Zenoh compiled once
+# was still compiling Zenoh and hiroz after 1 347 s of CPU): scripts/test-ros2.sh runs them.
 (cd agent-py && ../.venv/bin/python -m pytest)
 # The wheel: built from the artefacts above, installed into a fresh virtual environment outside
 # the checkout and run from there (third-party packages borrowed from .venv; see the script).

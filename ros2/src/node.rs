@@ -26,9 +26,12 @@ use crate::rihs::rihs01;
 /// The node's name on the graph (root namespace): `/arena`.
 pub const NODE_NAME: &str = "arena";
 
-/// How often `/tf_static`'s publisher announces its last sample to transient-local
-/// subscribers that may have missed it (rmw_zenoh's `sample_miss_detection` heartbeat).
-const STATIC_HEARTBEAT: Duration = Duration::from_secs(1);
+/// `/tf_static`'s publisher (transient local, reliable) announces its last sequence number at
+/// most this often, and only after a new sample (a sporadic heartbeat), so that a reliable
+/// transient-local subscriber that missed it asks its cache: rmw_zenoh_cpp's
+/// `SAMPLE_MISS_DETECTION_HEARTBEAT_PERIOD` and mode, as hiroz reproduces them. A subscriber
+/// joining late gets it from the cache by the history query it sends when it is declared.
+const STATIC_HEARTBEAT: Duration = Duration::from_millis(500);
 
 /// What `--ros2` is given.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -252,7 +255,7 @@ impl Ros2Node {
                         .cache(CacheConfig::default().max_samples(qos.depth as usize))
                         .publisher_detection()
                         .sample_miss_detection(
-                            MissDetectionConfig::default().heartbeat(STATIC_HEARTBEAT),
+                            MissDetectionConfig::default().sporadic_heartbeat(STATIC_HEARTBEAT),
                         )
                         .wait()
                         .map_err(|e| anyhow!("cannot declare publisher on {key}: {e}"))?,

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use arena_tests::{endpoint, free_port, Launch};
 
 use crate::support::{assert_driven_by, driven_from_outside, json_lines, mcap_messages, unhex};
@@ -40,9 +40,7 @@ fn rihs01(type_name: &str) -> String {
 /// Arena agent, robot 1 is driven by the hiroz node, which first finds the arena through the
 /// graph (its node, its topics and their types), then records `/robot_0/scan` and answers each
 /// `/robot_1/odom` with a Twist. The scans it got are `run.mcap`'s, byte for byte, with
-/// rmw_zenoh's key and attachment; robot 1's rows of `ticks.csv` are its commands, tick by tick;
-/// and `/tf_static`, published with tick 0 only, reaches its subscription declared after 20
-/// scans (transient local).
+/// rmw_zenoh's key and attachment; robot 1's rows of `ticks.csv` are its commands, tick by tick.
 #[test]
 #[ignore = "needs the hiroz node (its own Zenoh build): scripts/test-ros2.sh runs it"]
 fn a_hiroz_node_finds_the_arena_receives_its_scans_and_drives_robot_1_in_lockstep() -> Result<()> {
@@ -146,33 +144,81 @@ fn a_hiroz_node_finds_the_arena_receives_its_scans_and_drives_robot_1_in_lockste
         );
     }
 
-    // /tf_static, published once with tick 0, reached the subscriber that joined after 20
-    // scans (tick 19 or later): transient local, as tf2's listeners expect.
-    let tf_static = mcap_messages(&run_dir.join("run.mcap"), "/tf_static")?;
-    assert_eq!(tf_static.len(), 1, "one /tf_static message in run.mcap");
-    let late: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(hiroz_dir.join("tf_static.json"))?)?;
-    assert!(late["after_scans"].as_u64() >= Some(20), "{late}");
-    assert_eq!(
-        late["key"],
-        format!(
-            "7/tf_static/tf2_msgs::msg::dds_::TFMessage_/{}",
-            rihs01("tf2_msgs/msg/TFMessage")
-        )
-        .as_str()
-    );
-    assert_eq!(
-        Some(&unhex(late["payload"].as_str().unwrap())),
-        tf_static.values().next(),
-        "the late joiner's /tf_static is run.mcap's"
-    );
-
     // Robot 1 drove as the hiroz node said, every tick.
     assert_driven_by(&run_dir, 1, TICKS, &hiroz_dir.join("commands.jsonl"))?;
     assert!(
         !run_dir.join("agent_1.log").exists(),
         "no Arena agent for robot 1"
     );
+    Ok(())
+}
+
+/// `/tf_static` for a late joiner, without hiroz (so in every test run): `arena serve --ros2
+/// --realtime --rate 20`, 120 ticks, no agent; once `/clock` shows tick 10 — `/tf_static` went
+/// out with tick 0 only — a subscriber declared as rmw_zenoh declares a transient-local one
+/// (zenoh-ext's advanced subscriber, history of 1 with late-publisher detection) gets it, and it
+/// is `run.mcap`'s.
+#[test]
+fn a_late_transient_local_subscriber_gets_tf_static() -> Result<()> {
+    use zenoh::Wait;
+    use zenoh_ext::{AdvancedSubscriberBuilderExt, HistoryConfig};
+    let dir = tempfile::tempdir()?;
+    let port = free_port();
+    let out = dir.path().join("run");
+    let mut server = Launch::serve()
+        .listen(&endpoint(port))
+        .robots(2)
+        .ticks(120)
+        .realtime(20)
+        .out(&out)
+        .arg("--ros2")
+        .start(&dir.path().join("server.log"))?;
+    let session = arena_tests::test_session(port)?;
+    let key = |topic: &str, ty: &str| {
+        format!(
+            "0/{topic}/{}/{}",
+            ty.replace("/msg/", "::msg::dds_::") + "_",
+            rihs01(ty)
+        )
+    };
+    let clock = session
+        .declare_subscriber(key("clock", "rosgraph_msgs/msg/Clock"))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    loop {
+        anyhow::ensure!(
+            std::time::Instant::now() < deadline,
+            "no /clock at tick 10: {}",
+            server.log_text()
+        );
+        if let Ok(Some(sample)) = clock.recv_timeout(Duration::from_millis(100)) {
+            let cdr = sample.payload().to_bytes();
+            let sec = i32::from_le_bytes(cdr[4..8].try_into()?);
+            if sec >= 10 {
+                break;
+            }
+        }
+    }
+    let late = session
+        .declare_subscriber(key("tf_static", "tf2_msgs/msg/TFMessage"))
+        .history(
+            HistoryConfig::default()
+                .detect_late_publishers()
+                .max_samples(1),
+        )
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let sample = late
+        .recv_timeout(Duration::from_secs(10))
+        .map_err(|e| anyhow::anyhow!("{e}"))?
+        .context("no /tf_static for a subscriber joining at tick 10")?;
+    let payload = sample.payload().to_bytes().into_owned();
+    let status = server.wait(Duration::from_secs(60))?;
+    anyhow::ensure!(status.success(), "server failed: {}", server.log_text());
+    let recorded = mcap_messages(&out.join("run.mcap"), "/tf_static")?;
+    assert_eq!(recorded.len(), 1);
+    assert_eq!(recorded.values().next(), Some(&payload));
     Ok(())
 }
 
