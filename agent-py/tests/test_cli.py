@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 from arena_agent import SCHEMA_VERSION
-from arena_agent.cli import SCHEMA, make_policy, run_parser, train_parser
+from arena_agent.cli import MULTI_ROBOT_OPTIONS, SCHEMA, make_policy, run_parser, train_parser
 from harness import PYTHON, ROOT, Proc, binary, free_port
 
 NN_FIXTURES = ROOT / "agent-rs" / "nn" / "tests" / "fixtures"
@@ -87,6 +87,10 @@ def test_bad_combinations_are_refused() -> None:
     out = subprocess.run([PYTHON, "-m", "arena_agent", "run", "--policy", "random"],
                          capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode != 0 and "--robot K is required" in out.stderr
+    # Several robots per process is the Rust agent's: refused with why.
+    out = subprocess.run([PYTHON, "-m", "arena_agent", "run", "--robots", "0-1", "--run-seed",
+                          "1"], capture_output=True, text=True, timeout=60, check=False)
+    assert out.returncode != 0 and "drives one robot per process" in out.stderr
 
 
 @pytest.mark.parametrize(("flag", "value"), [
@@ -308,8 +312,10 @@ def test_agent_records_are_the_same_in_both_languages(tmp_path: Path, flags) -> 
         assert r["version"] == "0.1.0"
         assert re.fullmatch(r"[0-9a-f]{12}(\+dirty)?|unknown", r["commit"]), r["commit"]
     # Every run option is there, with its value.
+    # (--robots and --run-seed, the Rust agent's for several robots, only when given.)
     assert set(python["options"]) == {
-        o[2:].replace("-", "_") for o in python_options(run_parser("x"))} - {"agent_record"}
+        o[2:].replace("-", "_") for o in python_options(run_parser("x"))} - {
+        "agent_record", *MULTI_ROBOT_OPTIONS}
     assert rust["options"]["robot"] == 1 and rust["options"]["connect"][0].startswith("tcp/")
     hyper = rust["hyperparameters"]
     if "dqn" not in flags:

@@ -160,13 +160,16 @@ fn control_reset_mid_run_respawns_from_its_seed_and_refuses_bad_requests() {
         .no_mcap()
         .start(&out.with_extension("server.log"))
         .unwrap();
+    // The test's session first: the server does not tick before its agents are there, and a
+    // 400-tick lockstep run can end before a session opened after them (on a loaded machine)
+    // asks anything.
+    let session = arena_tests::test_session(port).unwrap();
     let mut agents = [0, 1].map(|robot| {
         Launch::random_agent(robot, 1 + robot as u64, &endpoint(port))
             .name(format!("agent {robot} (a)"))
             .start(&tmp.path().join(format!("agent_{robot}_a.log")))
             .unwrap()
     });
-    let session = arena_tests::test_session(port).unwrap();
     let tick = |s: &zenoh::Session| {
         query(s, ControlOp::Info, "")
             .ok()
