@@ -97,6 +97,27 @@ def _fresh_sibling(out_dir: Path) -> Path:
     raise RuntimeError(f"no free copy directory beside {out_dir}")
 
 
+
+StepResult = tuple[
+    dict[str, np.ndarray],
+    dict[str, float],
+    dict[str, bool],
+    dict[str, bool],
+    dict[str, dict[str, Any]],
+]
+"""What ``ParallelEnv.step`` returns: observations, rewards, terminations, truncations, infos."""
+
+
+def _check_actions(agents: list[str], actions: dict[str, Any]) -> None:
+    """Refuses a step after the episode ended or without an action for every live robot (in
+    lockstep every robot acts each tick)."""
+    if not agents:
+        raise RuntimeError("the episode ended: call reset() before step()")
+    missing = set(agents) - set(actions)
+    if missing:
+        raise ValueError(f"no action for {sorted(missing)}: in lockstep every robot acts each tick")
+
+
 class ArenaParallelEnv(ParallelEnv[str, np.ndarray, np.int64]):
     """Every robot of one arena as a PettingZoo ``ParallelEnv`` (see the module docs, also for
     what a copy is)."""
@@ -210,20 +231,8 @@ class ArenaParallelEnv(ParallelEnv[str, np.ndarray, np.int64]):
             infos[agent] = self._info(info, self._first_ticks[agent])
         return observations, infos
 
-    def step(
-        self, actions: dict[str, Any]
-    ) -> tuple[
-        dict[str, np.ndarray],
-        dict[str, float],
-        dict[str, bool],
-        dict[str, bool],
-        dict[str, dict[str, Any]],
-    ]:
-        if not self.agents:
-            raise RuntimeError("the episode ended: call reset() before step()")
-        missing = set(self.agents) - set(actions)
-        if missing:
-            raise ValueError(f"no action for {sorted(missing)}: in lockstep every robot acts")
+    def step(self, actions: dict[str, Any]) -> StepResult:
+        _check_actions(self.agents, actions)
         envs = [self._envs[a] for a in self.agents]
         results = list(self._pool.map(lambda e, a: e.step(actions[a]), envs, self.agents))
         observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
@@ -358,20 +367,8 @@ class BatchParallelEnv(ParallelEnv[str, np.ndarray, np.int64]):
         self._episode_ended = False
         return self._out(states, info)
 
-    def step(
-        self, actions: dict[str, Any]
-    ) -> tuple[
-        dict[str, np.ndarray],
-        dict[str, float],
-        dict[str, bool],
-        dict[str, bool],
-        dict[str, dict[str, Any]],
-    ]:
-        if not self.agents:
-            raise RuntimeError("the episode ended: call reset() before step()")
-        missing = set(self.agents) - set(actions)
-        if missing:
-            raise ValueError(f"no action for {sorted(missing)}: every robot acts each tick")
+    def step(self, actions: dict[str, Any]) -> StepResult:
+        _check_actions(self.agents, actions)
         a = np.array([int(actions[agent]) for agent in self.possible_agents], dtype=np.int64)
         states, rewards, terminated, truncated, info = self._env.step(a)
         observations, infos = self._out(states, info)
