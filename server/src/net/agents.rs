@@ -28,6 +28,19 @@ impl Server {
                     }
                 }
             }
+            // The answer to the previous tick's observation, repeated for a re-send of it that
+            // arrived after that tick was decided: a late duplicate, not a wrong command.
+            Err(Reject::WrongStamp { got, .. })
+                if self.answered_previous[robot]
+                    && self.world.tick() > 0
+                    && got
+                        == observe::tick_stamp(
+                            self.world.tick() - 1,
+                            self.config.sim.period_secs,
+                        ) =>
+            {
+                counters.duplicates += 1;
+            }
             Err(reject) => self.count_reject(robot, &reject),
         }
     }

@@ -86,6 +86,10 @@ pub(super) struct Server {
     /// published).
     pub(super) recorded_observations: Vec<Observation>,
     pub(super) commands: Vec<Option<Command>>,
+    /// Whether each robot's command for the previous tick was accepted: a command stamped with
+    /// that tick arriving now is then a late repeat (an answer to a re-sent observation), counted
+    /// as a duplicate, not as a wrong stamp.
+    pub(super) answered_previous: Vec<bool>,
     /// The lockstep tick's commands, one per robot (a buffer reused every tick).
     pub(super) tick_commands: Vec<Command>,
     /// The bytes of each robot's valid command for the current tick, as received, kept for
@@ -254,6 +258,7 @@ impl Server {
             observations: vec![Observation::default(); robot_count],
             recorded_observations: vec![Observation::default(); robot_count],
             commands: vec![None; robot_count],
+            answered_previous: vec![false; robot_count],
             tick_commands: Vec::with_capacity(robot_count),
             command_bytes: vec![None; robot_count],
             recorded_commands: vec![None; robot_count],

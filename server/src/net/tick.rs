@@ -73,7 +73,9 @@ impl Server {
             self.records.record_episode(ended)?;
         }
         let events = advanced.events;
-        self.commands.iter_mut().for_each(|c| *c = None);
+        for (answered, command) in self.answered_previous.iter_mut().zip(&mut self.commands) {
+            *answered = command.take().is_some();
+        }
         // This tick's commands, telemetry and observations move to the recording side; the
         // buffers they leave are the next tick's.
         for (recorded, received) in self
