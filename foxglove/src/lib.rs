@@ -32,26 +32,10 @@ const CLIENT_BACKLOG: usize = 1024;
 /// How long stopping the server waits for the clients' connections to close.
 const SHUTDOWN_WAIT: Duration = Duration::from_secs(2);
 
-/// What a Foxglove client sent that the tick loop must see.
-#[derive(Debug)]
-pub enum FoxgloveEvent {
-    /// A message on `/robot_<robot>/cmd_vel` of a robot driven from outside, not decoded.
-    Command {
-        /// The robot.
-        robot: usize,
-        /// Its type, from the client channel's schema name.
-        ty: CommandType,
-        /// Its CDR bytes.
-        payload: Vec<u8>,
-    },
-    /// A client advertised (`alive`) or withdrew a `/robot_<robot>/cmd_vel` channel.
-    Agent {
-        /// The robot.
-        robot: usize,
-        /// Whether the channel appeared.
-        alive: bool,
-    },
-}
+/// What a Foxglove client sent that the tick loop must see: a command on
+/// `/robot_<robot>/cmd_vel` of a robot driven from outside, or such a channel advertised or
+/// withdrawn — the same events as the ROS 2 graph's, handled alike by the server.
+pub use arena_ros2::Ros2Event as FoxgloveEvent;
 
 /// `HOST:PORT` for `--foxglove`: an IP address and port; all interfaces are refused (as for the
 /// viewer), port 0 lets the kernel choose.

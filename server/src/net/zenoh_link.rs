@@ -9,7 +9,7 @@ use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
-use arena_foxglove::{FoxgloveEvent, FoxgloveLive};
+use arena_foxglove::FoxgloveLive;
 use arena_protocol::keys::{self, ControlOp};
 use arena_ros2::{Ros2Config, Ros2Event, Ros2Node};
 use arena_transport::{declare_publisher, ConnectArgs, Role};
@@ -140,13 +140,7 @@ impl ZenohLink {
             Some(ros2) => {
                 let ros2_tx = tx.clone();
                 let node = Ros2Node::declare(&session, robot_count, ros2, move |event| {
-                    let event = match event {
-                        Ros2Event::Command { robot, ty, payload } => {
-                            Event::Ros2Cmd { robot, ty, payload }
-                        }
-                        Ros2Event::Agent { robot, alive } => Event::Ros2Agent { robot, alive },
-                    };
-                    let _ = ros2_tx.send(event);
+                    let _ = ros2_tx.send(external_event(event));
                 })?;
                 tracing::info!(
                     "on the ROS 2 graph as /{} (domain {})",
@@ -161,13 +155,7 @@ impl ZenohLink {
             Some(address) => {
                 let fox_tx = tx.clone();
                 let live = FoxgloveLive::start(address, robot_count, &driven, move |event| {
-                    let event = match event {
-                        FoxgloveEvent::Command { robot, ty, payload } => {
-                            Event::Ros2Cmd { robot, ty, payload }
-                        }
-                        FoxgloveEvent::Agent { robot, alive } => Event::Ros2Agent { robot, alive },
-                    };
-                    let _ = fox_tx.send(event);
+                    let _ = fox_tx.send(external_event(event));
                 })?;
                 tracing::info!("foxglove: ws://{}:{}", address.ip(), live.port());
                 Some(live)
@@ -255,4 +243,13 @@ fn declare_watch_publisher(session: &Session, key: String) -> Result<Publisher<'
         .congestion_control(zenoh::qos::CongestionControl::Drop)
         .wait()
         .map_err(|e| anyhow!("cannot declare publisher on {key}: {e}"))
+}
+
+/// The loop's event for a command or an agent from outside Arena: the ROS 2 graph or a Foxglove
+/// client (the same events, handled alike).
+fn external_event(event: Ros2Event) -> Event {
+    match event {
+        Ros2Event::Command { robot, ty, payload } => Event::Ros2Cmd { robot, ty, payload },
+        Ros2Event::Agent { robot, alive } => Event::Ros2Agent { robot, alive },
+    }
 }
