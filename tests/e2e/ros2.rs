@@ -260,29 +260,18 @@ fn ros2_leaves_the_records_unchanged() -> Result<()> {
 fn ros2_is_refused_under_the_secure_profile() -> Result<()> {
     let dir = tempfile::tempdir()?;
     let out = dir.path().join("run");
-    let result = Launch::run()
-        .ticks(5)
-        .out(&out)
-        .quiet()
-        .args(["--secure", "--ros2"])
-        .output(Duration::from_secs(60))?;
-    assert!(!result.status.success());
-    let stderr = String::from_utf8_lossy(&result.stderr);
-    assert!(
-        stderr.contains("--ros2 is refused with --secure"),
-        "{stderr}"
-    );
-    assert!(!out.exists(), "no records");
-    let result = Launch::serve()
-        .out(&out)
-        .args(["--secure", "users.txt", "--tls", "tls", "--ros2"])
-        .output(Duration::from_secs(60))?;
-    assert!(!result.status.success());
-    let stderr = String::from_utf8_lossy(&result.stderr);
-    assert!(
-        stderr.contains("--ros2 is refused with --secure"),
-        "{stderr}"
-    );
-    assert!(!out.exists(), "no records");
+    for launch in [
+        Launch::run().ticks(5).quiet().args(["--secure", "--ros2"]),
+        Launch::serve().args(["--secure", "users.txt", "--tls", "tls", "--ros2"]),
+    ] {
+        let result = launch.out(&out).output(Duration::from_secs(60))?;
+        assert!(!result.status.success());
+        let stderr = String::from_utf8_lossy(&result.stderr);
+        assert!(
+            stderr.contains("--ros2 is refused with --secure"),
+            "{stderr}"
+        );
+        assert!(!out.exists(), "no records");
+    }
     Ok(())
 }
